@@ -1,0 +1,42 @@
+# unified-run: the composed experiment. Pick one option per group on the command line,
+# e.g. `unified-run env=catch algo=dqn network=cnn seed=1 train.frames=200000`.
+defaults:
+  - config_schema          # the typed schema (unified/config.py): unknown keys and bad types fail early
+  - env: cartpole_seed     # which environment (conf/env/)
+  - algo: ppo              # which algorithm (conf/algo/)
+  - network: mlp           # which network family (conf/network/)
+  - metrics: thesis        # the thesis's 1000-step reward windows (conf/metrics/)
+  - logger: csv            # csv always; rerun adds a .rrd recording (conf/logger/)
+  - _self_
+
+train:
+  frames: 100000
+
+hydra:
+  output_subdir: null      # the resolved config is written by unified itself (config.yaml), never over an earlier run
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${env.name}_${algo.name}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
+    subdir: ${hydra.job.override_dirname}
+  job:
+    chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [hydra/launcher, hydra.launcher.n_jobs, progress]
+  help:
+    app_name: unified-run
+    header: |
+      unified-run: train, evaluate and compare RL / IL agents (Hydra app).
+      Usage: unified-run [group=option ...] [key=value ...]     sweep: unified-run -m algo=ppo,dqn seed=0,1,2
+    footer: |
+      Budgets: train.frames=INT train.seconds=FLOAT train.episodes=INT (whichever comes first).
+      Other keys: mode=train|eval  checkpoint.load=PATH  resume=true  device=cpu|cuda|auto  seed=INT
+      Show the composed config: unified-run [overrides] --cfg job
+    template: |
+      ${hydra.help.header}
+      == Groups (pick one option each; the schema/* groups are the typed schemas behind them) ==
+      $APP_CONFIG_GROUPS
+      == Config ==
+      $CONFIG
+      ${hydra.help.footer}

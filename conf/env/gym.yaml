@@ -1,0 +1,7 @@
+# Any gymnasium id: `env=gym env.id=Acrobot-v1`.
+defaults:
+  - /schema/env/gym@_here_
+  - _self_
+name: gym
+id: CartPole-v1
+num_envs: 16

@@ -1,0 +1,4 @@
+# Sized from the env's specs at build time (unified/networks/lstm.py).
+defaults:
+  - /schema/network/lstm@_here_
+  - _self_

@@ -1,0 +1,124 @@
+"""What every algorithm declares and the few hooks the experiment calls.
+
+An algorithm is one file: a config dataclass (its Hydra schema), capability flags, and
+  - `collect_policy`: the TensorDict module that acts while training (with exploration);
+  - `frames_per_batch(num_envs)` and `init_random_frames`: what the collector is asked for;
+  - `update(batch, replay_buffer)`: learn from one collected batch [num_envs, T];
+  - `state_dict()` / `load_state_dict()`: everything a checkpoint needs to continue.
+Evaluation runs `collect_policy` under `ExplorationType.DETERMINISTIC` with dropout off.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar, Optional
+
+import torch
+from omegaconf import MISSING
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import Categorical, OneHot, TensorSpec
+from torchrl.data.replay_buffers import ReplayBuffer
+
+from unified.registry import Registry
+
+ALGORITHMS: Registry[type] = Registry("algo")
+
+
+@dataclass
+class AlgoConfig:
+    name: str = MISSING  # the algorithm (a key of ALGORITHMS)
+    lr: float = 3e-4  # Adam learning rate
+    gamma: float = 0.99  # reward discount
+    steps_per_batch: int = 32  # env steps per env in one collected batch (batch = num_envs x this)
+    max_grad_norm: float = 10.0  # gradient-norm clip; 0 disables
+
+
+def is_discrete(action_spec: TensorSpec) -> bool:
+    return isinstance(action_spec, (Categorical, OneHot))
+
+
+def num_actions(action_spec: TensorSpec) -> int:
+    """Discrete: the number of actions; continuous: the action vector's length."""
+    if is_discrete(action_spec):
+        return int(action_spec.space.n)
+    return int(action_spec.shape[-1])
+
+
+class Algorithm(ABC):
+    config_class: ClassVar[type]
+    networks: ClassVar[tuple[str, ...]] = ("mlp", "cnn", "lstm")  # network kinds it can use
+    needs_demonstrations: ClassVar[bool] = False
+
+    @staticmethod
+    @abstractmethod
+    def on_policy() -> bool:
+        """True: learns from the batch just collected; False: from a replay buffer."""
+
+    @staticmethod
+    def supports_discrete() -> bool:
+        return True
+
+    @staticmethod
+    def supports_continuous() -> bool:
+        return True
+
+    def __init__(self, cfg, network_cfg, observation_shape, action_spec: TensorSpec, device: torch.device):
+        self.cfg, self.network_cfg, self.device = cfg, network_cfg, device
+        self.observation_shape = tuple(observation_shape)
+        self.action_spec = action_spec
+        self.collect_policy: TensorDictModuleBase
+
+    def frames_per_batch(self, num_envs: int) -> int:
+        return num_envs * self.cfg.steps_per_batch
+
+    @property
+    def init_random_frames(self) -> int:
+        return 0
+
+    @abstractmethod
+    def update(self, batch: TensorDictBase, replay_buffer: Optional[ReplayBuffer]) -> dict[str, float]:
+        """Learns from one collected batch [num_envs, T]; returns scalars to log (losses, ...)."""
+
+    def replay_buffer_size(self) -> int:
+        """Transitions kept by an off-policy algorithm's replay buffer (0: none)."""
+        return 0
+
+    @abstractmethod
+    def modules(self) -> dict[str, torch.nn.Module]:
+        """Named modules whose parameters a checkpoint stores."""
+
+    @abstractmethod
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        """Named optimizers whose state a checkpoint stores."""
+
+    def extra_state(self) -> dict:
+        """Counters and schedules beyond modules and optimizers (plain Python values / tensors)."""
+        return {}
+
+    def load_extra_state(self, state: dict) -> None:
+        pass
+
+    def state_dict(self) -> dict:
+        return {
+            "modules": {k: m.state_dict() for k, m in self.modules().items()},
+            "optimizers": {k: o.state_dict() for k, o in self.optimizers().items()},
+            "extra": self.extra_state(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        for k, m in self.modules().items():
+            m.load_state_dict(state["modules"][k])
+        for k, o in self.optimizers().items():
+            o.load_state_dict(state["optimizers"][k])
+        self.load_extra_state(state.get("extra", {}))
+
+
+def clip_and_step(loss: torch.Tensor, params, optimizer: torch.optim.Optimizer, max_grad_norm: float) -> float:
+    """One gradient step; returns the gradient norm before clipping (0 when clipping is off)."""
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    norm = torch.nn.utils.clip_grad_norm_(params, max_grad_norm) if max_grad_norm > 0 else torch.zeros(())
+    optimizer.step()
+    return float(norm)

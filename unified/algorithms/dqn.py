@@ -1,0 +1,126 @@
+"""Deep Q-learning, with or without a target network.
+
+Mnih et al., "Human-level control through deep reinforcement learning", Nature 2015.
+TorchRL pieces: `QValueActor`, `DQNLoss` (TD(0) target), `HardUpdate` / `SoftUpdate` for the
+target network, `EGreedyModule` for epsilon-greedy exploration, a `TensorDictReplayBuffer`.
+
+`exploration=dropout` is the thesis's "Bayesian" method (section 3.3): always the greedy action,
+but from a Q-network whose dropout stays active while acting, so its random errors explore.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torchrl.modules import EGreedyModule, QValueActor
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
+
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step
+from unified.networks import build_network
+
+
+class Exploration(str, Enum):
+    egreedy = "egreedy"
+    dropout = "dropout"
+
+
+@dataclass
+class DQNConfig(AlgoConfig):
+    name: str = "dqn"
+    lr: float = 2.5e-3
+    steps_per_batch: int = 8  # env steps per env between learning phases
+    updates_per_batch: int = 4  # gradient steps after each collected batch
+    batch_size: int = 128  # transitions per gradient step
+    buffer_size: int = 100_000  # replay buffer capacity (transitions)
+    learning_starts: int = 1_000  # frames of uniformly random actions before learning starts
+    target_network: bool = True  # False: bootstrap from the online network (thesis's variant)
+    target_update_interval: int = 50  # hard update every this many gradient steps (when tau == 0)
+    tau: float = 0.0  # > 0: soft (Polyak) target update with this rate after every gradient step
+    double_dqn: bool = False  # Double DQN target (needs target_network)
+    exploration: Exploration = Exploration.egreedy  # egreedy | dropout (thesis "Bayesian")
+    eps_start: float = 1.0  # epsilon-greedy: initial random-action probability
+    eps_end: float = 0.02  # epsilon-greedy: final probability
+    eps_frames: int = 10_000  # epsilon-greedy: frames over which epsilon decays linearly
+    dropout: float = 0.1  # dropout exploration: drop probability in the hidden layers
+    loss_function: str = "l2"  # l2 | smooth_l1
+
+
+@ALGORITHMS.register("dqn", config=DQNConfig)
+class DQN(Algorithm):
+    config_class = DQNConfig
+    networks = ("mlp", "cnn")  # sequence replay for LSTM Q-learning is not built
+
+    @staticmethod
+    def on_policy() -> bool:
+        return False
+
+    @staticmethod
+    def supports_continuous() -> bool:
+        return False  # argmax over actions needs a finite action set
+
+    def __init__(self, cfg: DQNConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+        dropout = cfg.dropout if cfg.exploration == Exploration.dropout else 0.0
+        net = build_network(network_cfg, observation_shape, int(action_spec.space.n), "action_value", dropout=dropout)
+        self.qnet = QValueActor(net, in_keys=["observation"], spec=action_spec).to(device)
+        if cfg.exploration == Exploration.egreedy:
+            self.egreedy = EGreedyModule(action_spec, eps_init=cfg.eps_start, eps_end=cfg.eps_end, annealing_num_steps=cfg.eps_frames).to(device)
+            self.collect_policy = TensorDictSequential(self.qnet, self.egreedy)
+        else:
+            self.egreedy = None
+            self.collect_policy = self.qnet  # greedy; dropout active in train mode explores
+        self.loss = DQNLoss(self.qnet, action_space=action_spec, delay_value=cfg.target_network,
+                            double_dqn=cfg.double_dqn and cfg.target_network, loss_function=cfg.loss_function)
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
+        self.target_updater = None
+        if cfg.target_network:
+            self.target_updater = SoftUpdate(self.loss, tau=cfg.tau) if cfg.tau > 0 else HardUpdate(self.loss, value_network_update_interval=cfg.target_update_interval)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+        self.frames_seen = 0
+
+    @property
+    def init_random_frames(self) -> int:
+        return self.cfg.learning_starts
+
+    def replay_buffer_size(self) -> int:
+        return self.cfg.buffer_size
+
+    def modules(self):
+        return {"loss": self.loss}  # holds the Q-network and its target copy
+
+    def optimizers(self):
+        return {"optimizer": self.optimizer}
+
+    def extra_state(self):
+        return {"frames_seen": self.frames_seen, "eps": None if self.egreedy is None else self.egreedy.eps.clone()}
+
+    def load_extra_state(self, state):
+        self.frames_seen = state["frames_seen"]
+        if self.egreedy is not None:
+            self.egreedy.eps.copy_(state["eps"])
+
+    def update(self, batch: TensorDictBase, replay_buffer) -> dict[str, float]:
+        cfg = self.cfg
+        replay_buffer.extend(batch.reshape(-1))
+        self.frames_seen += batch.numel()
+        if self.frames_seen >= cfg.learning_starts and self.egreedy is not None:
+            self.egreedy.step(batch.numel())
+        if self.frames_seen < cfg.learning_starts:
+            return {}
+        total = 0.0
+        params = list(self.loss.parameters())
+        for _ in range(cfg.updates_per_batch):
+            sample = replay_buffer.sample(cfg.batch_size)
+            loss = self.loss(sample)["loss"]
+            clip_and_step(loss, params, self.optimizer, cfg.max_grad_norm)
+            if self.target_updater is not None:
+                self.target_updater.step()
+            total += float(loss)
+        logs = {"loss_q": total / cfg.updates_per_batch}
+        if self.egreedy is not None:
+            logs["epsilon"] = float(self.egreedy.eps)
+        return logs

@@ -1,0 +1,124 @@
+"""PPO with the clipped surrogate objective and GAE.
+
+Schulman et al., "Proximal Policy Optimization Algorithms", 2017; GAE: Schulman et al., 2015.
+TorchRL pieces: `ClipPPOLoss`, `GAE`, `ProbabilisticActor` (Categorical for discrete actions,
+TanhNormal bounded by the action spec for continuous ones), `ValueOperator`.
+Thesis Algorithm 5 (section 3.3) is this with one env; here several envs feed each batch.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator, set_recurrent_mode
+from torch.distributions import Categorical as CategoricalDist
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, is_discrete, num_actions
+from unified.networks import build_network, is_recurrent
+
+
+@dataclass
+class PPOConfig(AlgoConfig):
+    name: str = "ppo"
+    lr: float = 2.5e-3
+    steps_per_batch: int = 32
+    epochs: int = 4  # passes over each batch
+    minibatches: int = 4  # minibatches per pass
+    lmbda: float = 0.95  # GAE lambda
+    clip_epsilon: float = 0.2  # ratio clip
+    entropy_coeff: float = 0.0  # entropy bonus weight
+    critic_coeff: float = 0.5  # value loss weight
+    normalize_advantage: bool = True  # per minibatch
+    max_grad_norm: float = 0.5
+
+
+def make_actor(network_cfg, observation_shape, action_spec) -> ProbabilisticActor:
+    """Categorical policy over logits (discrete) or TanhNormal within the action bounds."""
+    n = num_actions(action_spec)
+    if is_discrete(action_spec):
+        net = build_network(network_cfg, observation_shape, n, "logits")
+        return ProbabilisticActor(net, in_keys=["logits"], spec=action_spec, distribution_class=CategoricalDist, return_log_prob=True)
+    net = build_network(network_cfg, observation_shape, 2 * n, "actor_params")
+    split = TensorDictModule(NormalParamExtractor(), in_keys=["actor_params"], out_keys=["loc", "scale"])
+    return ProbabilisticActor(
+        TensorDictSequential(net, split),
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+        return_log_prob=True,
+    )
+
+
+@ALGORITHMS.register("ppo", config=PPOConfig)
+class PPO(Algorithm):
+    config_class = PPOConfig
+
+    @staticmethod
+    def on_policy() -> bool:
+        return True
+
+    def __init__(self, cfg: PPOConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
+        critic_net = build_network(network_cfg, observation_shape, 1, "state_value")
+        self.critic = ValueOperator(critic_net, in_keys=critic_net.in_keys, out_keys=["state_value"]).to(device)
+        self.recurrent = is_recurrent(network_cfg)
+        self.collect_policy = self.actor
+        self.advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic, average_gae=False)
+        self.loss = ClipPPOLoss(
+            self.actor,
+            self.critic,
+            clip_epsilon=cfg.clip_epsilon,
+            entropy_bonus=cfg.entropy_coeff > 0,
+            entropy_coeff=cfg.entropy_coeff,
+            critic_coeff=cfg.critic_coeff,
+            normalize_advantage=cfg.normalize_advantage,
+            loss_critic_type="l2",
+        )
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+
+    def modules(self):
+        return {"actor": self.actor, "critic": self.critic}
+
+    def optimizers(self):
+        return {"optimizer": self.optimizer}
+
+    def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
+        cfg = self.cfg
+        # batch is [num_envs, T]: GAE runs along the time dim; a recurrent net sees whole sequences.
+        with torch.no_grad(), set_recurrent_mode(self.recurrent):
+            self.advantage(batch)
+        logs = {"loss_objective": 0.0, "loss_critic": 0.0, "loss_entropy": 0.0}
+        n_updates = 0
+        params = list(self.loss.parameters())
+        for _ in range(cfg.epochs):
+            for minibatch in self._minibatches(batch):
+                with set_recurrent_mode(self.recurrent):
+                    out = self.loss(minibatch)
+                loss = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", torch.zeros((), device=self.device))
+                clip_and_step(loss, params, self.optimizer, cfg.max_grad_norm)
+                for k in logs:
+                    if k in out.keys():
+                        logs[k] += float(out[k])
+                n_updates += 1
+        return {k: v / n_updates for k, v in logs.items()}
+
+    def _minibatches(self, batch: TensorDictBase):
+        """Random minibatches; sequences (the env dim) are kept whole for a recurrent net."""
+        if self.recurrent:
+            order = torch.randperm(batch.shape[0], device=batch.device)
+            for idx in order.chunk(min(self.cfg.minibatches, batch.shape[0])):
+                yield batch[idx]
+        else:
+            flat = batch.reshape(-1)
+            order = torch.randperm(flat.shape[0], device=flat.device)
+            for idx in order.chunk(self.cfg.minibatches):
+                yield flat[idx]

@@ -1,0 +1,6 @@
+"""Env adapters, one file per family; importing this package registers them all."""
+
+from unified.envs.base import ENVS, EnvConfig, is_pixel_env, make_env
+from unified.envs import cartpole, gym  # noqa: F401  (registers each family)
+
+__all__ = ["ENVS", "EnvConfig", "make_env", "is_pixel_env"]

@@ -1,0 +1,112 @@
+"""CartPole as batched torch operations: N independent carts stepped in one call.
+
+Why not gymnasium's CartPole through TorchRL's GymEnv: that path costs ~28x the raw env's step
+time on 2 cores (TRAPS.md). Here the whole batch steps with a handful of tensor ops, on CPU or
+GPU. The dynamics are gymnasium's CartPole-v1 line for line (Euler integration, tau 0.02,
+thresholds 2.4 m and 12 degrees), checked against gymnasium in tests/test_envs_cartpole.py.
+
+`end_penalty` and `max_steps=200` give the thesis's protocol (section 4.2, `env=cartpole_seed`):
++1 per step and -50 when an episode ends, so a perfect 1000-step window scores 5 * 150 = 750.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from unified.envs.base import ENVS, EnvConfig
+
+
+@dataclass
+class CartPoleConfig(EnvConfig):
+    adapter: str = "cartpole"
+    max_steps: Optional[int] = 500  # CartPole-v1's limit; the thesis protocol uses 200
+    end_penalty: float = 0.0  # added to the reward of the step that ends an episode (thesis: -50)
+
+
+class CartPoleEnv(EnvBase):
+    """gymnasium CartPole-v1 dynamics, batch_size [num_envs], action 0 (push left) / 1 (right)."""
+
+    gravity, masscart, masspole, length, force_mag, tau = 9.8, 1.0, 0.1, 0.5, 10.0, 0.02
+    theta_threshold = 12 * 2 * math.pi / 360
+    x_threshold = 2.4
+    _has_dynamic_specs = False
+
+    def __init__(self, num_envs: int = 1, max_steps: Optional[int] = 500, end_penalty: float = 0.0, device="cpu"):
+        super().__init__(batch_size=torch.Size([num_envs]), device=device)
+        self.num_envs, self.max_steps, self.end_penalty = num_envs, max_steps, end_penalty
+        self.total_mass = self.masspole + self.masscart
+        self.polemass_length = self.masspole * self.length
+        high = torch.tensor([self.x_threshold * 2, torch.finfo(torch.float32).max, self.theta_threshold * 2, torch.finfo(torch.float32).max])
+        self.observation_spec = Composite(
+            observation=Bounded(-high.expand(num_envs, 4), high.expand(num_envs, 4), shape=(num_envs, 4), device=device),
+            shape=(num_envs,),
+        )
+        self.action_spec = Categorical(2, shape=(num_envs,), device=device)
+        self.reward_spec = Unbounded(shape=(num_envs, 1), device=device)
+        flag = Categorical(2, shape=(num_envs, 1), dtype=torch.bool, device=device)
+        self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(num_envs,))
+        self.state = torch.zeros(num_envs, 4, device=device)
+        self.steps = torch.zeros(num_envs, dtype=torch.long, device=device)
+        self.rng = torch.Generator(device=device)
+
+    def _set_seed(self, seed: Optional[int]) -> None:
+        self.rng.manual_seed(int(seed) if seed is not None else torch.seed())
+
+    def _reset(self, tensordict: Optional[TensorDictBase]) -> TensorDictBase:
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        fresh = torch.rand(self.num_envs, 4, generator=self.rng, device=self.device) * 0.1 - 0.05
+        if reset is None:
+            self.state, self.steps = fresh, torch.zeros_like(self.steps)
+        else:
+            mask = reset.reshape(self.num_envs)
+            self.state = torch.where(mask.unsqueeze(-1), fresh, self.state)
+            self.steps = torch.where(mask, 0, self.steps)
+        done = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
+        return TensorDict(
+            {"observation": self.state.clone(), "done": done, "terminated": done.clone(), "truncated": done.clone()},
+            batch_size=self.batch_size,
+        )
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action").reshape(self.num_envs)
+        x, x_dot, theta, theta_dot = self.state.unbind(-1)
+        force = torch.where(action == 1, self.force_mag, -self.force_mag)
+        costheta, sintheta = torch.cos(theta), torch.sin(theta)
+        temp = (force + self.polemass_length * theta_dot**2 * sintheta) / self.total_mass
+        thetaacc = (self.gravity * sintheta - costheta * temp) / (
+            self.length * (4.0 / 3.0 - self.masspole * costheta**2 / self.total_mass)
+        )
+        xacc = temp - self.polemass_length * thetaacc * costheta / self.total_mass
+        x = x + self.tau * x_dot
+        x_dot = x_dot + self.tau * xacc
+        theta = theta + self.tau * theta_dot
+        theta_dot = theta_dot + self.tau * thetaacc
+        self.state = torch.stack([x, x_dot, theta, theta_dot], -1)
+        self.steps = self.steps + 1
+
+        terminated = (x.abs() > self.x_threshold) | (theta.abs() > self.theta_threshold)
+        truncated = ~terminated & (self.steps >= self.max_steps) if self.max_steps else torch.zeros_like(terminated)
+        done = terminated | truncated
+        reward = 1.0 + self.end_penalty * done.float()
+        return TensorDict(
+            {
+                "observation": self.state.clone(),
+                "reward": reward.unsqueeze(-1),
+                "done": done.unsqueeze(-1),
+                "terminated": terminated.unsqueeze(-1),
+                "truncated": truncated.unsqueeze(-1),
+            },
+            batch_size=self.batch_size,
+        )
+
+
+@ENVS.register("cartpole", config=CartPoleConfig)
+def build_cartpole(cfg: CartPoleConfig, num_envs: int, device: torch.device) -> EnvBase:
+    return CartPoleEnv(num_envs, max_steps=cfg.max_steps, end_penalty=cfg.end_penalty, device=device)

@@ -1,0 +1,396 @@
+"""The experiment: setup (seed, env, algorithm, collector, loggers), then the loop
+(collect, update, evaluate, checkpoint). Algorithms, metrics and loggers plug in through their
+hooks; the loop has no branch per algorithm.
+
+Time accounting (thesis 4.1): the training clock runs only while collecting and learning;
+evaluation rollouts and checkpoint writes are outside it.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import time
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import Compose, EnvBase, InitTracker, TransformedEnv
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import get_primers_from_module
+
+from unified import checkpoint as ckpt
+from unified.algorithms import ALGORITHMS, Algorithm
+from unified.algorithms.base import is_discrete
+from unified.envs import make_env
+from unified.errors import UserError
+from unified.loggers import CSVLogger, Logger
+from unified.metrics import BestWindow, RewardWindows, Window, mean_step_ms
+from unified.networks import NETWORKS
+from unified.progress import Progress
+
+EVAL_SEED_OFFSET = 1_000_003  # the evaluation env's seed, away from the training envs'
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def resolve_device(name: str) -> torch.device:
+    name = getattr(name, "value", name)
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise UserError("device=cuda but no CUDA device is visible; use device=cpu or device=auto")
+    return torch.device(name)
+
+
+def observation_shape(env: EnvBase) -> tuple[int, ...]:
+    return tuple(env.observation_spec["observation"].shape[len(env.batch_size):])
+
+
+def check_supported(algo_cls: type[Algorithm], algo_name: str, network_name: str, env_name: str, action_spec) -> None:
+    """An algorithm asked to act where it cannot is a user mistake."""
+    if is_discrete(action_spec) and not algo_cls.supports_discrete():
+        raise UserError(f"algo={algo_name} needs continuous actions, env={env_name} has discrete ones; pick another algo or env")
+    if not is_discrete(action_spec) and not algo_cls.supports_continuous():
+        raise UserError(f"algo={algo_name} needs discrete actions, env={env_name} has continuous ones; pick an algo such as ppo, or another env")
+    if network_name not in algo_cls.networks:
+        raise UserError(f"algo={algo_name} does not work with network={network_name}; use network={'|'.join(algo_cls.networks)}")
+
+
+def with_policy_transforms(env: EnvBase, policy) -> EnvBase:
+    """A recurrent policy needs its hidden-state primer and an InitTracker on the env."""
+    primers = get_primers_from_module(policy, warn=False, strict=False)
+    if primers is None:
+        return env
+    return TransformedEnv(env, Compose(InitTracker(), primers))
+
+
+class Experiment:
+    def __init__(self, cfg: DictConfig, run_dir: Path):
+        self.cfg, self.run_dir = cfg, Path(run_dir)
+        torch.set_num_threads(cfg.threads)
+        self.device = resolve_device(cfg.device)
+        seed_everything(cfg.seed)
+
+        # --- env and algorithm: networks are sized from the env's specs ---
+        NETWORKS[cfg.network.name]  # unknown network name -> UserError before any work
+        algo_cls = ALGORITHMS[cfg.algo.name].target
+        env = make_env(cfg.env, cfg.env.num_envs, self.device, cfg.seed)
+        self.obs_shape = observation_shape(env)
+        action_spec = env.action_spec_unbatched
+        check_supported(algo_cls, cfg.algo.name, cfg.network.name, cfg.env.name, action_spec)
+        self.algo: Algorithm = algo_cls(cfg.algo, cfg.network, self.obs_shape, action_spec.to(self.device), self.device)
+        self.env = with_policy_transforms(env, self.algo.collect_policy)
+        eval_env = make_env(cfg.env, cfg.env.eval_num_envs, self.device, cfg.seed + EVAL_SEED_OFFSET)
+        self.eval_env = with_policy_transforms(eval_env, self.algo.collect_policy)
+        self.num_envs = cfg.env.num_envs
+
+        # --- replay buffer (off-policy algorithms only): TorchRL's, on the run's device ---
+        self.replay_buffer: Optional[TensorDictReplayBuffer] = None
+        if not algo_cls.on_policy():
+            size = self.algo.replay_buffer_size()
+            self.replay_buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(size, device=self.device), batch_size=getattr(cfg.algo, "batch_size", 1))
+
+        # --- counters and metrics (all restored on resume) ---
+        self.frames, self.seconds, self.episodes, self.evaluations = 0, 0.0, 0, 0
+        self.train_windows = RewardWindows(self.num_envs, cfg.metrics.window)
+        self.best_train, self.best_eval = BestWindow(), BestWindow()
+        self.last_eval: Optional[Window] = None
+        self.next_eval = cfg.eval.every if cfg.eval.every > 0 else None
+        self.next_checkpoint = cfg.checkpoint.every
+        self.episode_returns = torch.zeros(self.num_envs, dtype=torch.float64)
+        self.loggers: list[Logger] = []
+
+    # ------------------------------------------------------------------ identity / checkpoints
+    def meta(self) -> dict:
+        return {
+            "env": self.cfg.env.name,
+            "algo": self.cfg.algo.name,
+            "network": self.cfg.network.name,
+            "observation_shape": list(self.obs_shape),
+            "action_spec": repr(self.algo.action_spec.__class__.__name__) + str(list(self.algo.action_spec.shape)),
+        }
+
+    def load_weights(self, source: str, full: bool) -> Path:
+        """Loads a checkpoint: the policy (and, when `full`, optimisers, buffer, counters)."""
+        path = ckpt.find_checkpoint(source)
+        meta, state = ckpt.read_checkpoint(path)
+        expected = self.meta()
+        ckpt.check_compatible(meta, expected, source)
+        try:
+            self.algo.load_state_dict(state["algorithm"])
+        except (KeyError, RuntimeError) as err:
+            raise UserError(f"checkpoint {source} does not fit this algorithm/network ({type(err).__name__}); load a checkpoint made with the same config") from None
+        if full:
+            self._restore(state)
+            ckpt.load_replay_buffer(path, self.replay_buffer)
+        return path
+
+    def _state(self) -> dict:
+        return {
+            "algorithm": self.algo.state_dict(),
+            "counters": {"frames": self.frames, "seconds": self.seconds, "episodes": self.episodes, "evaluations": self.evaluations,
+                         "next_eval": self.next_eval, "next_checkpoint": self.next_checkpoint},
+            "metrics": {"train_windows": self.train_windows.state_dict(), "best_train": self.best_train.state_dict(),
+                        "best_eval": self.best_eval.state_dict(), "episode_returns": self.episode_returns.clone()},
+            "loggers": [lg.position() for lg in self.loggers],
+            "rng": {"torch": torch.get_rng_state(), "numpy": _numpy_state(), "python": random.getstate()},
+        }
+
+    def _restore(self, state: dict) -> None:
+        c = state["counters"]
+        self.frames, self.seconds, self.episodes, self.evaluations = c["frames"], c["seconds"], c["episodes"], c["evaluations"]
+        self.next_eval, self.next_checkpoint = c["next_eval"], c["next_checkpoint"]
+        m = state["metrics"]
+        self.train_windows.load_state_dict(m["train_windows"])
+        self.best_train.load_state_dict(m["best_train"])
+        self.best_eval.load_state_dict(m["best_eval"])
+        self.episode_returns = m["episode_returns"].clone()
+        self._logger_positions = state["loggers"]
+        torch.set_rng_state(state["rng"]["torch"])
+        _set_numpy_state(state["rng"]["numpy"])
+        random.setstate(state["rng"]["python"])
+
+    def save(self) -> Path:
+        return ckpt.save_checkpoint(self.run_dir, self.frames, self.meta(), self._state(), self.replay_buffer, keep=self.cfg.checkpoint.keep)
+
+    # ------------------------------------------------------------------ evaluation
+    def evaluate(self) -> Window:
+        """A fixed rollout (same seed every time) of the current policy, without exploration."""
+        steps = self.cfg.eval.steps
+        policy = self.algo.collect_policy
+        was_training = policy.training
+        policy.eval()  # dropout off
+        self.eval_env.set_seed(self.cfg.seed + EVAL_SEED_OFFSET)
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            rollout = self.eval_env.rollout(steps, policy, break_when_any_done=False)
+        policy.train(was_training)
+        reward = rollout["next", "reward"].reshape(self.eval_env.batch_size.numel(), -1).sum(-1).mean()
+        self.evaluations += 1
+        return Window(self.evaluations, self.frames, self.seconds, float(reward))
+
+    # ------------------------------------------------------------------ the loop
+    def open_loggers(self) -> None:
+        self.loggers = [CSVLogger(self.run_dir)]
+        if self.cfg.logger.rerun:
+            from unified.loggers.rerun import RerunLogger
+
+            self.loggers.append(RerunLogger(self.run_dir, self.run_dir.name, spawn=self.cfg.logger.spawn))
+
+    def budget_left(self) -> bool:
+        t = self.cfg.train
+        return (self.frames < t.frames and (t.seconds is None or self.seconds < t.seconds)
+                and (t.episodes is None or self.episodes < t.episodes))
+
+    def train(self, resume: bool = False) -> dict:
+        cfg = self.cfg
+        if resume:
+            self.load_weights(str(self.run_dir), full=True)
+        elif cfg.checkpoint.load:
+            self.load_weights(cfg.checkpoint.load, full=False)
+        self.open_loggers()
+        if resume:
+            for logger, position in zip(self.loggers, self._logger_positions):
+                logger.rewind(position)
+
+        collector = Collector(
+            self.env,
+            self.algo.collect_policy,
+            frames_per_batch=self.algo.frames_per_batch(self.num_envs),
+            total_frames=-1,
+            init_random_frames=max(0, self.algo.init_random_frames - self.frames),
+            device=self.device,
+        )
+        progress = Progress(cfg.progress.value if hasattr(cfg.progress, "value") else cfg.progress, cfg.train.frames, f"{cfg.algo.name} {cfg.env.name}")
+        batches = iter(collector)
+        try:
+            while self.budget_left():
+                start = time.perf_counter()
+                batch = next(batches)  # [num_envs, T]
+                collected = time.perf_counter()
+                scalars = self.algo.update(batch, self.replay_buffer)
+                learned = time.perf_counter()
+
+                # --- metrics: each step's time interpolated within the batch's collection ---
+                steps = batch.shape[-1]
+                step_times = self.seconds + (collected - start) * np.arange(1, steps + 1) / steps
+                rewards = batch["next", "reward"].reshape(self.num_envs, steps).double().cpu()
+                dones = batch["next", "done"].reshape(self.num_envs, steps).cpu()
+                returns = self._finished_episode_returns(rewards, dones)
+                self.frames += batch.numel()
+                self.seconds += learned - start
+                self.episodes += len(returns)
+                for window in self.train_windows.add(rewards.numpy(), step_times):
+                    self.best_train.update(window)
+                    for logger in self.loggers:
+                        logger.log_window("train", window)
+                scalars = {"fps": batch.numel() / (learned - start), **scalars}
+                if returns:
+                    scalars["episode_return"] = float(np.mean(returns))
+                for logger in self.loggers:
+                    logger.log_scalars(self.frames, self.seconds, scalars)
+
+                # --- outside the training clock: evaluation, checkpoint ---
+                if self.next_eval is not None and self.frames >= self.next_eval:
+                    self._log_eval()
+                    while self.next_eval <= self.frames:
+                        self.next_eval += cfg.eval.every
+                if self.frames >= self.next_checkpoint and self.budget_left():
+                    self.save()
+                    while self.next_checkpoint <= self.frames:
+                        self.next_checkpoint += cfg.checkpoint.every
+                progress.update(self.frames, self.seconds, self.best_train.last_reward)
+        finally:
+            progress.close()
+            collector.shutdown()
+        if cfg.eval.every > 0:
+            self._log_eval()  # the final policy is always evaluated
+        self.save()
+        summary = self.summary()
+        self.write_summary(summary)
+        for logger in self.loggers:
+            logger.close()
+        return summary
+
+    def _finished_episode_returns(self, rewards: torch.Tensor, dones: torch.Tensor) -> list[float]:
+        """Returns of the episodes that ended in this batch; carries the open ones over."""
+        finished = []
+        for t in range(rewards.shape[1]):
+            self.episode_returns += rewards[:, t]
+            done = dones[:, t]
+            if done.any():
+                finished.extend(self.episode_returns[done].tolist())
+                self.episode_returns[done] = 0.0
+        return finished
+
+    def _log_eval(self) -> None:
+        window = self.evaluate()
+        self.last_eval = window
+        self.best_eval.update(window)
+        for logger in self.loggers:
+            logger.log_window("eval", window)
+
+    # ------------------------------------------------------------------ results
+    def summary(self) -> dict:
+        return {
+            "env": self.cfg.env.name,
+            "algo": self.cfg.algo.name,
+            "network": self.cfg.network.name,
+            "seed": self.cfg.seed,
+            "frames": self.frames,
+            "seconds": self.seconds,
+            "episodes": self.episodes,
+            "windows": self.train_windows.closed,
+            **self.best_train.summary(),
+            "mean_step_ms": mean_step_ms(self.seconds, self.frames),
+            "eval": {**self.best_eval.summary(), "last_reward": None if self.last_eval is None else self.last_eval.reward,
+                     "evaluations": self.evaluations},
+        }
+
+    def write_summary(self, summary: dict) -> None:
+        tmp = self.run_dir / ".summary.json.tmp"
+        tmp.write_text(json.dumps(summary, indent=2))
+        tmp.replace(self.run_dir / "summary.json")
+
+    def run_eval_only(self) -> dict:
+        """mode=eval: one evaluation rollout of a loaded policy (the thesis's --run)."""
+        if not self.cfg.checkpoint.load:
+            raise UserError("mode=eval needs a policy: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
+        self.load_weights(self.cfg.checkpoint.load, full=False)
+        self.open_loggers()
+        window = self.evaluate()
+        self.last_eval = window
+        self.best_eval.update(window)
+        for logger in self.loggers:
+            logger.log_window("eval", window)
+            logger.close()
+        summary = self.summary()
+        self.write_summary(summary)
+        return summary
+
+
+def _numpy_state() -> dict:
+    name, keys, pos, has_gauss, cached = np.random.get_state()
+    return {"name": name, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos), "has_gauss": int(has_gauss), "cached": float(cached)}
+
+
+def _set_numpy_state(s: dict) -> None:
+    np.random.set_state((s["name"], s["keys"].numpy().astype(np.uint32), s["pos"], s["has_gauss"], s["cached"]))
+
+
+def format_table(summaries: list[dict]) -> str:
+    """The thesis's table (Tables 5-11): max reward, steps and time to it, mean step duration."""
+
+    def fmt(v, spec):
+        return "-" if v is None else format(v, spec)
+
+    lines = ["| env | algorithm | max reward | steps to max (k) | time to max (s) | mean step (ms) | eval max | frames | seconds |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        steps = None if s["steps_to_max"] is None else s["steps_to_max"] / 1000
+        lines.append(f"| {s['env']} | {s['algo']} | {fmt(s['max_reward'], '.1f')} | {fmt(steps, '.1f')} | {fmt(s['time_to_max'], '.2f')} "
+                     f"| {fmt(s['mean_step_ms'], '.3f')} | {fmt(s['eval']['max_reward'], '.1f')} | {s['frames']} | {s['seconds']:.1f} |")
+    return "\n".join(lines)
+
+
+def validate(cfg: DictConfig) -> None:
+    """Values the schema's types cannot rule out."""
+    positive = {"train.frames": cfg.train.frames, "env.num_envs": cfg.env.num_envs, "env.eval_num_envs": cfg.env.eval_num_envs,
+                "env.frame_stack": cfg.env.frame_stack, "eval.steps": cfg.eval.steps, "metrics.window": cfg.metrics.window,
+                "checkpoint.every": cfg.checkpoint.every, "algo.steps_per_batch": cfg.algo.steps_per_batch, "threads": cfg.threads}
+    for key in ("train.seconds", "train.episodes", "env.max_steps"):
+        value = OmegaConf.select(cfg, key)
+        if value is not None:
+            positive[key] = value
+    for key, value in positive.items():
+        if value <= 0:
+            raise UserError(f"{key}={value} must be positive; pass a value above 0")
+    if cfg.eval.every < 0:
+        raise UserError(f"eval.every={cfg.eval.every} must be >= 0 (0 turns evaluation off)")
+
+
+IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
+
+
+def run_experiment(cfg: DictConfig, run_dir: Path) -> dict:
+    """What `unified-run` does with a composed config: train or evaluate, in `run_dir`."""
+    run_dir = Path(run_dir)
+    validate(cfg)
+    saved = run_dir / "config.yaml"
+    if cfg.resume:
+        if not saved.is_file():
+            raise UserError(f"resume=true: {run_dir} holds no run (no config.yaml); pass hydra.run.dir=RUN_DIR of the run to continue")
+        before = OmegaConf.load(saved)
+        now = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+        for key in IGNORED_ON_RESUME:
+            before.pop(key, None)
+            now.pop(key, None)
+        if before != now:
+            diff = _first_difference(OmegaConf.to_container(before), OmegaConf.to_container(now))
+            raise UserError(f"resume=true: this config differs from the run's at {diff}; resume with the run's own overrides")
+    else:
+        if saved.exists() or (run_dir / "checkpoints").exists():
+            raise UserError(f"{run_dir} already holds a run; pass resume=true to continue it, or choose another hydra.run.dir")
+        run_dir.mkdir(parents=True, exist_ok=True)
+        saved.write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    experiment = Experiment(cfg, run_dir)
+    mode = getattr(cfg.mode, "value", cfg.mode)
+    if mode == "eval":
+        return experiment.run_eval_only()
+    return experiment.train(resume=cfg.resume)
+
+
+def _first_difference(a, b, prefix: str = "") -> str:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for key in sorted(set(a) | set(b)):
+            if a.get(key) != b.get(key):
+                return _first_difference(a.get(key), b.get(key), f"{prefix}{key}.")
+    return f"{prefix.rstrip('.')} (run: {a}, now: {b})"

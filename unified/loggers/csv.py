@@ -1,0 +1,76 @@
+"""CSV files in the run folder (always on):
+metrics.csv (training-stream windows), eval.csv (evaluation windows), updates.csv (per batch)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+from unified.loggers.base import Logger
+from unified.metrics import Window
+
+WINDOW_COLUMNS = ["window", "frames", "seconds", "reward"]
+FILES = {"train": "metrics.csv", "eval": "eval.csv"}
+
+
+class _CSVFile:
+    """One CSV file with a fixed header, flushed per row, whose rows can be counted and cut."""
+
+    def __init__(self, path: Path, columns: list[str] | None = None):
+        self.path, self.columns, self.rows = path, columns, 0
+        self._fh = None
+        self._writer = None
+
+    def _open(self):
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self._fh = open(self.path, "a", newline="")
+        self._writer = csv.DictWriter(self._fh, fieldnames=self.columns, extrasaction="ignore")
+        if new:
+            self._writer.writeheader()
+
+    def write(self, row: dict) -> None:
+        if self._writer is None:
+            if self.columns is None:
+                self.columns = list(row)
+            self._open()
+        self._writer.writerow(row)
+        self._fh.flush()
+        self.rows += 1
+
+    def truncate(self, rows: int) -> None:
+        if not self.path.exists():
+            return
+        lines = self.path.read_text().splitlines(keepends=True)
+        if lines:
+            self.columns = next(csv.reader([lines[0]]))
+        self.path.write_text("".join(lines[: rows + 1]))
+        self.rows = max(0, min(rows, len(lines) - 1))
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh, self._writer = None, None
+
+
+class CSVLogger(Logger):
+    def __init__(self, run_dir: Path):
+        run_dir = Path(run_dir)
+        self.files = {stream: _CSVFile(run_dir / name, WINDOW_COLUMNS) for stream, name in FILES.items()}
+        self.files["updates"] = _CSVFile(run_dir / "updates.csv")
+
+    def log_window(self, stream: str, window: Window) -> None:
+        self.files[stream].write({"window": window.index, "frames": window.frames, "seconds": f"{window.seconds:.4f}", "reward": window.reward})
+
+    def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
+        self.files["updates"].write({"frames": frames, "seconds": f"{seconds:.4f}", **scalars})
+
+    def position(self) -> dict:
+        return {name: f.rows for name, f in self.files.items()}
+
+    def rewind(self, position: dict) -> None:
+        for name, f in self.files.items():
+            f.truncate(position.get(name, 0))
+
+    def close(self) -> None:
+        for f in self.files.values():
+            f.close()

@@ -1,0 +1,59 @@
+"""LSTM network: (CNN encoder for images) -> TorchRL LSTMModule -> fully connected head.
+
+The recurrent state lives in the tensordict under `<out_key>_h` / `<out_key>_c`, so an actor
+and a critic can each own one. The env needs the module's primer and an InitTracker; the
+experiment adds both (`torchrl.modules.get_primers_from_module`). Training on sequences goes
+through `torchrl.modules.set_recurrent_mode(True)`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.modules import LSTMModule, MLP
+
+from unified.networks.base import NETWORKS, NetworkConfig, activation_class
+from unified.networks.cnn import NatureEncoder
+
+
+@dataclass
+class LSTMConfig(NetworkConfig):
+    name: str = "lstm"
+    hidden_size: int = 128  # LSTM units
+    num_layers: int = 1  # stacked LSTM layers
+
+
+@NETWORKS.register("lstm", config=LSTMConfig)
+class LSTMNetwork:
+    recurrent = True
+
+    @staticmethod
+    def build(cfg: LSTMConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
+        modules = []
+        lstm_in = in_key
+        if len(obs_shape) == 3:
+            encoder = NatureEncoder(obs_shape)
+            modules.append(TensorDictModule(encoder, in_keys=[in_key], out_keys=[f"{out_key}_features"]))
+            lstm_in, input_size = f"{out_key}_features", encoder.out_features
+        else:
+            input_size = math.prod(obs_shape)
+            if len(obs_shape) > 1:
+                modules.append(TensorDictModule(nn.Flatten(-len(obs_shape)), in_keys=[in_key], out_keys=[f"{out_key}_features"]))
+                lstm_in = f"{out_key}_features"
+        h, c = f"{out_key}_h", f"{out_key}_c"
+        modules.append(
+            LSTMModule(
+                input_size=input_size,
+                hidden_size=cfg.hidden_size,
+                num_layers=cfg.num_layers,
+                in_keys=[lstm_in, h, c],
+                out_keys=[f"{out_key}_embed", ("next", h), ("next", c)],
+            )
+        )
+        head = MLP(in_features=cfg.hidden_size, out_features=out_features, num_cells=list(cfg.hidden),
+                   activation_class=activation_class(cfg.activation), dropout=dropout or None)
+        modules.append(TensorDictModule(head, in_keys=[f"{out_key}_embed"], out_keys=[out_key]))
+        return TensorDictSequential(*modules)

@@ -1,0 +1,38 @@
+"""Fully connected network on vector observations (flattened if they have more dimensions)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.modules import MLP
+
+from unified.networks.base import NETWORKS, NetworkConfig, activation_class
+
+
+@dataclass
+class MLPConfig(NetworkConfig):
+    name: str = "mlp"
+
+
+@NETWORKS.register("mlp", config=MLPConfig)
+class MLPNetwork:
+    recurrent = False
+
+    @staticmethod
+    def build(cfg: MLPConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
+        layers = []
+        if len(obs_shape) > 1:
+            layers.append(nn.Flatten(-len(obs_shape)))
+        layers.append(
+            MLP(
+                in_features=math.prod(obs_shape),
+                out_features=out_features,
+                num_cells=list(cfg.hidden),
+                activation_class=activation_class(cfg.activation),
+                dropout=dropout or None,
+            )
+        )
+        return TensorDictModule(nn.Sequential(*layers), in_keys=[in_key], out_keys=[out_key])
