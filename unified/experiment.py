@@ -208,6 +208,7 @@ class Experiment:
             total_frames=-1,
             init_random_frames=max(0, self.algo.init_random_frames - self.frames),
             device=self.device,
+            auto_register_policy_transforms=False,  # with_policy_transforms added them already
         )
         progress = Progress(cfg.progress.value if hasattr(cfg.progress, "value") else cfg.progress, cfg.train.frames, f"{cfg.algo.name} {cfg.env.name}")
         batches = iter(collector)

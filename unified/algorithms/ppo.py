@@ -15,7 +15,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
-from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal, ValueOperator, set_recurrent_mode
+from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal, set_recurrent_mode
 from torch.distributions import Categorical as CategoricalDist
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
@@ -67,12 +67,14 @@ class PPO(Algorithm):
 
     def __init__(self, cfg: PPOConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
-        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
-        critic_net = build_network(network_cfg, observation_shape, 1, "state_value")
-        self.critic = ValueOperator(critic_net, in_keys=critic_net.in_keys, out_keys=["state_value"]).to(device)
         self.recurrent = is_recurrent(network_cfg)
+        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
+        self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
         self.collect_policy = self.actor
-        self.advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic, average_gae=False)
+        # A recurrent critic's values are computed on whole sequences first (GAE's vmap over
+        # (state, next state) cannot run an LSTM); GAE without a value network then reads them.
+        self.advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None if self.recurrent else self.critic,
+                             average_gae=False)
         self.loss = ClipPPOLoss(
             self.actor,
             self.critic,
@@ -94,7 +96,9 @@ class PPO(Algorithm):
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
         cfg = self.cfg
         # batch is [num_envs, T]: GAE runs along the time dim; a recurrent net sees whole sequences.
-        with torch.no_grad(), set_recurrent_mode(self.recurrent):
+        with torch.no_grad():
+            if self.recurrent:
+                self._sequence_values(batch)
             self.advantage(batch)
         logs = {"loss_objective": 0.0, "loss_critic": 0.0, "loss_entropy": 0.0}
         n_updates = 0
@@ -107,9 +111,20 @@ class PPO(Algorithm):
                 clip_and_step(loss, params, self.optimizer, cfg.max_grad_norm)
                 for k in logs:
                     if k in out.keys():
-                        logs[k] += float(out[k])
+                        logs[k] += float(out[k].detach())
                 n_updates += 1
         return {k: v / n_updates for k, v in logs.items()}
+
+    def _sequence_values(self, batch: TensorDictBase) -> None:
+        """V(s_t) and V(s_t+1) from the recurrent critic, run over each env's sequence."""
+        keys = [*self.critic.in_keys, "is_init"]
+        root = batch.select(*keys, strict=False)
+        nxt = batch.get("next").select(*keys, strict=False)
+        # a sequence restarts where the env was reset, in the "next" view too
+        nxt.set("is_init", nxt.get("is_init") | root.get("is_init"))
+        with set_recurrent_mode(True):
+            batch.set("state_value", self.critic(root).get("state_value"))
+            batch.set(("next", "state_value"), self.critic(nxt).get("state_value"))
 
     def _minibatches(self, batch: TensorDictBase):
         """Random minibatches; sequences (the env dim) are kept whole for a recurrent net."""

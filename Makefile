@@ -1,0 +1,30 @@
+# Everything installs into .venv in the repo; each target sets it up first.
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup run test test-fast bench clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	# torch==2.13.0 is pinned: pip takes the CPU wheel on this disk (a range could pull a CUDA build)
+	$(BIN)/pip install -q -e ".[test]"
+	touch $(STAMP)
+
+run: setup  ## the main job: PPO on the thesis's CartPole, printing the thesis's results table
+	$(BIN)/unified-run
+
+test: setup  ## the whole suite (CI runs this)
+	$(BIN)/pytest
+
+test-fast: setup  ## everything but the learning tests
+	$(BIN)/pytest -m "not learning"
+
+bench: setup  ## thesis Table 5 protocol: our PPO and DQN on seed-protocol CartPole (5 seeds)
+	$(BIN)/python scripts/bench_cartpole.py
+
+clean:
+	rm -rf outputs multirun .pytest_cache

@@ -1,0 +1,46 @@
+"""Shared fixtures: compose a config as `unified-run` would, and run it in a temporary folder."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+
+from unified.config import store_schemas
+
+ROOT = Path(__file__).resolve().parent.parent
+CONF = str(ROOT / "conf")
+UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")
+
+# Tiny budgets for end-to-end tests: a few batches, small windows, quick evaluations.
+TINY = ["train.frames=512", "metrics.window=16", "eval.every=256", "eval.steps=50", "checkpoint.every=256", "progress=none"]
+
+store_schemas()
+
+
+def compose_config(overrides: list[str]):
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        return compose("config", overrides=overrides)
+
+
+def run_config(overrides: list[str], run_dir: Path) -> dict:
+    """Composes and runs an experiment in-process (no CLI); returns its summary."""
+    from unified.experiment import run_experiment
+
+    return run_experiment(compose_config(overrides), run_dir)
+
+
+def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    return subprocess.run([UNIFIED_RUN, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+@pytest.fixture
+def tiny():
+    return list(TINY)

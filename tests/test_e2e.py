@@ -1,0 +1,47 @@
+"""A tiny end-to-end run for every algorithm x action type x network it supports (parametrized
+over the registry: a newly registered algorithm is tested here the moment it exists)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from conftest import TINY, run_config
+from unified.algorithms import ALGORITHMS
+
+# One small env per action type.
+ENVS = {"discrete": ["env=cartpole"], "continuous": ["env=gym", "env.id=Pendulum-v1", "env.num_envs=4"]}
+NETWORKS = ["mlp", "lstm"]
+
+
+def cases():
+    for entry in ALGORITHMS.entries():
+        cls = entry.target
+        if cls.needs_demonstrations:
+            continue
+        for action, env in ENVS.items():
+            supported = cls.supports_discrete() if action == "discrete" else cls.supports_continuous()
+            if not supported:
+                continue
+            for network in NETWORKS:
+                if network in cls.networks:
+                    yield pytest.param(entry.name, env, network, id=f"{entry.name}-{action}-{network}")
+
+
+@pytest.mark.parametrize("algo,env,network", list(cases()))
+def test_tiny_run_writes_metrics_and_summary(tmp_path, algo, env, network):
+    run_dir = tmp_path / "run"
+    overrides = [f"algo={algo}", f"network={network}", *env, *TINY]
+    if algo == "dqn":
+        overrides.append("algo.learning_starts=64")
+    summary = run_config(overrides, run_dir)
+    assert summary["frames"] >= 512
+    with open(run_dir / "metrics.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and set(rows[0]) == {"window", "frames", "seconds", "reward"}
+    saved = json.loads((run_dir / "summary.json").read_text())
+    assert saved["max_reward"] == max(float(r["reward"]) for r in rows)
+    assert (run_dir / "config.yaml").is_file()
+    assert (run_dir / "checkpoints" / "latest").is_file()
