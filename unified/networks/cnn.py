@@ -1,7 +1,7 @@
 """The Nature-DQN convolutional stack (Mnih et al., 2015) followed by fully connected layers.
 
-Images arrive as uint8 [C, H, W] (C = stacked frames); they are scaled to [0, 1] here so that
-replay buffers keep the compact uint8 form.
+Images arrive as [C, H, W] (C = stacked frames), either uint8 (scaled to [0, 1] here, so that
+replay buffers keep the compact uint8 form) or float already in [0, 1].
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ class NatureEncoder(nn.Module):
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         batch = pixels.shape[:-3]
-        x = pixels.reshape(-1, *pixels.shape[-3:]).float() / 255.0
+        x = pixels.reshape(-1, *pixels.shape[-3:])
+        x = x.float() / 255.0 if x.dtype == torch.uint8 else x.float()
         return self.convs(x).reshape(*batch, -1)
 
 
