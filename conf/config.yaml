@@ -7,6 +7,7 @@ defaults:
   - network: mlp           # which network family (conf/network/)
   - metrics: thesis        # the thesis's 1000-step reward windows (conf/metrics/)
   - logger: csv            # csv always; rerun adds a .rrd recording (conf/logger/)
+  - override hydra/job_logging: stdout   # no log file in the run folder; our output goes to the terminal
   - _self_
 
 train:

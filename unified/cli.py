@@ -9,6 +9,7 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from hydra.errors import HydraException
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
@@ -25,14 +26,16 @@ store_schemas()
 def _task(cfg: DictConfig):
     from unified.experiment import format_table, run_experiment
 
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
-    fresh = not any(run_dir.iterdir()) if run_dir.is_dir() else True
+    hydra_cfg = HydraConfig.get()
+    run_dir = Path(hydra_cfg.runtime.output_dir)
     try:
         summary = run_experiment(cfg, run_dir)
-    except UserError:
-        if fresh and run_dir.is_dir() and not any(run_dir.iterdir()):
+    except UserError as err:
+        if run_dir.is_dir() and not any(run_dir.iterdir()):
             run_dir.rmdir()  # leave no empty folder behind for a mistyped command
-        raise
+        if hydra_cfg.mode == RunMode.MULTIRUN:
+            raise  # the sweep reports it once all jobs are done
+        _fail(str(err))
     print(format_table([summary]))
     print(f"run folder: {run_dir}")
     return summary
@@ -50,17 +53,20 @@ def _one_line(err: BaseException) -> str:
     return line
 
 
+def _fail(message: str):
+    print(f"unified-run: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
 def main() -> None:
     # Let Hydra's errors reach us (instead of its multi-line report), to answer in one line.
     os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
         _task()
     except UserError as err:
-        print(f"unified-run: error: {err}", file=sys.stderr)
-        sys.exit(2)
+        _fail(str(err))
     except (HydraException, OmegaConfBaseException) as err:
-        print(f"unified-run: error: {_one_line(err)}", file=sys.stderr)
-        sys.exit(2)
+        _fail(_one_line(err))
     except KeyboardInterrupt:
         print("unified-run: interrupted; continue with resume=true hydra.run.dir=RUN_DIR", file=sys.stderr)
         sys.exit(130)

@@ -194,8 +194,6 @@ class Experiment:
         cfg = self.cfg
         if resume:
             self.load_weights(str(self.run_dir), full=True)
-        elif cfg.checkpoint.load:
-            self.load_weights(cfg.checkpoint.load, full=False)
         self.open_loggers()
         if resume:
             for logger, position in zip(self.loggers, self._logger_positions):
@@ -209,6 +207,8 @@ class Experiment:
             init_random_frames=max(0, self.algo.init_random_frames - self.frames),
             device=self.device,
             auto_register_policy_transforms=False,  # with_policy_transforms added them already
+            trust_policy=True,  # our policies write the action spec's shapes: skip the per-step check
+            track_traj_ids=False,  # nothing here reads trajectory ids; saves work on every step
         )
         progress = Progress(cfg.progress.value if hasattr(cfg.progress, "value") else cfg.progress, cfg.train.frames, f"{cfg.algo.name} {cfg.env.name}")
         batches = iter(collector)
@@ -302,10 +302,7 @@ class Experiment:
         tmp.replace(self.run_dir / "summary.json")
 
     def run_eval_only(self) -> dict:
-        """mode=eval: one evaluation rollout of a loaded policy (the thesis's --run)."""
-        if not self.cfg.checkpoint.load:
-            raise UserError("mode=eval needs a policy: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
-        self.load_weights(self.cfg.checkpoint.load, full=False)
+        """mode=eval: one evaluation rollout of the loaded policy (the thesis's --run)."""
         self.open_loggers()
         window = self.evaluate()
         self.last_eval = window
@@ -356,6 +353,8 @@ def validate(cfg: DictConfig) -> None:
             raise UserError(f"{key}={value} must be positive; pass a value above 0")
     if cfg.eval.every < 0:
         raise UserError(f"eval.every={cfg.eval.every} must be >= 0 (0 turns evaluation off)")
+    if getattr(cfg.mode, "value", cfg.mode) == "eval" and not cfg.checkpoint.load:
+        raise UserError("mode=eval needs a policy: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
 
 
 IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
@@ -380,9 +379,12 @@ def run_experiment(cfg: DictConfig, run_dir: Path) -> dict:
     else:
         if saved.exists() or (run_dir / "checkpoints").exists():
             raise UserError(f"{run_dir} already holds a run; pass resume=true to continue it, or choose another hydra.run.dir")
+    experiment = Experiment(cfg, run_dir)  # user mistakes in env/algo/network surface here, before any file
+    if cfg.checkpoint.load and not cfg.resume:
+        experiment.load_weights(cfg.checkpoint.load, full=False)  # start from (or evaluate) a trained policy
+    if not cfg.resume:
         run_dir.mkdir(parents=True, exist_ok=True)
         saved.write_text(OmegaConf.to_yaml(cfg, resolve=True))
-    experiment = Experiment(cfg, run_dir)
     mode = getattr(cfg.mode, "value", cfg.mode)
     if mode == "eval":
         return experiment.run_eval_only()

@@ -72,6 +72,7 @@ class CartPoleEnv(EnvBase):
         return TensorDict(
             {"observation": self.state.clone(), "done": done, "terminated": done.clone(), "truncated": done.clone()},
             batch_size=self.batch_size,
+            device=self.device,  # built on the env's device: saves EnvBase a cast per call
         )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -104,6 +105,7 @@ class CartPoleEnv(EnvBase):
                 "truncated": truncated.unsqueeze(-1),
             },
             batch_size=self.batch_size,
+            device=self.device,
         )
 
 

@@ -1,22 +1,43 @@
-"""Any gymnasium env id (`env=gym env.id=...`), several copies stepped in one call.
+"""Any gymnasium env id (`env=gym env.id=...`), several copies stepped in one call; state or pixels.
 
 TorchRL's default GymEnv path pays a large per-step cost (TRAPS.md: 28x raw on CartPole); one
 `gymnasium.make_vec(..., vectorization_mode="sync")` under `GymWrapper` amortises it over all
 copies without a process per env (processes are slower than one on 2 cores). TorchRL needs the
 SAME_STEP autoreset mode.
+
+Pixels (`env.pixels=true`): each copy renders with render_mode="rgb_array" (gymnasium's
+AddRenderObservation), and TorchRL transforms turn the batch of HxWx3 frames into "observation"
+uint8 [C, size, size]: ToTensorImage (channels first), GrayScale, then ResizeImage. MuJoCo envs
+render at the target size directly (their width/height arguments), so nothing is resized there,
+and without shadows or reflections unless `env.render_shadows=true`: with the software GL of
+these machines (Mesa llvmpipe) shadows cost ~8x (HalfCheetah 84x84: 47 ms a frame, 5.6 ms without).
 """
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless MuJoCo rendering; must precede its GL setup
+
 from dataclasses import dataclass, field
-from typing import Any
+from functools import partial
+from typing import Any, Callable, Optional, Sequence
 
 import gymnasium
 import torch
-from torchrl.envs import EnvBase, GymWrapper
+import torch.nn.functional as F
+from gymnasium.wrappers import AddRenderObservation
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, TensorSpec
+from torchrl.envs import Compose, DoubleToFloat, EnvBase, GrayScale, GymWrapper, ObservationTransform, ToTensorImage, TransformedEnv
+from torchrl.envs.transforms.transforms import _apply_to_composite
+from torchrl.envs.transforms.utils import _set_missing_tolerance
 
 from unified.envs.base import ENVS, EnvConfig
 from unified.errors import UserError
+
+# entry-point packages whose envs take `width`/`height` render arguments (MujocoEnv, MujocoRobotEnv)
+SIZED_RENDERERS = ("gymnasium.envs.mujoco", "gymnasium_robotics")
 
 
 @dataclass
@@ -25,21 +46,118 @@ class GymConfig(EnvConfig):
     adapter: str = "gym"
     id: str = "CartPole-v1"  # any registered gymnasium id
     kwargs: dict[str, Any] = field(default_factory=dict)  # passed to gymnasium.make
+    pixels: bool = False  # observe rendered frames (render_mode="rgb_array") instead of the state
+    image_size: int = 84  # pixels: height and width of the observed image
+    grayscale: bool = True  # pixels: one luminance channel; false keeps 3 (RGB)
+    render_shadows: bool = False  # pixels, MuJoCo envs: keep shadows and reflections (~8x slower frames)
+
+
+class ResizeImage(ObservationTransform):
+    """Resizes [..., C, H, W] images to [..., C, size, size] (antialiased bilinear), keeping the dtype.
+
+    TorchRL's own Resize needs torchvision, which this project does not install; this is the same
+    thing on torch.nn.functional.interpolate.
+    """
+
+    def __init__(self, size: int, in_keys: Sequence[str] = ("observation",)):
+        super().__init__(in_keys=list(in_keys), out_keys=list(in_keys))
+        self.size = int(size)
+
+    def _apply_transform(self, image: torch.Tensor) -> torch.Tensor:
+        if tuple(image.shape[-2:]) == (self.size, self.size):
+            return image
+        batch = image.shape[:-3]
+        x = image.reshape(-1, *image.shape[-3:]).float()
+        x = F.interpolate(x, size=(self.size, self.size), mode="bilinear", antialias=True, align_corners=False)
+        if not image.dtype.is_floating_point:
+            x = x.round().clamp(0, 255)  # back to whole intensities before the integer cast
+        return x.to(image.dtype).reshape(*batch, *x.shape[-3:])
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        with _set_missing_tolerance(self, True):
+            return self._call(tensordict_reset)
+
+    @_apply_to_composite
+    def transform_observation_spec(self, spec: TensorSpec) -> TensorSpec:
+        shape = (*spec.shape[:-2], self.size, self.size)
+        return Bounded(0, 255, shape=shape, dtype=spec.dtype, device=spec.device)
+
+
+def image_transforms(size: int, grayscale: bool) -> Compose:
+    """uint8 [..., H, W, 3] frames under "observation" -> uint8 [..., C, size, size] (C = 1 or 3)."""
+    steps = [ToTensorImage(from_int=False, dtype=torch.uint8, in_keys=["observation"])]  # HWC -> CHW, no scaling
+    if grayscale:
+        steps.append(GrayScale(in_keys=["observation"]))
+    steps.append(ResizeImage(size, in_keys=["observation"]))
+    return Compose(*steps)
+
+
+def make_vector_env(
+    env_id: str,
+    num_envs: int,
+    kwargs: dict[str, Any],
+    max_steps: Optional[int],
+    wrappers: Sequence[Callable] = (),
+) -> gymnasium.vector.VectorEnv:
+    """`num_envs` copies of `env_id` in one sync vector env with TorchRL's SAME_STEP autoreset."""
+    kwargs = dict(kwargs)
+    if max_steps is not None:
+        kwargs["max_episode_steps"] = max_steps
+    try:
+        return gymnasium.make_vec(
+            env_id,
+            num_envs=num_envs,
+            vectorization_mode="sync",
+            vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP},
+            wrappers=list(wrappers) or None,
+            **kwargs,
+        )
+    except gymnasium.error.UnregisteredEnv as err:
+        raise UserError(f"env.id={env_id!r}: {err}; pass a registered gymnasium id") from None
+    except gymnasium.error.DependencyNotInstalled as err:
+        raise UserError(f"env.id={env_id!r} needs a package that is not installed: {err}") from None
+    except gymnasium.error.Error as err:
+        raise UserError(f"env.id={env_id!r}: {err}") from None
+
+
+def plain_lighting(env: gymnasium.Env) -> gymnasium.Env:
+    """Turns off a MuJoCo env's shadows and reflections (a model edit: the renderer reads them each frame)."""
+    model = env.unwrapped.model
+    model.light_castshadow[:] = 0
+    model.mat_reflectance[:] = 0
+    return env
+
+
+def _renders_at_size(env_id: str) -> bool:
+    try:
+        entry_point = gymnasium.spec(env_id).entry_point
+    except gymnasium.error.Error:
+        return False  # make_vector_env reports the unknown id
+    return isinstance(entry_point, str) and entry_point.startswith(SIZED_RENDERERS)
+
+
+def wrap_vector_env(vec: gymnasium.vector.VectorEnv, device: torch.device) -> EnvBase:
+    """TorchRL's GymWrapper over a vector env, with a float32 "observation" (networks are float32;
+    MuJoCo envs such as HalfCheetah-v5 observe float64)."""
+    env = GymWrapper(vec, categorical_action_encoding=True, device=device)  # a TransformedEnv already
+    if env.observation_spec["observation"].dtype == torch.float64:
+        env = TransformedEnv(env, DoubleToFloat(in_keys=["observation"]), auto_unwrap=True)
+    return env
 
 
 @ENVS.register("gym", config=GymConfig)
 def build_gym(cfg: GymConfig, num_envs: int, device: torch.device) -> EnvBase:
-    kwargs = dict(cfg.kwargs)
-    if cfg.max_steps is not None:
-        kwargs["max_episode_steps"] = cfg.max_steps
-    try:
-        vec = gymnasium.make_vec(
-            cfg.id,
-            num_envs=num_envs,
-            vectorization_mode="sync",
-            vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP},
-            **kwargs,
-        )
-    except gymnasium.error.Error as err:
-        raise UserError(f"env.id={cfg.id!r}: {err}; pass a registered gymnasium id") from None
-    return GymWrapper(vec, categorical_action_encoding=True, device=device)
+    if not cfg.pixels:
+        return wrap_vector_env(make_vector_env(cfg.id, num_envs, cfg.kwargs, cfg.max_steps), device)
+
+    kwargs = {"render_mode": "rgb_array", **cfg.kwargs}
+    wrappers = []
+    if _renders_at_size(cfg.id):
+        kwargs.setdefault("width", cfg.image_size)
+        kwargs.setdefault("height", cfg.image_size)
+        if not cfg.render_shadows:
+            wrappers.append(plain_lighting)
+    # each copy's observation becomes its rendered frame, so autoreset keeps frames and episodes in step
+    wrappers.append(partial(AddRenderObservation, render_only=True))
+    env = wrap_vector_env(make_vector_env(cfg.id, num_envs, kwargs, cfg.max_steps, wrappers=wrappers), device)
+    return TransformedEnv(env, image_transforms(cfg.image_size, cfg.grayscale), auto_unwrap=True)

@@ -28,6 +28,10 @@ class _CSVFile:
         if new:
             self._writer.writeheader()
 
+    def ensure_header(self) -> None:
+        if self._writer is None:
+            self._open()
+
     def write(self, row: dict) -> None:
         if self._writer is None:
             if self.columns is None:
@@ -56,6 +60,8 @@ class CSVLogger(Logger):
     def __init__(self, run_dir: Path):
         run_dir = Path(run_dir)
         self.files = {stream: _CSVFile(run_dir / name, WINDOW_COLUMNS) for stream, name in FILES.items()}
+        for f in self.files.values():
+            f.ensure_header()  # a run too short for one window still has its (empty) table
         self.files["updates"] = _CSVFile(run_dir / "updates.csv")
 
     def log_window(self, stream: str, window: Window) -> None:

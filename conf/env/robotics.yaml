@@ -1,0 +1,8 @@
+# gymnasium-robotics goal tasks (unified/envs/robotics.py): `env=robotics env.id=FetchReach-v4`,
+# AntMaze_UMaze-v5, PointMaze_UMaze-v3, ...; observation ++ desired_goal in one vector.
+defaults:
+  - /schema/env/robotics@_here_
+  - _self_
+name: robotics
+id: PointMaze_UMaze-v3
+num_envs: 8

@@ -1,0 +1,137 @@
+"""`unified-run` as a user runs it: defaults, overrides, sweeps, kill and resume, bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import TINY, UNIFIED_RUN, run_cli
+
+
+def run_dirs(root: Path) -> list[Path]:
+    return sorted(p.parent for p in root.rglob("config.yaml"))
+
+
+def test_defaults_train_and_print_the_thesis_table(tmp_path):
+    result = run_cli("train.frames=2048", "eval.every=1024", "progress=log", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "| cartpole_seed | ppo |" in result.stdout
+    assert "frames/s" in result.stderr  # log lines when not a terminal
+    (run,) = run_dirs(tmp_path / "outputs")
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["frames"] >= 2048 and summary["env"] == "cartpole_seed"
+    assert {"max_reward", "steps_to_max", "time_to_max", "mean_step_ms", "seconds", "seed"} <= set(summary)
+    assert "end_penalty: -50.0" in (run / "config.yaml").read_text()
+
+
+def test_overrides_reach_the_run(tmp_path):
+    result = run_cli("algo=dqn", "env=cartpole", "seed=7", "algo.lr=0.01", "algo.learning_starts=64", *TINY, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    (run,) = run_dirs(tmp_path / "outputs")
+    config = (run / "config.yaml").read_text()
+    assert "seed: 7" in config and "lr: 0.01" in config and "name: dqn" in config
+
+
+def test_multirun_over_two_seeds_gives_one_folder_per_run(tmp_path):
+    result = run_cli("-m", "seed=0,1", "env=cartpole", *TINY, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    runs = run_dirs(tmp_path / "multirun")
+    assert len(runs) == 2
+    assert "seed=0" in runs[0].name.split(",") and "seed=1" in runs[1].name.split(",")  # named by overrides
+    seeds = [json.loads((p / "summary.json").read_text())["seed"] for p in runs]
+    assert seeds == [0, 1]
+
+
+def test_help_lists_the_groups_and_cfg_prints_the_config(tmp_path):
+    result = run_cli("--help", cwd=tmp_path)
+    assert result.returncode == 0
+    for group in ("env:", "algo:", "network:", "metrics:", "logger:"):
+        assert group in result.stdout
+    assert "cartpole_seed" in result.stdout and "dqn" in result.stdout
+    cfg = run_cli("algo=dqn", "--cfg", "job", cwd=tmp_path)
+    assert cfg.returncode == 0 and "target_network: true" in cfg.stdout
+
+
+BAD_INPUTS = [
+    (["env=nope"], "env/nope"),
+    (["algo=nope"], "algo/nope"),
+    (["network=nope"], "network/nope"),
+    (["algo=dqn", "env=gym", "env.id=Pendulum-v1"], "needs discrete actions"),
+    (["algo=dqn", "network=lstm"], "does not work with network=lstm"),
+    (["train.frames=0"], "train.frames=0 must be positive"),
+    (["train.frames=-5"], "must be positive"),
+    (["train.frames=many"], "train.frames"),
+    (["algo.no_such_key=1"], "no_such_key"),
+    (["mode=eval"], "checkpoint.load"),
+    (["mode=eval", "checkpoint.load=/no/such/checkpoint"], "no such file"),
+    (["env=gym", "env.id=NoSuchEnv-v0"], "NoSuchEnv"),
+]
+
+
+@pytest.mark.parametrize("args,expected", BAD_INPUTS, ids=[" ".join(a) for a, _ in BAD_INPUTS])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, args, expected):
+    result = run_cli(*args, "train.frames=256" if not any(a.startswith("train.frames") for a in args) else "progress=none", cwd=tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("unified-run: error:") and expected in lines[0]
+    assert "Traceback" not in result.stderr
+    assert not run_dirs(tmp_path)  # no run folder left behind
+
+
+def test_checkpoint_of_another_algo_and_corrupt_checkpoint(tmp_path):
+    ok = run_cli("env=cartpole", *TINY, "hydra.run.dir=first", cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    other = run_cli("env=cartpole", "algo=dqn", "mode=eval", "checkpoint.load=first", *TINY, cwd=tmp_path)
+    assert other.returncode == 2 and "algo=ppo" in other.stderr and len(other.stderr.strip().splitlines()) == 1
+    latest = (tmp_path / "first" / "checkpoints" / "latest").read_text().strip()
+    state = tmp_path / "first" / "checkpoints" / latest / "state.pt"
+    state.write_bytes(state.read_bytes()[:100])  # truncated
+    corrupt = run_cli("env=cartpole", "mode=eval", "checkpoint.load=first", *TINY, cwd=tmp_path)
+    assert corrupt.returncode == 2 and "corrupt" in corrupt.stderr and "Traceback" not in corrupt.stderr
+
+
+def test_an_earlier_run_folder_is_never_overwritten(tmp_path):
+    first = run_cli("env=cartpole", *TINY, "hydra.run.dir=same", cwd=tmp_path)
+    assert first.returncode == 0
+    before = {p: p.read_bytes() for p in (tmp_path / "same").rglob("*") if p.is_file()}
+    again = run_cli("env=cartpole", *TINY, "seed=3", "hydra.run.dir=same", cwd=tmp_path)
+    assert again.returncode == 2 and "already holds a run" in again.stderr
+    after = {p: p.read_bytes() for p in (tmp_path / "same").rglob("*") if p.is_file()}
+    assert before == after
+
+
+def test_killed_run_resumes_and_finishes_its_budget(tmp_path):
+    budget = 60_000
+    args = ["env=cartpole", "algo=dqn", f"train.frames={budget}", "checkpoint.every=2048", "eval.every=0",
+            "metrics.window=100", "progress=none", "hydra.run.dir=run"]
+    proc = subprocess.Popen([UNIFIED_RUN, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    latest = tmp_path / "run" / "checkpoints" / "latest"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (latest.exists() and latest.read_text().strip() >= "ckpt_000000004096"):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert latest.exists(), "no checkpoint before the kill"
+    assert not (tmp_path / "run" / "summary.json").exists(), "the run finished before it was killed"
+    resumed = run_cli(*args, "resume=true", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert budget <= summary["frames"] < budget + 64  # whole batches of 8 envs x 8 steps
+    with open(tmp_path / "run" / "metrics.csv") as fh:
+        windows = [int(r["window"]) for r in csv.DictReader(fh)]
+    assert windows == list(range(1, len(windows) + 1))  # no window lost or written twice
+    assert len(windows) == summary["windows"]
+
+
+def test_resume_with_another_config_is_refused(tmp_path):
+    first = run_cli("env=cartpole", *TINY, "hydra.run.dir=run", cwd=tmp_path)
+    assert first.returncode == 0
+    other = run_cli("env=cartpole", *TINY, "algo.lr=0.5", "resume=true", "hydra.run.dir=run", cwd=tmp_path)
+    assert other.returncode == 2 and "algo.lr" in other.stderr

@@ -1,0 +1,184 @@
+"""Catch (thesis 4.3, unified/envs/catch.py): specs, seeding, the reward and ending rules set up
+by hand, the frames, the config, and a learning test (PPO with the CNN beats a random policy)."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import check_env_specs
+
+from conftest import compose_config, run_config
+from unified.envs import make_env
+from unified.envs.catch import CatchEnv
+from unified.errors import UserError
+
+SMALL = dict(size=20, ball_size=2, ball_speed=2, bar_height=6, bar_width=2, bar_speed=2, end_score=3)
+
+
+def small_env(num_envs=2, **kwargs) -> CatchEnv:
+    env = CatchEnv(num_envs, **{**SMALL, **kwargs})
+    env.set_seed(0)
+    env.reset()
+    return env
+
+
+def step(env: CatchEnv, *actions: int):
+    """One step of every env with these actions (the state lives in the env; only the action is read)."""
+    out = env.step(TensorDict({"action": torch.tensor(actions)}, batch_size=env.batch_size))["next"]
+    return out["reward"].squeeze(-1), out["terminated"].squeeze(-1), out["truncated"].squeeze(-1), out["observation"]
+
+
+@pytest.mark.parametrize("num_envs", [1, 4])
+def test_check_env_specs(num_envs):
+    env = CatchEnv(num_envs)
+    env.set_seed(0)
+    check_env_specs(env)
+    obs = env.reset()["observation"]
+    assert obs.shape == (num_envs, 1, 80, 80) and obs.dtype == torch.uint8
+
+
+def rollout(seed: int, steps: int = 60):
+    env = CatchEnv(3, **SMALL)
+    env.set_seed(seed)
+    actions = torch.arange(steps * 3).reshape(steps, 3) % 3  # fixed, varied actions
+    actions_iter = iter(actions)
+    return env.rollout(steps, policy=lambda td: td.set("action", next(actions_iter)), break_when_any_done=False)
+
+
+def test_same_seed_same_trajectory_different_seed_differs():
+    a, b, c = rollout(7), rollout(7), rollout(8)
+    assert torch.equal(a["observation"], b["observation"]) and torch.equal(a["next", "reward"], b["next", "reward"])
+    assert not torch.equal(a["observation"], c["observation"])
+
+
+def test_caught_ball_scores_plus_one_missed_ball_minus_one_then_respawns():
+    env = small_env(2)
+    env.ball_x[:] = env.bar_width + env.ball_speed  # reaches the bar column on the next step
+    env.ball_y[:] = torch.tensor([8, 0])
+    env.bar_y[:] = torch.tensor([6, 12])  # env 0: rows 6..11 overlap the ball's 8..9; env 1: rows 12..17 miss 0..1
+    reward, terminated, _, obs = step(env, 0, 0)
+    assert reward.tolist() == [1.0, -1.0] and not terminated.any()
+    assert env.score.tolist() == [1, -1]
+    # the ball is drawn touching the bar on the frame of the catch
+    assert obs[0, 0, 8:10, env.bar_width:env.bar_width + 2].eq(255).all()
+    reward, _, _, _ = step(env, 0, 0)
+    assert reward.tolist() == [0.0, 0.0]
+    assert env.ball_x.tolist() == [env.spawn_x, env.spawn_x]  # new balls at the right edge
+
+
+def test_ball_overlapping_the_bar_by_one_row_counts_as_caught():
+    env = small_env(2)
+    env.ball_x[:] = env.bar_width + 1
+    env.ball_y[:] = torch.tensor([5, 12])  # ball rows 5..6 / 12..13
+    env.bar_y[:] = torch.tensor([6, 6])  # bar rows 6..11: env 0 touches by row 6, env 1 misses by row 12
+    reward, _, _, _ = step(env, 0, 0)
+    assert reward.tolist() == [1.0, -1.0]
+
+
+def test_bar_moves_by_bar_speed_and_stays_on_screen():
+    env = small_env(3)
+    env.bar_y[:] = 6
+    step(env, 0, 1, 2)
+    assert env.bar_y.tolist() == [6, 4, 8]
+    env.bar_y[:] = torch.tensor([0, 1, 13])
+    step(env, 1, 1, 2)
+    assert env.bar_y.tolist() == [0, 0, 14]  # clamped to [0, size - bar_height]
+
+
+def test_episode_ends_at_plus_or_minus_end_score_and_resets_only_that_env():
+    env = small_env(3)
+    env.score[:] = torch.tensor([2, -2, 0])
+    env.ball_x[:] = env.bar_width + 1
+    env.ball_y[:] = torch.tensor([8, 0, 0])
+    env.bar_y[:] = torch.tensor([6, 12, 12])
+    reward, terminated, truncated, _ = step(env, 0, 0, 0)
+    assert reward.tolist() == [1.0, -1.0, -1.0]
+    assert terminated.tolist() == [True, True, False] and not truncated.any()
+    # TorchRL's partial reset (what step_and_maybe_reset does): only the finished envs start again
+    ball_x = env.ball_x.clone()
+    after = env.reset(TensorDict({"_reset": terminated.unsqueeze(-1)}, batch_size=env.batch_size))
+    assert env.score.tolist() == [0, 0, -1]
+    assert env.ball_x[2] == ball_x[2] and env.ball_x[:2].eq(env.spawn_x).all()
+    assert not after["done"].any()
+
+
+def test_time_limit_truncates():
+    env = small_env(2, max_steps=3)
+    env.ball_y[:] = 0
+    env.bar_y[:] = 14
+    for _ in range(2):
+        _, terminated, truncated, _ = step(env, 0, 0)
+        assert not truncated.any()
+    _, terminated, truncated, _ = step(env, 0, 0)
+    assert truncated.all() and not terminated.any()
+
+
+def test_frame_shows_exactly_ball_and_bar():
+    env = small_env(1)
+    env.ball_x[:], env.ball_y[:], env.bar_y[:] = 11, 4, 10
+    frame = env._draw()[0, 0]
+    expected = torch.zeros(20, 20, dtype=torch.uint8)
+    expected[4:6, 11:13] = 255
+    expected[10:16, 0:2] = 255
+    assert torch.equal(frame, expected)
+    image = env.render(0)
+    assert image.shape == (20, 20, 3) and image.dtype.name == "uint8"
+    assert (image[..., 0] == expected.numpy()).all()
+
+
+def test_bad_sizes_are_user_errors():
+    with pytest.raises(UserError):
+        CatchEnv(1, size=10, ball_size=10)
+    with pytest.raises(UserError):
+        CatchEnv(1, ball_speed=0)
+
+
+def test_config_composes_with_thesis_frame_stack():
+    cfg = compose_config(["env=catch"])
+    assert (cfg.env.size, cfg.env.end_score, cfg.env.frame_stack) == (80, 25, 3)
+    env = make_env(cfg.env, 2, torch.device("cpu"), seed=0)
+    assert env.reset()["observation"].shape == (2, 3, 80, 80)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
+def test_runs_on_cuda():
+    env = CatchEnv(8, device="cuda")
+    env.set_seed(0)
+    check_env_specs(env)
+    assert env.rollout(10)["observation"].device.type == "cuda"
+
+
+# --------------------------------------------------------------------------- learning
+LEARN_ENV = ["env=catch", "env.size=36", "env.ball_size=3", "env.bar_height=8", "env.bar_speed=3", "env.frame_stack=1",
+             "env.num_envs=16"]
+WINDOW = 200
+
+
+def random_policy_window_reward(seed: int, windows: int = 4) -> float:
+    """Mean window reward of uniformly random actions on the learning test's Catch."""
+    env = CatchEnv(16, size=36, ball_size=3, bar_height=8, bar_speed=3)
+    env.set_seed(seed)
+    torch.manual_seed(seed)
+    rollout = env.rollout(WINDOW * windows, break_when_any_done=False)  # no policy: random actions
+    return float(rollout["next", "reward"].squeeze(-1).reshape(16, windows, WINDOW).sum(-1).mean())
+
+
+@pytest.mark.learning
+def test_ppo_cnn_learns_catch(tmp_path):
+    """PPO with the Nature CNN on a smaller Catch (36x36: the smallest screen the Nature CNN's
+    8/4, 4/2, 3/1 convolutions accept; ball 3 px, bar 8 px; one frame, since the ball moves in a
+    straight line) for 40k frames (~35 s here). A random policy scores about -5 per 200-step
+    window (a ball every 17 steps, ~30% caught); a perfect one about +12. The last three windows
+    must beat the random level by 6 or more (seed 0 reaches ~+11)."""
+    overrides = [*LEARN_ENV, "algo=ppo", "algo.lr=5e-4", "network=cnn", "network.hidden=[256]", "train.frames=40000",
+                 f"metrics.window={WINDOW}", "eval.every=0", "checkpoint.every=1000000", "progress=none", "seed=0"]
+    run_config(overrides, tmp_path / "run")
+    with open(tmp_path / "run" / "metrics.csv") as fh:
+        rewards = [float(r["reward"]) for r in csv.DictReader(fh)]
+    random_level = random_policy_window_reward(seed=0)
+    learned = sum(rewards[-3:]) / 3
+    assert random_level < -2.0, f"random policy scored {random_level:.2f}: the task is easier than intended"
+    assert learned > random_level + 6.0, f"PPO's last windows {rewards[-3:]} vs random {random_level:.2f}"

@@ -1,0 +1,69 @@
+"""The thesis's metrics (4.1) against reward streams computed by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from unified.metrics import BestWindow, RewardWindows, mean_step_ms
+
+
+def seconds(steps, start=0.0, dt=0.5):
+    return start + dt * np.arange(1, steps + 1)
+
+
+def test_single_env_windows_are_the_thesis_sums():
+    w = RewardWindows(num_envs=1, window=4)
+    closed = w.add(np.array([[1, 2, 3, 4, 5, 6, 7, 8, 9]]), seconds(9))
+    assert [c.reward for c in closed] == [10.0, 26.0]
+    assert [c.frames for c in closed] == [4, 8]
+    assert [c.seconds for c in closed] == [2.0, 4.0]  # the clock at the window's last step
+    assert w.open_steps == 1 and w.open_sums.tolist() == [9.0]  # partial window: not a window
+
+
+def test_windows_span_batches():
+    w = RewardWindows(num_envs=1, window=4)
+    assert w.add(np.array([[1, 1, 1]]), seconds(3)) == []
+    closed = w.add(np.array([[1, 5, 5, 5, 5]]), seconds(5, start=10))
+    assert [c.reward for c in closed] == [4.0, 20.0]
+    assert [c.frames for c in closed] == [4, 8]
+    assert closed[0].seconds == 10.5
+
+
+def test_n_envs_average_the_per_stream_sums():
+    # two streams, window of 3 of each stream's own steps: window = 6 interactions in total
+    rewards = np.array([[1, 0, 1, 0, 0, 0], [1, 1, 1, 1, 1, 1]])
+    closed = RewardWindows(num_envs=2, window=3).add(rewards, seconds(6))
+    assert [c.reward for c in closed] == [(2 + 3) / 2, (0 + 3) / 2]
+    assert [c.frames for c in closed] == [6, 12]
+
+
+def test_cartpole_seed_protocol_perfect_window_is_750():
+    # 200-step episodes, +1 per step, -50 on the ending step, 4 envs in lockstep
+    stream = np.ones(1000)
+    stream[199::200] -= 50
+    closed = RewardWindows(num_envs=4, window=1000).add(np.tile(stream, (4, 1)), seconds(1000))
+    assert len(closed) == 1 and closed[0].reward == 750.0 and closed[0].frames == 4000
+
+
+def test_best_window_keeps_the_first_of_ties():
+    w = RewardWindows(num_envs=1, window=2)
+    best = BestWindow()
+    for c in w.add(np.array([[1, 1, 3, 3, 2, 2, 3, 3]]), seconds(8)):
+        best.update(c)
+    s = best.summary()
+    assert s == {"max_reward": 6.0, "steps_to_max": 4, "time_to_max": 2.0}
+
+
+def test_state_round_trip_continues_identically():
+    rewards = np.arange(20, dtype=float).reshape(2, 10)
+    a = RewardWindows(2, 3)
+    first = a.add(rewards[:, :4], seconds(4))
+    b = RewardWindows(2, 3)
+    b.load_state_dict(a.state_dict())
+    assert [c.reward for c in a.add(rewards[:, 4:], seconds(6))] == [c.reward for c in b.add(rewards[:, 4:], seconds(6))]
+    assert first[0].reward == ((0 + 1 + 2) + (10 + 11 + 12)) / 2
+
+
+def test_mean_step_duration():
+    assert mean_step_ms(3.0, 1500) == 2.0
+    assert mean_step_ms(0.0, 0) is None
