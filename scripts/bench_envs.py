@@ -8,7 +8,7 @@ actions ("raw": gymnasium `make_vec` sync, or N dm_control envs in a loop), so t
 the ratio of the two. Each number is the median of 3 repeats of a fixed wall-clock slice.
 
     .venv/bin/python scripts/bench_envs.py            # ~2-4 minutes on 2 cores
-    .venv/bin/python scripts/bench_envs.py --quick    # ~1 minute: shorter slices, N = 1 and 16
+    .venv/bin/python scripts/bench_envs.py --quick    # ~30 s: shorter slices, N = 1 and 16
 
 Native envs (batched torch / MuJoCo rollout): cartpole, catch, driving, ballbalance (those
 registered). Raw vs ours: gymnasium CartPole-v1 and HalfCheetah-v5, dm_control cheetah-run.

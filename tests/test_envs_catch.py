@@ -10,7 +10,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from conftest import compose_config, run_config
+from conftest import TINY, compose_config, run_config
 from unified.envs import make_env
 from unified.envs.catch import CatchEnv
 from unified.errors import UserError
@@ -43,9 +43,9 @@ def test_check_env_specs(num_envs):
 def rollout(seed: int, steps: int = 60):
     env = CatchEnv(3, **SMALL)
     env.set_seed(seed)
-    actions = torch.arange(steps * 3).reshape(steps, 3) % 3  # fixed, varied actions
-    actions_iter = iter(actions)
-    return env.rollout(steps, policy=lambda td: td.set("action", next(actions_iter)), break_when_any_done=False)
+    actions = iter(torch.arange(steps * 3).reshape(steps, 3) % 3)  # fixed, varied actions
+    # end_score=3: episodes end and restart within the rollout, so partial resets are covered too
+    return env.rollout(steps, policy=lambda td: td.set("action", next(actions)), break_when_any_done=False)
 
 
 def test_same_seed_same_trajectory_different_seed_differs():
@@ -170,10 +170,11 @@ def random_policy_window_reward(seed: int, windows: int = 4) -> float:
 def test_ppo_cnn_learns_catch(tmp_path):
     """PPO with the Nature CNN on a smaller Catch (36x36: the smallest screen the Nature CNN's
     8/4, 4/2, 3/1 convolutions accept; ball 3 px, bar 8 px; one frame, since the ball moves in a
-    straight line) for 40k frames (~35 s here). A random policy scores about -5 per 200-step
-    window (a ball every 17 steps, ~30% caught); a perfect one about +12. The last three windows
-    must beat the random level by 6 or more (seed 0 reaches ~+11)."""
-    overrides = [*LEARN_ENV, "algo=ppo", "algo.lr=5e-4", "network=cnn", "network.hidden=[256]", "train.frames=40000",
+    straight line) for 32k frames (~30 s here alone, ~60 s on a loaded machine). A random policy
+    scores about -5 per 200-step window (a ball every 17 steps, ~30% caught); a perfect one about
+    +12. The mean of the last three windows must beat the random level by 6 or more: seed 0
+    reaches +6.0 (seeds 1 and 2, tried while tuning, +10.6 and +10.5)."""
+    overrides = [*LEARN_ENV, "algo=ppo", "algo.lr=1e-3", "network=cnn", "network.hidden=[256]", "train.frames=32000",
                  f"metrics.window={WINDOW}", "eval.every=0", "checkpoint.every=1000000", "progress=none", "seed=0"]
     run_config(overrides, tmp_path / "run")
     with open(tmp_path / "run" / "metrics.csv") as fh:
@@ -182,3 +183,10 @@ def test_ppo_cnn_learns_catch(tmp_path):
     learned = sum(rewards[-3:]) / 3
     assert random_level < -2.0, f"random policy scored {random_level:.2f}: the task is easier than intended"
     assert learned > random_level + 6.0, f"PPO's last windows {rewards[-3:]} vs random {random_level:.2f}"
+
+
+def test_tiny_dqn_run_on_catch(tmp_path):
+    """The whole platform on Catch: frame stacking, collector, replay of uint8 frames, CNN."""
+    summary = run_config(["env=catch", "env.size=36", "env.num_envs=4", "algo=dqn", "algo.learning_starts=64",
+                          "algo.batch_size=32", "network=cnn", "network.hidden=[64]", *TINY], tmp_path / "run")
+    assert summary["frames"] >= 512 and summary["windows"] > 0

@@ -10,7 +10,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from conftest import compose_config
+from conftest import TINY, compose_config, run_config
 from unified.envs import make_env
 from unified.envs.driving import GREY, CAR, DrivingConfig, DrivingEnv
 from unified.errors import UserError
@@ -94,7 +94,8 @@ def test_driving_into_the_building_wall_is_a_crash():
     assert terminated.item() and env.impulse[0] > env.cfg.crash_impulse
 
 
-def reward_at(y: float, **fields) -> float:
+def reward_at(y: float, **fields) -> tuple[float, DrivingEnv]:
+    """The reward of one braking step from (40 m, y) at 6 m/s on an empty street."""
     env = make(1, num_obstacles=0, **fields)
     env.place_car(0, 40.0, y, speed=6.0)
     reward, terminated, _, _ = step(env, BRAKE)
@@ -183,3 +184,10 @@ def test_runs_on_cuda():
     env.set_seed(0)
     check_env_specs(env)
     assert env.rollout(10)["observation"].device.type == "cuda"
+
+
+def test_tiny_ppo_run_on_driving(tmp_path):
+    """The whole platform on Driving: 3 stacked 84x84 frames, collector, CNN, evaluation."""
+    summary = run_config(["env=driving", "env.num_envs=4", "algo=ppo", "algo.steps_per_batch=16", "network=cnn",
+                          "network.hidden=[64]", *TINY], tmp_path / "run")
+    assert summary["frames"] >= 512 and summary["eval"]["evaluations"] > 0

@@ -104,6 +104,7 @@ class Experiment:
         self.train_windows = RewardWindows(self.num_envs, cfg.metrics.window)
         self.best_train, self.best_eval = BestWindow(), BestWindow()
         self.last_eval: Optional[Window] = None
+        self.max_eval_return: Optional[float] = None
         self.next_eval = cfg.eval.every if cfg.eval.every > 0 else None
         self.next_checkpoint = cfg.checkpoint.every
         self.episode_returns = torch.zeros(self.num_envs, dtype=torch.float64)
@@ -140,7 +141,8 @@ class Experiment:
             "counters": {"frames": self.frames, "seconds": self.seconds, "episodes": self.episodes, "evaluations": self.evaluations,
                          "next_eval": self.next_eval, "next_checkpoint": self.next_checkpoint},
             "metrics": {"train_windows": self.train_windows.state_dict(), "best_train": self.best_train.state_dict(),
-                        "best_eval": self.best_eval.state_dict(), "episode_returns": self.episode_returns.clone()},
+                        "best_eval": self.best_eval.state_dict(), "episode_returns": self.episode_returns.clone(),
+                        "max_eval_return": self.max_eval_return},
             "loggers": [lg.position() for lg in self.loggers],
             "rng": {"torch": torch.get_rng_state(), "numpy": _numpy_state(), "python": random.getstate()},
         }
@@ -154,6 +156,7 @@ class Experiment:
         self.best_train.load_state_dict(m["best_train"])
         self.best_eval.load_state_dict(m["best_eval"])
         self.episode_returns = m["episode_returns"].clone()
+        self.max_eval_return = m["max_eval_return"]
         self._logger_positions = state["loggers"]
         torch.set_rng_state(state["rng"]["torch"])
         _set_numpy_state(state["rng"]["numpy"])
@@ -173,9 +176,13 @@ class Experiment:
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
             rollout = self.eval_env.rollout(steps, policy, break_when_any_done=False)
         policy.train(was_training)
-        reward = rollout["next", "reward"].reshape(self.eval_env.batch_size.numel(), -1).sum(-1).mean()
+        envs = self.eval_env.batch_size.numel()
+        rewards = rollout["next", "reward"].reshape(envs, -1).double()
+        dones = rollout["next", "done"].reshape(envs, -1)
+        returns = _episode_returns(rewards, dones)
         self.evaluations += 1
-        return Window(self.evaluations, self.frames, self.seconds, float(reward))
+        return Window(self.evaluations, self.frames, self.seconds, float(rewards.sum(-1).mean()),
+                      episode_return=float(np.mean(returns)) if returns else None)
 
     # ------------------------------------------------------------------ the loop
     def open_loggers(self) -> None:
@@ -263,19 +270,14 @@ class Experiment:
 
     def _finished_episode_returns(self, rewards: torch.Tensor, dones: torch.Tensor) -> list[float]:
         """Returns of the episodes that ended in this batch; carries the open ones over."""
-        finished = []
-        for t in range(rewards.shape[1]):
-            self.episode_returns += rewards[:, t]
-            done = dones[:, t]
-            if done.any():
-                finished.extend(self.episode_returns[done].tolist())
-                self.episode_returns[done] = 0.0
-        return finished
+        return _episode_returns(rewards, dones, self.episode_returns)
 
     def _log_eval(self) -> None:
         window = self.evaluate()
         self.last_eval = window
         self.best_eval.update(window)
+        if window.episode_return is not None:
+            self.max_eval_return = max(window.episode_return, self.max_eval_return or -float("inf"))
         for logger in self.loggers:
             logger.log_window("eval", window)
 
@@ -293,7 +295,8 @@ class Experiment:
             **self.best_train.summary(),
             "mean_step_ms": mean_step_ms(self.seconds, self.frames),
             "eval": {**self.best_eval.summary(), "last_reward": None if self.last_eval is None else self.last_eval.reward,
-                     "evaluations": self.evaluations},
+                     "last_episode_return": None if self.last_eval is None else self.last_eval.episode_return,
+                     "max_episode_return": self.max_eval_return, "evaluations": self.evaluations},
         }
 
     def write_summary(self, summary: dict) -> None:
@@ -304,15 +307,25 @@ class Experiment:
     def run_eval_only(self) -> dict:
         """mode=eval: one evaluation rollout of the loaded policy (the thesis's --run)."""
         self.open_loggers()
-        window = self.evaluate()
-        self.last_eval = window
-        self.best_eval.update(window)
+        self._log_eval()
         for logger in self.loggers:
-            logger.log_window("eval", window)
             logger.close()
         summary = self.summary()
         self.write_summary(summary)
         return summary
+
+
+def _episode_returns(rewards: torch.Tensor, dones: torch.Tensor, running: Optional[torch.Tensor] = None) -> list[float]:
+    """Returns of the episodes ending in rewards/dones [envs, T]; `running` carries open episodes."""
+    running = torch.zeros(rewards.shape[0], dtype=torch.float64) if running is None else running
+    finished = []
+    for t in range(rewards.shape[1]):
+        running += rewards[:, t].cpu()
+        done = dones[:, t].cpu()
+        if done.any():
+            finished.extend(running[done].tolist())
+            running[done] = 0.0
+    return finished
 
 
 def _numpy_state() -> dict:

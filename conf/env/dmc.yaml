@@ -3,7 +3,7 @@
 defaults:
   - /schema/env/dmc@_here_
   - _self_
-name: dmc
+name: dmc-${.domain}-${.task}  # e.g. dmc-cheetah-run in run folders and tables
 domain: cheetah
 task: run
 num_envs: 8

@@ -3,6 +3,6 @@
 defaults:
   - /schema/env/robotics@_here_
   - _self_
-name: robotics
+name: ${.id}  # the task id in run folders and tables
 id: PointMaze_UMaze-v3
 num_envs: 8

@@ -19,7 +19,7 @@ from tensordict.nn import TensorDictSequential
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
 from unified.networks import build_network
 
 
@@ -79,7 +79,7 @@ class DQN(Algorithm):
         self.target_updater = None
         if cfg.target_network:
             self.target_updater = SoftUpdate(self.loss, tau=cfg.tau) if cfg.tau > 0 else HardUpdate(self.loss, value_network_update_interval=cfg.target_update_interval)
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+        self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
         self.frames_seen = 0
 
     @property
@@ -108,7 +108,9 @@ class DQN(Algorithm):
         replay_buffer.extend(batch.reshape(-1))
         self.frames_seen += batch.numel()
         if self.frames_seen >= cfg.learning_starts and self.egreedy is not None:
-            self.egreedy.step(batch.numel())
+            # EGreedyModule.step(n) loops n times: anneal once per batch, in batch units instead
+            self.egreedy.annealing_num_steps = max(1.0, cfg.eps_frames / batch.numel())
+            self.egreedy.step(1)
         if self.frames_seen < cfg.learning_starts:
             return {}
         total = 0.0
@@ -119,7 +121,7 @@ class DQN(Algorithm):
             clip_and_step(loss, params, self.optimizer, cfg.max_grad_norm)
             if self.target_updater is not None:
                 self.target_updater.step()
-            total += float(loss)
+            total += float(loss.detach())
         logs = {"loss_q": total / cfg.updates_per_batch}
         if self.egreedy is not None:
             logs["epsilon"] = float(self.egreedy.eps)

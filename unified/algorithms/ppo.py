@@ -20,7 +20,7 @@ from torch.distributions import Categorical as CategoricalDist
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, is_discrete, num_actions
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, is_discrete, num_actions
 from unified.networks import build_network, is_recurrent
 
 
@@ -85,7 +85,7 @@ class PPO(Algorithm):
             normalize_advantage=cfg.normalize_advantage,
             loss_critic_type="l2",
         )
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=cfg.lr)
+        self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
 
     def modules(self):
         return {"actor": self.actor, "critic": self.critic}

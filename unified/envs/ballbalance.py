@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering (read again by _OffscreenRenderer)
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless by default; _OffscreenRenderer reads it at first render
 
 from dataclasses import dataclass
 from typing import Optional
@@ -34,6 +34,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from unified.envs.base import ENVS, EnvConfig
+from unified.errors import UserError
 
 PLATFORM_HALF = (2.5, 2.5, 0.25)  # the platform box's half sizes (m)
 BALL_RADIUS = 0.5  # m
@@ -42,7 +43,6 @@ TIMESTEP = 0.02  # s per physics step (Unity's fixed update)
 MJCF = f"""
 <mujoco model="ballbalance">
   <option timestep="{TIMESTEP}" integrator="implicitfast"/>
-  <visual><global offwidth="640" offheight="640"/></visual>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.2 0.3 0.4" rgb2="0.1 0.2 0.3" width="256" height="256"/>
     <material name="grid" texture="grid" texrepeat="8 8"/>
@@ -112,17 +112,23 @@ class BallBalanceEnv(EnvBase):
     def __init__(self, num_envs: int = 1, cfg: Optional[BallBalanceConfig] = None, device="cpu"):
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.cfg = cfg = cfg or BallBalanceConfig()
+        if cfg.frame_skip < 1 or cfg.max_rate <= 0 or cfg.max_tilt <= 0 or cfg.render_size < 1:
+            raise UserError(f"env: ballbalance needs frame_skip >= 1 and max_rate, max_tilt, render_size > 0 (got frame_skip="
+                            f"{cfg.frame_skip}, max_rate={cfg.max_rate}, max_tilt={cfg.max_tilt}, render_size={cfg.render_size})")
         self.num_envs = num_envs
         self.model = mujoco.MjModel.from_xml_string(MJCF)
         self.model.jnt_range[:] = [-cfg.max_tilt, cfg.max_tilt]
-        size = max(cfg.render_size, 640)
-        self.model.vis.global_.offwidth = self.model.vis.global_.offheight = size
+        self.model.vis.global_.offwidth = self.model.vis.global_.offheight = cfg.render_size  # render()'s buffer
         self._data = mujoco.MjData(self.model)  # scratch data for rollout, render and poses
         self.nstate = mujoco.mj_stateSize(self.model, STATE_SPEC)
         self.state = np.zeros((num_envs, self.nstate))
         mujoco.mj_getState(self.model, self._data, self.state[0], STATE_SPEC)
         self.state[:] = self.state[0]
-        self._out = np.zeros((num_envs, cfg.frame_skip, self.nstate))  # rollout writes every substep here
+        # rollout's arguments, made once: the model once per env (one shared MjModel), and the
+        # outputs it writes every substep into (no sensors: an empty sensordata)
+        self._models = [self.model] * num_envs
+        self._out = np.zeros((num_envs, cfg.frame_skip, self.nstate))
+        self._sensordata = np.zeros((num_envs, cfg.frame_skip, 0))
         self._runner = rollout.Rollout(nthread=0)  # calling thread: 2 shared cores, and deterministic
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self.rngs = [np.random.default_rng(s) for s in np.random.SeedSequence().spawn(num_envs)]
@@ -156,7 +162,9 @@ class BallBalanceEnv(EnvBase):
         action = tensordict.get("action").reshape(self.num_envs, 2).detach().cpu().numpy().astype(np.float64)
         rates = np.clip(action, -1.0, 1.0) * self.cfg.max_rate
         control = np.repeat(rates[:, None, :], self.cfg.frame_skip, axis=1)  # held for the whole decision
-        self._runner.rollout(self.model, [self._data], self.state, control, nstep=self.cfg.frame_skip, state=self._out)
+        # skip_checks: the arrays are ours, float64, C-contiguous and of the right shapes (saves ~0.1 ms a call)
+        self._runner.rollout(self._models, [self._data], self.state, control, nstep=self.cfg.frame_skip, state=self._out,
+                             sensordata=self._sensordata, skip_checks=True)
         self.state[:] = self._out[:, -1]
         self.steps += 1
 
@@ -200,11 +208,14 @@ class BallBalanceEnv(EnvBase):
 
     def _fallen(self) -> np.ndarray:
         """Ball centre past an edge (by more than its radius) or below the platform's top surface."""
-        rot = _rotations(self.state[:, QPOS], self.state[:, QPOS + 1])
-        local = np.einsum("nji,nj->ni", rot, self.state[:, QPOS + 2 : QPOS + 5])  # R^T p: platform frame
-        off_edge = (np.abs(local[:, 0]) > PLATFORM_HALF[0] + BALL_RADIUS) | (np.abs(local[:, 1]) > PLATFORM_HALF[1] + BALL_RADIUS)
-        below = local[:, 2] < PLATFORM_HALF[2]
-        return off_edge | below
+        s = self.state
+        cx, sx, cy, sy = np.cos(s[:, QPOS]), np.sin(s[:, QPOS]), np.cos(s[:, QPOS + 1]), np.sin(s[:, QPOS + 1])
+        px, py, pz = s[:, QPOS + 2], s[:, QPOS + 3], s[:, QPOS + 4]
+        # the ball in the platform's frame: Ry^T Rx^T p, written out (cheaper than matrices per step)
+        qy, qz = cx * py + sx * pz, -sx * py + cx * pz
+        local_x, local_y, local_z = cy * px - sy * qz, qy, sy * px + cy * qz
+        off_edge = (np.abs(local_x) > PLATFORM_HALF[0] + BALL_RADIUS) | (np.abs(local_y) > PLATFORM_HALF[1] + BALL_RADIUS)
+        return off_edge | (local_z < PLATFORM_HALF[2])
 
     def _observation(self) -> torch.Tensor:
         s = self.state

@@ -8,7 +8,9 @@ Why our own EnvBase over N dm_control envs rather than TorchRL's DMControlEnv pe
 with SerialEnv/ParallelEnv: SerialEnv runs TorchRL's whole step machinery (spec checks,
 TensorDicts) once per copy, and ParallelEnv a process per copy (slower than one process on the
 2 cores here, TRAPS.md). Here one TensorDict is built per call for all copies and the per-copy
-work is dm_control's own step plus a numpy concatenation; scripts/bench_envs.py measures it.
+work is dm_control's own step plus a numpy concatenation. Measured on cheetah-run, 16 copies,
+through a Collector with a random policy: 5.3k frames/s here, 1.5k with SerialEnv(DMControlEnv);
+scripts/bench_envs.py compares it with raw dm_control stepping.
 """
 
 from __future__ import annotations

@@ -25,10 +25,11 @@ An episode ends at the goal (terminated), on a collision with impulse above cras
 Batching: pymunk simulates one Space per env (the per-env Python work is a handful of body
 property writes and space.step calls); everything else, the controls, rewards, events and the
 rendering of all N frames, is tensor ops. Each env's static layout is rasterised once per
-episode into a strip of class ids; a frame is a per-env crop of the strip (one gather), the car
-drawn over it as a rotated rectangle tested against the pixel-coordinate grid, then a palette
-lookup. The camera follows the car along the street (the car a fifth of the way across the
-frame, the rest is road ahead: 28 m by default) and shows the street's full width (14 m).
+episode (at reset) into a strip of grey levels, and one of class ids for the colour render; a
+frame is a per-env crop of the strip (one gather) with the car drawn over it as a rotated
+rectangle tested against the pixel-coordinate grid. The camera follows the car along the street
+(the car a fifth of the way across the frame, the rest is road ahead: 28 m by default) and
+shows the street's full width (14 m by default, so a pixel is 1/3 m along and 1/6 m across).
 
 Actions: 0 accelerate, 1 turn left, 2 turn right, 3 brake.
 `render(env_index, scale=4)` returns the same view in colour, HxWx3 uint8 (for replays);
@@ -101,8 +102,10 @@ class DrivingEnv(EnvBase):
         if cfg.num_obstacles < 0 or (cfg.num_obstacles > 0 and zone / cfg.num_obstacles < 2 * self.car_length):
             raise UserError(f"env: driving fits at most {int(zone // (2 * self.car_length))} obstacles in a "
                             f"{cfg.street_length} m street (got num_obstacles={cfg.num_obstacles}); lengthen the street or use fewer")
-        if cfg.lane_width <= self.car_width or cfg.sidewalk_width <= 0 or cfg.dt <= 0 or cfg.max_speed <= 0:
-            raise UserError("env: driving needs lane_width > 2 m (the car's width), sidewalk_width > 0, dt > 0, max_speed > 0")
+        if (cfg.lane_width <= self.car_width or cfg.sidewalk_width <= 0 or cfg.dt <= 0 or cfg.max_speed <= 0
+                or cfg.turn_radius <= 0 or cfg.view_length <= 0 or cfg.view_width <= 0):
+            raise UserError("env: driving needs lane_width > 2 m (the car's width) and positive sidewalk_width, dt, "
+                            "max_speed, turn_radius, view_length and view_width")
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.cfg, self.num_envs = cfg, num_envs
         self.max_steps = cfg.max_steps
@@ -129,6 +132,9 @@ class DrivingEnv(EnvBase):
         self._grey = torch.tensor(GREY, dtype=torch.uint8, device=device)
         self._colours = torch.tensor(COLOURS, dtype=torch.uint8, device=device)
         self._columns = torch.arange(self.frame, device=device)
+        # per action (accelerate, left, right, brake): speed change per step, turn direction (left: counter-clockwise)
+        self._speed_change = torch.tensor([cfg.accel, -cfg.drag, -cfg.drag, -cfg.brake], device=device) * cfg.dt
+        self._turn = torch.tensor([0.0, 1.0, -1.0, 0.0], device=device)
         self._lead = round(self.camera_lead * self.frame)  # the car's centre column in the frame
         reach = math.ceil(math.hypot(self.car_length, self.car_width) / 2 / self.res_x) + 1
         self._car_columns = slice(max(0, self._lead - reach), min(self.frame, self._lead + reach + 1))
@@ -229,10 +235,8 @@ class DrivingEnv(EnvBase):
         cfg = self.cfg
         action = tensordict.get("action").reshape(self.num_envs)
         # --- controls, batched: the action sets the forward speed and the yaw rate ---
-        gain = torch.tensor([cfg.accel, -cfg.drag, -cfg.drag, -cfg.brake], device=self.device)[action] * cfg.dt
-        speed = (self.speed + gain).clamp(0.0, cfg.max_speed)
-        turn = torch.tensor([0.0, 1.0, -1.0, 0.0], device=self.device)[action]  # left is counter-clockwise
-        yaw_rate = turn * speed / cfg.turn_radius
+        speed = (self.speed + self._speed_change[action]).clamp(0.0, cfg.max_speed)
+        yaw_rate = self._turn[action] * speed / cfg.turn_radius
         heading = self.pose[:, 2]
         commands = torch.stack([speed * torch.cos(heading), speed * torch.sin(heading), yaw_rate], -1).tolist()
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless MuJoCo rendering; must precede its GL setup
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless; gymnasium reads it when a MuJoCo env first renders
 
 from dataclasses import dataclass, field
 from functools import partial

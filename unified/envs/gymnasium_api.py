@@ -7,7 +7,7 @@ gymnasium's single-env API instead; `UnifiedGymEnv` gives them any adapter of th
 registry built with num_envs=1:
 
 - observation_space / action_space come from the TorchRL specs (Bounded/Unbounded -> Box,
-  Categorical -> Discrete);
+  Categorical -> Discrete, or MultiDiscrete when it has a shape);
 - `reset(seed=...)` seeds the native env (an unseeded first reset draws a seed from gymnasium's
   own generator, so unseeded runs differ); `step` returns (observation as numpy, reward float,
   terminated, truncated, {});
@@ -63,7 +63,8 @@ def spec_to_space(spec: TensorSpec) -> spaces.Space:
     """An unbatched TorchRL spec as a gymnasium space."""
     dtype = torch.empty((), dtype=spec.dtype).numpy().dtype
     if isinstance(spec, Categorical):
-        return spaces.Discrete(int(spec.space.n))
+        n = int(spec.space.n)
+        return spaces.Discrete(n) if spec.shape == () else spaces.MultiDiscrete(np.full(tuple(spec.shape), n))
     if isinstance(spec, Bounded):
         return spaces.Box(spec.space.low.cpu().numpy(), spec.space.high.cpu().numpy(), shape=tuple(spec.shape), dtype=dtype)
     if isinstance(spec, Unbounded):
@@ -121,8 +122,11 @@ class UnifiedGymEnv(gymnasium.Env):
         self.config = entry.config(**{"name": adapter, **config})
         self.native: EnvBase = entry.target(self.config, 1, torch.device(device))
         self._renderer = native_renderer(self.native)
-        # an env that cannot draw itself declares no render mode (check_env reads this)
-        self.metadata = {**type(self).metadata, "render_modes": ["rgb_array"] if self._renderer else []}
+        # an env that cannot draw itself declares no render mode (check_env reads this); replays
+        # play at the env's own pace where it has one (Driving's dt, CartPole's tau)
+        step_seconds = getattr(self.config, "dt", None) or getattr(self.native, "tau", None)
+        self.metadata = {**type(self).metadata, "render_modes": ["rgb_array"] if self._renderer else [],
+                         "render_fps": round(1 / step_seconds) if step_seconds else type(self).metadata["render_fps"]}
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise UserError(f"{adapter}: render_mode={render_mode!r} is not supported; use one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode

@@ -9,7 +9,7 @@ from pathlib import Path
 from unified.loggers.base import Logger
 from unified.metrics import Window
 
-WINDOW_COLUMNS = ["window", "frames", "seconds", "reward"]
+COLUMNS = {"train": ["window", "frames", "seconds", "reward"], "eval": ["window", "frames", "seconds", "reward", "episode_return"]}
 FILES = {"train": "metrics.csv", "eval": "eval.csv"}
 
 
@@ -59,13 +59,14 @@ class _CSVFile:
 class CSVLogger(Logger):
     def __init__(self, run_dir: Path):
         run_dir = Path(run_dir)
-        self.files = {stream: _CSVFile(run_dir / name, WINDOW_COLUMNS) for stream, name in FILES.items()}
+        self.files = {stream: _CSVFile(run_dir / name, COLUMNS[stream]) for stream, name in FILES.items()}
         for f in self.files.values():
             f.ensure_header()  # a run too short for one window still has its (empty) table
         self.files["updates"] = _CSVFile(run_dir / "updates.csv")
 
     def log_window(self, stream: str, window: Window) -> None:
-        self.files[stream].write({"window": window.index, "frames": window.frames, "seconds": f"{window.seconds:.4f}", "reward": window.reward})
+        self.files[stream].write({"window": window.index, "frames": window.frames, "seconds": f"{window.seconds:.4f}",
+                                  "reward": window.reward, "episode_return": window.episode_return})
 
     def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
         self.files["updates"].write({"frames": frames, "seconds": f"{seconds:.4f}", **scalars})

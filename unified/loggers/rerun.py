@@ -50,6 +50,8 @@ class RerunLogger(Logger):
     def log_window(self, stream: str, window: Window) -> None:
         self._at(window.frames, window.seconds)
         self.rec.log(f"reward/{stream}", rr.Scalars(window.reward))
+        if window.episode_return is not None:
+            self.rec.log(f"episode_return/{stream}", rr.Scalars(window.episode_return))
 
     def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
         self._at(frames, seconds)

@@ -28,6 +28,7 @@ class Window:
     frames: int  # total interactions (all envs) when it closed
     seconds: float  # training seconds when it closed
     reward: float  # mean over env streams of the reward summed over the window
+    episode_return: Optional[float] = None  # evaluation only: mean return of the episodes that ended in it
 
 
 class RewardWindows:
