@@ -7,6 +7,7 @@ defaults:
   - network: mlp           # which network family (conf/network/)
   - metrics: thesis        # the thesis's 1000-step reward windows (conf/metrics/)
   - logger: csv            # csv always; rerun adds a .rrd recording (conf/logger/)
+  - experiment: null       # optional preset over all groups, e.g. experiment=cartpole_dqn (conf/experiment/)
   - override hydra/job_logging: stdout   # no log file in the run folder; our output goes to the terminal
   - _self_
 
@@ -33,6 +34,7 @@ hydra:
     footer: |
       Budgets: train.frames=INT train.seconds=FLOAT train.episodes=INT (whichever comes first).
       Other keys: mode=train|eval  checkpoint.load=PATH  resume=true  device=cpu|cuda|auto  seed=INT
+      Presets: experiment=NAME (conf/experiment/) sets env, algo, network and their tuned values at once.
       Show the composed config: unified-run [overrides] --cfg job
     template: |
       ${hydra.help.header}

@@ -71,6 +71,7 @@ BAD_INPUTS = [
     (["mode=eval"], "checkpoint.load"),
     (["mode=eval", "checkpoint.load=/no/such/checkpoint"], "no such file"),
     (["env=gym", "env.id=NoSuchEnv-v0"], "NoSuchEnv"),
+    (["train.stop_at_target=eval"], "metrics.target_return"),
 ]
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from unified.metrics import BestWindow, RewardWindows, mean_step_ms
+from unified.metrics import BestWindow, ReturnTarget, RewardWindows, mean_step_ms
 
 
 def seconds(steps, start=0.0, dt=0.5):
@@ -67,3 +67,28 @@ def test_state_round_trip_continues_identically():
 def test_mean_step_duration():
     assert mean_step_ms(3.0, 1500) == 2.0
     assert mean_step_ms(0.0, 0) is None
+
+
+def test_return_target_uses_the_last_episodes_in_order_and_records_the_first_reach():
+    target = ReturnTarget(475.0, episodes=3)
+    target.add_train([500.0, 500.0], frames=100, seconds=1.0)  # only 2 episodes: not judged yet
+    assert target.train is None
+    target.add_train([400.0], frames=200, seconds=2.0)  # mean(500, 500, 400) = 466.7
+    assert target.train is None
+    target.add_train([500.0, 200.0], frames=300, seconds=3.0)  # (500, 400, 500) = 466.7, then (400, 500, 200)
+    assert target.train is None
+    target.add_train([500.0, 500.0, 500.0], frames=400, seconds=4.0)
+    assert target.train == {"frames": 400, "seconds": 4.0}
+    target.add_train([500.0] * 3, frames=500, seconds=5.0)
+    assert target.train == {"frames": 400, "seconds": 4.0}  # the first reach is kept
+
+    target.add_eval(None, 100, 1.0)
+    target.add_eval(474.9, 200, 2.0)
+    target.add_eval(475.0, 300, 3.0)
+    target.add_eval(500.0, 400, 4.0)
+    assert target.eval == {"frames": 300, "seconds": 3.0}
+
+    restored = ReturnTarget(475.0, episodes=3)
+    restored.load_state_dict(target.state_dict())
+    assert restored.summary() == target.summary() and list(restored.recent) == list(target.recent)
+    assert ReturnTarget(None).summary() == {"target": None, "train": None, "eval": None}

@@ -27,6 +27,12 @@ class Device(str, Enum):
     auto = "auto"  # cuda when available
 
 
+class StopAt(str, Enum):
+    none = "none"  # run the whole budget
+    train = "train"  # stop once the last training episodes' mean return reaches metrics.target_return
+    eval = "eval"  # stop once an evaluation's mean episode return reaches metrics.target_return
+
+
 class Progress(str, Enum):
     auto = "auto"  # a bar on a terminal, log lines otherwise
     bar = "bar"
@@ -39,6 +45,7 @@ class TrainConfig:
     frames: int = 100_000  # total env interactions (all envs together)
     seconds: Optional[float] = None  # wall-clock training budget (collection + learning)
     episodes: Optional[int] = None  # finished-episode budget (the thesis's --epis)
+    stop_at_target: StopAt = StopAt.none  # none | train | eval: end early once metrics.target_return is reached
 
 
 @dataclass
@@ -58,6 +65,11 @@ class CheckpointConfig:
 class MetricsConfig:
     name: str = "thesis"
     window: int = 1_000  # interactions of one env stream per reward window (thesis 4.1)
+    # "solved" criterion (e.g. 475 on CartPole-v1): the summary reports the frames and seconds at
+    # which the mean return of the last `target_episodes` training episodes first reached it, and
+    # at which an evaluation's mean episode return first did
+    target_return: Optional[float] = None
+    target_episodes: int = 10
 
 
 @dataclass

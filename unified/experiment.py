@@ -29,7 +29,7 @@ from unified.algorithms.base import is_discrete
 from unified.envs import make_env
 from unified.errors import UserError
 from unified.loggers import CSVLogger, Logger
-from unified.metrics import BestWindow, RewardWindows, Window, mean_step_ms
+from unified.metrics import BestWindow, ReturnTarget, RewardWindows, Window, mean_step_ms
 from unified.networks import NETWORKS
 from unified.progress import Progress
 
@@ -105,6 +105,7 @@ class Experiment:
         self.best_train, self.best_eval = BestWindow(), BestWindow()
         self.last_eval: Optional[Window] = None
         self.max_eval_return: Optional[float] = None
+        self.target = ReturnTarget(cfg.metrics.target_return, cfg.metrics.target_episodes)
         self.next_eval = cfg.eval.every if cfg.eval.every > 0 else None
         self.next_checkpoint = cfg.checkpoint.every
         self.episode_returns = torch.zeros(self.num_envs, dtype=torch.float64)
@@ -142,7 +143,7 @@ class Experiment:
                          "next_eval": self.next_eval, "next_checkpoint": self.next_checkpoint},
             "metrics": {"train_windows": self.train_windows.state_dict(), "best_train": self.best_train.state_dict(),
                         "best_eval": self.best_eval.state_dict(), "episode_returns": self.episode_returns.clone(),
-                        "max_eval_return": self.max_eval_return},
+                        "max_eval_return": self.max_eval_return, "target": self.target.state_dict()},
             "loggers": [lg.position() for lg in self.loggers],
             "rng": {"torch": torch.get_rng_state(), "numpy": _numpy_state(), "python": random.getstate()},
         }
@@ -157,6 +158,7 @@ class Experiment:
         self.best_eval.load_state_dict(m["best_eval"])
         self.episode_returns = m["episode_returns"].clone()
         self.max_eval_return = m["max_eval_return"]
+        self.target.load_state_dict(m["target"])
         self._logger_positions = state["loggers"]
         torch.set_rng_state(state["rng"]["torch"])
         _set_numpy_state(state["rng"]["numpy"])
@@ -194,7 +196,9 @@ class Experiment:
 
     def budget_left(self) -> bool:
         t = self.cfg.train
-        return (self.frames < t.frames and (t.seconds is None or self.seconds < t.seconds)
+        stop_at = getattr(t.stop_at_target, "value", t.stop_at_target)
+        reached = (stop_at == "train" and self.target.train is not None) or (stop_at == "eval" and self.target.eval is not None)
+        return (not reached and self.frames < t.frames and (t.seconds is None or self.seconds < t.seconds)
                 and (t.episodes is None or self.episodes < t.episodes))
 
     def train(self, resume: bool = False) -> dict:
@@ -236,6 +240,7 @@ class Experiment:
                 self.frames += batch.numel()
                 self.seconds += learned - start
                 self.episodes += len(returns)
+                self.target.add_train(returns, self.frames, self.seconds)
                 for window in self.train_windows.add(rewards.numpy(), step_times):
                     self.best_train.update(window)
                     for logger in self.loggers:
@@ -278,6 +283,7 @@ class Experiment:
         self.best_eval.update(window)
         if window.episode_return is not None:
             self.max_eval_return = max(window.episode_return, self.max_eval_return or -float("inf"))
+        self.target.add_eval(window.episode_return, self.frames, self.seconds)
         for logger in self.loggers:
             logger.log_window("eval", window)
 
@@ -297,6 +303,7 @@ class Experiment:
             "eval": {**self.best_eval.summary(), "last_reward": None if self.last_eval is None else self.last_eval.reward,
                      "last_episode_return": None if self.last_eval is None else self.last_eval.episode_return,
                      "max_episode_return": self.max_eval_return, "evaluations": self.evaluations},
+            "target_return": self.target.summary(),
         }
 
     def write_summary(self, summary: dict) -> None:
@@ -356,7 +363,8 @@ def validate(cfg: DictConfig) -> None:
     """Values the schema's types cannot rule out."""
     positive = {"train.frames": cfg.train.frames, "env.num_envs": cfg.env.num_envs, "env.eval_num_envs": cfg.env.eval_num_envs,
                 "env.frame_stack": cfg.env.frame_stack, "eval.steps": cfg.eval.steps, "metrics.window": cfg.metrics.window,
-                "checkpoint.every": cfg.checkpoint.every, "algo.steps_per_batch": cfg.algo.steps_per_batch, "threads": cfg.threads}
+                "checkpoint.every": cfg.checkpoint.every, "algo.steps_per_batch": cfg.algo.steps_per_batch, "threads": cfg.threads,
+                "metrics.target_episodes": cfg.metrics.target_episodes}
     for key in ("train.seconds", "train.episodes", "env.max_steps"):
         value = OmegaConf.select(cfg, key)
         if value is not None:
@@ -366,6 +374,11 @@ def validate(cfg: DictConfig) -> None:
             raise UserError(f"{key}={value} must be positive; pass a value above 0")
     if cfg.eval.every < 0:
         raise UserError(f"eval.every={cfg.eval.every} must be >= 0 (0 turns evaluation off)")
+    stop_at = getattr(cfg.train.stop_at_target, "value", cfg.train.stop_at_target)
+    if stop_at != "none" and cfg.metrics.target_return is None:
+        raise UserError(f"train.stop_at_target={stop_at} needs a target: pass metrics.target_return=VALUE (e.g. 475 on CartPole-v1)")
+    if stop_at == "eval" and cfg.eval.every == 0:
+        raise UserError("train.stop_at_target=eval needs evaluations: pass eval.every=FRAMES above 0")
     if getattr(cfg.mode, "value", cfg.mode) == "eval" and not cfg.checkpoint.load:
         raise UserError("mode=eval needs a policy: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
 

@@ -1,5 +1,5 @@
 """The thesis's metrics (section 4.1); they observe the loop and never change it."""
 
-from unified.metrics.windows import BestWindow, RewardWindows, Window, mean_step_ms
+from unified.metrics.windows import BestWindow, ReturnTarget, RewardWindows, Window, mean_step_ms
 
-__all__ = ["RewardWindows", "BestWindow", "Window", "mean_step_ms"]
+__all__ = ["RewardWindows", "BestWindow", "Window", "mean_step_ms", "ReturnTarget"]

@@ -14,6 +14,7 @@ Definitions (docs/metrics.md has them with examples):
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import asdict, dataclass
 from typing import Optional
 
@@ -93,6 +94,44 @@ class BestWindow:
     def load_state_dict(self, state: dict) -> None:
         self.best = None if state["best"] is None else Window(**state["best"])
         self.last_reward = state["last_reward"]
+
+
+class ReturnTarget:
+    """When the training stream and the evaluations first reach an episode-return target.
+
+    Training: the mean return of the last `episodes` finished episodes (in the order they ended,
+    all envs together; RL Zoo's and SB3's "solved" test). Evaluation: one rollout's mean episode
+    return. Each is recorded once, as (frames, seconds) of the batch or evaluation that reached it.
+    """
+
+    def __init__(self, target: Optional[float], episodes: int = 10):
+        self.target, self.recent = target, deque(maxlen=episodes)
+        self.train: Optional[dict] = None
+        self.eval: Optional[dict] = None
+
+    def add_train(self, returns: list[float], frames: int, seconds: float) -> None:
+        if self.target is None:
+            return
+        for value in returns:
+            self.recent.append(value)
+            full = len(self.recent) == self.recent.maxlen
+            if self.train is None and full and sum(self.recent) / len(self.recent) >= self.target:
+                self.train = {"frames": frames, "seconds": seconds}
+
+    def add_eval(self, episode_return: Optional[float], frames: int, seconds: float) -> None:
+        if self.target is not None and self.eval is None and episode_return is not None and episode_return >= self.target:
+            self.eval = {"frames": frames, "seconds": seconds}
+
+    def summary(self) -> dict:
+        return {"target": self.target, "train": self.train, "eval": self.eval}
+
+    def state_dict(self) -> dict:
+        return {"recent": list(self.recent), "train": self.train, "eval": self.eval}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.recent.clear()
+        self.recent.extend(state["recent"])
+        self.train, self.eval = state["train"], state["eval"]
 
 
 def mean_step_ms(seconds: float, frames: int) -> Optional[float]:
