@@ -8,25 +8,15 @@ import sys
 from pathlib import Path
 
 import pytest
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
-
-from unified.config import store_schemas
+from unified.config import CONF_DIR as CONF
+from unified.config import compose_config
 
 ROOT = Path(__file__).resolve().parent.parent
-CONF = str(ROOT / "conf")
 UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")
 
 # Tiny budgets for end-to-end tests: a few batches, small windows, quick evaluations.
 TINY = ["train.frames=512", "metrics.window=16", "eval.every=256", "eval.steps=50", "checkpoint.every=256", "progress=none"]
 
-store_schemas()
-
-
-def compose_config(overrides: list[str]):
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
-        return compose("config", overrides=overrides)
 
 
 def run_config(overrides: list[str], run_dir: Path) -> dict:

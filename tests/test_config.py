@@ -26,6 +26,13 @@ def test_every_option_composes(group, option):
     assert cfg[group].name, f"{group}={option} has no name"
 
 
+@pytest.mark.parametrize("preset", options("experiment"))
+def test_every_experiment_preset_composes_and_sets_its_groups(preset):
+    cfg = compose_config([f"experiment={preset}"])
+    env, algo = preset.rsplit("_", 1)
+    assert (cfg.env.name, cfg.algo.name) == (env, algo)
+
+
 def test_every_registered_component_has_a_yaml():
     for registry, group in ((ALGORITHMS, "algo"), (NETWORKS, "network")):
         assert set(registry) <= set(options(group)), f"{group}: registered without a yaml"

@@ -14,10 +14,8 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
-from unified.config import store_schemas
+from unified.config import CONF_DIR, store_schemas
 from unified.errors import UserError
-
-CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")
 
 store_schemas()
 

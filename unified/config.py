@@ -10,10 +10,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from pathlib import Path
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, DictConfig
+
+CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")  # the repo's conf/ (editable install)
 
 
 class Mode(str, Enum):
@@ -31,6 +34,7 @@ class StopAt(str, Enum):
     none = "none"  # run the whole budget
     train = "train"  # stop once the last training episodes' mean return reaches metrics.target_return
     eval = "eval"  # stop once an evaluation's mean episode return reaches metrics.target_return
+    both = "both"  # stop once both have reached it
 
 
 class Progress(str, Enum):
@@ -45,7 +49,7 @@ class TrainConfig:
     frames: int = 100_000  # total env interactions (all envs together)
     seconds: Optional[float] = None  # wall-clock training budget (collection + learning)
     episodes: Optional[int] = None  # finished-episode budget (the thesis's --epis)
-    stop_at_target: StopAt = StopAt.none  # none | train | eval: end early once metrics.target_return is reached
+    stop_at_target: StopAt = StopAt.none  # none | train | eval | both: end early once metrics.target_return is reached
 
 
 @dataclass
@@ -110,3 +114,14 @@ def store_schemas() -> None:
             cs.store(group=f"schema/{registry.kind}", name=entry.name, node=entry.config)
     cs.store(group="schema/metrics", name="thesis", node=MetricsConfig)
     cs.store(group="schema/logger", name="logger", node=LoggerConfig)
+
+
+def compose_config(overrides: list[str]) -> DictConfig:
+    """The config `unified-run OVERRIDES` would run, composed in-process (tests, benchmarks)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    store_schemas()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose("config", overrides=overrides)

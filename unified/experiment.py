@@ -197,7 +197,8 @@ class Experiment:
     def budget_left(self) -> bool:
         t = self.cfg.train
         stop_at = getattr(t.stop_at_target, "value", t.stop_at_target)
-        reached = (stop_at == "train" and self.target.train is not None) or (stop_at == "eval" and self.target.eval is not None)
+        train_reached, eval_reached = self.target.train is not None, self.target.eval is not None
+        reached = {"none": False, "train": train_reached, "eval": eval_reached, "both": train_reached and eval_reached}[stop_at]
         return (not reached and self.frames < t.frames and (t.seconds is None or self.seconds < t.seconds)
                 and (t.episodes is None or self.episodes < t.episodes))
 
@@ -210,12 +211,15 @@ class Experiment:
             for logger, position in zip(self.loggers, self._logger_positions):
                 logger.rewind(position)
 
+        frames_per_batch = self.algo.frames_per_batch(self.num_envs)
+        random_frames = max(0, self.algo.init_random_frames - self.frames)
         collector = Collector(
             self.env,
             self.algo.collect_policy,
-            frames_per_batch=self.algo.frames_per_batch(self.num_envs),
+            frames_per_batch=frames_per_batch,
             total_frames=-1,
-            init_random_frames=max(0, self.algo.init_random_frames - self.frames),
+            # whole batches of random actions (the collector rounds up anyway, with a warning)
+            init_random_frames=-(-random_frames // frames_per_batch) * frames_per_batch,
             device=self.device,
             auto_register_policy_transforms=False,  # with_policy_transforms added them already
             trust_policy=True,  # our policies write the action spec's shapes: skip the per-step check
@@ -377,7 +381,7 @@ def validate(cfg: DictConfig) -> None:
     stop_at = getattr(cfg.train.stop_at_target, "value", cfg.train.stop_at_target)
     if stop_at != "none" and cfg.metrics.target_return is None:
         raise UserError(f"train.stop_at_target={stop_at} needs a target: pass metrics.target_return=VALUE (e.g. 475 on CartPole-v1)")
-    if stop_at == "eval" and cfg.eval.every == 0:
+    if stop_at in ("eval", "both") and cfg.eval.every == 0:
         raise UserError("train.stop_at_target=eval needs evaluations: pass eval.every=FRAMES above 0")
     if getattr(cfg.mode, "value", cfg.mode) == "eval" and not cfg.checkpoint.load:
         raise UserError("mode=eval needs a policy: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
