@@ -48,6 +48,14 @@ def test_multirun_over_two_seeds_gives_one_folder_per_run(tmp_path):
     assert seeds == [0, 1]
 
 
+def test_joblib_launcher_runs_a_sweep_in_parallel_processes(tmp_path):
+    result = run_cli("-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "algo=ppo,dqn", "env=cartpole", *TINY, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    runs = run_dirs(tmp_path / "multirun")
+    assert sorted(json.loads((p / "summary.json").read_text())["algo"] for p in runs) == ["dqn", "ppo"]
+    assert all("hydra" not in p.name for p in runs)  # the launcher choice does not rename the run folders
+
+
 def test_help_lists_the_groups_and_cfg_prints_the_config(tmp_path):
     result = run_cli("--help", cwd=tmp_path)
     assert result.returncode == 0

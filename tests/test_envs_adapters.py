@@ -118,10 +118,10 @@ def test_resize_image_transform():
     assert spec.shape == (2, 3, 4, 4) and spec.dtype == torch.uint8
 
 
-def test_classic_control_pixels_need_pygame():
+def test_classic_control_pixels():
+    """pygame is a dependency (classic-control rendering); without it the adapter says so."""
     if importlib.util.find_spec("pygame") is not None:
-        egl_or_skip()
-        check(build("gym", GymConfig(id="Pendulum-v1", pixels=True), 2), 2, (1, 84, 84), dtype=torch.uint8, steps=2)
+        check(build("gym", GymConfig(id="CartPole-v1", pixels=True), 2), 2, (1, 84, 84), dtype=torch.uint8, steps=2)
     else:
         with pytest.raises(UserError, match="pygame"):
             build("gym", GymConfig(id="Pendulum-v1", pixels=True), 2)
