@@ -3,7 +3,7 @@
 For each algorithm, 5 seeds (by default) of its preset (conf/experiment/cartpole_seed_<algo>.yaml),
 each with a wall-clock training budget; per seed the thesis's metrics from the run's summary.json
 (max window reward, steps and training time to its first maximum, mean step duration), then the
-medians beside the thesis's numbers (../shared/seed/thesis_results.csv or --thesis-csv).
+medians beside the thesis's numbers (unified/metrics/thesis_results.csv or --thesis-csv).
 Then the collector's throughput: frames/s of our Collector (random policy) over the native
 batched CartPole and over gymnasium's CartPole-v1 through our gym adapter, beside raw gymnasium
 stepping (`make_vec` sync, random actions) with the same number of envs, in the same run.
@@ -34,7 +34,7 @@ from unified.envs import ENVS  # noqa: E402
 from unified.envs.gym import GymConfig  # noqa: E402
 from unified.experiment import run_experiment  # noqa: E402
 
-THESIS_CSV = ROOT.parent / "shared" / "seed" / "thesis_results.csv"
+THESIS_CSV = ROOT / "unified" / "metrics" / "thesis_results.csv"  # a copy of the thesis's Tables 5-11
 CPU = torch.device("cpu")
 
 

@@ -1,10 +1,16 @@
 """unified: a Hydra-configured platform for deep RL and imitation learning on TorchRL."""
 
 import logging
+import os
 
-from unified import speedups as _speedups
+# headless MuJoCo rendering unless the user chose a backend; must precede the first mujoco import
+os.environ.setdefault("MUJOCO_GL", "egl")
 
-logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (spec checks) are noise here
+import torchrl  # noqa: E402,F401  (configures its logger at import: quieten it after)
+
+from unified import speedups as _speedups  # noqa: E402
+
+logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage and spec notices) are noise here
 
 _speedups.apply()
 
