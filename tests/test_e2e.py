@@ -34,8 +34,8 @@ def cases():
 def test_tiny_run_writes_metrics_and_summary(tmp_path, algo, env, network):
     run_dir = tmp_path / "run"
     overrides = [f"algo={algo}", f"network={network}", *env, *TINY]
-    if algo == "dqn":
-        overrides.append("algo.learning_starts=64")
+    if not ALGORITHMS[algo].target.on_policy():
+        overrides.append("algo.learning_starts=64")  # so that the tiny budget reaches the updates
     summary = run_config(overrides, run_dir)
     assert summary["frames"] >= 512
     with open(run_dir / "metrics.csv") as fh:

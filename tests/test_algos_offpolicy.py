@@ -1,0 +1,120 @@
+"""DDPG, TD3 and SAC: they learn Pendulum-v1, their target networks lag by the soft-update rule,
+and DDPG's Ornstein-Uhlenbeck noise is temporally correlated and restarts with each episode."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from conftest import TINY, run_config
+from unified.algorithms import ALGORITHMS
+from unified.config import compose_config
+from unified.envs import make_env
+from unified.experiment import with_policy_transforms
+
+CPU = torch.device("cpu")
+ALGOS = ["ddpg", "td3", "sac"]
+TARGETS = {"ddpg": ["actor_network", "value_network"], "td3": ["actor_network", "qvalue_network"], "sac": ["qvalue_network"]}
+
+
+def build(algo: str, *overrides: str, num_envs: int = 1):
+    """The preset's algorithm and a training env with the transforms the experiment adds."""
+    cfg = compose_config([f"experiment=pendulum_{algo}", *overrides])
+    env = make_env(cfg.env, num_envs, CPU, cfg.seed)
+    agent = ALGORITHMS[algo].target(cfg.algo, cfg.network, (3,), env.action_spec_unbatched, CPU)
+    return agent, with_policy_transforms(env, agent.collect_policy)
+
+
+# ---------------------------------------------------------------------------------- learning
+# Budgets are ~2x the frames seeds 0-2 needed while tuning (DDPG 6-7k, TD3 9-10k, SAC 6k frames).
+@pytest.mark.learning
+@pytest.mark.parametrize("algo, frames", [("ddpg", 15_000), ("td3", 20_000), ("sac", 15_000)])
+def test_reaches_minus_300_on_pendulum_v1(tmp_path, algo, frames):
+    summary = run_config([f"experiment=pendulum_{algo}", f"train.frames={frames}", "eval.every=1000", "eval.steps=1000",
+                          "train.stop_at_target=eval", "checkpoint.every=1000000", "progress=none", "seed=0"], tmp_path / "run")
+    assert summary["eval"]["max_episode_return"] >= -300, summary["eval"]
+    assert summary["target_return"]["eval"] is not None and summary["frames"] < frames  # stopped by the target
+
+
+# ---------------------------------------------------------------------------------- target networks
+@pytest.mark.parametrize("algo", ALGOS)
+def test_targets_follow_the_soft_update_rule(algo):
+    tau = 0.1
+    agent, env = build(algo, f"algo.tau={tau}", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32")
+    batch = env.rollout(64, agent.collect_policy)  # [num_envs, T], as the collector gives it
+    buffer = _buffer(agent)
+    loss = agent.loss
+    before = {n: getattr(loss, f"target_{n}_params").clone() for n in TARGETS[algo]}
+    online_before = {n: getattr(loss, f"{n}_params").detach().clone() for n in TARGETS[algo]}
+    agent.update(batch, buffer)
+    for name in TARGETS[algo]:
+        online, target = getattr(loss, f"{name}_params").detach(), getattr(loss, f"target_{name}_params")
+        weights = [k for k in online.keys(True, True) if k[-1] == "weight"]
+        assert weights
+        for key in weights:
+            assert not torch.equal(online[key], online_before[name][key]), f"{name}.{key} was not trained"
+            torch.testing.assert_close(target[key], (1 - tau) * before[name][key] + tau * online[key])
+            assert not torch.allclose(target[key], online[key])  # it lags behind the online network
+
+
+def _buffer(agent):
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(agent.replay_buffer_size()), batch_size=agent.cfg.batch_size)
+
+
+# ---------------------------------------------------------------------------------- OU exploration
+def test_ou_noise_is_temporally_correlated():
+    torch.manual_seed(0)
+    agent, _ = build("ddpg")
+    td = TensorDict({"action": torch.zeros(1, 1), "is_init": torch.zeros(1, 1, dtype=torch.bool)}, [1])
+    noise = []
+    for _ in range(3000):
+        td = agent.noise(td.set("action", torch.zeros(1, 1)))  # the noise alone: the actor's output held at 0
+        noise.append(td["_ou_prev_noise"].item())
+    x = torch.tensor(noise[100:])
+    lag1 = torch.corrcoef(torch.stack([x[:-1], x[1:]]))[0, 1]
+    theta_dt = agent.cfg.ou_theta * agent.cfg.ou_dt
+    assert lag1 > 0.5, lag1  # white noise would give ~0
+    assert abs(lag1 - (1 - theta_dt)) < 0.1, lag1  # the OU process's own autocorrelation
+
+
+def test_ou_noise_restarts_at_each_episode_start():
+    """Through the env the experiment builds (InitTracker + the noise's primer): the process is back
+    at step 1, and its noise independent of the past episode, on each episode's first step."""
+    agent, env = build("ddpg")
+    rollout = env.rollout(450, agent.collect_policy, break_when_any_done=False)[0]  # Pendulum: 200-step episodes
+    starts = rollout["is_init"].squeeze(-1)
+    assert starts.nonzero().squeeze(-1).tolist() == [0, 200, 400]
+    steps = rollout["_ou_steps"]
+    assert (steps[starts] == 1).all() and (steps[~starts] > 1).all()
+
+    # the first noise of an episode is a fresh draw: the same whatever the noise was before
+    first = []
+    for previous in (0.0, 5.0):
+        td = TensorDict({"observation": torch.zeros(1, 3), "is_init": torch.ones(1, 1, dtype=torch.bool),
+                         "_ou_prev_noise": torch.full((1, 1), previous), "_ou_steps": torch.full((1,), 99)}, [1])
+        torch.manual_seed(0)
+        first.append(agent.noise(agent.actor(td))["_ou_prev_noise"])
+    torch.testing.assert_close(first[0], first[1])
+    assert first[0].abs().item() < 3 * agent.cfg.ou_sigma * agent.cfg.ou_dt ** 0.5  # one step from zero, not 5
+
+
+# ---------------------------------------------------------------------------------- checkpoints
+@pytest.mark.parametrize("algo", ALGOS)
+def test_resume_restores_online_and_target_networks(tmp_path, algo):
+    from unified import checkpoint as ckpt
+    from unified.experiment import Experiment
+
+    overrides = [f"experiment=pendulum_{algo}", *TINY, "algo.learning_starts=128", "algo.updates_per_batch=2"]
+    run_config(overrides, tmp_path / "run")
+    _, state = ckpt.read_checkpoint(ckpt.find_checkpoint(tmp_path / "run"))
+    restored = Experiment(compose_config(overrides), tmp_path / "other")
+    restored.load_weights(str(tmp_path / "run"), full=True)
+    saved = state["algorithm"]["modules"]["loss"]
+    assert any("target" in key for key in saved)
+    for key, value in restored.algo.loss.state_dict().items():
+        assert torch.equal(value, saved[key]), key
+    summary = run_config([*overrides, "train.frames=1024", "resume=true"], tmp_path / "run")
+    assert summary["frames"] >= 1024

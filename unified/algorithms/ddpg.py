@@ -1,0 +1,188 @@
+"""DDPG: a deterministic actor trained through a learned Q-critic, with target copies of both.
+
+Lillicrap et al., "Continuous control with deep reinforcement learning", 2015; thesis 2.2, 3.3
+(Algorithm 4) and 4.4/4.5. TorchRL pieces: `DDPGLoss` (TD(0) critic target from the target actor
+and critic), `SoftUpdate` (target <- (1 - tau) target + tau online after every gradient step),
+`OrnsteinUhlenbeckProcessModule` (temporally correlated exploration noise, restarted with every
+episode), a `TensorDictReplayBuffer`. As in the thesis: the critic's optimiser alone carries an L2
+weight decay, and the action joins the critic at its second hidden layer.
+
+This file also holds what DDPG, TD3 (td3.py) and SAC (sac.py) share: `ActorCriticConfig` and
+`OffPolicyActorCritic` (replay, optimisers, the update loop, soft target updates).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torchrl.data import Unbounded
+from torchrl.envs import TensorDictPrimer
+from torchrl.modules import OrnsteinUhlenbeckProcessModule
+from torchrl.objectives import DDPGLoss, LossModule, SoftUpdate, ValueEstimators
+
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm
+from unified.networks.critics import make_deterministic_actor, make_qvalue
+
+
+@dataclass
+class ActorCriticConfig(AlgoConfig):
+    """Fields every off-policy actor-critic here shares (defaults: the thesis's DDPG, 4.4/4.5,
+    and Lillicrap et al.'s tau, which the thesis does not give)."""
+
+    lr: float = 1e-4  # actor Adam learning rate
+    critic_lr: float = 1e-3  # critic Adam learning rate
+    max_grad_norm: float = 0.0  # gradient-norm clip, per network; 0 disables
+    steps_per_batch: int = 1  # env steps per env between learning phases
+    updates_per_batch: int = 1  # gradient steps after each collected batch
+    batch_size: int = 128  # transitions per gradient step
+    buffer_size: int = 100_000  # replay buffer capacity (transitions)
+    learning_starts: int = 1_000  # frames of uniformly random actions before learning starts
+    tau: float = 0.001  # soft target update rate: target <- (1 - tau) target + tau online
+    critic_weight_decay: float = 0.0  # L2 penalty on the critic's parameters (Adam weight_decay, its optimiser only)
+    critic_action_layer: int = 1  # hidden layer whose input the action joins (0: with the observation; 1: thesis)
+    loss_function: str = "l2"  # critic regression loss: l2 | smooth_l1
+
+
+class OffPolicyActorCritic(Algorithm):
+    """Replay, one Adam optimiser per network, and the update loop of DDPG, TD3 and SAC.
+
+    A subclass builds its TorchRL loss and calls `_setup`; `LOSS_GROUPS` maps each loss term to
+    the optimiser it trains. The terms only ever reach their own network (TorchRL detaches the
+    critic inside the actor loss and the actors inside the critic target), so one backward pass
+    through their sum gives every network its own gradient.
+    """
+
+    networks = ("mlp",)  # vector observations only: the critic joins the action inside the MLP
+    LOSS_GROUPS: ClassVar[dict[str, str]]  # loss term -> optimiser name
+
+    @staticmethod
+    def on_policy() -> bool:
+        return False
+
+    @staticmethod
+    def supports_discrete() -> bool:
+        return False  # deterministic / reparameterised actions need a continuous action space
+
+    def _setup(self, loss: LossModule, groups: dict[str, tuple[list, float, float]]) -> None:
+        """`groups`: optimiser name -> (parameters, learning rate, weight decay)."""
+        self.loss = loss.to(self.device)
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=self.cfg.gamma)
+        self.target_updater = SoftUpdate(self.loss, tau=self.cfg.tau)
+        self.params = {name: list(params) for name, (params, _, _) in groups.items()}
+        self._optimizers = {name: torch.optim.Adam(self.params[name], lr=lr, weight_decay=wd, fused=True)
+                            for name, (_, lr, wd) in groups.items()}
+        self.frames_seen = 0
+        self.gradient_steps = 0
+
+    @property
+    def policy_delay(self) -> int:
+        """Gradient steps per actor (and target) update; TD3 delays them."""
+        return 1
+
+    def loss_terms(self, sample: TensorDictBase, update_actor: bool) -> dict[str, torch.Tensor]:
+        """The loss terms of one minibatch, by name (keys of LOSS_GROUPS); `update_actor` is False
+        on the steps where a delayed actor is left alone (TD3)."""
+        out = self.loss(sample)
+        return {key: out[key] for key in self.LOSS_GROUPS}
+
+    @property
+    def init_random_frames(self) -> int:
+        return self.cfg.learning_starts
+
+    def replay_buffer_size(self) -> int:
+        return self.cfg.buffer_size
+
+    def modules(self):
+        return {"loss": self.loss}  # the online and target networks (and SAC's alpha)
+
+    def optimizers(self):
+        return dict(self._optimizers)
+
+    def extra_state(self):
+        return {"frames_seen": self.frames_seen, "gradient_steps": self.gradient_steps}
+
+    def load_extra_state(self, state):
+        self.frames_seen = state["frames_seen"]
+        self.gradient_steps = state["gradient_steps"]
+
+    def update(self, batch: TensorDictBase, replay_buffer) -> dict[str, float]:
+        cfg = self.cfg
+        replay_buffer.extend(batch.reshape(-1))
+        self.frames_seen += batch.numel()
+        if self.frames_seen < cfg.learning_starts:
+            return {}
+        sums: dict[str, float] = {}
+        counts: dict[str, int] = {}
+        for _ in range(cfg.updates_per_batch):
+            update_actor = self.gradient_steps % self.policy_delay == 0
+            terms = self.loss_terms(replay_buffer.sample(cfg.batch_size), update_actor)
+            self._gradient_step(terms)
+            self.gradient_steps += 1
+            if update_actor:
+                self.target_updater.step()
+            for key, value in terms.items():
+                sums[key] = sums.get(key, 0.0) + float(value.detach())
+                counts[key] = counts.get(key, 0) + 1
+        return {key: sums[key] / counts[key] for key in sums}
+
+    def _gradient_step(self, terms: dict[str, torch.Tensor]) -> None:
+        for optimizer in self._optimizers.values():
+            optimizer.zero_grad(set_to_none=True)
+        sum(terms.values()).backward()
+        for name in dict.fromkeys(self.LOSS_GROUPS[key] for key in terms):
+            if self.cfg.max_grad_norm > 0:
+                torch.nn.utils.clip_grad_norm_(self.params[name], self.cfg.max_grad_norm)
+            self._optimizers[name].step()
+
+
+class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):
+    """TorchRL's Ornstein-Uhlenbeck noise, restarted at every episode start.
+
+    The module keeps the process in the tensordict ("_ou_prev_noise", "_ou_steps") and zeroes it
+    wherever "is_init" is True. Both need env transforms, which the experiment adds for whatever
+    `get_primers_from_module` finds on the policy (unified.experiment.with_policy_transforms, the
+    mechanism an LSTM's hidden state uses): `InitTracker`, which sets "is_init" on each env's first
+    step after a reset (the partial resets of a vector env included), and the primer made here,
+    which declares the process as env state: zero after every reset, and present from the first
+    step on (also after the random-action warm-up, which does not run this module).
+    """
+
+    def make_tensordict_primer(self) -> TensorDictPrimer:
+        action = self.spec[self.ou.key]
+        return TensorDictPrimer(
+            {self.ou.noise_key: Unbounded(action.shape, device=action.device),
+             self.ou.steps_key: Unbounded((), dtype=torch.int64, device=action.device)},
+            expand_specs=True,  # the env's batch dims are added in front
+        )
+
+
+@dataclass
+class DDPGConfig(ActorCriticConfig):
+    name: str = "ddpg"
+    critic_weight_decay: float = 1e-2  # L2 weight decay on the critic (Lillicrap et al.; thesis 2.2)
+    ou_theta: float = 0.15  # OU mean reversion rate: noise -= theta * noise * dt each step
+    ou_sigma: float = 0.2  # OU noise scale (action units): noise += sigma * sqrt(dt) * N(0, 1) each step
+    ou_dt: float = 1.0  # OU time step (TorchRL's default 0.01 makes a near random walk, slow to grow)
+
+
+@ALGORITHMS.register("ddpg", config=DDPGConfig)
+class DDPG(OffPolicyActorCritic):
+    config_class = DDPGConfig
+    LOSS_GROUPS = {"loss_actor": "actor", "loss_value": "critic"}
+
+    def __init__(self, cfg: DDPGConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+        self.actor = make_deterministic_actor(network_cfg, observation_shape, action_spec).to(device)
+        critic = make_qvalue(network_cfg, observation_shape, action_spec, cfg.critic_action_layer).to(device)
+        self.noise = EpisodicOUNoise(action_spec, eps_init=1.0, eps_end=1.0, theta=cfg.ou_theta, sigma=cfg.ou_sigma,
+                                     dt=cfg.ou_dt, device=device)  # eps fixed at 1: no annealing
+        self.collect_policy = TensorDictSequential(self.actor, self.noise)
+        loss = DDPGLoss(self.actor, critic, delay_actor=True, delay_value=True, loss_function=cfg.loss_function)
+        self._setup(loss, {
+            "actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
+            "critic": (loss.value_network_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay),
+        })

@@ -1,0 +1,62 @@
+"""TD3: DDPG with twin critics, target policy smoothing and delayed actor updates.
+
+Fujimoto, van Hoof, Meger, "Addressing Function Approximation Error in Actor-Critic Methods", 2018.
+TorchRL pieces: `TD3Loss` (the critic target is the smaller of two target critics, at a target
+action perturbed by clipped Gaussian noise), `SoftUpdate`, `AdditiveGaussianModule` for exploration.
+The actor and the target networks are updated once every `policy_delay` critic updates; the loop,
+replay and optimisers are DDPG's (`OffPolicyActorCritic` in ddpg.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tensordict.nn import TensorDictSequential
+from torchrl.modules import AdditiveGaussianModule
+from torchrl.objectives import TD3Loss
+
+from unified.algorithms.base import ALGORITHMS
+from unified.algorithms.ddpg import ActorCriticConfig, OffPolicyActorCritic
+from unified.networks.critics import make_deterministic_actor, make_qvalue
+
+
+@dataclass
+class TD3Config(ActorCriticConfig):
+    name: str = "td3"
+    lr: float = 1e-3
+    tau: float = 0.005
+    batch_size: int = 256
+    critic_action_layer: int = 0  # the paper's critic: observation and action concatenated at the input
+    exploration_noise: float = 0.1  # std of the Gaussian added to each collected action (action units)
+    policy_noise: float = 0.2  # std of the target policy smoothing noise (action units)
+    noise_clip: float = 0.5  # the smoothing noise is clipped to +-this
+    policy_delay: int = 2  # critic updates per actor and target update
+
+
+@ALGORITHMS.register("td3", config=TD3Config)
+class TD3(OffPolicyActorCritic):
+    config_class = TD3Config
+    LOSS_GROUPS = {"loss_actor": "actor", "loss_qvalue": "critic"}
+
+    def __init__(self, cfg: TD3Config, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+        self.actor = make_deterministic_actor(network_cfg, observation_shape, action_spec).to(device)
+        critic = make_qvalue(network_cfg, observation_shape, action_spec, cfg.critic_action_layer).to(device)
+        noise = AdditiveGaussianModule(action_spec, sigma_init=cfg.exploration_noise, sigma_end=cfg.exploration_noise,
+                                       device=device)  # fixed sigma; projects the noisy action into the bounds
+        self.collect_policy = TensorDictSequential(self.actor, noise)
+        loss = TD3Loss(self.actor, critic, action_spec=action_spec, num_qvalue_nets=2, policy_noise=cfg.policy_noise,
+                       noise_clip=cfg.noise_clip, loss_function=cfg.loss_function)
+        self._setup(loss, {
+            "actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
+            "critic": (loss.qvalue_network_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay),
+        })
+
+    @property
+    def policy_delay(self) -> int:
+        return self.cfg.policy_delay
+
+    def loss_terms(self, sample, update_actor: bool):
+        if update_actor:
+            return super().loss_terms(sample, update_actor)
+        return {"loss_qvalue": self.loss.value_loss(sample)[0]}  # the actor loss is not computed at all

@@ -1,0 +1,80 @@
+"""Actor and critic builders for the continuous-control actor-critics (DDPG, TD3, SAC).
+
+Not a `network=` option: these read the MLP fields of the chosen network config (`hidden`,
+`activation`) and build the two pieces an off-policy actor-critic needs on vector observations:
+  - `make_qvalue`: Q(s, a), the observation through the first layer and the action joined at a
+    later one (Lillicrap et al. 2015 and thesis 4.4: "concatenation of actions in the second
+    hidden layer of the Critic"); `action_layer=0` concatenates both at the input instead;
+  - `make_deterministic_actor`: a(s) squashed by tanh into the action spec's bounds.
+Both start their output layer from U(-3e-3, 3e-3) (Lillicrap et al. 2015), so the first actions
+are near the middle of the range and the first Q-values near zero.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import TensorSpec
+from torchrl.modules import MLP, TanhModule, ValueOperator
+
+from unified.errors import UserError
+from unified.networks.base import NetworkConfig, activation_class
+
+FINAL_INIT = 3e-3  # output-layer weights and biases start in U(-FINAL_INIT, FINAL_INIT)
+
+
+def init_final_layer(layer: nn.Linear, bound: float = FINAL_INIT) -> nn.Linear:
+    nn.init.uniform_(layer.weight, -bound, bound)
+    nn.init.uniform_(layer.bias, -bound, bound)
+    return layer
+
+
+def _flat_size(obs_shape) -> int:
+    if len(obs_shape) != 1:
+        raise UserError(f"the actor-critic networks take vector observations, got shape {tuple(obs_shape)}")
+    return int(obs_shape[0])
+
+
+class QCritic(nn.Module):
+    """Q(observation, action): hidden layers `hidden`; the action joins the input of hidden layer
+    `action_layer` (0: the input layer itself, 1: the second hidden layer as in the thesis)."""
+
+    def __init__(self, obs_features: int, action_features: int, hidden: list[int], activation: type[nn.Module], action_layer: int = 1):
+        super().__init__()
+        if not 0 <= action_layer < len(hidden):
+            raise UserError(f"algo.critic_action_layer={action_layer} must index one of the {len(hidden)} hidden layers of network.hidden")
+        self.action_layer = action_layer
+        layers, width = [], obs_features
+        for i, out in enumerate(hidden):
+            width += action_features if i == action_layer else 0
+            layers.append(nn.Sequential(nn.Linear(width, out), activation()))
+            width = out
+        self.hidden = nn.ModuleList(layers)
+        self.out = init_final_layer(nn.Linear(width, 1))
+
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        x = observation
+        for i, layer in enumerate(self.hidden):
+            if i == self.action_layer:
+                x = torch.cat([x, action], dim=-1)
+            x = layer(x)
+        return self.out(x)
+
+
+def make_qvalue(network_cfg: NetworkConfig, obs_shape, action_spec: TensorSpec, action_layer: int = 1) -> ValueOperator:
+    """Q(s, a) as TorchRL's losses expect it: reads "observation" and "action", writes "state_action_value"."""
+    critic = QCritic(_flat_size(obs_shape), int(action_spec.shape[-1]), list(network_cfg.hidden),
+                     activation_class(network_cfg.activation), action_layer)
+    return ValueOperator(critic, in_keys=["observation", "action"], out_keys=["state_action_value"])
+
+
+def make_deterministic_actor(network_cfg: NetworkConfig, obs_shape, action_spec: TensorSpec) -> TensorDictSequential:
+    """a(s) = low + (high - low) * (tanh(f(s)) + 1) / 2: always inside the action spec's bounds."""
+    mlp = MLP(in_features=_flat_size(obs_shape), out_features=int(action_spec.shape[-1]), num_cells=list(network_cfg.hidden),
+              activation_class=activation_class(network_cfg.activation))
+    init_final_layer(mlp[-1])
+    return TensorDictSequential(
+        TensorDictModule(mlp, in_keys=["observation"], out_keys=["action_preactivation"]),
+        TanhModule(in_keys=["action_preactivation"], out_keys=["action"], spec=action_spec),
+    )
