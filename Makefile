@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: setup  ## the main job: PPO on the thesis's CartPole, printing the thesis's results table
-	$(BIN)/unified-run
+	$(BIN)/unified-run experiment=cartpole_seed_ppo
 
 test: setup  ## the whole suite (CI runs this)
 	$(BIN)/pytest

@@ -35,7 +35,7 @@ class Progress:
                 self._last_log = now
                 while self._next_tenth * self.total <= frames:
                     self._next_tenth += 0.1
-                eta = (self.total - frames) / fps if fps > 0 else float("nan")
+                eta = max(0, self.total - frames) / fps if fps > 0 else float("nan")
                 print(f"[{self.label}] frames {frames:,}/{self.total:,}  {fps:,.0f} frames/s  last window reward {reward}  ETA {eta:.0f}s",
                       file=self.stream, flush=True)
 
