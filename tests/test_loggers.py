@@ -28,3 +28,11 @@ def test_rerun_recording_holds_the_learning_curves_on_both_timelines(tmp_path):
     assert rows["/train/loss_objective"] > 0 and rows["/train/fps"] > 0
     for entity in ("/reward/train", "/reward/eval", "/train/fps"):
         assert {"frames", "train_time"} <= timelines[entity], timelines[entity]
+
+
+def test_updates_csv_gains_the_loss_columns_once_an_off_policy_learner_starts(tmp_path):
+    run_config(["algo=dqn", "env=cartpole", "algo.learning_starts=256", "env.num_envs=4", *TINY], tmp_path / "run")
+    with open(tmp_path / "run" / "updates.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert "loss_q" in rows[0] and "epsilon" in rows[0]
+    assert rows[0]["loss_q"] == "" and rows[-1]["loss_q"] != ""  # before learning: empty; after: logged

@@ -128,3 +128,21 @@ def clip_and_step(loss: torch.Tensor, params, optimizer: torch.optim.Optimizer, 
     norm = torch.nn.utils.clip_grad_norm_(params, max_grad_norm) if max_grad_norm > 0 else torch.zeros(())
     optimizer.step()
     return float(norm)
+
+
+def support_table(registry: Registry = ALGORITHMS) -> str:
+    """The thesis's Table 3 (algorithm x action type x observation type) as Markdown, from each
+    registered algorithm's own declarations (docs/algorithms.md is this, written by
+    scripts/algorithms_table.py and checked against the code by tests/test_algorithms_table.py)."""
+
+    def mark(flag: bool) -> str:
+        return "yes" if flag else "-"
+
+    lines = ["| algorithm | discrete actions | continuous actions | vector obs (mlp) | pixels (cnn) | recurrent (lstm) | learns from |",
+             "|---|---|---|---|---|---|---|"]
+    for entry in sorted(registry.entries(), key=lambda e: e.name):
+        cls = entry.target
+        source = "demonstrations" if cls.needs_demonstrations else ("its own batches (on-policy)" if cls.on_policy() else "a replay buffer (off-policy)")
+        lines.append(f"| `{entry.name}` | {mark(cls.supports_discrete())} | {mark(cls.supports_continuous())} | {mark('mlp' in cls.networks)} "
+                     f"| {mark('cnn' in cls.networks)} | {mark('lstm' in cls.networks)} | {source} |")
+    return "\n".join(lines) + "\n"

@@ -14,10 +14,13 @@ FILES = {"train": "metrics.csv", "eval": "eval.csv"}
 
 
 class _CSVFile:
-    """One CSV file with a fixed header, flushed per row, whose rows can be counted and cut."""
+    """One CSV file, flushed per row, whose rows can be counted and cut. Its header is fixed
+    (`columns`) or grows with the keys it is given (updates.csv: an off-policy algorithm logs its
+    losses only once learning starts): a new key rewrites the file once with the wider header."""
 
     def __init__(self, path: Path, columns: list[str] | None = None):
         self.path, self.columns, self.rows = path, columns, 0
+        self.growing = columns is None
         self._fh = None
         self._writer = None
 
@@ -37,9 +40,24 @@ class _CSVFile:
             if self.columns is None:
                 self.columns = list(row)
             self._open()
+        if self.growing and not set(row) <= set(self.columns):
+            self._widen([key for key in row if key not in self.columns])
         self._writer.writerow(row)
         self._fh.flush()
         self.rows += 1
+
+    def _widen(self, new_columns: list[str]) -> None:
+        self.close()
+        with open(self.path, newline="") as fh:
+            old = list(csv.DictReader(fh))
+        self.columns = [*self.columns, *new_columns]
+        tmp = self.path.with_suffix(".csv.tmp")
+        with open(tmp, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=self.columns)
+            writer.writeheader()
+            writer.writerows(old)
+        tmp.replace(self.path)
+        self._open()
 
     def truncate(self, rows: int) -> None:
         if not self.path.exists():

@@ -1,0 +1,14 @@
+# @package _global_
+# REINFORCE (with a learned baseline) tuned on CartPole-v1 (tests/test_algos_onpolicy.py):
+# eval return 475 within ~20-27k frames for seeds 0-2 (eval.every=2048).
+defaults:
+  - override /env: cartpole
+  - override /algo: reinforce
+  - override /network: mlp
+env:
+  num_envs: 16
+algo:
+  lr: 3.0e-3
+  steps_per_batch: 64
+metrics:
+  target_return: 475

@@ -1,0 +1,90 @@
+"""REINFORCE and A2C: Monte Carlo returns, the carry of open episodes, the replay variant,
+checkpoints, and learning CartPole-v1 (the tiny runs per network x action type are in test_e2e.py)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Categorical
+
+from conftest import TINY, compose_config, run_config
+from unified.algorithms.reinforce import Reinforce, monte_carlo_returns
+from unified.errors import UserError
+
+STOP_AT_475 = ["train.stop_at_target=eval", "checkpoint.every=1000000", "progress=none", "seed=0"]
+
+
+def test_monte_carlo_returns_match_a_hand_computation():
+    gamma = 0.9
+    # env 0: an episode ends at t=1, the next one is still open at the batch end; env 1: ends at t=3
+    reward = torch.tensor([[1.0, 2.0, 3.0, 4.0], [1.0, 1.0, 1.0, 1.0]]).unsqueeze(-1)
+    done = torch.tensor([[False, True, False, False], [False, False, False, True]]).unsqueeze(-1)
+    returns, complete = monte_carlo_returns(reward, done, gamma)
+    expected = torch.tensor([
+        [1 + gamma * 2, 2, 3 + gamma * 4, 4],  # the last two: a partial sum of the open episode
+        [1 + gamma + gamma**2 + gamma**3, 1 + gamma + gamma**2, 1 + gamma, 1],
+    ])
+    torch.testing.assert_close(returns.squeeze(-1), expected)
+    assert complete.tolist() == [[True, True, False, False], [True, True, True, True]]
+
+
+def _batch(algo: Reinforce, dones: list[list[int]], steps: int) -> TensorDict:
+    """A [envs, steps] batch with the actor's actions, reward 1 and done at the given steps."""
+    envs = len(dones)
+    td = TensorDict({"observation": torch.randn(envs, steps, 4)}, batch_size=[envs, steps])
+    with torch.no_grad():
+        algo.actor(td)
+    done = torch.zeros(envs, steps, 1, dtype=torch.bool)
+    for env, ts in enumerate(dones):
+        done[env, ts] = True
+    td.set("next", TensorDict({"observation": torch.randn(envs, steps, 4), "reward": torch.ones(envs, steps, 1),
+                               "done": done, "terminated": done.clone()}, batch_size=[envs, steps]))
+    return td
+
+
+def test_reinforce_learns_each_finished_step_once_and_carries_open_episodes():
+    cfg = compose_config(["algo=reinforce", "network=mlp"])
+    algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+    # env 0 ends an episode at t=1; env 1 runs on: steps 0-1 of env 0 are learned, the rest waits
+    first = algo.update(_batch(algo, [[1], []], 4))
+    assert first["learned_steps"] == 2 and algo.carry.shape == (2, 4)
+    # env 0 ends again at t=3 of this batch (7 of the carried sequence), env 1 at t=2 (6)
+    second = algo.update(_batch(algo, [[3], [2]], 4))
+    assert second["learned_steps"] == 6 + 7  # env 0: steps 2-7, env 1: steps 0-6
+    assert algo.carry.shape == (2, 1) and algo.carry_learned.tolist() == [[True], [False]]  # env 1's open step 7
+    idle = algo.update(_batch(algo, [[], []], 4))  # nothing finished: no gradient step
+    assert idle["learned_steps"] == 0 and math.isnan(idle["loss_actor"])
+
+
+def test_a2c_replay_refuses_an_lstm(tmp_path):
+    with pytest.raises(UserError, match="network=mlp"):
+        run_config(["algo=a2c", "algo.replay=true", "network=lstm", "env=cartpole", *TINY], tmp_path / "run")
+
+
+@pytest.mark.parametrize("network, env", [("mlp", ["env=cartpole"]), ("cnn", ["env=catch"]),
+                                          ("mlp", ["env=gym", "env.id=Pendulum-v1", "env.num_envs=4"])], ids=["discrete-mlp", "discrete-cnn", "continuous-mlp"])
+def test_a2c_replay_tiny_run(tmp_path, network, env):
+    summary = run_config(["algo=a2c", "algo.replay=true", "algo.learning_starts=64", f"network={network}", *env, *TINY], tmp_path / "run")
+    assert summary["frames"] >= 512
+    updates = (tmp_path / "run" / "updates.csv").read_text()
+    assert "loss_objective" in updates.splitlines()[0]  # it did learn from its own buffer
+
+
+@pytest.mark.parametrize("algo", ["reinforce", "a2c"])
+def test_checkpoint_resume_continues_the_run(tmp_path, algo):
+    overrides = [f"algo={algo}", "env=cartpole", *TINY]
+    run_config(overrides, tmp_path / "run")
+    summary = run_config([*overrides[:-len(TINY)], *TINY[1:], "train.frames=1024", "resume=true"], tmp_path / "run")
+    assert summary["frames"] >= 1024
+
+
+@pytest.mark.learning
+@pytest.mark.parametrize("experiment, frames", [("cartpole_reinforce", 60_000), ("cartpole_a2c", 50_000)])
+def test_reaches_475_on_cartpole_v1(tmp_path, experiment, frames):
+    """Budgets ~2x the frames seeds 0-2 needed while tuning (REINFORCE 20-27k, A2C 8-20k)."""
+    summary = run_config([f"experiment={experiment}", f"train.frames={frames}", "eval.every=2048", *STOP_AT_475], tmp_path / "run")
+    assert summary["eval"]["max_episode_return"] >= 475, summary["eval"]
+    assert summary["target_return"]["eval"] is not None and summary["frames"] < frames  # stopped by the target

@@ -1,0 +1,121 @@
+"""Advantage Actor-Critic: the policy gradient with a learned critic's advantage.
+
+Mnih et al., "Asynchronous Methods for Deep Reinforcement Learning", 2016 (its synchronous form);
+thesis section 2.2 and Algorithm 3 (section 3.3). TorchRL pieces: `A2CLoss` (-log pi(a|s) * A,
+the critic's value loss, an entropy bonus), `GAE` / `TD0Estimator` for the advantage,
+`make_actor` from ppo.py, a `TensorDictReplayBuffer` for the thesis's variant.
+
+- `replay=false` (default), the standard on-policy form: each batch [num_envs, T] gives the
+  advantages by GAE along time (lmbda=1: n-step returns bootstrapped from V at the batch end),
+  then one gradient step on the whole batch. Works with mlp, cnn and lstm networks.
+- `replay=true`, the thesis's Algorithm 3: every transition goes into a replay buffer, and each
+  gradient step learns from a random minibatch of it with the TD(0) advantage
+  A = r + gamma V(s') - V(s) (no importance correction for the older policies, as in the
+  thesis). Single sampled transitions carry no sequence for an LSTM, so it needs mlp or cnn.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives import A2CLoss
+from torchrl.objectives.value import GAE, TD0Estimator
+
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
+from unified.algorithms.ppo import PPO, make_actor
+from unified.errors import UserError
+from unified.networks import build_network, is_recurrent
+
+REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"))
+
+
+@dataclass
+class A2CConfig(AlgoConfig):
+    name: str = "a2c"
+    lr: float = 1e-3
+    steps_per_batch: int = 16  # env steps per env per batch (on-policy: the n of n-step returns)
+    lmbda: float = 1.0  # GAE lambda (on-policy); 1: n-step returns, < 1 trades variance for bias
+    entropy_coeff: float = 0.0  # entropy bonus weight
+    critic_coeff: float = 0.5  # value loss weight
+    normalize_advantage: bool = False  # standardize advantages over each gradient step's transitions
+    max_grad_norm: float = 0.5
+    replay: bool = False  # true: thesis Algorithm 3, minibatches sampled from a replay buffer (mlp/cnn)
+    buffer_size: int = 100_000  # replay: buffer capacity (transitions)
+    batch_size: int = 50  # replay: transitions per gradient step
+    updates_per_batch: int = 4  # replay: gradient steps after each collected batch
+    learning_starts: int = 500  # replay: frames of uniformly random actions before learning starts
+
+
+@ALGORITHMS.register("a2c", config=A2CConfig)
+class A2C(Algorithm):
+    config_class = A2CConfig
+    networks = ("mlp", "cnn", "lstm")  # lstm only with replay=false (checked in __init__)
+
+    @staticmethod
+    def on_policy() -> bool:
+        # True even with replay=true: a staticmethod cannot see the config, and False would make
+        # the experiment build a buffer for every A2C run; so the replay variant owns its buffer
+        # (self.buffer). That buffer is not checkpointed: a resumed run refills it, learning
+        # again once it holds `learning_starts` transitions.
+        return True
+
+    def __init__(self, cfg: A2CConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+        self.recurrent = is_recurrent(network_cfg)
+        if cfg.replay and self.recurrent:
+            raise UserError("algo=a2c algo.replay=true samples single transitions, which an LSTM cannot use; use network=mlp|cnn or algo.replay=false")
+        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
+        self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
+        self.collect_policy = self.actor
+        if cfg.replay:
+            self.advantage = TD0Estimator(gamma=cfg.gamma, value_network=self.critic)
+            self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size, device=device), batch_size=cfg.batch_size)
+        else:
+            # as in PPO: a recurrent critic's values come from whole sequences first (_sequence_values)
+            self.advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None if self.recurrent else self.critic, average_gae=False)
+            self.buffer = None
+        self.loss = A2CLoss(self.actor, self.critic, entropy_bonus=cfg.entropy_coeff > 0, entropy_coeff=cfg.entropy_coeff,
+                            critic_coeff=cfg.critic_coeff, loss_critic_type="l2")
+        self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
+        self.loss_keys = ["loss_objective", "loss_critic", *(["loss_entropy"] if cfg.entropy_coeff > 0 else [])]
+
+    _sequence_values = PPO._sequence_values  # V(s_t), V(s_t+1) of a recurrent critic over each env's sequence
+
+    @property
+    def init_random_frames(self) -> int:
+        return self.cfg.learning_starts if self.cfg.replay else 0
+
+    def modules(self):
+        return {"actor": self.actor, "critic": self.critic}
+
+    def optimizers(self):
+        return {"optimizer": self.optimizer}
+
+    def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
+        if not self.cfg.replay:
+            return self._step(batch)
+        self.buffer.extend(batch.select(*REPLAY_KEYS).reshape(-1))
+        if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
+            # the same columns as a learning step (updates.csv takes its header from the first row)
+            return dict.fromkeys([*self.loss_keys, "grad_norm"], float("nan"))
+        logs = [self._step(self.buffer.sample()) for _ in range(self.cfg.updates_per_batch)]
+        return {k: sum(log[k] for log in logs) / len(logs) for k in logs[0]}
+
+    def _step(self, td: TensorDictBase) -> dict[str, float]:
+        """One gradient step on `td`: a batch [num_envs, T] (on-policy) or a sampled minibatch [B]."""
+        with torch.no_grad():
+            if self.recurrent:
+                self._sequence_values(td)
+            self.advantage(td)
+        if self.cfg.normalize_advantage:
+            adv = td["advantage"]
+            td.set("advantage", (adv - adv.mean()) / (adv.std() + 1e-8))
+        with set_recurrent_mode(self.recurrent):
+            out = self.loss(td)
+        loss = sum(out[k] for k in self.loss_keys)
+        grad_norm = clip_and_step(loss, list(self.loss.parameters()), self.optimizer, self.cfg.max_grad_norm)
+        return {**{k: float(out[k].detach()) for k in self.loss_keys}, "grad_norm": grad_norm}

@@ -1,0 +1,151 @@
+"""REINFORCE: the likelihood-ratio policy gradient with Monte Carlo returns.
+
+Williams, "Simple statistical gradient-following algorithms for connectionist reinforcement
+learning", 1992. TorchRL pieces: `ReinforceLoss` (-log pi(a|s) * advantage, plus the baseline's
+value loss), `reward2go` (the discounted return-to-go, restarting at every episode end), and
+`make_actor` from ppo.py (Categorical / TanhNormal policy). Thesis Algorithm 2 (section 3.3);
+`network=lstm` is its REINFORCE+LSTM.
+
+Why a carry: a Monte Carlo return G_t needs every reward up to the end of t's episode, but a
+collected batch [num_envs, T] cuts episodes at both ends. Each update therefore appends the
+new batch to the steps still waiting from earlier batches (per env, along time), learns from
+every step whose episode has ended by now (its G_t is exact, never a truncated sum), exactly
+once, and carries the rest over. No step is bootstrapped or cut short, so the gradient is the
+plain REINFORCE one; a step of an episode spanning several batches is learned one or more
+updates after it was collected (slightly off-policy, like any batched REINFORCE). The carry is
+not checkpointed: a resumed run starts its envs afresh, so the open episodes end there anyway.
+
+`baseline=true` subtracts a learned V(s) (trained towards G_t) from G_t: same expected gradient,
+lower variance (Williams 1992); `baseline=false` is the thesis's plain form (b(s) = 0). The
+baseline has its own Adam and gradient clip: its squared errors grow with the returns, and in a
+joint clip they would shrink the policy's step (measured: REINFORCE+LSTM on CartPole stalled).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives import ReinforceLoss
+from torchrl.objectives.value.functional import reward2go
+
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
+from unified.algorithms.ppo import make_actor
+from unified.networks import build_network, is_recurrent
+
+NAN = float("nan")
+
+
+@dataclass
+class ReinforceConfig(AlgoConfig):
+    name: str = "reinforce"
+    lr: float = 1e-3
+    steps_per_batch: int = 64  # env steps per env between updates; open episodes wait for the next ones
+    baseline: bool = True  # subtract a learned V(s) from the return; false: the thesis's plain REINFORCE
+    normalize_advantage: bool = True  # standardize the advantages over each update's steps
+    max_carry: int = 4096  # steps per env kept while their episode is open; older ones are dropped (no time limit)
+    max_grad_norm: float = 1.0
+
+
+def monte_carlo_returns(reward: torch.Tensor, done: torch.Tensor, gamma: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Discounted return-to-go along dim -2 of [envs, T, 1] and where it is exact.
+
+    `reward2go` restarts the sum after every done; after a row's last done the episode is still
+    open and its sum is cut short: `complete` ([envs, T], bool) is False there.
+    """
+    returns = reward2go(reward, done, gamma, time_dim=-2)
+    ends_later = done.squeeze(-1).flip(-1).cummax(-1).values.flip(-1)  # a done at this step or after it
+    return returns, ends_later
+
+
+class ZeroValue(nn.Module):
+    """b(s) = 0: REINFORCE without a baseline, through the same loss (ReinforceLoss needs a critic)."""
+
+    def __init__(self, obs_dims: int):
+        super().__init__()
+        self.obs_dims = obs_dims
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        return observation.new_zeros(*observation.shape[: observation.ndim - self.obs_dims], 1)
+
+
+@ALGORITHMS.register("reinforce", config=ReinforceConfig)
+class Reinforce(Algorithm):
+    config_class = ReinforceConfig
+    networks = ("mlp", "cnn", "lstm")
+
+    @staticmethod
+    def on_policy() -> bool:
+        return True
+
+    def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+        self.recurrent = is_recurrent(network_cfg)
+        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
+        if cfg.baseline:
+            self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)
+        else:
+            self.critic = TensorDictModule(ZeroValue(len(observation_shape)), in_keys=["observation"], out_keys=["state_value"])
+        self.collect_policy = self.actor
+        self.loss = ReinforceLoss(self.actor, self.critic, loss_critic_type="l2", reduction="none")
+        self.actor_optimizer = make_adam(self.actor.parameters(), cfg.lr)
+        self.critic_optimizer = make_adam(self.critic.parameters(), cfg.lr) if cfg.baseline else None
+        self.carry: Optional[TensorDictBase] = None  # [envs, L] steps of still-open episodes (and learned ones before them)
+        self.carry_learned: Optional[torch.Tensor] = None  # [envs, L] which of those were learned already
+
+    def modules(self):
+        return {"actor": self.actor, "critic": self.critic}
+
+    def optimizers(self):
+        return {"actor": self.actor_optimizer, **({"critic": self.critic_optimizer} if self.cfg.baseline else {})}
+
+    def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
+        cfg = self.cfg
+        fresh = torch.zeros(batch.shape, dtype=torch.bool, device=batch.device)
+        if self.carry is None:
+            data, learned = batch, fresh
+        else:
+            data, learned = torch.cat([self.carry, batch], dim=1), torch.cat([self.carry_learned, fresh], dim=1)
+        returns, complete = monte_carlo_returns(data["next", "reward"], data["next", "done"], cfg.gamma)
+        learn = complete & ~learned
+        self._keep_open(data, complete)
+        n = int(learn.sum())
+        if n == 0:  # the same columns as a learning step (updates.csv takes its header from the first row)
+            return {"loss_actor": NAN, "loss_value": NAN, "learned_steps": 0.0, "grad_norm": NAN}
+
+        data.set("value_target", returns)
+        # an LSTM needs each env's whole sequence (the mask picks the steps); an MLP only the steps
+        td, mask = (data, learn) if self.recurrent else (data[learn], None)
+        with torch.no_grad(), set_recurrent_mode(self.recurrent):
+            advantage = td["value_target"] - self.critic(td.select(*self.critic.in_keys, strict=False))["state_value"]
+        if cfg.normalize_advantage and n > 1:
+            chosen = advantage[mask] if mask is not None else advantage
+            advantage = (advantage - chosen.mean()) / (chosen.std() + 1e-8)
+        td.set("advantage", advantage)
+        with set_recurrent_mode(self.recurrent):
+            out = self.loss(td)
+        loss_actor, loss_value = _mean(out["loss_actor"], mask), _mean(out["loss_value"], mask)
+        grad_norm = clip_and_step(loss_actor, list(self.actor.parameters()), self.actor_optimizer, cfg.max_grad_norm)
+        if cfg.baseline:
+            clip_and_step(loss_value, list(self.critic.parameters()), self.critic_optimizer, cfg.max_grad_norm)
+        return {"loss_actor": float(loss_actor.detach()), "loss_value": float(loss_value.detach()),
+                "learned_steps": float(n), "grad_norm": grad_norm}  # the policy's gradient norm
+
+    def _keep_open(self, data: TensorDictBase, complete: torch.Tensor) -> None:
+        """Carries the steps from the first open one of any env on (all envs share the time dim)."""
+        width = data.shape[1]
+        open_at = torch.where(complete, width, torch.arange(width, device=complete.device))  # first open step per env
+        start = max(int(open_at.min()), width - self.cfg.max_carry)
+        if start >= width:
+            self.carry = self.carry_learned = None
+        else:
+            self.carry, self.carry_learned = data[:, start:], complete[:, start:]  # complete steps are learned now
+
+
+def _mean(x: torch.Tensor, mask: Optional[torch.Tensor]) -> torch.Tensor:
+    return x.mean() if mask is None else x[mask].mean()
