@@ -11,9 +11,12 @@ import pytest
 from conftest import TINY, run_config
 from unified.algorithms import ALGORITHMS
 
-# One small env per action type.
+# One small env per action type, and a pixel one for the CNN (Catch at the Nature CNN's smallest
+# screen; Pendulum rendered to 36x36 grey frames).
 ENVS = {"discrete": ["env=cartpole"], "continuous": ["env=gym", "env.id=Pendulum-v1", "env.num_envs=4"]}
-NETWORKS = ["mlp", "lstm"]
+PIXEL_ENVS = {"discrete": ["env=catch", "env.size=36", "env.num_envs=4"],
+              "continuous": ["env=gym", "env.id=Pendulum-v1", "env.num_envs=2", "env.pixels=true", "env.image_size=36"]}
+NETWORKS = ["mlp", "lstm", "cnn"]
 
 
 def cases():
@@ -27,13 +30,16 @@ def cases():
                 continue
             for network in NETWORKS:
                 if network in cls.networks:
-                    yield pytest.param(entry.name, env, network, id=f"{entry.name}-{action}-{network}")
+                    yield pytest.param(entry.name, PIXEL_ENVS[action] if network == "cnn" else env, network,
+                                       id=f"{entry.name}-{action}-{network}")
 
 
 @pytest.mark.parametrize("algo,env,network", list(cases()))
 def test_tiny_run_writes_metrics_and_summary(tmp_path, algo, env, network):
     run_dir = tmp_path / "run"
     overrides = [f"algo={algo}", f"network={network}", *env, *TINY]
+    if network == "cnn":
+        overrides.append("network.hidden=[64]")
     if not ALGORITHMS[algo].target.on_policy():
         overrides.append("algo.learning_starts=64")  # so that the tiny budget reaches the updates
     summary = run_config(overrides, run_dir)
