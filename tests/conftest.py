@@ -31,6 +31,16 @@ def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.Completed
     return subprocess.run([UNIFIED_RUN, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
+def step_envs(env, *actions: int):
+    """One step of every env of a native batched env with these actions: (reward, terminated,
+    truncated, observation) of the step, each without the trailing singleton dim."""
+    import torch
+    from tensordict import TensorDict
+
+    out = env.step(TensorDict({"action": torch.tensor(actions)}, batch_size=env.batch_size))["next"]
+    return out["reward"].squeeze(-1), out["terminated"].squeeze(-1), out["truncated"].squeeze(-1), out["observation"]
+
+
 @pytest.fixture
 def tiny():
     return list(TINY)

@@ -11,6 +11,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from conftest import TINY, compose_config, run_config
+from conftest import step_envs as step  # one step of every env
 from unified.envs import make_env
 from unified.envs.catch import CatchEnv
 from unified.errors import UserError
@@ -25,10 +26,6 @@ def small_env(num_envs=2, **kwargs) -> CatchEnv:
     return env
 
 
-def step(env: CatchEnv, *actions: int):
-    """One step of every env with these actions (the state lives in the env; only the action is read)."""
-    out = env.step(TensorDict({"action": torch.tensor(actions)}, batch_size=env.batch_size))["next"]
-    return out["reward"].squeeze(-1), out["terminated"].squeeze(-1), out["truncated"].squeeze(-1), out["observation"]
 
 
 @pytest.mark.parametrize("num_envs", [1, 4])

@@ -11,6 +11,7 @@ from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from conftest import TINY, compose_config, run_config
+from conftest import step_envs as step  # one step of every env
 from unified.envs import make_env
 from unified.envs.driving import GREY, CAR, DrivingConfig, DrivingEnv
 from unified.errors import UserError
@@ -25,9 +26,6 @@ def make(num_envs=1, seed=0, **fields) -> DrivingEnv:
     return env
 
 
-def step(env: DrivingEnv, *actions: int):
-    out = env.step(TensorDict({"action": torch.tensor(actions)}, batch_size=env.batch_size))["next"]
-    return out["reward"].squeeze(-1), out["terminated"].squeeze(-1), out["truncated"].squeeze(-1), out["observation"]
 
 
 @pytest.mark.parametrize("num_envs", [1, 3])

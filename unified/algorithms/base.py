@@ -75,15 +75,16 @@ class Algorithm(ABC):
 
     @property
     def init_random_frames(self) -> int:
-        return 0
+        """Frames of uniformly random actions before the policy acts (off-policy: `learning_starts`)."""
+        return 0 if self.on_policy() else self.cfg.learning_starts
 
     @abstractmethod
     def update(self, batch: TensorDictBase, replay_buffer: Optional[ReplayBuffer]) -> dict[str, float]:
         """Learns from one collected batch [num_envs, T]; returns scalars to log (losses, ...)."""
 
     def replay_buffer_size(self) -> int:
-        """Transitions kept by an off-policy algorithm's replay buffer (0: none)."""
-        return 0
+        """Transitions kept by the experiment's replay buffer (off-policy: `buffer_size`; 0: none)."""
+        return 0 if self.on_policy() else self.cfg.buffer_size
 
     @abstractmethod
     def modules(self) -> dict[str, torch.nn.Module]:

@@ -89,13 +89,6 @@ class OffPolicyActorCritic(Algorithm):
         out = self.loss(sample)
         return {key: out[key] for key in self.LOSS_GROUPS}
 
-    @property
-    def init_random_frames(self) -> int:
-        return self.cfg.learning_starts
-
-    def replay_buffer_size(self) -> int:
-        return self.cfg.buffer_size
-
     def modules(self):
         return {"loss": self.loss}  # the online and target networks (and SAC's alpha)
 

@@ -82,13 +82,6 @@ class DQN(Algorithm):
         self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
         self.frames_seen = 0
 
-    @property
-    def init_random_frames(self) -> int:
-        return self.cfg.learning_starts
-
-    def replay_buffer_size(self) -> int:
-        return self.cfg.buffer_size
-
     def modules(self):
         return {"loss": self.loss}  # holds the Q-network and its target copy
 
