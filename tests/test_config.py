@@ -26,7 +26,7 @@ def test_every_option_composes(group, option):
     assert cfg[group].name, f"{group}={option} has no name"
 
 
-@pytest.mark.parametrize("preset", options("experiment"))
+@pytest.mark.parametrize("preset", [o for o in options("experiment") if not o.startswith("thesis_")])  # thesis_*: test_thesis_configs.py
 def test_every_experiment_preset_composes_and_sets_its_groups(preset):
     cfg = compose_config([f"experiment={preset}"])
     env, algo = preset.rsplit("_", 1)
