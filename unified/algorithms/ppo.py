@@ -84,6 +84,10 @@ class PPO(Algorithm):
             critic_coeff=cfg.critic_coeff,
             normalize_advantage=cfg.normalize_advantage,
             loss_critic_type="l2",
+            # no target networks here, so the modules are called directly: skipping the functional
+            # parameter swap (and the unlogged explained variance) measured ~16% off each gradient step
+            functional=False,
+            log_explained_variance=False,
         )
         self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
 
