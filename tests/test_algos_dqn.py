@@ -1,0 +1,45 @@
+"""DQN's target network lags by the hard-update rule: frozen between updates, a copy at each."""
+
+from __future__ import annotations
+
+import torch
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+
+from unified.algorithms import ALGORITHMS
+from unified.config import compose_config
+from unified.envs import make_env
+
+CPU = torch.device("cpu")
+
+
+def test_hard_target_update_copies_every_interval_and_is_frozen_in_between():
+    interval = 3
+    cfg = compose_config(["experiment=cartpole_dqn", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32",
+                          f"algo.target_update_interval={interval}", "env.num_envs=2"])
+    env = make_env(cfg.env, 2, CPU, 0)
+    agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32)
+    batch = env.rollout(32, agent.collect_policy)
+    loss = agent.loss
+
+    def weights(params):
+        return {k: v.detach().clone() for k, v in params.items(True, True) if k[-1] == "weight"}
+
+    target_at_start = weights(loss.target_value_network_params)
+    for step in range(1, 2 * interval + 1):
+        agent.update(batch, buffer)  # one gradient step each
+        online, target = weights(loss.value_network_params), weights(loss.target_value_network_params)
+        for key in online:
+            if step % interval == 0:
+                assert torch.equal(target[key], online[key]), f"step {step}: the target is not a copy"
+            else:
+                assert not torch.equal(target[key], online[key]), f"step {step}: the target follows the online net"
+        if step < interval:
+            assert all(torch.equal(target[k], target_at_start[k]) for k in target)  # frozen until the first update
+
+
+def test_without_a_target_network_the_loss_bootstraps_from_the_online_net():
+    cfg = compose_config(["algo=dqn", "algo.target_network=false", "env=cartpole"])
+    env = make_env(cfg.env, 1, CPU, 0)
+    agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU)
+    assert agent.target_updater is None and not agent.loss.delay_value
