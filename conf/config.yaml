@@ -11,9 +11,6 @@ defaults:
   - override hydra/job_logging: stdout   # no log file in the run folder; our output goes to the terminal
   - _self_
 
-train:
-  frames: 100000
-
 hydra:
   output_subdir: null      # the resolved config is written by unified itself (config.yaml), never over an earlier run
   run:
@@ -33,7 +30,7 @@ hydra:
       Usage: unified-run [group=option ...] [key=value ...]     sweep: unified-run -m algo=ppo,dqn seed=0,1,2
     footer: |
       Budgets: train.frames=INT train.seconds=FLOAT train.episodes=INT (whichever comes first).
-      Other keys: mode=train|eval  checkpoint.load=PATH  resume=true  device=cpu|cuda|auto  seed=INT
+      Other keys: mode=train|eval|record  record.frames=INT  checkpoint.load=PATH  resume=true  device=cpu|cuda|auto  seed=INT
       Presets: experiment=NAME (conf/experiment/) sets env, algo, network and their tuned values at once.
       Show the composed config: unified-run [overrides] --cfg job
     template: |
