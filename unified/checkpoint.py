@@ -36,19 +36,20 @@ def save_checkpoint(run_dir: Path, frames: int, meta: dict, state: dict, replay_
     torch.save(state, tmp / "state.pt")
     if replay_buffer is not None and len(replay_buffer) > 0:
         replay_buffer.dumps(tmp / "buffer")
-    _fsync_dir(tmp)
+    fsync_path(tmp)
     if final.exists():  # same frame count saved twice (e.g. end of a resumed run): replace it
         shutil.rmtree(final)
     os.replace(tmp, final)
     latest_tmp = root / f".{LATEST}.tmp{os.getpid()}"
     latest_tmp.write_text(name)
     os.replace(latest_tmp, root / LATEST)
-    _fsync_dir(root)
+    fsync_path(root)
     _prune(root, keep, newest=name)
     return final
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_path(path: Path) -> None:
+    """Flushes a file's or a folder's entries to disk (atomic writes: before and after the rename)."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)

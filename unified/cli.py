@@ -34,7 +34,8 @@ def _task(cfg: DictConfig):
         if hydra_cfg.mode == RunMode.MULTIRUN:
             raise  # the sweep reports it once all jobs are done
         _fail(str(err))
-    print(format_table([summary]))
+    # mode=record returns the dataset's statistics table (thesis Tables 4, 7, 9); the others, the results table
+    print(summary["table"] if "table" in summary else format_table([summary]))
     print(f"run folder: {run_dir}")
     return summary
 

@@ -22,6 +22,7 @@ CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")  # the repo's co
 class Mode(str, Enum):
     train = "train"  # learn, evaluating and checkpointing along the way
     eval = "eval"  # only run the policy of checkpoint.load (the thesis's --run)
+    record = "record"  # roll out the policy of checkpoint.load into a demonstration dataset (the thesis's --record)
 
 
 class Device(str, Enum):
@@ -66,6 +67,11 @@ class CheckpointConfig:
 
 
 @dataclass
+class RecordConfig:
+    frames: int = 100_000  # mode=record: env interactions to record (all envs together; rounded up to a multiple of env.num_envs)
+
+
+@dataclass
 class MetricsConfig:
     name: str = "thesis"
     window: int = 1_000  # interactions of one env stream per reward window (thesis 4.1)
@@ -81,6 +87,7 @@ class LoggerConfig:
     name: str = "csv"
     rerun: bool = False  # write a Rerun recording (recording.rrd) of the learning curves
     spawn: bool = False  # also open a live Rerun viewer (never in tests or CI)
+    replay_every: int = 0  # frames between greedy replay episodes drawn into recording.rrd (needs rerun); 0: none
 
 
 @dataclass
@@ -93,6 +100,7 @@ class Config:
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    record: RecordConfig = field(default_factory=RecordConfig)
     mode: Mode = Mode.train
     seed: int = 0  # seeds torch, numpy, random and the envs
     device: Device = Device.cpu

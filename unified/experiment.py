@@ -88,6 +88,8 @@ class Experiment:
         action_spec = env.action_spec_unbatched
         check_supported(algo_cls, cfg.algo.name, cfg.network.name, cfg.env.name, action_spec)
         self.algo: Algorithm = algo_cls(cfg.algo, cfg.network, self.obs_shape, action_spec.to(self.device), self.device)
+        if self.algo.demonstrations is not None:  # IL: the dataset must fit this env (observation dtype included)
+            self.algo.demonstrations.check(self.obs_shape, action_spec, env.observation_spec["observation"].dtype)
         self.env = with_policy_transforms(env, self.algo.collect_policy)
         eval_env = make_env(cfg.env, cfg.env.eval_num_envs, self.device, cfg.seed + EVAL_SEED_OFFSET)
         self.eval_env = with_policy_transforms(eval_env, self.algo.collect_policy)
@@ -110,6 +112,7 @@ class Experiment:
         self.next_checkpoint = cfg.checkpoint.every
         self.episode_returns = torch.zeros(self.num_envs, dtype=torch.float64)
         self.loggers: list[Logger] = []
+        self._replayer = None  # logger.replay_every: built at the first replay (unified/replay.py)
 
     # ------------------------------------------------------------------ identity / checkpoints
     def meta(self) -> dict:
@@ -210,6 +213,8 @@ class Experiment:
         if resume:
             for logger, position in zip(self.loggers, self._logger_positions):
                 logger.rewind(position)
+        replay_every = OmegaConf.select(cfg, "logger.replay_every", default=0) or 0  # replays: see _log_replay
+        self.next_replay = (self.frames // replay_every + 1) * replay_every if replay_every > 0 and cfg.logger.rerun else None
 
         frames_per_batch = self.algo.frames_per_batch(self.num_envs)
         random_frames = max(0, self.algo.init_random_frames - self.frames)
@@ -252,6 +257,8 @@ class Experiment:
                 scalars = {"fps": batch.numel() / (learned - start), **scalars}
                 if returns:
                     scalars["episode_return"] = float(np.mean(returns))
+                    if self.algo.reference_return:  # IL: as a share of the demonstrations' mean episode return
+                        scalars["return_vs_demonstrations"] = scalars["episode_return"] / self.algo.reference_return
                 for logger in self.loggers:
                     logger.log_scalars(self.frames, self.seconds, scalars)
 
@@ -260,6 +267,10 @@ class Experiment:
                     self._log_eval()
                     while self.next_eval <= self.frames:
                         self.next_eval += cfg.eval.every
+                if self.next_replay is not None and self.frames >= self.next_replay:
+                    self._log_replay()
+                    while self.next_replay <= self.frames:
+                        self.next_replay += replay_every
                 if self.frames >= self.next_checkpoint and self.budget_left():
                     self.save()
                     while self.next_checkpoint <= self.frames:
@@ -291,6 +302,23 @@ class Experiment:
         for logger in self.loggers:
             logger.log_window("eval", window)
 
+    def _log_replay(self) -> None:
+        """logger.replay_every: one greedy episode (unified/replay.py), from the same start state each
+        time, handed to the loggers that draw replays. Outside the training clock, and the RNG states
+        are put back, so a run with replays learns exactly as one without."""
+        from unified.replay import Replayer
+
+        if self._replayer is None:
+            self._replayer = Replayer.build(self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET)
+        rng = torch.get_rng_state(), np.random.get_state(), random.getstate()
+        self._replayer.reseed()
+        episode = self._replayer.episode(max_steps=self.cfg.eval.steps)  # at most an evaluation's length
+        torch.set_rng_state(rng[0])
+        np.random.set_state(rng[1])
+        random.setstate(rng[2])
+        for logger in self.loggers:
+            logger.log_replay(self.frames, self.seconds, episode)
+
     # ------------------------------------------------------------------ results
     def summary(self) -> dict:
         return {
@@ -308,7 +336,24 @@ class Experiment:
                      "last_episode_return": None if self.last_eval is None else self.last_eval.episode_return,
                      "max_episode_return": self.max_eval_return, "evaluations": self.evaluations},
             "target_return": self.target.summary(),
+            **self._versus_demonstrations(),
         }
+
+    def _versus_demonstrations(self) -> dict:
+        """IL runs: the dataset's rewards beside the run's, and the run's as shares of them (thesis 4.1)."""
+        demos = self.algo.demonstrations
+        if demos is None or not demos.stats:
+            return {}
+        episode, window = demos.stats["episodes"]["average_reward"], demos.stats["windows"]["average_reward"]
+        best_window = self.best_train.summary().get("max_reward")
+
+        def share(value, of):
+            return None if value is None or not of else value / of
+
+        return {"demonstrations": {"dataset": str(demos.path), "average_episode_reward": episode, "average_window_reward": window,
+                                   "max_reward_share": share(best_window, window),
+                                   "max_eval_episode_return_share": share(self.max_eval_return, episode),
+                                   "last_eval_episode_return_share": share(None if self.last_eval is None else self.last_eval.episode_return, episode)}}
 
     def write_summary(self, summary: dict) -> None:
         tmp = self.run_dir / ".summary.json.tmp"
@@ -324,6 +369,24 @@ class Experiment:
         summary = self.summary()
         self.write_summary(summary)
         return summary
+
+    def record(self) -> dict:
+        """mode=record: the loaded policy, greedy as in evaluation, rolled out on the training env
+        (env.num_envs copies) into RUN_DIR/dataset, with its statistics (unified/datasets.py)."""
+        from unified.datasets import describe_action_spec, describe_observation, record_demonstrations
+
+        info = {"env": self.cfg.env.name, "demonstrator": self.cfg.algo.name, "network": self.cfg.network.name,
+                "checkpoint": str(self.cfg.checkpoint.load), "seed": self.cfg.seed,
+                "observation": describe_observation(self.obs_shape, self.env.observation_spec["observation"].dtype),
+                "action": describe_action_spec(self.algo.action_spec.cpu()),
+                "env_config": OmegaConf.to_container(self.cfg.env, resolve=True)}
+        mode = self.cfg.progress.value if hasattr(self.cfg.progress, "value") else self.cfg.progress
+        progress = Progress(mode, self.cfg.record.frames, f"record {self.cfg.algo.name} {self.cfg.env.name}")
+        try:
+            return record_demonstrations(self.env, self.algo.collect_policy, self.cfg.record.frames, self.run_dir, info,
+                                         self.cfg.metrics.window, self.device, progress)
+        finally:
+            progress.close()
 
 
 def _episode_returns(rewards: torch.Tensor, dones: torch.Tensor, running: Optional[torch.Tensor] = None) -> list[float]:
@@ -393,6 +456,10 @@ def validate(cfg: DictConfig) -> None:
             raise UserError(f"{key}={value} must be positive; pass a value above 0")
     if cfg.eval.every < 0:
         raise UserError(f"eval.every={cfg.eval.every} must be >= 0 (0 turns evaluation off)")
+    replay_every = OmegaConf.select(cfg, "logger.replay_every", default=0) or 0
+    if replay_every < 0 or (replay_every > 0 and not cfg.logger.rerun):
+        raise UserError(f"logger.replay_every={replay_every} needs logger=rerun and a value >= 0 (0: no replays); "
+                        "pass logger=rerun logger.replay_every=FRAMES")
     stop_at = getattr(cfg.train.stop_at_target, "value", cfg.train.stop_at_target)
     if stop_at != "none" and cfg.metrics.target_return is None:
         raise UserError(f"train.stop_at_target={stop_at} needs a target: pass metrics.target_return=VALUE (e.g. 475 on CartPole-v1)")
@@ -400,6 +467,11 @@ def validate(cfg: DictConfig) -> None:
         raise UserError("train.stop_at_target=eval needs evaluations: pass eval.every=FRAMES above 0")
     if getattr(cfg.mode, "value", cfg.mode) == "eval" and not cfg.checkpoint.load:
         raise UserError("mode=eval needs a policy: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
+    if getattr(cfg.mode, "value", cfg.mode) == "record":
+        if not cfg.checkpoint.load:
+            raise UserError("mode=record needs a trained policy to record: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
+        if cfg.record.frames <= 0 or cfg.resume:
+            raise UserError(f"mode=record needs record.frames above 0 (got {cfg.record.frames}) and a new run folder (no resume=true)")
 
 
 IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
@@ -418,6 +490,7 @@ def run_experiment(cfg: DictConfig, run_dir: Path) -> dict:
         for key in IGNORED_ON_RESUME:
             before.pop(key, None)
             now.pop(key, None)
+        now = _only_keys_in(now, before)  # a field added to the schema since the run started had its default then
         if before != now:
             diff = _first_difference(OmegaConf.to_container(before), OmegaConf.to_container(now))
             raise UserError(f"resume=true: this config differs from the run's at {diff}; resume with the run's own overrides")
@@ -433,7 +506,16 @@ def run_experiment(cfg: DictConfig, run_dir: Path) -> dict:
     mode = getattr(cfg.mode, "value", cfg.mode)
     if mode == "eval":
         return experiment.run_eval_only()
+    if mode == "record":
+        return experiment.record()
     return experiment.train(resume=cfg.resume)
+
+
+def _only_keys_in(config, reference):
+    """`config` without the keys that `reference` lacks (recursively)."""
+    if not (OmegaConf.is_dict(config) and OmegaConf.is_dict(reference)):
+        return config
+    return OmegaConf.create({k: _only_keys_in(config[k], reference[k]) for k in config if k in reference})
 
 
 def _first_difference(a, b, prefix: str = "") -> str:

@@ -5,3 +5,4 @@ defaults:
 name: rerun
 rerun: true
 spawn: false   # true also opens a live viewer
+replay_every: 0   # > 0: a greedy replay episode drawn into the recording every this many frames (docs/replays.md)

@@ -50,6 +50,14 @@ class Algorithm(ABC):
     config_class: ClassVar[type]
     networks: ClassVar[tuple[str, ...]] = ("mlp", "cnn", "lstm")  # network kinds it can use
     needs_demonstrations: ClassVar[bool] = False
+    # IL algorithms set this to their loaded dataset (unified.datasets.Demonstrations); the
+    # experiment then checks it fits the env and logs returns against the demonstrator's
+    demonstrations = None
+
+    @property
+    def reference_return(self) -> Optional[float]:
+        """The demonstrations' mean episode return (None without demonstrations)."""
+        return None if self.demonstrations is None else self.demonstrations.average_episode_reward
 
     @staticmethod
     @abstractmethod

@@ -16,6 +16,9 @@ class Logger:
     def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
         """Losses, frames/s, episode returns... once per collected batch."""
 
+    def log_replay(self, frames: int, seconds: float, episode) -> None:
+        """logger.replay_every: one greedy episode (unified/replay.py's Episode) to draw; most loggers skip it."""
+
     def position(self) -> dict:
         return {}
 

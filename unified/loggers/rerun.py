@@ -17,15 +17,26 @@ from unified.loggers.base import Logger
 from unified.metrics import Window
 
 
-def curves_blueprint() -> rrb.Blueprint:
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.TimeSeriesView(origin="/reward", name="Reward per 1000-step window"),
-            rrb.TimeSeriesView(origin="/train", name="Losses and speed"),
-        ),
-        rrb.TimePanel(timeline="train_time"),
-        collapse_panels=True,
+def curves_views() -> rrb.Container:
+    return rrb.Vertical(
+        rrb.TimeSeriesView(origin="/reward", name="Reward per 1000-step window"),
+        rrb.TimeSeriesView(origin="/train", name="Losses and speed"),
+        name="Learning curves",
     )
+
+
+def curves_blueprint() -> rrb.Blueprint:
+    return rrb.Blueprint(curves_views(), rrb.TimePanel(timeline="train_time"), collapse_panels=True)
+
+
+def curves_and_replay_blueprint(layout) -> rrb.Blueprint:
+    """logger.replay_every: the curves beside the latest replay (unified/replay.py); the time panel
+    stays open to scrub (train_time / frames: the curves; step: play a replay)."""
+    from unified.replay import replay_views
+
+    return rrb.Blueprint(rrb.Horizontal(curves_views(), replay_views(layout), column_shares=[2, 3]),
+                         rrb.TimePanel(timeline="train_time"), rrb.BlueprintPanel(state="collapsed"),
+                         rrb.SelectionPanel(state="collapsed"))
 
 
 class RerunLogger(Logger):
@@ -42,6 +53,8 @@ class RerunLogger(Logger):
             self.rec.set_sinks(rr.FileSink(self.path), rr.GrpcSink(), default_blueprint=curves_blueprint())
         else:
             self.rec.save(self.path, default_blueprint=curves_blueprint())
+        self.replays, self.replay_step = 0, 0  # logger.replay_every: replays drawn, next free `step`
+        self._replay_layout_sent = False  # each part of a recording gets the replay's geometry and views once
 
     def _at(self, frames: int, seconds: float) -> None:
         self.rec.set_time("frames", sequence=int(frames))
@@ -57,6 +70,28 @@ class RerunLogger(Logger):
         self._at(frames, seconds)
         for key, value in scalars.items():
             self.rec.log(f"train/{key}", rr.Scalars(float(value)))
+
+    def log_replay(self, frames: int, seconds: float, episode) -> None:
+        """One replay episode (unified/replay.py) at this point of the curves (`frames`,
+        `train_time`), on the `step` timeline after the previous replays, `episode` = its number."""
+        import dataclasses
+
+        from unified import replay
+
+        if not self._replay_layout_sent:
+            replay.log_static(self.rec, episode.layout)
+            self.rec.send_blueprint(curves_and_replay_blueprint(episode.layout), make_active=True, make_default=True)
+            self._replay_layout_sent = True
+        episode = dataclasses.replace(episode, index=self.replays)
+        self.replay_step = replay.draw_episode(self.rec, episode, self.replay_step, {"frames": frames, "train_time": seconds})
+        self.replays += 1
+
+    def position(self) -> dict:
+        return {"replays": self.replays, "replay_step": self.replay_step}
+
+    def rewind(self, position: dict) -> None:
+        # a resumed run's part continues the `step` timeline where the checkpoint left it
+        self.replays, self.replay_step = position.get("replays", 0), position.get("replay_step", 0)
 
     def close(self) -> None:
         self.rec.flush()
