@@ -26,8 +26,6 @@ def small_env(num_envs=2, **kwargs) -> CatchEnv:
     return env
 
 
-
-
 @pytest.mark.parametrize("num_envs", [1, 4])
 def test_check_env_specs(num_envs):
     env = CatchEnv(num_envs)

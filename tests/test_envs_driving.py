@@ -26,8 +26,6 @@ def make(num_envs=1, seed=0, **fields) -> DrivingEnv:
     return env
 
 
-
-
 @pytest.mark.parametrize("num_envs", [1, 3])
 def test_check_env_specs(num_envs):
     env = DrivingEnv(num_envs)
