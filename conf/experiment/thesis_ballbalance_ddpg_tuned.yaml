@@ -1,23 +1,25 @@
 # @package _global_
-# Ours against thesis Table 8's DDPG on BallBalance. UNTUNED here: the values tuned for DDPG on
-# Pendulum-v1 (conf/experiment/pendulum_ddpg.yaml), with the OU noise scaled to this env's [-1, 1]
-# actions (Pendulum: [-2, 2], sigma 0.5).
+# Ours against thesis Table 8's DDPG on BallBalance: the values tuned for DDPG on Pendulum-v1
+# (conf/experiment/pendulum_ddpg.yaml), then, tried here on seed 0 (scripts/bench_thesis.py --table 8
+# --tuned --algos ddpg --seconds 40): one env (a window of 100 needs every stream perfect, and
+# exploring envs drop the ball now and then), 4 updates per 16 frames, OU sigma 0.1 (0.25: best
+# window 98.9). Seed 0 reached 100 at 15k frames / 25.4 s.
 defaults:
   - override /env: ballbalance
   - override /algo: ddpg
   - override /network: mlp
 env:
-  num_envs: 4                        # 4 envs x 16 steps = 64 frames per learning phase ...
+  num_envs: 1                        # 16 frames per learning phase ...
 algo:
   lr: 1.0e-3
   critic_lr: 2.0e-3
   steps_per_batch: 16
-  updates_per_batch: 32              # ... 32 updates of 128: 64 replayed samples per frame
+  updates_per_batch: 4               # ... 4 updates of 128: 32 replayed samples per frame
   batch_size: 128
   tau: 0.005
   critic_weight_decay: 1.0e-4        # a light L2 (the thesis's 1e-2 slowed Pendulum)
   learning_starts: 1000
-  ou_sigma: 0.25
+  ou_sigma: 0.1
 network:
   hidden: [128, 128]
   activation: relu
