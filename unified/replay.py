@@ -23,6 +23,8 @@ Pieces, top to bottom:
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import inspect
 import sys
 from dataclasses import dataclass, field
@@ -68,20 +70,22 @@ ACTION_NAMES = {
 
 
 # ---------------------------------------------------------------------------------------- scenes
-class Scene:
+class Scene(ABC):
     """How one env copy is drawn: `snapshot()` captures its state now (cheap numpy copies),
     `draw` logs a snapshot, `log_static` what never moves, `view` the view that shows it."""
 
     survives_done = True  # False: the env resets itself when an episode ends (gymnasium autoreset)
 
+    @abstractmethod
     def snapshot(self) -> Any:
-        raise NotImplementedError
+        """The env copy's state now, to draw later."""
 
     def log_static(self, rec: rr.RecordingStream, path: str) -> None:
         pass
 
+    @abstractmethod
     def draw(self, rec: rr.RecordingStream, path: str, snapshot: Any) -> None:
-        raise NotImplementedError
+        """Logs one snapshot under `path`."""
 
     def view(self, path: str) -> rrb.View:
         return rrb.Spatial2DView(origin=path, name="Scene")
