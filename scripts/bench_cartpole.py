@@ -15,7 +15,6 @@ stepping (`make_vec` sync, random actions) with the same number of envs, in the 
 from __future__ import annotations
 
 import argparse
-import csv
 import statistics
 import sys
 import tempfile
@@ -33,16 +32,13 @@ from unified.config import compose_config  # noqa: E402
 from unified.envs import ENVS  # noqa: E402
 from unified.envs.gym import GymConfig  # noqa: E402
 from unified.experiment import run_experiment  # noqa: E402
+from unified.metrics.thesis import RESULTS_CSV, result_rows  # noqa: E402
 
-THESIS_CSV = ROOT / "unified" / "metrics" / "thesis_results.csv"  # a copy of the thesis's Tables 5-11
 CPU = torch.device("cpu")
 
 
 def thesis_rows(path: Path, table: str) -> dict[str, dict]:
-    if not path.is_file():
-        return {}
-    with open(path) as fh:
-        return {row["algorithm"]: row for row in csv.DictReader(fh) if row["table"] == table}
+    return {row["algorithm"]: row for row in result_rows(table, path)} if path.is_file() else {}
 
 
 def run_seeds(algo: str, seeds: int, seconds: float, extra: list[str]) -> list[dict]:
@@ -74,7 +70,7 @@ def main(argv: Optional[list[str]] = None) -> None:
     parser.add_argument("--ppo-seconds", type=float, default=15.0, help="training budget per PPO run (thesis: 150)")
     parser.add_argument("--dqn-seconds", type=float, default=25.0, help="training budget per DQN run (thesis: 150)")
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 8, 64, 256], help="env counts for the throughput table")
-    parser.add_argument("--thesis-csv", type=Path, default=THESIS_CSV)
+    parser.add_argument("--thesis-csv", type=Path, default=RESULTS_CSV)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
 

@@ -39,18 +39,11 @@ from typing import Optional
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-THESIS_CSV = ROOT / "unified" / "metrics" / "thesis_results.csv"  # the thesis's Tables 5-11
 PRESETS = ROOT / "conf" / "experiment"
 TABLE_ENVS = {"5": "cartpole_seed", "6": "catch", "8": "ballbalance", "10": "halfcheetah", "11": "driving"}
 IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # imitation learning: not built yet
 FRAMES = 1_000_000_000  # frame budget of every run: never binds before the wall clock
 TIE = 1e-9  # a window within this of the thesis's max counts as reaching it
-
-
-def thesis_rows(table: str, path: Path = THESIS_CSV) -> list[dict]:
-    """The thesis's rows of `table`, in its order."""
-    with open(path) as fh:
-        return [row for row in csv.DictReader(fh) if row["table"] == table]
 
 
 def preset_name(env: str, algo: str, tuned: bool) -> str:
@@ -91,8 +84,7 @@ def run_one(preset: str, seed: int, seconds: Optional[float], run_dir: Path, ext
     from unified.config import compose_config
     from unified.experiment import run_experiment
 
-    # train.frames on the command line: conf/config.yaml's own `train.frames: 100000` is merged after
-    # the experiment preset and would otherwise cut the wall-clock budget short
+    # train.frames on the command line as well as in the presets: the wall clock is what ends every run
     overrides = [f"experiment={preset}", f"seed={seed}", f"train.frames={FRAMES}", f"eval.every={eval_every}",
                  "checkpoint.every=1000000000000", "progress=none", *([f"train.seconds={seconds}"] if seconds is not None else []), *extra]
     cfg = compose_config(overrides)
@@ -217,9 +209,11 @@ def main(argv: Optional[list[str]] = None) -> dict:
     parser.add_argument("--keep-checkpoints", action="store_true", help="keep each run's final checkpoint (and replay buffer)")
     args = parser.parse_args(argv)
 
+    from unified.metrics.thesis import result_rows
+
     table, env = args.table, TABLE_ENVS[args.table]
     seeds = args.seeds if args.seeds is not None else (5 if table == "5" else 3)
-    rows = thesis_rows(table)
+    rows = result_rows(table)
     if args.algos:
         unknown = set(args.algos) - {r["algorithm"] for r in rows}
         if unknown:

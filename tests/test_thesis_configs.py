@@ -8,7 +8,6 @@ curves (one tiny run).
 
 from __future__ import annotations
 
-import csv
 import importlib.util
 from pathlib import Path
 
@@ -16,16 +15,14 @@ import pytest
 from omegaconf import OmegaConf
 
 from conftest import CONF, ROOT, compose_config
+from unified.metrics.thesis import result_rows
 
-THESIS_CSV = ROOT / "unified" / "metrics" / "thesis_results.csv"
 IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # not built yet: no presets
 ENVS = ("cartpole_seed", "ballbalance", "halfcheetah", "catch", "driving")
 NETWORK_OF = {"reinforce_lstm": ("reinforce", "lstm")}  # a table row that is an algo + network
 
 
-def thesis_rows() -> list[dict]:
-    with open(THESIS_CSV) as fh:
-        return list(csv.DictReader(fh))
+thesis_rows = result_rows  # the thesis's Tables 5-11, in its order
 
 
 def presets() -> list[str]:

@@ -19,7 +19,6 @@ line instead of being read as garbage.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -35,6 +34,7 @@ from torchrl.data import Categorical, OneHot
 
 from unified.checkpoint import fsync_path
 from unified.errors import UserError
+from unified.metrics.thesis import thesis_datasets
 
 FORMAT = "unified-demonstrations"
 VERSION = 1
@@ -118,12 +118,6 @@ def statistics_table(stats: dict, demonstrator: str, env: str) -> str:
         lines.append(f"| {row['demonstrator']} (thesis, Table {row['table']}) | {env} | 1000 steps | {row['interactions']} | - "
                      f"| {row['average_reward']} | {row['std_dev']} | {row['max_reward']} | {row['min_reward']} |")
     return "\n".join(lines)
-
-
-def thesis_datasets() -> dict[str, dict]:
-    """The thesis's dataset rows (Tables 4, 7, 9) by env name, from unified/metrics/thesis_datasets.csv."""
-    with open(Path(__file__).parent / "metrics" / "thesis_datasets.csv") as fh:
-        return {row["env"]: row for row in csv.DictReader(fh)}
 
 
 # ---------------------------------------------------------------------------- writing

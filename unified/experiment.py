@@ -30,6 +30,7 @@ from unified.envs import make_env
 from unified.errors import UserError
 from unified.loggers import CSVLogger, Logger
 from unified.metrics import BestWindow, ReturnTarget, RewardWindows, Window, mean_step_ms
+from unified.metrics.thesis import thesis_results
 from unified.networks import NETWORKS
 from unified.progress import Progress
 
@@ -431,14 +432,6 @@ def format_table(summaries: list[dict]) -> str:
             lines.append(f"| {env} | {algo} (thesis, Table {row['table']}) | {row['max_reward']} | {row['steps_to_max_thousand']} "
                          f"| {row['time_to_max_s']} | {row['mean_step_ms']} | - | - | {row['budget_s']} |")
     return "\n".join(lines)
-
-
-def thesis_results() -> dict[tuple[str, str], dict]:
-    """The thesis's result rows (Tables 5-11) by (env, algorithm), from unified/metrics/thesis_results.csv."""
-    import csv
-
-    with open(Path(__file__).parent / "metrics" / "thesis_results.csv") as fh:
-        return {(row["env"], row["algorithm"]): row for row in csv.DictReader(fh)}
 
 
 def validate(cfg: DictConfig) -> None:

@@ -26,6 +26,7 @@ import numpy as np
 import yaml
 
 from unified.errors import UserError
+from unified.metrics.thesis import thesis_results
 
 CI = 0.95  # coverage of every interval in the report
 GRID_POINTS = 200  # points of the common time / frames grid the seeds' curves are resampled onto
@@ -333,15 +334,9 @@ def plot_curves(groups: dict[tuple[str, str], list[Run]], axis: str, path: Path,
 # The thesis's table
 # ---------------------------------------------------------------------------------------------
 
-def thesis_rows() -> dict[tuple[str, str], dict]:
-    from unified.experiment import thesis_results
-
-    return thesis_results()
-
-
 def table_rows(groups: dict[tuple[str, str], list[Run]], reps: int, seed: int) -> list[dict]:
     """One row per (env, algo): mean and 95% bootstrap CI over its complete runs of each summary.json number."""
-    thesis = thesis_rows()
+    thesis = thesis_results()
     rows = []
     for (env, algo), runs in sorted(groups.items()):
         complete = [r for r in runs if r.complete]
@@ -414,7 +409,7 @@ class Normalisation:
 def normalisations(runs: list[Run], score: str) -> dict[str, Normalisation]:
     """Per env: the thesis's best max reward on it (Tables 5-11) when the thesis reports that env and
     every run used its 1000-interaction window; else the min and max score over all its runs."""
-    thesis = thesis_rows()
+    thesis = thesis_results()
     out = {}
     for env in sorted({r.env for r in runs}):
         env_runs = [r for r in runs if r.env == env and r.complete]
