@@ -214,7 +214,7 @@ class Experiment:
         if resume:
             for logger, position in zip(self.loggers, self._logger_positions):
                 logger.rewind(position)
-        replay_every = OmegaConf.select(cfg, "logger.replay_every", default=0) or 0  # replays: see _log_replay
+        replay_every = cfg.logger.replay_every  # replays: see _log_replay
         self.next_replay = (self.frames // replay_every + 1) * replay_every if replay_every > 0 and cfg.logger.rerun else None
 
         frames_per_batch = self.algo.frames_per_batch(self.num_envs)
@@ -449,7 +449,7 @@ def validate(cfg: DictConfig) -> None:
             raise UserError(f"{key}={value} must be positive; pass a value above 0")
     if cfg.eval.every < 0:
         raise UserError(f"eval.every={cfg.eval.every} must be >= 0 (0 turns evaluation off)")
-    replay_every = OmegaConf.select(cfg, "logger.replay_every", default=0) or 0
+    replay_every = cfg.logger.replay_every
     if replay_every < 0 or (replay_every > 0 and not cfg.logger.rerun):
         raise UserError(f"logger.replay_every={replay_every} needs logger=rerun and a value >= 0 (0: no replays); "
                         "pass logger=rerun logger.replay_every=FRAMES")
