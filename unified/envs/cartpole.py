@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional
 
+import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
@@ -52,9 +53,21 @@ class CartPoleEnv(EnvBase):
         self.reward_spec = Unbounded(shape=(num_envs, 1), device=device)
         flag = Categorical(2, shape=(num_envs, 1), dtype=torch.bool, device=device)
         self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(num_envs,))
-        self.state = torch.zeros(num_envs, 4, device=device)
-        self.steps = torch.zeros(num_envs, dtype=torch.long, device=device)
+        self._state = torch.zeros(num_envs, 4, device=device)
+        self._steps = torch.zeros(num_envs, dtype=torch.long, device=device)
+        # On the CPU the physics runs in numpy on views of the same memory: ~3x faster per step than
+        # the same ~30 torch ops at the small N training uses (per-op dispatch dominates there).
+        self._numpy = torch.device(device).type == "cpu"
         self.rng = torch.Generator(device=device)
+
+    @property
+    def state(self) -> torch.Tensor:
+        """[num_envs, 4]: x, x_dot, theta, theta_dot."""
+        return self._state
+
+    @state.setter
+    def state(self, value: torch.Tensor) -> None:
+        self._state.copy_(value)  # in place: the numpy views stay valid
 
     def _set_seed(self, seed: Optional[int]) -> None:
         self.rng.manual_seed(int(seed) if seed is not None else torch.seed())
@@ -63,42 +76,50 @@ class CartPoleEnv(EnvBase):
         reset = None if tensordict is None else tensordict.get("_reset", None)
         fresh = torch.rand(self.num_envs, 4, generator=self.rng, device=self.device) * 0.1 - 0.05
         if reset is None:
-            self.state, self.steps = fresh, torch.zeros_like(self.steps)
+            self._state.copy_(fresh)
+            self._steps.zero_()
         else:
             mask = reset.reshape(self.num_envs)
-            self.state = torch.where(mask.unsqueeze(-1), fresh, self.state)
-            self.steps = torch.where(mask, 0, self.steps)
+            self._state.copy_(torch.where(mask.unsqueeze(-1), fresh, self._state))
+            self._steps.masked_fill_(mask, 0)
         done = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
         return TensorDict(
-            {"observation": self.state.clone(), "done": done, "terminated": done.clone(), "truncated": done.clone()},
+            {"observation": self._state.clone(), "done": done, "terminated": done.clone(), "truncated": done.clone()},
             batch_size=self.batch_size,
             device=self.device,  # built on the env's device: saves EnvBase a cast per call
         )
 
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get("action").reshape(self.num_envs)
-        x, x_dot, theta, theta_dot = self.state.unbind(-1)
-        force = torch.where(action == 1, self.force_mag, -self.force_mag)
-        costheta, sintheta = torch.cos(theta), torch.sin(theta)
+    def _physics(self, xp, state, steps, action):
+        """One Euler step of gymnasium's CartPole-v1 for all envs, in place; xp is numpy or torch."""
+        x, x_dot, theta, theta_dot = state[:, 0], state[:, 1], state[:, 2], state[:, 3]
+        force = xp.where(action == 1, self.force_mag, -self.force_mag)
+        costheta, sintheta = xp.cos(theta), xp.sin(theta)
         temp = (force + self.polemass_length * theta_dot**2 * sintheta) / self.total_mass
         thetaacc = (self.gravity * sintheta - costheta * temp) / (
             self.length * (4.0 / 3.0 - self.masspole * costheta**2 / self.total_mass)
         )
         xacc = temp - self.polemass_length * thetaacc * costheta / self.total_mass
-        x = x + self.tau * x_dot
-        x_dot = x_dot + self.tau * xacc
-        theta = theta + self.tau * theta_dot
-        theta_dot = theta_dot + self.tau * thetaacc
-        self.state = torch.stack([x, x_dot, theta, theta_dot], -1)
-        self.steps = self.steps + 1
-
-        terminated = (x.abs() > self.x_threshold) | (theta.abs() > self.theta_threshold)
-        truncated = ~terminated & (self.steps >= self.max_steps) if self.max_steps else torch.zeros_like(terminated)
+        x, x_dot = x + self.tau * x_dot, x_dot + self.tau * xacc
+        theta, theta_dot = theta + self.tau * theta_dot, theta_dot + self.tau * thetaacc
+        state[:] = xp.stack([x, x_dot, theta, theta_dot], -1)
+        steps += 1
+        terminated = (xp.abs(x) > self.x_threshold) | (xp.abs(theta) > self.theta_threshold)
+        truncated = ~terminated & (steps >= self.max_steps) if self.max_steps else terminated & False
         done = terminated | truncated
-        reward = 1.0 + self.end_penalty * done.float()
+        reward = xp.where(done, 1.0 + self.end_penalty, 1.0)
+        return state.copy() if xp is np else state.clone(), reward, done, terminated, truncated
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action").reshape(self.num_envs)
+        if self._numpy:
+            out = self._physics(np, self._state.numpy(), self._steps.numpy(), action.numpy())
+            obs, reward, done, terminated, truncated = (torch.from_numpy(np.asarray(a)) for a in out)
+            reward = reward.float()
+        else:
+            obs, reward, done, terminated, truncated = self._physics(torch, self._state, self._steps, action)
         return TensorDict(
             {
-                "observation": self.state.clone(),
+                "observation": obs,
                 "reward": reward.unsqueeze(-1),
                 "done": done.unsqueeze(-1),
                 "terminated": terminated.unsqueeze(-1),
