@@ -88,3 +88,29 @@ def test_reaches_475_on_cartpole_v1(tmp_path, experiment, frames):
     summary = run_config([f"experiment={experiment}", f"train.frames={frames}", "eval.every=2048", *STOP_AT_475], tmp_path / "run")
     assert summary["eval"]["max_episode_return"] >= 475, summary["eval"]
     assert summary["target_return"]["eval"] is not None and summary["frames"] < frames  # stopped by the target
+
+
+def test_categorical_sampler_acts_as_the_probabilistic_actor():
+    """make_collect_policy's fast sampler: the actor's actions for the same seed, its log-probs,
+    and the greedy action under ExplorationType.DETERMINISTIC."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from unified.algorithms.ppo import CategoricalSampler, make_actor, make_collect_policy
+
+    cfg = compose_config(["algo=ppo"])
+    spec = Categorical(3)
+    actor = make_actor(cfg.network, (4,), spec)
+    sampler = make_collect_policy(actor, cfg.network, spec)
+    assert isinstance(sampler.module, CategoricalSampler)
+    obs = TensorDict({"observation": torch.randn(64, 4)}, batch_size=[64])
+    with torch.no_grad():
+        for mode in (ExplorationType.RANDOM, ExplorationType.DETERMINISTIC):
+            with set_exploration_type(mode):
+                torch.manual_seed(0)
+                ours = sampler(obs.clone())
+                torch.manual_seed(0)
+                theirs = actor(obs.clone())
+            assert torch.equal(ours["action"], theirs["action"]), mode
+            torch.testing.assert_close(ours["action_log_prob"], theirs["action_log_prob"])
+            torch.testing.assert_close(ours["logits"], theirs["logits"])
+        assert not torch.equal(ours["action"], torch.zeros_like(ours["action"]))  # the check above saw varied actions

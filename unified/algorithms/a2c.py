@@ -26,7 +26,7 @@ from torchrl.objectives import A2CLoss
 from torchrl.objectives.value import GAE, TD0Estimator
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
-from unified.algorithms.ppo import PPO, make_actor
+from unified.algorithms.ppo import PPO, make_actor, make_collect_policy
 from unified.errors import UserError
 from unified.networks import build_network, is_recurrent
 
@@ -70,7 +70,7 @@ class A2C(Algorithm):
             raise UserError("algo=a2c algo.replay=true samples single transitions, which an LSTM cannot use; use network=mlp|cnn or algo.replay=false")
         self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
         self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
-        self.collect_policy = self.actor
+        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec)
         if cfg.replay:
             self.advantage = TD0Estimator(gamma=cfg.gamma, value_network=self.critic)
             self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size, device=device), batch_size=cfg.batch_size)

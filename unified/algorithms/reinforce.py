@@ -35,7 +35,7 @@ from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.value.functional import reward2go
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
-from unified.algorithms.ppo import make_actor
+from unified.algorithms.ppo import make_actor, make_collect_policy
 from unified.networks import build_network, is_recurrent
 
 NAN = float("nan")
@@ -91,7 +91,7 @@ class Reinforce(Algorithm):
             self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)
         else:
             self.critic = TensorDictModule(ZeroValue(len(observation_shape)), in_keys=["observation"], out_keys=["state_value"])
-        self.collect_policy = self.actor
+        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec)
         self.loss = ReinforceLoss(self.actor, self.critic, loss_critic_type="l2", reduction="none")
         self.actor_optimizer = make_adam(self.actor.parameters(), cfg.lr)
         self.critic_optimizer = make_adam(self.critic.parameters(), cfg.lr) if cfg.baseline else None
