@@ -22,7 +22,8 @@ store_schemas()
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
 def _task(cfg: DictConfig):
-    from unified.experiment import format_table, run_experiment
+    from unified.experiment import run_experiment
+    from unified.metrics.thesis import format_table
 
     hydra_cfg = HydraConfig.get()
     run_dir = Path(hydra_cfg.runtime.output_dir)

@@ -30,7 +30,6 @@ from unified.envs import make_env
 from unified.errors import UserError
 from unified.loggers import CSVLogger, Logger
 from unified.metrics import BestWindow, ReturnTarget, RewardWindows, Window, mean_step_ms
-from unified.metrics.thesis import thesis_results
 from unified.networks import NETWORKS
 from unified.progress import Progress
 
@@ -410,28 +409,6 @@ def _numpy_state() -> dict:
 
 def _set_numpy_state(s: dict) -> None:
     np.random.set_state((s["name"], s["keys"].numpy().astype(np.uint32), s["pos"], s["has_gauss"], s["cached"]))
-
-
-def format_table(summaries: list[dict]) -> str:
-    """The thesis's table (Tables 5-11): max reward, steps and time to it, mean step duration;
-    the thesis's own row below ours wherever it reports the same env and algorithm."""
-
-    def fmt(v, spec):
-        return "-" if v is None else format(v, spec)
-
-    lines = ["| env | algorithm | max reward | steps to max (k) | time to max (s) | mean step (ms) | eval max | frames | seconds |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    thesis = thesis_results()
-    for s in summaries:
-        steps = None if s["steps_to_max"] is None else s["steps_to_max"] / 1000
-        lines.append(f"| {s['env']} | {s['algo']} | {fmt(s['max_reward'], '.1f')} | {fmt(steps, '.1f')} | {fmt(s['time_to_max'], '.2f')} "
-                     f"| {fmt(s['mean_step_ms'], '.3f')} | {fmt(s['eval']['max_reward'], '.1f')} | {s['frames']} | {s['seconds']:.1f} |")
-    for env, algo in dict.fromkeys((s["env"], s["algo"]) for s in summaries):
-        row = thesis.get((env, algo))
-        if row:
-            lines.append(f"| {env} | {algo} (thesis, Table {row['table']}) | {row['max_reward']} | {row['steps_to_max_thousand']} "
-                         f"| {row['time_to_max_s']} | {row['mean_step_ms']} | - | - | {row['budget_s']} |")
-    return "\n".join(lines)
 
 
 def validate(cfg: DictConfig) -> None:

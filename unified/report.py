@@ -660,7 +660,7 @@ def build_report(dirs: list[Path], out: Path, rerun: bool = False, score: str = 
 
 
 def _all_runs_table(runs: list[Run]) -> str:
-    from unified.experiment import format_table
+    from unified.metrics.thesis import format_table
 
     summaries = [{**r.summary, "env": r.env, "algo": f"{r.algo} (seed {r.seed})", "eval": r.summary.get("eval") or {"max_reward": None}}
                  for r in runs if r.complete]
