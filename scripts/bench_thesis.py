@@ -6,13 +6,25 @@ the thesis's wall-clock budget (train.seconds of the preset) or --seconds. Per a
 the seeds of the thesis's metrics (section 4.1: max reward over the 1000-step windows, steps and
 training time to its first maximum, mean step duration), how many seeds reached the thesis's max
 reward, when they first did (from each run's metrics.csv), and that time against the thesis's time
-to its max. The thesis's imitation-learning rows (GAIL, DAgger, BC) print "not built".
+to its max.
+
+The imitation-learning rows (GAIL, GAIL w/o BC, DAgger: presets thesis_<env>_<algo>[_tuned], with
+algo.dataset=) learn from demonstrations of our own expert, as many interactions as the thesis's
+datasets (Tables 4, 7, 9: 100k, --record-frames): --dataset PATH (a dataset folder, or the mode=record
+run folder holding one), or --expert RUN_DIR (a trained run of the table's env: recorded into
+<out>/dataset), or else the expert is trained first from the table's tuned RL preset into <out>/expert
+(Table 5: cartpole_seed_ppo for 100k frames; Table 8: thesis_ballbalance_ppo_tuned for 30 s; Table 10
+needs --expert or --dataset: its SAC expert takes ~40 min). Their rows add the run's reward as a share
+of the dataset's average (summary.json's "demonstrations": best training window over the dataset's
+average 1000-step window; with --eval-every, also the best greedy evaluation over its average episode).
 
 Then a learning-curve plot like the thesis's Figures 14-22: reward per window against training
 seconds, one line per algorithm (mean over seeds, min-max shaded), the thesis's max marked with a
 star at its time to max. Everything lands in --out (default: a fresh folder under bench/):
     <out>/<algo>/seed<k>/   each run's folder (config.yaml, summary.json, metrics.csv, updates.csv;
                             checkpoints removed unless --keep-checkpoints)
+    <out>/expert/           the trained expert (imitation rows without --expert or --dataset)
+    <out>/dataset/          its mode=record run folder; the demonstrations in <out>/dataset/dataset/
     <out>/table.md          the printed table
     <out>/results.json      the per-seed summaries and the medians
     <out>/table<T>.png      the curves
@@ -22,6 +34,8 @@ interrupted bench continues; the curves and table can be redrawn from the folder
     .venv/bin/python scripts/bench_thesis.py --table 5                       # 4 algos x 5 seeds x 150 s
     .venv/bin/python scripts/bench_thesis.py --table 5 --tuned --seconds 30 --seeds 3
     .venv/bin/python scripts/bench_thesis.py --table 8 --algos ddpg --seeds 1 --extra device=cuda
+    .venv/bin/python scripts/bench_thesis.py --table 5 --tuned --algos gail gail_without_bc --seconds 20
+    .venv/bin/python scripts/bench_thesis.py --table 10 --tuned --algos gail --dataset RECORD_RUN/dataset --eval-every 10000
 """
 
 from __future__ import annotations
@@ -41,7 +55,14 @@ sys.path.insert(0, str(ROOT))
 
 PRESETS = ROOT / "conf" / "experiment"
 TABLE_ENVS = {"5": "cartpole_seed", "6": "catch", "8": "ballbalance", "10": "halfcheetah", "11": "driving"}
-IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # imitation learning: not built yet
+IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # imitation learning: rows that learn from a dataset
+THESIS_INTERACTIONS = 100_000  # the thesis's datasets (Tables 4, 7, 9): 100k interactions of its expert
+# our own demonstrator, trained when neither --dataset nor --expert is given: (preset, overrides)
+EXPERTS = {
+    "5": ("cartpole_seed_ppo", ["train.frames=100000"]),  # README: its 100k-frame dataset scores 750 in every window
+    "8": ("thesis_ballbalance_ppo_tuned", ["train.seconds=30"]),  # /work/scratch/il_bb.sh: 96 episodes, all 100.0
+}
+NO_EXPERT = {"10": "training its SAC expert (experiment=halfcheetah_sac) takes ~40 min here"}
 FRAMES = 1_000_000_000  # frame budget of every run: never binds before the wall clock
 TIE = 1e-9  # a window within this of the thesis's max counts as reaching it
 
@@ -74,6 +95,111 @@ def median(values) -> Optional[float]:
 
 def fmt(value: Optional[float], spec: str) -> str:
     return "-" if value is None else format(value, spec)
+
+
+def fail(message: str):
+    """A user mistake: one line on stderr, exit status 2 (as unified-run)."""
+    print(f"bench_thesis.py: error: {message}", file=sys.stderr, flush=True)
+    raise SystemExit(2)
+
+
+def expert_run_dir(path: Path) -> Path:
+    """The run folder of `path`: a trained run folder or one of its checkpoints/ckpt_* folders."""
+    from unified import checkpoint as ckpt
+
+    path = Path(path).expanduser()
+    try:
+        found = ckpt.find_checkpoint(path)
+    except Exception as err:
+        fail(str(err).replace("checkpoint.load=", "--expert ", 1))
+    run = found.parent.parent
+    if not (run / "config.yaml").is_file():
+        fail(f"--expert {path}: no config.yaml in {run}; pass a run folder as unified-run wrote it")
+    return run
+
+
+def train_expert(table: str, out: Path) -> Path:
+    """Our own demonstrator for `table`, trained from its tuned RL preset into <out>/expert (reused when finished)."""
+    from unified.config import compose_config
+    from unified.experiment import run_experiment
+
+    preset, overrides = EXPERTS[table]
+    run_dir = out / "expert"
+    if (run_dir / "summary.json").is_file() and (run_dir / "checkpoints").is_dir():
+        print(f"#   expert {preset} (reused): {run_dir}", file=sys.stderr, flush=True)
+        return run_dir
+    if run_dir.exists():
+        shutil.rmtree(run_dir)  # an interrupted run: start it again
+    cfg = compose_config([f"experiment={preset}", "seed=0", "eval.every=0", "checkpoint.every=1000000000000", "progress=none", *overrides])
+    summary = run_experiment(cfg, run_dir)
+    print(f"#   expert {preset}: max {fmt(summary['max_reward'], '.1f')} in {summary['frames']} frames, "
+          f"{summary['seconds']:.1f} s: {run_dir}", file=sys.stderr, flush=True)
+    return run_dir
+
+
+def record_dataset(checkpoint: Path, expert: Path, env: str, out: Path, frames: int) -> Path:
+    """`frames` interactions of `checkpoint` (a run folder or checkpoint of the run `expert`; mode=record,
+    seed 0, the run's own env, algo and network config) in <out>/dataset; an earlier recording of the
+    same checkpoint and size there is reused."""
+    from omegaconf import OmegaConf
+
+    from unified.config import compose_config
+    from unified.datasets import find_dataset
+    from unified.experiment import run_experiment
+
+    saved = OmegaConf.load(expert / "config.yaml")
+    if saved.env.name != env:
+        fail(f"--expert {expert} was trained on env={saved.env.name}, this table is on env={env}; pass an expert of {env}")
+    run_dir = out / "dataset"
+    if (run_dir / "dataset" / "dataset.json").is_file():
+        info = json.loads((find_dataset(run_dir) / "dataset.json").read_text())
+        recorded = OmegaConf.load(run_dir / "config.yaml").record.frames
+        if Path(info.get("checkpoint", "")).resolve() != Path(checkpoint).resolve() or recorded != frames:
+            fail(f"{run_dir} holds a dataset of another expert or size ({info.get('checkpoint')}, record.frames={recorded}); "
+                 "pass another --out")
+        print(f"#   dataset (reused): {run_dir / 'dataset'}", file=sys.stderr, flush=True)
+        return run_dir / "dataset"
+    if run_dir.exists():
+        shutil.rmtree(run_dir)  # an interrupted recording
+    try:
+        cfg = compose_config([f"env={saved.env.name}", f"algo={saved.algo.name}", f"network={saved.network.name}", "mode=record",
+                              f"checkpoint.load={checkpoint}", f"record.frames={frames}", "seed=0", "progress=none"])
+        cfg = OmegaConf.merge(cfg, {"env": saved.env, "algo": saved.algo, "network": saved.network})  # the expert's own values
+    except Exception as err:  # a config.yaml of another version of unified, or damaged
+        fail(f"--expert {checkpoint}: cannot rebuild its run's config from {expert / 'config.yaml'} ({type(err).__name__}); "
+             "pass a run of this version of unified")
+    result = run_experiment(cfg, run_dir)
+    print(result["table"], file=sys.stderr, flush=True)
+    return run_dir / "dataset"
+
+
+def demonstrations_for(args, table: str, env: str, out: Path):
+    """The dataset the imitation rows learn from (--dataset, a recording of --expert, or of our own
+    expert trained here), checked to be a dataset of the table's env."""
+    from unified.datasets import load_dataset
+
+    if args.dataset is not None and args.expert is not None:
+        fail("pass --dataset PATH or --expert RUN_DIR, not both")
+    if args.dataset is not None:
+        path = args.dataset
+    else:
+        if args.expert is not None:
+            checkpoint, expert = args.expert, expert_run_dir(args.expert)
+        elif table in EXPERTS:
+            checkpoint = expert = train_expert(table, out)
+        else:
+            fail(f"Table {table}'s imitation rows need demonstrations: pass --expert RUN_DIR (a trained run on {env}) or "
+                 f"--dataset PATH (a mode=record dataset); {NO_EXPERT.get(table, 'no expert preset for it')}")
+        path = record_dataset(checkpoint, expert, env, out, args.record_frames)
+    demos = load_dataset(path, option="--dataset")
+    if demos.info.get("env") != env:
+        fail(f"--dataset {path} was recorded on env={demos.info.get('env')}, Table {table} is on env={env}; pass a dataset of {env}")
+    stats = demos.stats or {}
+    episodes, windows = stats.get("episodes", {}), stats.get("windows", {})
+    print(f"#   demonstrations {demos.path}: {len(demos)} interactions{'' if len(demos) == THESIS_INTERACTIONS else ' (the thesis: %d)' % THESIS_INTERACTIONS}, "
+          f"{episodes.get('count')} complete episodes, average episode {fmt(episodes.get('average_reward'), '.1f')}, "
+          f"average 1000-step window {fmt(windows.get('average_reward'), '.1f')}", file=sys.stderr, flush=True)
+    return demos
 
 
 def run_one(preset: str, seed: int, seconds: Optional[float], run_dir: Path, extra: list[str], eval_every: int,
@@ -120,7 +246,21 @@ def aggregate(runs: list[dict], thesis: dict) -> dict:
     }
     ours = agg["time_to_thesis_max_s"]
     agg["speedup_vs_thesis"] = float(thesis["time_to_max_s"]) / ours if ours else None
+    demos = [r["summary"].get("demonstrations") for r in runs]
+    if any(demos):  # imitation: the run's rewards as shares of the dataset's averages
+        for key in ("max_reward_share", "max_eval_episode_return_share", "last_eval_episode_return_share"):
+            agg[key] = median([d.get(key) if d else None for d in demos])
     return agg
+
+
+def share_text(agg: dict) -> str:
+    """An IL row's best window (and best greedy evaluation) over the dataset's averages, in %."""
+    if agg.get("max_reward_share") is None:
+        return "-"
+    text = f"{100 * agg['max_reward_share']:.1f}%"
+    if agg.get("max_eval_episode_return_share") is not None:
+        text += f" / eval {100 * agg['max_eval_episode_return_share']:.1f}% (last {100 * agg['last_eval_episode_return_share']:.1f}%)"
+    return text
 
 
 def ratio_text(speedup: Optional[float]) -> str:
@@ -129,28 +269,48 @@ def ratio_text(speedup: Optional[float]) -> str:
     return f"{speedup:.1f}x faster" if speedup >= 1 else f"{1 / speedup:.1f}x slower"
 
 
-def format_rows(table: str, rows: list[dict], results: dict[str, dict], tuned: bool) -> str:
+def demonstrations_text(demos, env: str) -> str:
+    """One line on the imitation rows' dataset, beside the thesis's (Tables 4, 7, 9)."""
+    from unified.metrics.thesis import thesis_datasets
+
+    stats = demos.stats or {}
+    episodes, windows = stats.get("episodes", {}), stats.get("windows", {})
+    text = (f"Demonstrations of the imitation rows: {demos.path} ({demos.info.get('demonstrator')} expert, {len(demos)} interactions, "
+            f"{episodes.get('count')} complete episodes averaging {fmt(episodes.get('average_reward'), '.1f')}, "
+            f"1000-step windows averaging {fmt(windows.get('average_reward'), '.1f')})")
+    theirs = thesis_datasets().get(env)
+    if theirs:
+        text += (f"; the thesis's (Table {theirs['table']}, {theirs['demonstrator']}): {theirs['interactions']} interactions, "
+                 f"windows averaging {theirs['average_reward']}")
+    return text + "."
+
+
+def format_rows(table: str, rows: list[dict], results: dict[str, dict], tuned: bool, demos=None) -> str:
     env = TABLE_ENVS[table]
     kind = "ours (tuned presets, *_tuned)" if tuned else "the thesis's hyperparameters (thesis_* presets)"
     lines = [f"## Thesis Table {table} ({env}) rerun with {kind}: medians over seeds\n",
              "max reward = best 1000-step window; seeds at max = seeds whose best window reached the thesis's max; "
              "time to thesis max = median training seconds at which those seeds first did; "
-             "vs thesis = the thesis's time to max over ours to the same reward.\n",
+             "vs thesis = the thesis's time to max over ours to the same reward; "
+             "vs demonstrations (imitation rows) = max reward over the dataset's average 1000-step window "
+             "(eval: the best greedy evaluation episode over the dataset's average episode return).\n",
              "| algorithm | seeds | max reward | seeds at thesis max | steps to max (k) | time to max (s) | mean step (ms) "
-             "| time to thesis max (s) | thesis: max / steps (k) / time (s) / step (ms) | vs thesis |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| time to thesis max (s) | thesis: max / steps (k) / time (s) / step (ms) | vs thesis | vs demonstrations |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         algo = row["algorithm"]
         theirs = f"{row['max_reward']} / {row['steps_to_max_thousand']} / {row['time_to_max_s']} / {row['mean_step_ms']}"
         res = results.get(algo)
         if res is None or "status" in res:
             status = "not built" if res is None else res["status"]
-            lines.append(f"| {algo} | {status} | - | - | - | - | - | - | {theirs} | - |")
+            lines.append(f"| {algo} | {status} | - | - | - | - | - | - | {theirs} | - | - |")
             continue
         a = res["aggregate"]
         lines.append(f"| {algo} | {a['seeds']} | {fmt(a['max_reward'], '.1f')} | {a['seeds_at_thesis_max']}/{a['seeds']} "
                      f"| {fmt(a['steps_to_max_thousand'], '.1f')} | {fmt(a['time_to_max_s'], '.1f')} | {fmt(a['mean_step_ms'], '.3f')} "
-                     f"| {fmt(a['time_to_thesis_max_s'], '.1f')} | {theirs} | {ratio_text(a['speedup_vs_thesis'])} |")
+                     f"| {fmt(a['time_to_thesis_max_s'], '.1f')} | {theirs} | {ratio_text(a['speedup_vs_thesis'])} | {share_text(a)} |")
+    if demos is not None:
+        lines += ["", demonstrations_text(demos, env)]
     return "\n".join(lines)
 
 
@@ -207,8 +367,22 @@ def main(argv: Optional[list[str]] = None) -> dict:
     parser.add_argument("--extra", nargs="*", default=[], help="more overrides for every run, e.g. device=cuda")
     parser.add_argument("--eval-every", type=int, default=0, help="eval.every for every run (default 0: no evaluations)")
     parser.add_argument("--keep-checkpoints", action="store_true", help="keep each run's final checkpoint (and replay buffer)")
+    parser.add_argument("--dataset", type=Path, default=None,
+                        help="imitation rows: the demonstrations (a mode=record dataset folder, or its run folder)")
+    parser.add_argument("--expert", type=Path, default=None,
+                        help="imitation rows: a trained run (or checkpoint) of the table's env to record the demonstrations from")
+    parser.add_argument("--record-frames", type=int, default=THESIS_INTERACTIONS,
+                        help=f"interactions recorded from the expert (default {THESIS_INTERACTIONS}, the thesis's datasets)")
     args = parser.parse_args(argv)
+    from unified.errors import UserError
 
+    try:
+        return run_bench(parser, args)
+    except UserError as err:  # a bad preset value, a dataset that does not fit the env, ...
+        fail(str(err))
+
+
+def run_bench(parser: argparse.ArgumentParser, args) -> dict:
     from unified.metrics.thesis import result_rows
 
     table, env = args.table, TABLE_ENVS[args.table]
@@ -220,35 +394,49 @@ def main(argv: Optional[list[str]] = None) -> dict:
             parser.error(f"--algos {sorted(unknown)}: not in Table {table} (its rows: {[r['algorithm'] for r in rows]})")
         rows = [r for r in rows if r["algorithm"] in args.algos]
     out = args.out or ROOT / "bench" / f"thesis_table{table}{'_tuned' if args.tuned else ''}_{time.strftime('%Y%m%d-%H%M%S')}"
+    if args.record_frames <= 0:
+        fail(f"--record-frames {args.record_frames} must be positive")
     out.mkdir(parents=True, exist_ok=True)
+
+    # the imitation rows' dataset first: a bad --dataset or --expert fails before any training
+    demos = None
+    if any(r["algorithm"] in IMITATION and (PRESETS / f"{preset_name(env, r['algorithm'], args.tuned)}.yaml").is_file() for r in rows):
+        demos = demonstrations_for(args, table, env, out)
 
     results: dict[str, dict] = {}
     for row in rows:
         algo = row["algorithm"]
-        if algo in IMITATION:
-            continue  # printed as "not built"
         preset = preset_name(env, algo, args.tuned)
         if not (PRESETS / f"{preset}.yaml").is_file():
             results[algo] = {"status": f"no preset {preset}"}
             continue
+        extra = [*([f"algo.dataset={demos.path.resolve()}"] if algo in IMITATION else []), *args.extra]
         runs = []
         for seed in range(seeds):
             run_dir = out / algo / f"seed{seed}"
-            summary, reused = run_one(preset, seed, args.seconds, run_dir, args.extra, args.eval_every, args.keep_checkpoints)
+            summary, reused = run_one(preset, seed, args.seconds, run_dir, extra, args.eval_every, args.keep_checkpoints)
             curve = read_curve(run_dir)
             reached = first_reaching(curve, float(row["max_reward"]))
             runs.append({"seed": seed, "run_dir": str(run_dir), "summary": summary, "curve": curve, "reached_thesis_max": reached})
             print(f"#   {preset} seed {seed}{' (reused)' if reused else ''}: max {fmt(summary['max_reward'], '.1f')} at "
                   f"{summary['steps_to_max']} frames, {fmt(summary['time_to_max'], '.1f')} s; {summary['frames']} frames in "
                   f"{summary['seconds']:.1f} s, {fmt(summary['mean_step_ms'], '.3f')} ms/step; thesis max "
-                  f"{row['max_reward']} {'reached at %.1f s' % reached[1] if reached else 'not reached'}", file=sys.stderr, flush=True)
+                  f"{row['max_reward']} {'reached at %.1f s' % reached[1] if reached else 'not reached'}"
+                  f"{'; vs demonstrations ' + share_text(summary['demonstrations']) if 'demonstrations' in summary else ''}",
+                  file=sys.stderr, flush=True)
         results[algo] = {"preset": preset, "runs": runs, "aggregate": aggregate(runs, row)}
+        if algo in IMITATION:
+            a = results[algo]["aggregate"]
+            print(f"#   {algo}: median best window {fmt(a['max_reward'], '.1f')} = {share_text(a)} of the demonstrations", file=sys.stderr, flush=True)
 
-    text = format_rows(table, rows, results, args.tuned)
+    text = format_rows(table, rows, results, args.tuned, demos)
     print(text, flush=True)
     (out / "table.md").write_text(text + "\n")
+    demonstrations = None if demos is None else {"dataset": str(demos.path), "info": {k: v for k, v in demos.info.items() if k != "fields"},
+                                                  "stats": demos.stats}
     (out / "results.json").write_text(json.dumps({"table": table, "env": env, "tuned": args.tuned, "seconds": args.seconds,
-                                                  "seeds": seeds, "thesis": rows, "results": results}, indent=1))
+                                                  "seeds": seeds, "thesis": rows, "demonstrations": demonstrations,
+                                                  "results": results}, indent=1, default=str))
     png = plot_curves(table, rows, results, out / f"table{table}.png", args.tuned)
     print(f"\nlearning curves: {png}\nrun folders, table.md, results.json: {out}", flush=True)
     return results

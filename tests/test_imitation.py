@@ -35,7 +35,7 @@ def demo(tmp_path_factory):
     root = tmp_path_factory.mktemp("imitation")
     expert = run_config(EXPERT, root / "expert")
     assert expert["eval"]["max_episode_return"] >= 475, expert["eval"]
-    record = ["experiment=cartpole_ppo", "mode=record", f"checkpoint.load={root / 'expert'}", f"record.frames={RECORD_FRAMES}", "progress=none"]
+    record = ["experiment=cartpole_ppo", "env.num_envs=8", "mode=record", f"checkpoint.load={root / 'expert'}", f"record.frames={RECORD_FRAMES}", "progress=none"]
     recorded = run_config(record, root / "record")
     return SimpleNamespace(root=root, expert=root / "expert", run=root / "record", dataset=Path(recorded["dataset"]),
                            summary=recorded, record=record)

@@ -1,9 +1,9 @@
 """The thesis's experiments as presets (conf/experiment/thesis_*.yaml) and their benchmark runner.
 
 Every thesis_<env>_<algo>[_tuned] preset composes with its env and algorithm and the wall-clock
-budget of its table (unified/metrics/thesis_results.csv); every RL row of the thesis's tables with
-an algorithm built here has both presets; scripts/bench_thesis.py prints its table and draws its
-curves (one tiny run).
+budget of its table (unified/metrics/thesis_results.csv); every row of the thesis's tables (RL and
+imitation) has both presets; scripts/bench_thesis.py prints its table and draws its curves (one tiny
+run; its imitation rows: tests/test_bench_thesis.py).
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from omegaconf import OmegaConf
 from conftest import CONF, ROOT, compose_config
 from unified.metrics.thesis import result_rows
 
-IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # not built yet: no presets
+IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # rows that learn from algo.dataset
 ENVS = ("cartpole_seed", "ballbalance", "halfcheetah", "catch", "driving")
-NETWORK_OF = {"reinforce_lstm": ("reinforce", "lstm")}  # a table row that is an algo + network
+NETWORK_OF = {"reinforce_lstm": ("reinforce", "lstm"), "gail_without_bc": ("gail", None)}  # a table row that is an algo (+ network)
 
 
 thesis_rows = result_rows  # the thesis's Tables 5-11, in its order
@@ -38,11 +38,9 @@ def parse(preset: str) -> tuple[str, str, bool]:
     return env, rest[len(env) + 1:], tuned
 
 
-def test_every_rl_row_of_the_thesis_tables_has_both_presets():
+def test_every_row_of_the_thesis_tables_has_both_presets():
     have = set(presets())
     for row in thesis_rows():
-        if row["algorithm"] in IMITATION:
-            continue
         name = f"thesis_{row['env']}_{row['algorithm']}"
         assert {name, name + "_tuned"} <= have, f"Table {row['table']} {row['algorithm']}: missing {name}[_tuned].yaml"
 
@@ -57,6 +55,9 @@ def test_thesis_preset_composes_with_its_env_algo_and_budget(preset):
     assert (cfg.env.name, cfg.algo.name) == (env, algo)
     if network:
         assert cfg.network.name == network
+    if table_algo in IMITATION:  # learns from the dataset the bench passes (algo.dataset=)
+        assert cfg.algo.dataset is None
+        assert cfg.algo.bc_warmstart == (table_algo != "gail_without_bc") if algo == "gail" else True
     assert cfg.train.seconds == float(rows[0]["budget_s"])  # the table's wall-clock budget
     # ... and a frame budget in the preset that never binds before it
     assert OmegaConf.load(Path(CONF) / "experiment" / f"{preset}.yaml").train.frames >= 100_000_000
@@ -90,12 +91,12 @@ def load_bench():
 
 def test_bench_thesis_prints_the_table_and_draws_the_curves(tmp_path, capsys):
     bench = load_bench()
-    bench.main(["--table", "5", "--seconds", "1", "--seeds", "1", "--algos", "ppo", "gail", "--out", str(tmp_path)])
+    bench.main(["--table", "5", "--seconds", "1", "--seeds", "1", "--algos", "ppo", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert "Thesis Table 5" in out
     ppo = next(line for line in out.splitlines() if line.startswith("| ppo |"))
     assert "750 / 19 / 23.6 / 1.2" in ppo  # the thesis's numbers beside ours
-    assert next(line for line in out.splitlines() if line.startswith("| gail |")).startswith("| gail | not built")
+    assert ppo.endswith("| - |")  # no share of demonstrations for an RL row
     png = tmp_path / "table5.png"
     assert png.is_file() and png.stat().st_size > 0 and str(png) in out
     run = tmp_path / "ppo" / "seed0"
