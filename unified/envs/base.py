@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import Callable, Optional
 
 import torch
-from omegaconf import MISSING
+from omegaconf import MISSING, DictConfig, OmegaConf
 from torchrl.envs import CatFrames, EnvBase, TransformedEnv
 
 from unified.registry import Registry
@@ -32,6 +32,10 @@ class EnvConfig:
 
 def make_env(cfg: EnvConfig, num_envs: int, device: torch.device, seed: int) -> EnvBase:
     """Builds the env of `cfg` with `num_envs` copies, frame stacking applied, seeded."""
+    if isinstance(cfg, DictConfig) and OmegaConf.get_type(cfg) not in (dict, None):
+        # the schema's dataclass itself: envs read their config on every step, and a DictConfig's
+        # attribute access costs ~30 us (measured 0.2 ms of each BallBalance step before this)
+        cfg = OmegaConf.to_object(cfg)
     env = ENVS[cfg.adapter].target(cfg, num_envs, device)
     if cfg.frame_stack > 1:
         is_image = len(env.observation_spec["observation"].shape) - len(env.batch_size) == 3
