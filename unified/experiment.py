@@ -216,6 +216,12 @@ class Experiment:
         replay_every = cfg.logger.replay_every  # replays: see _log_replay
         self.next_replay = (self.frames // replay_every + 1) * replay_every if replay_every > 0 and cfg.logger.rerun else None
 
+        # learning before any interaction (IL's supervised stage), on the training clock: the first
+        # batch is then collected by the trained policy; its scalars are logged with that batch
+        start = time.perf_counter()
+        first_scalars = self.algo.start()
+        self.seconds += time.perf_counter() - start
+
         frames_per_batch = self.algo.frames_per_batch(self.num_envs)
         random_frames = max(0, self.algo.init_random_frames - self.frames)
         collector = Collector(
@@ -237,7 +243,8 @@ class Experiment:
                 start = time.perf_counter()
                 batch = next(batches)  # [num_envs, T]
                 collected = time.perf_counter()
-                scalars = self.algo.update(batch, self.replay_buffer)
+                scalars = {**first_scalars, **self.algo.update(batch, self.replay_buffer)}
+                first_scalars = {}
                 learned = time.perf_counter()
 
                 # --- metrics: each step's time interpolated within the batch's collection ---
@@ -390,16 +397,25 @@ class Experiment:
 
 
 def _episode_returns(rewards: torch.Tensor, dones: torch.Tensor, running: Optional[torch.Tensor] = None) -> list[float]:
-    """Returns of the episodes ending in rewards/dones [envs, T]; `running` carries open episodes."""
+    """Returns of the episodes ending in rewards/dones [envs, T], in the order they ended (by step,
+    then env); `running` [envs] carries the open episodes' partial returns in and out (in place).
+    Vectorised: a loop over T steps cost ~2 ms per PPO batch of 128 steps."""
     running = torch.zeros(rewards.shape[0], dtype=torch.float64) if running is None else running
-    finished = []
-    for t in range(rewards.shape[1]):
-        running += rewards[:, t].cpu()
-        done = dones[:, t].cpu()
-        if done.any():
-            finished.extend(running[done].tolist())
-            running[done] = 0.0
-    return finished
+    r = rewards.double().cpu().numpy()
+    d = dones.cpu().numpy().astype(bool)
+    total = np.cumsum(r, axis=1) + running.numpy()[:, None]  # each env's return since its open episode began
+    envs, steps = np.nonzero(d)  # env-major: each env's episode ends in time order
+    if len(envs) == 0:
+        running.copy_(torch.from_numpy(total[:, -1]))
+        return []
+    at_end = total[envs, steps]
+    first = np.r_[True, envs[1:] != envs[:-1]]  # an env's first ending in this batch
+    returns = at_end - np.where(first, 0.0, np.r_[0.0, at_end[:-1]])
+    last = np.r_[envs[1:] != envs[:-1], True]  # an env's last ending
+    before_open = np.zeros(len(r))
+    before_open[envs[last]] = at_end[last]
+    running.copy_(torch.from_numpy(total[:, -1] - before_open))
+    return returns[np.lexsort((envs, steps))].tolist()
 
 
 def _numpy_state() -> dict:
