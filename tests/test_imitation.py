@@ -304,6 +304,56 @@ def test_gail_learns_on_its_reward_but_the_run_logs_the_envs(demo, tmp_path):
     assert "loss_bc" not in logs and "loss_discriminator" in logs  # the thesis's "GAIL w/o BC"
 
 
+@pytest.mark.parametrize("algo", ["gail", "dagger"])
+def test_the_supervised_stage_runs_before_the_first_interaction_on_the_training_clock(demo, tmp_path, monkeypatch, algo):
+    """Algorithms 6 and 7 train (the expert network; the initial policy) before their loops: the
+    first batch, and so the first window, must be collected by the trained policy, not by the
+    untrained one (which dropped the ball in BallBalance's first window), and the supervised
+    stage's time counts as training time."""
+    import time
+
+    import unified.algorithms.dagger as dagger
+    import unified.algorithms.gail as gail
+    from unified.algorithms.ppo import CategoricalSampler
+
+    events, spent = [], []
+
+    def timed(module, name):
+        original = getattr(module, name)
+
+        def wrapper(*args, **kwargs):
+            events.append("learn")
+            t0 = time.perf_counter()
+            out = original(*args, **kwargs)
+            spent.append(time.perf_counter() - t0)
+            return out
+        monkeypatch.setattr(module, name, wrapper)
+
+    def acting(cls):
+        original = cls.forward
+
+        def forward(self, *args, **kwargs):
+            events.append("act")
+            return original(self, *args, **kwargs)
+        monkeypatch.setattr(cls, "forward", forward)
+
+    if algo == "gail":
+        timed(gail, "bc_steps")  # the warm start's gradient steps
+        acting(CategoricalSampler)  # PPO's acting module on CartPole
+        extra = ["algo.bc_epochs=1"]
+    else:
+        timed(dagger, "bc_steps")  # the expert network's training (then the learner's at each aggregation)
+        acting(dagger.MixturePolicy)
+        extra = ["algo.expert_epochs=1", "algo.aggregate_every=1000000"]
+    run_config([*IL_ENV, f"algo={algo}", f"algo.dataset={demo.dataset}", *extra, *TINY], tmp_path / algo)
+    assert events[0] == "learn" and "act" in events, events[:5]
+    with open(tmp_path / algo / "updates.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    key = "loss_bc" if algo == "gail" else "loss_expert"
+    assert rows[0][key] and not any(r[key] for r in rows[1:])  # logged once, with the first batch
+    assert float(rows[0]["seconds"]) >= spent[0]  # on the training clock
+
+
 # ---------------------------------------------------------------------------- bad datasets
 def test_bad_datasets_are_one_line_and_exit_2(demo, tmp_path):
     truncated = tmp_path / "truncated"

@@ -1,5 +1,5 @@
 # @package _global_
-# Ours against thesis Table 8's DAgger: ballbalance_dagger.yaml (16 envs, batch 512, 10 expert epochs,
+# Ours against thesis Table 8's DAgger: ballbalance_dagger.yaml (16 envs, batch 512, 30 expert epochs,
 # lr 3e-3; measured there) with the thesis's 1000 s budget. Pass algo.dataset=PATH.
 defaults:
   - ballbalance_dagger

@@ -3,6 +3,7 @@
 An algorithm is one file: a config dataclass (its Hydra schema), capability flags, and
   - `collect_policy`: the TensorDict module that acts while training (with exploration);
   - `frames_per_batch(num_envs)` and `init_random_frames`: what the collector is asked for;
+  - `start()`: work done once before the first batch is collected (IL's supervised stage);
   - `update(batch, replay_buffer)`: learn from one collected batch [num_envs, T];
   - `state_dict()` / `load_state_dict()`: everything a checkpoint needs to continue.
 Evaluation runs `collect_policy` under `ExplorationType.DETERMINISTIC` with dropout off.
@@ -85,6 +86,13 @@ class Algorithm(ABC):
     def init_random_frames(self) -> int:
         """Frames of uniformly random actions before the policy acts (off-policy: `learning_starts`)."""
         return 0 if self.on_policy() else self.cfg.learning_starts
+
+    def start(self) -> dict[str, float]:
+        """Learning that comes before any interaction: the experiment calls it once before the
+        first batch is collected, on the training clock (GAIL's BC warm start, DAgger's expert
+        network), so the first window is the trained policy's, not an untrained one's. Returns
+        scalars to log with the first batch; {} when there is nothing (left) to do, as after a resume."""
+        return {}
 
     @abstractmethod
     def update(self, batch: TensorDictBase, replay_buffer: Optional[ReplayBuffer]) -> dict[str, float]:

@@ -225,8 +225,12 @@ class DAgger(Algorithm):
         return torch.cat([o for o, _ in self.buffer]), torch.cat([a for _, a in self.buffer])
 
     # ------------------------------------------------------------------ learning
-    def _start(self) -> dict:
-        """Before the first batch is used (on the training clock): the supervised stage."""
+    def start(self) -> dict:
+        """The supervised stage, once, before the first batch is collected (the experiment calls it on
+        the training clock; `update` runs it too if nobody did): Algorithm 6 trains the expert
+        network before its loop, so the first interactions are the trained expert's (beta = 1)."""
+        if self.started:
+            return {}
         logs = {}
         cfg = self.cfg
         if self.expert_net is not None:  # thesis variant: the expert network learns the dataset, once
@@ -245,7 +249,7 @@ class DAgger(Algorithm):
 
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
         cfg = self.cfg
-        logs = {} if self.started else self._start()
+        logs = self.start()
         label_key = "expert_action" if Labels(getattr(cfg.labels, "value", cfg.labels)) == Labels.expert else "action"
         obs = batch["observation"].reshape(-1, *self.observation_shape)
         labels = batch[label_key].reshape(-1, *self.action_spec.shape).to(self.action_spec.dtype)

@@ -8,7 +8,7 @@ r = -log(1 - D(s, a)) (thesis eq. 2.40) instead of the env's; computed as softpl
 the same value without the log's overflow near D = 1.
 
 As in the thesis, training starts with behaviour cloning of the actor on the dataset
-(`bc_warmstart=true`, on the training clock, before the first batch is used; bc.py's BCLoss);
+(`bc_warmstart=true`, on the training clock, before the first batch is collected; bc.py's BCLoss);
 `algo.bc_warmstart=false` is the thesis's "GAIL w/o BC". The experiment's loop only ever sees
 the env's true reward: the discriminator's reward goes into a shallow copy of each batch, so
 metrics.csv, eval.csv and the summary measure GAIL by the task's reward, as the thesis does.
@@ -139,10 +139,14 @@ class GAIL(PPO):
         return loss
 
     # ------------------------------------------------------------------ the update
+    def start(self) -> dict[str, float]:
+        """The BC warm start, once, before the first batch is collected (the experiment calls it on the
+        training clock; `update` runs it too if nobody did): Algorithm 7 trains the initial policy
+        with tau_E before its loop, so the first interactions are the warm-started policy's."""
+        return {} if self.warm_started else {"loss_bc": self.warm_start()}
+
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
-        logs = {}
-        if not self.warm_started:
-            logs["loss_bc"] = self.warm_start()
+        logs = self.start()
         flat = batch.reshape(-1)
         obs, act = flat["observation"], flat["action"]
         logs["loss_discriminator"] = sum(self.discriminator_step(obs, act) for _ in range(self.cfg.disc_updates)) / self.cfg.disc_updates
