@@ -28,11 +28,15 @@ star at its time to max. Everything lands in --out (default: a fresh folder unde
     <out>/table.md          the printed table
     <out>/results.json      the per-seed summaries and the medians
     <out>/table<T>.png      the curves
+With --stop-at-max each run ends as soon as one of its training windows reaches the thesis's max reward of
+its row (train.stop_at_window=MAX), so the seeds that get there early do not spend the rest of the budget;
+their frames, seconds and mean step then cover the run up to that window's batch.
 Running again with the same --out reuses the runs that finished (their summary.json), so an
 interrupted bench continues; the curves and table can be redrawn from the folders.
 
     .venv/bin/python scripts/bench_thesis.py --table 5                       # 4 algos x 5 seeds x 150 s
     .venv/bin/python scripts/bench_thesis.py --table 5 --tuned --seconds 30 --seeds 3
+    .venv/bin/python scripts/bench_thesis.py --table 6 --tuned --algos ppo dqn --seeds 3 --seconds 600 --stop-at-max
     .venv/bin/python scripts/bench_thesis.py --table 8 --algos ddpg --seeds 1 --extra device=cuda
     .venv/bin/python scripts/bench_thesis.py --table 5 --tuned --algos gail gail_without_bc --seconds 20
     .venv/bin/python scripts/bench_thesis.py --table 10 --tuned --algos gail --dataset RECORD_RUN/dataset --eval-every 10000
@@ -366,6 +370,9 @@ def main(argv: Optional[list[str]] = None) -> dict:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: a fresh one under bench/)")
     parser.add_argument("--extra", nargs="*", default=[], help="more overrides for every run, e.g. device=cuda")
     parser.add_argument("--eval-every", type=int, default=0, help="eval.every for every run (default 0: no evaluations)")
+    parser.add_argument("--stop-at-max", action="store_true",
+                        help="end each run once a training window reaches the thesis's max reward of its row "
+                             "(train.stop_at_window); the wall-clock budget still caps the runs that never do")
     parser.add_argument("--keep-checkpoints", action="store_true", help="keep each run's final checkpoint (and replay buffer)")
     parser.add_argument("--dataset", type=Path, default=None,
                         help="imitation rows: the demonstrations (a mode=record dataset folder, or its run folder)")
@@ -410,7 +417,8 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
         if not (PRESETS / f"{preset}.yaml").is_file():
             results[algo] = {"status": f"no preset {preset}"}
             continue
-        extra = [*([f"algo.dataset={demos.path.resolve()}"] if algo in IMITATION else []), *args.extra]
+        extra = [*([f"algo.dataset={demos.path.resolve()}"] if algo in IMITATION else []),
+                 *([f"train.stop_at_window={float(row['max_reward'])}"] if args.stop_at_max else []), *args.extra]
         runs = []
         for seed in range(seeds):
             run_dir = out / algo / f"seed{seed}"
@@ -435,7 +443,7 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
     demonstrations = None if demos is None else {"dataset": str(demos.path), "info": {k: v for k, v in demos.info.items() if k != "fields"},
                                                   "stats": demos.stats}
     (out / "results.json").write_text(json.dumps({"table": table, "env": env, "tuned": args.tuned, "seconds": args.seconds,
-                                                  "seeds": seeds, "thesis": rows, "demonstrations": demonstrations,
+                                                  "seeds": seeds, "stop_at_max": args.stop_at_max, "thesis": rows, "demonstrations": demonstrations,
                                                   "results": results}, indent=1, default=str))
     png = plot_curves(table, rows, results, out / f"table{table}.png", args.tuned)
     print(f"\nlearning curves: {png}\nrun folders, table.md, results.json: {out}", flush=True)

@@ -15,6 +15,7 @@ from conftest import step_envs as step  # one step of every env
 from unified.envs import make_env
 from unified.envs.catch import CatchEnv
 from unified.errors import UserError
+from unified.networks.cnn import CNNNetwork as CNN
 
 SMALL = dict(size=20, ball_size=2, ball_speed=2, bar_height=6, bar_width=2, bar_speed=2, end_score=3)
 
@@ -185,3 +186,72 @@ def test_tiny_dqn_run_on_catch(tmp_path):
     summary = run_config(["env=catch", "env.size=36", "env.num_envs=4", "algo=dqn", "algo.learning_starts=64",
                           "algo.batch_size=32", "network=cnn", "network.hidden=[64]", *TINY], tmp_path / "run")
     assert summary["frames"] >= 512 and summary["windows"] > 0
+
+
+# --------------------------------------------------------------------------- the thesis's max (27)
+def perfect_policy_windows(num_envs: int, random_steps: int, windows: int, seed: int = 0) -> list[float]:
+    """Window rewards (mean over streams, as docs/metrics.md) of a policy that always centres the
+    bar on the ball, after `random_steps` steps of random actions (which desynchronise the streams'
+    episode ends, as learning does), with TorchRL's partial resets as the collector does them."""
+    env = CatchEnv(num_envs)
+    env.set_seed(seed)
+    env.reset()
+    gen = torch.Generator().manual_seed(seed)
+    sums, out = torch.zeros(num_envs), []
+    for t in range(random_steps + windows * 1000):
+        if t < random_steps:
+            action = torch.randint(0, 3, (num_envs,), generator=gen)
+        else:
+            ball, bar = env.ball_y + env.ball_size // 2, env.bar_y + env.bar_height // 2
+            action = torch.where(ball < bar - 2, 1, torch.where(ball > bar + 2, 2, 0))
+        reward, terminated, _, _ = step(env, *action.tolist())
+        if terminated.any():
+            env.reset(TensorDict({"_reset": terminated.unsqueeze(-1)}, batch_size=env.batch_size))
+        sums += reward
+        if (t + 1) % 1000 == 0:
+            if t >= random_steps:
+                out.append(float(sums.mean()))
+            sums.zero_()
+    return out
+
+
+def test_a_perfect_policy_reaches_the_thesis_max_of_27_in_about_a_third_of_its_windows():
+    """A ball ends every 38 steps (37 steps from x=76 to the bar at 2 px per step, then one step to
+    respawn; an episode's end shortens that gap to 37), so a 1000-step window holds 26 or 27 ball
+    ends: a perfect policy averages ~26.34 and scores 27 whenever the window's first ball end falls in
+    its first ~12 steps. With 16 streams the mean reaches 27 only when every stream does in the same
+    window, which still happens often: the streams' phases differ only by their numbers of episode
+    ends, a few steps. Measured (also at 32 envs): ~34% of windows at 27 in sync, ~24-26% after 30k
+    random steps."""
+    one = perfect_policy_windows(1, random_steps=0, windows=12)
+    assert max(one) == 27.0 and min(one) == 26.0 and 26.2 < sum(one) / len(one) < 26.5
+    many = perfect_policy_windows(16, random_steps=5000, windows=12)
+    assert max(many) == 27.0 and sum(w == 27.0 for w in many) >= 2
+
+
+# --------------------------------------------------------------------------- encoders
+def test_cnn_encoders_and_downsampling_on_catch_frames():
+    from unified.networks.cnn import ConvEncoder, NatureEncoder
+
+    nature = compose_config(["env=catch", "network=cnn"]).network
+    assert (nature.encoder, nature.downsample) == ("nature", 1)  # the default stays the Nature stack
+    obs = make_env(compose_config(["env=catch", "env.frame_stack=1"]).env, 2, torch.device("cpu"), seed=0).reset()["observation"]
+    sizes = {}
+    for encoder, downsample in (("nature", 1), ("nips", 1), ("nips", 2), ("nature", 2)):
+        cfg = compose_config(["env=catch", "network=cnn", f"network.encoder={encoder}", f"network.downsample={downsample}"]).network
+        module = CNN.build(cfg, (1, 80, 80), 3, "logits")
+        assert module(TensorDict({"observation": obs}, batch_size=[2]))["logits"].shape == (2, 3)
+        sizes[encoder, downsample] = sum(p.numel() for p in module.parameters())
+    assert sizes["nips", 2] < sizes["nips", 1] < sizes["nature", 1]
+    # 80x80 -> 19x19x16 -> 8x8x32 (nips); pooled to 40x40: -> 9x9x16 -> 3x3x32
+    assert ConvEncoder((1, 80, 80), [(16, 8, 4), (32, 4, 2)]).out_features == 2048
+    assert ConvEncoder((1, 80, 80), [(16, 8, 4), (32, 4, 2)], downsample=2).out_features == 288
+    assert NatureEncoder((3, 80, 80)).out_features == 64 * 6 * 6
+
+
+def test_bad_encoder_settings_are_user_errors():
+    for override, shape in (("network.encoder=resnet", (1, 80, 80)), ("network.downsample=0", (1, 80, 80)),
+                            ("network.downsample=8", (1, 80, 80))):
+        cfg = compose_config(["env=catch", "network=cnn", override]).network
+        with pytest.raises(UserError):
+            CNN.build(cfg, shape, 3, "logits")

@@ -51,6 +51,9 @@ class TrainConfig:
     seconds: Optional[float] = None  # wall-clock training budget (collection + learning)
     episodes: Optional[int] = None  # finished-episode budget (the thesis's --epis)
     stop_at_target: StopAt = StopAt.none  # none | train | eval | both: end early once metrics.target_return is reached
+    # end early once a training window's reward (docs/metrics.md: mean over env streams) reaches this
+    # (within 1e-9), e.g. the thesis's max reward of a table row; the batch holding that window is finished
+    stop_at_window: Optional[float] = None
 
 
 @dataclass

@@ -30,6 +30,7 @@ from unified.envs import make_env
 from unified.errors import UserError
 from unified.loggers import CSVLogger, Logger
 from unified.metrics import BestWindow, ReturnTarget, RewardWindows, Window, mean_step_ms
+from unified.metrics.windows import TIE_TOLERANCE
 from unified.networks import NETWORKS
 from unified.progress import Progress
 
@@ -202,6 +203,9 @@ class Experiment:
         stop_at = getattr(t.stop_at_target, "value", t.stop_at_target)
         train_reached, eval_reached = self.target.train is not None, self.target.eval is not None
         reached = {"none": False, "train": train_reached, "eval": eval_reached, "both": train_reached and eval_reached}[stop_at]
+        window_target = getattr(t, "stop_at_window", None)
+        if window_target is not None and self.best_train.best is not None:
+            reached = reached or self.best_train.best.reward >= window_target - TIE_TOLERANCE
         return (not reached and self.frames < t.frames and (t.seconds is None or self.seconds < t.seconds)
                 and (t.episodes is None or self.episodes < t.episodes))
 

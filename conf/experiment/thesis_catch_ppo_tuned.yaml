@@ -1,24 +1,35 @@
 # @package _global_
-# Ours against thesis Table 6's PPO on Catch. UNTUNED (9000 s budget): Schulman et al. (2017)'s
-# Atari values (their Table 5), with 16 batched envs.
+# Ours against thesis Table 6's PPO on Catch (thesis: 27 after 470k steps, 2812.3 s).
+# Measured here (2-core CPU, torch single-threaded, one job at a time), seed 0, train.stop_at_window=27:
+# these values reached a 27 window at 195.5 s (288k frames, ~1500 frames/s); the same with 32 envs x 64
+# steps and entropy_coeff 0.01 peaked at 26.6 in 240 s (~1840 frames/s). The 3-seed result is in README.md
+# (scripts/bench_thesis.py --table 6 --tuned --algos ppo --seeds 3 --seconds 600 --stop-at-max).
 defaults:
   - override /env: catch
   - override /algo: ppo
   - override /network: cnn
 env:
-  num_envs: 16
-  frame_stack: 3
+  # 8 envs: a window reaches 27 only when every stream catches all of its 27 balls in it
+  # (docs/metrics.md), 216 catches in a row here; more envs add throughput but make that rarer
+  num_envs: 8
+  # one frame: Catch's balls move in a straight line at constant speed, so one frame shows the whole
+  # state (the thesis stacked 3); a third of the first conv's cost
+  frame_stack: 1
 algo:
-  lr: 2.5e-4                         # Atari PPO
+  lr: 5.0e-4
   gamma: 0.99
   lmbda: 0.95
-  clip_epsilon: 0.1
-  steps_per_batch: 128               # horizon 128: 2048 frames per batch
+  clip_epsilon: 0.2
+  steps_per_batch: 128               # 1024 frames per batch
   epochs: 4
-  minibatches: 4
-  entropy_coeff: 0.01
+  minibatches: 4                     # 256 frames per gradient step
+  entropy_coeff: 0.0                 # the training windows count sampled actions: no bonus that keeps them random
 network:
-  hidden: [512]
+  # Mnih et al. (2013)'s two convs (16x8x8/4, 32x4x4/2) on frames average-pooled to 40x40 (the 4x4 ball
+  # stays a 2x2 blob), then 256 units: ~1/7 of the Nature CNN's training cost per frame on 80x80 here
+  encoder: nips
+  downsample: 2
+  hidden: [256]
   activation: relu
 train:
   seconds: 9000                      # Table 6 budget (4.3)
