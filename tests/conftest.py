@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -17,6 +18,14 @@ UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")
 # Tiny budgets for end-to-end tests: a few batches, small windows, quick evaluations.
 TINY = ["train.frames=512", "metrics.window=16", "eval.every=256", "eval.steps=50", "checkpoint.every=256", "progress=none"]
 
+
+
+def load_script(name: str):
+    """scripts/<name>.py as a module (the scripts are not a package)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def run_config(overrides: list[str], run_dir: Path) -> dict:

@@ -4,23 +4,15 @@ bad input is one line and exit status 2. Tiny budgets: a tiny expert, a small da
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 from omegaconf import OmegaConf
 
-from conftest import ROOT, TINY, run_config
+from conftest import TINY, load_script, run_config
 
 RECORD_FRAMES = 4000  # 2 envs: two 1000-step windows per stream, so the dataset has an average window
-
-
-def load_bench():
-    spec = importlib.util.spec_from_file_location("bench_thesis", ROOT / "scripts" / "bench_thesis.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +33,7 @@ def row(out: str, algo: str) -> list[str]:
 
 def test_il_rows_are_built_from_a_given_dataset_and_reused(demo, tmp_path, capsys):
     _, _, dataset = demo
-    bench = load_bench()
+    bench = load_script("bench_thesis")
     args = ["--table", "5", "--tuned", "--seconds", "2", "--seeds", "1", "--algos", "gail", "gail_without_bc",
             "--dataset", str(dataset), "--out", str(tmp_path)]
     results = bench.main(args)
@@ -73,7 +65,7 @@ def test_il_rows_are_built_from_a_given_dataset_and_reused(demo, tmp_path, capsy
 
 def test_il_rows_record_their_dataset_from_a_given_expert(demo, tmp_path, capsys):
     _, expert, _ = demo
-    bench = load_bench()
+    bench = load_script("bench_thesis")
     args = ["--table", "5", "--tuned", "--seconds", "2", "--seeds", "1", "--algos", "gail_without_bc", "--expert", str(expert),
             "--record-frames", "4000", "--out", str(tmp_path)]
     bench.main(args)
@@ -99,7 +91,7 @@ def _refused(bench, capsys, *args: str) -> str:
 
 def test_bad_il_input_is_one_line_and_exit_2(demo, tmp_path, capsys):
     root, expert, dataset = demo
-    bench = load_bench()
+    bench = load_script("bench_thesis")
     common = ["--seconds", "1", "--seeds", "1", "--out", str(tmp_path / "out")]
     assert "no such file" in _refused(bench, capsys, "--table", "5", "--algos", "gail", "--dataset", str(tmp_path / "missing"), *common)
     assert "no dataset there" in _refused(bench, capsys, "--table", "5", "--algos", "gail", "--dataset", str(tmp_path), *common)

@@ -5,12 +5,11 @@ thesis's max reward of each row as that value. Tiny budgets: windows of 16 steps
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 
 from omegaconf import OmegaConf
 
-from conftest import ROOT, run_config
+from conftest import load_script, run_config
 
 BASE = ["env=cartpole", "algo=ppo", "env.num_envs=4", "algo.steps_per_batch=32", "metrics.window=16", "train.frames=2048",
         "eval.every=0", "checkpoint.every=1000000", "progress=none", "seed=0"]
@@ -41,15 +40,8 @@ def test_stop_at_window_is_checked_against_the_best_window_within_the_tie_tolera
     assert full["steps_to_max"] <= stopped["frames"] < full["steps_to_max"] + 4 * 32
 
 
-def load_bench():
-    spec = importlib.util.spec_from_file_location("bench_thesis", ROOT / "scripts" / "bench_thesis.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_bench_stop_at_max_passes_the_rows_max_reward(tmp_path, capsys):
-    bench = load_bench()
+    bench = load_script("bench_thesis")
     # Table 5's PPO row: max 750 (a 1000-step window); a 1 s budget stops well before that
     bench.main(["--table", "5", "--seconds", "1", "--seeds", "1", "--algos", "ppo", "--stop-at-max", "--out", str(tmp_path)])
     capsys.readouterr()

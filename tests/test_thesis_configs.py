@@ -8,13 +8,12 @@ run; its imitation rows: tests/test_bench_thesis.py).
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
 from omegaconf import OmegaConf
 
-from conftest import CONF, ROOT, compose_config
+from conftest import CONF, compose_config, load_script
 from unified.metrics.thesis import result_rows
 
 IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # rows that learn from algo.dataset
@@ -82,15 +81,8 @@ def test_thesis_presets_carry_the_thesis_values():
     assert (cfg.network.num_layers, cfg.network.hidden_size, cfg.env.frame_stack) == (2, 128, 1)
 
 
-def load_bench():
-    spec = importlib.util.spec_from_file_location("bench_thesis", ROOT / "scripts" / "bench_thesis.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_bench_thesis_prints_the_table_and_draws_the_curves(tmp_path, capsys):
-    bench = load_bench()
+    bench = load_script("bench_thesis")
     bench.main(["--table", "5", "--seconds", "1", "--seeds", "1", "--algos", "ppo", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert "Thesis Table 5" in out
