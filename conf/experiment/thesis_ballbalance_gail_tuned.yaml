@@ -1,5 +1,5 @@
 # @package _global_
-# Ours against thesis Table 8's GAIL: ballbalance_gail.yaml (16 envs, 30 BC epochs, PPO lr 3e-4 so PPO
+# Ours against thesis Table 8's GAIL: ballbalance_gail.yaml (16 envs, 30 BC epochs, PPO lr 1e-4 so PPO
 # keeps the warm start; measured there) with the thesis's 1000 s budget. Pass algo.dataset=PATH.
 defaults:
   - ballbalance_gail
