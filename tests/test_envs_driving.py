@@ -72,6 +72,17 @@ def test_hard_collision_with_a_parked_car_ends_the_episode():
     assert reward.item() < -env.cfg.crash_impulse * env.cfg.collision_weight + 2.0  # the impulse dominates
 
 
+def test_crashing_does_not_pay():
+    """Only accelerating (into the first parked car in the lane, then again after the reset) must
+    score below standing still (0): otherwise the crash-and-restart loop beats learned driving."""
+    env = DrivingEnv(4)
+    env.set_seed(0)
+    out = env.rollout(300, policy=lambda td: td.set("action", torch.full((4,), ACCELERATE)), break_when_any_done=False,
+                      auto_reset=True)
+    assert out["next", "terminated"].sum() >= 4  # it does crash (or reach the goal) repeatedly
+    assert out["next", "reward"].sum() < 0.0
+
+
 def test_gentle_collision_is_penalised_but_does_not_end_the_episode():
     env = make(1, num_obstacles=1)
     ox, oy = env.obstacles[0, 0].tolist()

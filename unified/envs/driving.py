@@ -72,7 +72,11 @@ class DrivingConfig(EnvConfig):
     crash_impulse: float = 4.0  # a collision impulse (m/s of speed lost) above this ends the episode
     progress_weight: float = 1.0  # reward per metre advanced towards the goal
     speed_weight: float = 0.05  # reward per m/s of speed, every step
-    collision_weight: float = 1.0  # penalty per unit of collision impulse
+    # Penalty per unit of collision impulse (m/s of speed lost). At 1.0 a crash cost less than the
+    # metres driven before it, so a policy that only accelerated and crashed into the first parked
+    # car, episode after episode, scored ~1050 per 1000-step window (above any learned policy the
+    # thesis reports); at 10 a crash at speed costs more than the run-up earned.
+    collision_weight: float = 10.0
     sidewalk_weight: float = 1.0  # penalty per step with the whole car on a sidewalk
     opposite_weight: float = 0.5  # penalty per step with the whole car in the opposite lane
     goal_reward: float = 20.0  # bonus on reaching the goal line
