@@ -101,6 +101,31 @@ def test_ou_noise_restarts_at_each_episode_start():
     assert first[0].abs().item() < 3 * agent.cfg.ou_sigma * agent.cfg.ou_dt ** 0.5  # one step from zero, not 5
 
 
+def test_ou_noise_fast_path_matches_torchrl():
+    """EpisodicOUNoise.forward writes out TorchRL's OU step: the same noise, steps and clamped
+    actions as OrnsteinUhlenbeckProcessModule (safe) from the same seed, restarts included."""
+    from torchrl.data import Bounded
+    from torchrl.modules import OrnsteinUhlenbeckProcessModule
+
+    from unified.algorithms.ddpg import EpisodicOUNoise
+
+    spec = Bounded(-1.0, 1.0, shape=(3, 2))
+    kwargs = dict(eps_init=1.0, eps_end=1.0, theta=0.15, sigma=0.6, dt=1.0)
+    ours, theirs = EpisodicOUNoise(spec, **kwargs), OrnsteinUhlenbeckProcessModule(spec, safe=True, **kwargs)
+    state = TensorDict({"_ou_prev_noise": torch.zeros(3, 2), "_ou_steps": torch.zeros(3, dtype=torch.long)}, [3])
+    outs = {}
+    for name, module in (("ours", ours), ("theirs", theirs)):
+        torch.manual_seed(0)
+        td, seen = state.clone(), []
+        for t in range(12):
+            is_init = torch.tensor([[t == 0], [t % 5 == 0], [False]])
+            td = module(td.set("action", torch.full((3, 2), 0.9)).set("is_init", is_init))
+            seen.append(td.select("action", "_ou_prev_noise", "_ou_steps").clone())
+        outs[name] = torch.stack(seen)
+    assert (outs["ours"]["action"].abs() == 1.0).any()  # some actions were clamped
+    assert (outs["ours"] == outs["theirs"]).all()
+
+
 # ---------------------------------------------------------------------------------- checkpoints
 @pytest.mark.parametrize("algo", ALGOS)
 def test_resume_restores_online_and_target_networks(tmp_path, algo):
