@@ -3,7 +3,7 @@
 # (conf/experiment/pendulum_ddpg.yaml), then, tried here on seed 0 (scripts/bench_thesis.py --table 8
 # --tuned --algos ddpg --seconds 40): one env (a window of 100 needs every stream perfect, and
 # exploring envs drop the ball now and then), 4 updates per 16 frames, OU sigma 0.1 (0.25: best
-# window 98.9). Seed 0 reached 100 at 15k frames / 25.4 s.
+# window 98.9). 3/3 seeds reach 100 at 15k frames, median 24.2 s (README.md).
 defaults:
   - override /env: ballbalance
   - override /algo: ddpg
