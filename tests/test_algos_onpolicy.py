@@ -59,6 +59,18 @@ def test_reinforce_learns_each_finished_step_once_and_carries_open_episodes():
     assert idle["learned_steps"] == 0 and math.isnan(idle["loss_actor"])
 
 
+def test_reinforce_return_horizon_learns_steps_of_open_episodes_once_their_horizon_is_known():
+    cfg = compose_config(["algo=reinforce", "network=mlp", "algo.return_horizon=3"])
+    algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+    # no episode ends: of 5 steps per env, steps 0-1 have 3 successors known (learned), 2-4 wait
+    first = algo.update(_batch(algo, [[], []], 5))
+    assert first["learned_steps"] == 2 * 2 and algo.carry.shape == (2, 3)
+    assert not algo.carry_learned.any()
+    # 2 more steps: carried steps 2-3 (now 0-1 of the carry) become learnable, 3 steps wait again
+    second = algo.update(_batch(algo, [[], []], 2))
+    assert second["learned_steps"] == 2 * 2 and algo.carry.shape == (2, 3)
+
+
 def test_a2c_replay_refuses_an_lstm(tmp_path):
     with pytest.raises(UserError, match="network=mlp"):
         run_config(["algo=a2c", "algo.replay=true", "network=lstm", "env=cartpole", *TINY], tmp_path / "run")

@@ -1,6 +1,7 @@
 # @package _global_
-# Ours against thesis Table 11's DQL on the driving task. UNTUNED (2300 s budget): the same
-# Nature-DQN-style choices as thesis_catch_dqn_tuned, with the env's 8 batched envs.
+# Ours against thesis Table 11's DQL on the driving task: the Nature-DQN-style choices of
+# thesis_catch_dqn_tuned, the env's 8 batched envs, the cheap CNN of the Catch presets. Seed 0
+# (one try, 300 s): a 357 window at 177 s (thesis max 131.2), 1326 at 296 s; 3 seeds in README.md.
 defaults:
   - override /env: driving
   - override /algo: dqn
@@ -23,7 +24,10 @@ algo:
   eps_frames: 30000                  # ~100+ episodes of at most 300 steps
   loss_function: smooth_l1
 network:
-  hidden: [512]
+  # Mnih et al. (2013)'s two convs on frames average-pooled to 42x42 (as thesis_catch_ppo_tuned)
+  encoder: nips
+  downsample: 2
+  hidden: [256]
   activation: relu
 train:
   seconds: 2300                      # Table 11 budget (4.6)

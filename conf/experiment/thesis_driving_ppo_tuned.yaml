@@ -1,6 +1,7 @@
 # @package _global_
-# Ours against thesis Table 11's PPO on the driving task. UNTUNED (2300 s budget): Schulman et al.
-# (2017)'s Atari values, with the env's 8 batched envs.
+# Ours against thesis Table 11's PPO on the driving task: Schulman et al. (2017)'s Atari values,
+# the env's 8 batched envs, the cheap CNN of the Catch presets. Seed 0 (one try, 600 s): a 266
+# window at 474 s (thesis max 263.8); 3 seeds in README.md.
 defaults:
   - override /env: driving
   - override /algo: ppo
@@ -18,6 +19,9 @@ algo:
   minibatches: 4
   entropy_coeff: 0.01
 network:
+  # Mnih et al. (2013)'s two convs on frames average-pooled to 42x42 (as thesis_catch_ppo_tuned)
+  encoder: nips
+  downsample: 2
   hidden: [512]
   activation: relu
 train:

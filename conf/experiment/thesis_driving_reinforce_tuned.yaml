@@ -14,7 +14,10 @@ algo:
   normalize_advantage: true
   steps_per_batch: 64
 network:
-  hidden: [512]
+  # Mnih et al. (2013)'s two convs on frames average-pooled to 42x42 (as thesis_catch_ppo_tuned)
+  encoder: nips
+  downsample: 2
+  hidden: [256]
   activation: relu
 train:
   seconds: 2300                      # Table 11 budget (4.6)

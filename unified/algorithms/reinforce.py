@@ -49,6 +49,11 @@ class ReinforceConfig(AlgoConfig):
     baseline: bool = True  # subtract a learned V(s) from the return; false: the thesis's plain REINFORCE
     normalize_advantage: bool = True  # standardize the advantages over each update's steps
     max_carry: int = 4096  # steps per env kept while their episode is open; older ones are dropped (no time limit)
+    # 0: learn a step only once its episode has ended (the exact Monte Carlo return). H > 0: also once
+    # H later steps of its still-open episode are known, from the return summed over those (the
+    # rewards past them are left out: an error of at most gamma^H of the tail; 0.99^460 < 1%). For
+    # long episodes (Catch's last ~1500 steps): an update every batch instead of one per episode end.
+    return_horizon: int = 0
     max_grad_norm: float = 1.0
 
 
@@ -112,6 +117,9 @@ class Reinforce(Algorithm):
         else:
             data, learned = torch.cat([self.carry, batch], dim=1), torch.cat([self.carry_learned, fresh], dim=1)
         returns, complete = monte_carlo_returns(data["next", "reward"], data["next", "done"], cfg.gamma)
+        if cfg.return_horizon > 0:  # steps with return_horizon known successors: learnable now
+            known_after = torch.arange(data.shape[1] - 1, -1, -1, device=complete.device)
+            complete = complete | (known_after >= cfg.return_horizon)
         learn = complete & ~learned
         self._keep_open(data, complete)
         n = int(learn.sum())
