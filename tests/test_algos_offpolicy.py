@@ -124,6 +124,13 @@ def test_ou_noise_fast_path_matches_torchrl():
         outs[name] = torch.stack(seen)
     assert (outs["ours"]["action"].abs() == 1.0).any()  # some actions were clamped
     assert (outs["ours"] == outs["theirs"]).all()
+    # without exploration: no noise, but the action is still clamped to the spec, as TorchRL's safe hook does
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        held = {name: module(state.clone().set("action", torch.full((3, 2), 1.5)).set("is_init", torch.zeros(3, 1, dtype=torch.bool)))
+                for name, module in (("ours", ours), ("theirs", theirs))}
+    assert (held["ours"]["action"] == 1.0).all() and (held["ours"] == held["theirs"]).all()
 
 
 # ---------------------------------------------------------------------------------- checkpoints

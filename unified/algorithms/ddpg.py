@@ -185,8 +185,8 @@ class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):
                 or is_init.shape != steps.shape + (1,) or noise.shape != action.shape or action.ndim != steps.ndim + 1):
             tensordict = super().forward(tensordict)
             return tensordict.set(self.ou.key, self._clamp(tensordict.get(self.ou.key)))
-        if exploration_type() not in (ExplorationType.RANDOM, None):
-            return tensordict
+        if exploration_type() not in (ExplorationType.RANDOM, None):  # no noise; the clamp still applies
+            return tensordict.set(ou.key, self._clamp(action))
         noise = noise.masked_fill(is_init, 0.0)  # a new episode: the process starts again
         steps = steps.masked_fill(is_init.squeeze(-1), 0)
         prev = noise + ou.x0
