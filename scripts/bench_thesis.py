@@ -234,6 +234,18 @@ def run_one(preset: str, seed: int, seconds: Optional[float], run_dir: Path, ext
     return summary, False
 
 
+def run_seeds(preset: str, seeds: int, args, algo_dir: Path, extra: list[str]) -> list[tuple[dict, bool]]:
+    """run_one for seeds 0..seeds-1, --jobs of them at once (separate processes: each its own torch)."""
+    jobs = [(preset, seed, args.seconds, algo_dir / f"seed{seed}", extra, args.eval_every, args.keep_checkpoints) for seed in range(seeds)]
+    if args.jobs <= 1:
+        return [run_one(*job) for job in jobs]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(pool.map(run_one, *zip(*jobs)))
+
+
 def aggregate(runs: list[dict], thesis: dict) -> dict:
     """Medians over seeds, and the seeds reaching the thesis's max (from their curves)."""
     reached = [r["reached_thesis_max"] for r in runs if r["reached_thesis_max"] is not None]
@@ -289,7 +301,7 @@ def demonstrations_text(demos, env: str) -> str:
     return text + "."
 
 
-def format_rows(table: str, rows: list[dict], results: dict[str, dict], tuned: bool, demos=None) -> str:
+def format_rows(table: str, rows: list[dict], results: dict[str, dict], tuned: bool, demos=None, jobs: int = 1) -> str:
     env = TABLE_ENVS[table]
     kind = "ours (tuned presets, *_tuned)" if tuned else "the thesis's hyperparameters (thesis_* presets)"
     lines = [f"## Thesis Table {table} ({env}) rerun with {kind}: medians over seeds\n",
@@ -297,7 +309,8 @@ def format_rows(table: str, rows: list[dict], results: dict[str, dict], tuned: b
              "time to thesis max = median training seconds at which those seeds first did; "
              "vs thesis = the thesis's time to max over ours to the same reward; "
              "vs demonstrations (imitation rows) = max reward over the dataset's average 1000-step window "
-             "(eval: the best greedy evaluation episode over the dataset's average episode return).\n",
+             "(eval: the best greedy evaluation episode over the dataset's average episode return)."
+             + (f" {jobs} seeds trained at once (--jobs {jobs}): they shared the machine." if jobs > 1 else "") + "\n",
              "| algorithm | seeds | max reward | seeds at thesis max | steps to max (k) | time to max (s) | mean step (ms) "
              "| time to thesis max (s) | thesis: max / steps (k) / time (s) / step (ms) | vs thesis | vs demonstrations |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -373,6 +386,9 @@ def main(argv: Optional[list[str]] = None) -> dict:
     parser.add_argument("--stop-at-max", action="store_true",
                         help="end each run once a training window reaches the thesis's max reward of its row "
                              "(train.stop_at_window); the wall-clock budget still caps the runs that never do")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="seeds of a row trained at once, one process each (default 1; runs use threads=1, so up to one "
+                             "per core: the runs then share the memory bus, and the table says so)")
     parser.add_argument("--keep-checkpoints", action="store_true", help="keep each run's final checkpoint (and replay buffer)")
     parser.add_argument("--dataset", type=Path, default=None,
                         help="imitation rows: the demonstrations (a mode=record dataset folder, or its run folder)")
@@ -403,6 +419,8 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
     out = args.out or ROOT / "bench" / f"thesis_table{table}{'_tuned' if args.tuned else ''}_{time.strftime('%Y%m%d-%H%M%S')}"
     if args.record_frames <= 0:
         fail(f"--record-frames {args.record_frames} must be positive")
+    if args.jobs < 1:
+        fail(f"--jobs {args.jobs} must be at least 1")
     out.mkdir(parents=True, exist_ok=True)
 
     # the imitation rows' dataset first: a bad --dataset or --expert fails before any training
@@ -420,9 +438,8 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
         extra = [*([f"algo.dataset={demos.path.resolve()}"] if algo in IMITATION else []),
                  *([f"train.stop_at_window={float(row['max_reward'])}"] if args.stop_at_max else []), *args.extra]
         runs = []
-        for seed in range(seeds):
+        for seed, (summary, reused) in enumerate(run_seeds(preset, seeds, args, out / algo, extra)):
             run_dir = out / algo / f"seed{seed}"
-            summary, reused = run_one(preset, seed, args.seconds, run_dir, extra, args.eval_every, args.keep_checkpoints)
             curve = read_curve(run_dir)
             reached = first_reaching(curve, float(row["max_reward"]))
             runs.append({"seed": seed, "run_dir": str(run_dir), "summary": summary, "curve": curve, "reached_thesis_max": reached})
@@ -437,7 +454,7 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
             a = results[algo]["aggregate"]
             print(f"#   {algo}: median best window {fmt(a['max_reward'], '.1f')} = {share_text(a)} of the demonstrations", file=sys.stderr, flush=True)
 
-    text = format_rows(table, rows, results, args.tuned, demos)
+    text = format_rows(table, rows, results, args.tuned, demos, args.jobs)
     print(text, flush=True)
     (out / "table.md").write_text(text + "\n")
     demonstrations = None if demos is None else {"dataset": str(demos.path), "info": {k: v for k, v in demos.info.items() if k != "fields"},

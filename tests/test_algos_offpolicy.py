@@ -133,6 +133,50 @@ def test_ou_noise_fast_path_matches_torchrl():
     assert (held["ours"]["action"] == 1.0).all() and (held["ours"] == held["theirs"]).all()
 
 
+# ---------------------------------------------------------------------------------- DDPG's loss
+def test_fast_ddpg_loss_matches_torchrl_ddpg_loss():
+    """FastDDPGLoss.forward writes out DDPGLoss.forward: the same losses and the same gradient for
+    every parameter, with targets apart from the online networks, after the targets and the critic
+    moved (soft update, optimiser step) and after a checkpoint load into a fresh agent."""
+    from torchrl.objectives import DDPGLoss
+
+    torch.manual_seed(0)
+    agent, env = build("ddpg", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32")
+    batch = env.rollout(64, agent.collect_policy).reshape(-1)  # not under no_grad: its actions carry a graph
+    # Pendulum only truncates (at 200 steps): mark some ends, terminal and truncated, by hand
+    batch["next", "terminated"][::5] = True
+    batch["next", "truncated"][::3] = True
+    batch["next", "done"] = batch["next", "terminated"] | batch["next", "truncated"]
+
+    def losses_and_grads(agent, forward):
+        loss = agent.loss
+        for p in loss.parameters():
+            p.grad = None
+        out = forward(loss, batch.clone())
+        (out["loss_actor"] + out["loss_value"]).backward()
+        grads = {n: p.grad.clone() for n, p in loss.named_parameters() if p.grad is not None}
+        return torch.stack([out["loss_actor"].detach(), out["loss_value"].detach()]), grads
+
+    def check(agent):
+        (ours, our_grads), (theirs, their_grads) = (losses_and_grads(agent, f) for f in (type(agent.loss).forward, DDPGLoss.forward))
+        torch.testing.assert_close(ours, theirs)
+        assert sorted(our_grads) == sorted(their_grads) and any("actor" in n for n in our_grads) and any("value" in n for n in our_grads)
+        for name in our_grads:
+            torch.testing.assert_close(our_grads[name], their_grads[name], msg=name)
+
+    with torch.no_grad():  # targets apart from the online networks
+        for params in (agent.loss.target_actor_network_params, agent.loss.target_value_network_params):
+            for value in params.values(True, True):
+                value.add_(0.05 * torch.randn_like(value))
+    check(agent)
+    agent.update(env.rollout(64, agent.collect_policy), _buffer(agent))  # optimiser steps and a soft update
+    check(agent)
+    fresh, _ = build("ddpg", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32")
+    fresh.load_state_dict(agent.state_dict())
+    check(fresh)
+    torch.testing.assert_close(losses_and_grads(fresh, DDPGLoss.forward)[0], losses_and_grads(agent, DDPGLoss.forward)[0])
+
+
 # ---------------------------------------------------------------------------------- checkpoints
 @pytest.mark.parametrize("algo", ALGOS)
 def test_resume_restores_online_and_target_networks(tmp_path, algo):

@@ -71,6 +71,24 @@ def test_reinforce_return_horizon_learns_steps_of_open_episodes_once_their_horiz
     assert second["learned_steps"] == 2 * 2 and algo.carry.shape == (2, 3)
 
 
+def test_reinforce_entropy_bonus_keeps_the_policy_stochastic():
+    """With algo.entropy_coeff the same updates leave the policy's entropy higher than without."""
+    entropies = {}
+    for coeff in (0.0, 1.0):
+        torch.manual_seed(0)
+        cfg = compose_config(["algo=reinforce", "network=mlp", "algo.return_horizon=1", f"algo.entropy_coeff={coeff}", "algo.lr=1e-2"])
+        algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+        torch.manual_seed(1)
+        batches = [_batch(algo, [[], []], 8) for _ in range(10)]
+        for batch in batches:
+            batch["next", "reward"] = batch["action"].unsqueeze(-1).float()  # action 1 pays: the policy grows sure of it
+            logs = algo.update(batch)
+        assert ("entropy" in logs) == (coeff > 0)
+        with torch.no_grad():
+            entropies[coeff] = algo.actor.get_dist(batches[-1]).entropy().mean().item()
+    assert entropies[1.0] > entropies[0.0] + 0.05, entropies
+
+
 def test_a2c_replay_refuses_an_lstm(tmp_path):
     with pytest.raises(UserError, match="network=mlp"):
         run_config(["algo=a2c", "algo.replay=true", "network=lstm", "env=cartpole", *TINY], tmp_path / "run")

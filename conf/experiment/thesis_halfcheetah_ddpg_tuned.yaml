@@ -1,7 +1,9 @@
 # @package _global_
-# Ours against thesis Table 10's DDPG on HalfCheetah. UNTUNED (13000 s budget): close to the
-# re-tuned DDPG of Fujimoto et al. (2018, "our DDPG"): 256-unit ReLU layers, action at the critic's
-# input, tau 0.005, no critic weight decay, 10k random frames, one update per frame.
+# Ours against thesis Table 10's DDPG on HalfCheetah (thesis: 5396.9 at 911k steps, 12560.9 s; a
+# fifth of that is 2512 s). The re-tuned DDPG of Fujimoto et al. (2018, "our DDPG"): action at the
+# critic's input, Adam 1e-3 for both networks, batch 100, tau 0.005, no critic weight decay, 10k
+# random frames, one update per frame, Gaussian exploration N(0, 0.1); with [256, 256] ReLU layers
+# for their 400-300 (an update costs 3.9 ms here instead of 4.9, one thread, FastDDPGLoss).
 defaults:
   - override /env: halfcheetah
   - override /algo: ddpg
@@ -9,20 +11,23 @@ defaults:
 env:
   num_envs: 4                        # 4 envs x 8 steps = 32 frames per learning phase ...
 algo:
-  lr: 3.0e-4
-  critic_lr: 3.0e-4
+  lr: 1.0e-3
+  critic_lr: 1.0e-3
   steps_per_batch: 8
-  updates_per_batch: 32              # ... 32 updates of 256: one update per frame
-  batch_size: 256
+  updates_per_batch: 32              # ... 32 updates of 100: one update per frame
+  batch_size: 100
   buffer_size: 1000000
   tau: 0.005
   critic_weight_decay: 0.0
   critic_action_layer: 0
   learning_starts: 10000
-  ou_sigma: 0.1                      # Fujimoto et al. used Gaussian N(0, 0.1); the closest OU scale
+  ou_theta: 1.0                      # theta * dt = 1: the OU step forgets its past, i.e. Gaussian noise
+  ou_sigma: 0.1                      # N(0, 0.1), Fujimoto et al.'s
 network:
   hidden: [256, 256]
   activation: relu
+metrics:
+  target_return: 5396.9
 train:
   seconds: 13000                     # Table 10 budget (4.5)
   frames: 1000000000                 # never binds

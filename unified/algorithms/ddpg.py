@@ -13,21 +13,23 @@ This file also holds what DDPG, TD3 (td3.py) and SAC (sac.py) share: `ActorCriti
 
 from __future__ import annotations
 
+from copy import deepcopy
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.data import Unbounded
 from torchrl.envs import TensorDictPrimer
 from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import DDPGLoss, LossModule, SoftUpdate, ValueEstimators
+from torchrl.objectives.utils import distance_loss
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm
-from unified.networks.critics import make_deterministic_actor, make_qvalue
+from unified.networks.critics import deterministic_action, make_deterministic_actor, make_qvalue
 
 
 @dataclass
@@ -206,6 +208,53 @@ class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):
         )
 
 
+class FastDDPGLoss(DDPGLoss):
+    """TorchRL's DDPGLoss (its parameters, targets, TD(0) settings and checkpoint layout), with its
+    forward written on plain tensors: the same two losses and the same gradients (tested against
+    `DDPGLoss.forward`). Written by hand because TorchRL's forward swaps parameter sets in and out
+    of the modules five times per call and copies tensordicts between them: 2.2 ms of a 4.4 ms
+    update on HalfCheetah with [256, 256] and batch 100, where the arithmetic takes ~0.7 ms.
+
+    Each network the losses use is a copy of the module holding the loss's own tensors (online
+    parameters, target buffers, the critic's parameters detached for the actor's loss), so gradients
+    reach the parameters the optimisers step, and soft updates, optimiser steps and checkpoint loads
+    reach the copies in place; they are rebound if those tensors are ever replaced (`.to(device)`,
+    `load_state_dict(assign=True)`)."""
+
+    def __init__(self, actor_network, value_network, **kwargs):
+        super().__init__(actor_network, value_network, **kwargs)
+        # kept out of the module tree (as TorchRL keeps `actor_critic`): no new checkpoint keys
+        self.__dict__["_copies"] = {name: deepcopy(actor_network if "actor" in name else value_network)
+                                    for name in ("actor", "critic", "target_actor", "target_critic", "frozen_critic")}
+        self.__dict__["_bound_to"] = None
+
+    def _bound(self) -> dict:
+        """The copies, each holding the loss's current tensors."""
+        sources = {"actor": self.actor_network_params, "critic": self.value_network_params,
+                   "target_actor": self.target_actor_network_params, "target_critic": self.target_value_network_params,
+                   "frozen_critic": self.value_network_params.detach()}
+        key = tuple((id(p), p.data_ptr()) for p in (next(iter(params.values(True, True))) for params in sources.values() if params is not sources["frozen_critic"]))
+        if key != self._bound_to:
+            for name, params in sources.items():
+                params.to_module(self._copies[name])  # permanent: the copy now holds these very tensors
+            self.__dict__["_bound_to"] = key
+        return self._copies
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        nets = self._bound()
+        observation, action = tensordict["observation"].detach(), tensordict["action"].detach()
+        nxt = tensordict["next"]
+        with torch.no_grad():  # TD(0) target from the target actor and critic, cut at terminal states
+            next_observation = nxt["observation"]
+            next_q = nets["target_critic"].module(next_observation, deterministic_action(nets["target_actor"], next_observation))
+            target = nxt["reward"] + self.value_estimator.gamma * (~nxt["terminated"]).to(next_q.dtype) * next_q
+        predicted = nets["critic"].module(observation, action)
+        loss_value = distance_loss(predicted, target, loss_function=self.loss_function).mean()
+        # the actor's loss reaches the critic only through detached parameters: no critic gradient
+        q = nets["frozen_critic"].module(observation, deterministic_action(nets["actor"], observation))
+        return TensorDict({"loss_actor": -q.mean(), "loss_value": loss_value}, batch_size=[])
+
+
 @dataclass
 class DDPGConfig(ActorCriticConfig):
     name: str = "ddpg"
@@ -227,7 +276,7 @@ class DDPG(OffPolicyActorCritic):
         self.noise = EpisodicOUNoise(action_spec, eps_init=1.0, eps_end=1.0, theta=cfg.ou_theta, sigma=cfg.ou_sigma,
                                      dt=cfg.ou_dt, device=device)  # eps fixed at 1: no annealing
         self.collect_policy = TensorDictSequential(self.actor, self.noise)
-        loss = DDPGLoss(self.actor, critic, delay_actor=True, delay_value=True, loss_function=cfg.loss_function)
+        loss = FastDDPGLoss(self.actor, critic, delay_actor=True, delay_value=True, loss_function=cfg.loss_function)
         self._setup(loss, {
             "actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
             "critic": (loss.value_network_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay),

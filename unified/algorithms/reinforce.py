@@ -55,6 +55,9 @@ class ReinforceConfig(AlgoConfig):
     # long episodes (Catch's last ~1500 steps): an update every batch instead of one per episode end.
     return_horizon: int = 0
     max_grad_norm: float = 1.0
+    # weight of the policy's mean entropy, added to the objective (not in ReinforceLoss, so here):
+    # keeps the policy from turning deterministic before it has found the reward (Williams and Peng 1991)
+    entropy_coeff: float = 0.0
 
 
 def monte_carlo_returns(reward: torch.Tensor, done: torch.Tensor, gamma: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -124,7 +127,8 @@ class Reinforce(Algorithm):
         self._keep_open(data, complete)
         n = int(learn.sum())
         if n == 0:  # the same columns as a learning step (updates.csv takes its header from the first row)
-            return {"loss_actor": NAN, "loss_value": NAN, "learned_steps": 0.0, "grad_norm": NAN}
+            return {"loss_actor": NAN, "loss_value": NAN, "learned_steps": 0.0, "grad_norm": NAN,
+                    **({"entropy": NAN} if cfg.entropy_coeff > 0 else {})}
 
         data.set("value_target", returns)
         # an LSTM needs each env's whole sequence (the mask picks the steps); an MLP only the steps
@@ -138,11 +142,18 @@ class Reinforce(Algorithm):
         with set_recurrent_mode(self.recurrent):
             out = self.loss(td)
         loss_actor, loss_value = _mean(out["loss_actor"], mask), _mean(out["loss_value"], mask)
-        grad_norm = clip_and_step(loss_actor, list(self.actor.parameters()), self.actor_optimizer, cfg.max_grad_norm)
+        logs = {}
+        objective = loss_actor
+        if cfg.entropy_coeff > 0:  # a second pass through the actor: ReinforceLoss keeps its distribution to itself
+            with set_recurrent_mode(self.recurrent):
+                entropy = _mean(policy_entropy(self.actor.get_dist(td)), mask)
+            objective = loss_actor - cfg.entropy_coeff * entropy
+            logs["entropy"] = float(entropy.detach())
+        grad_norm = clip_and_step(objective, list(self.actor.parameters()), self.actor_optimizer, cfg.max_grad_norm)
         if cfg.baseline:
             clip_and_step(loss_value, list(self.critic.parameters()), self.critic_optimizer, cfg.max_grad_norm)
         return {"loss_actor": float(loss_actor.detach()), "loss_value": float(loss_value.detach()),
-                "learned_steps": float(n), "grad_norm": grad_norm}  # the policy's gradient norm
+                "learned_steps": float(n), "grad_norm": grad_norm, **logs}  # grad_norm: the policy's
 
     def _keep_open(self, data: TensorDictBase, complete: torch.Tensor) -> None:
         """Carries the steps from the first open one of any env on (all envs share the time dim)."""
@@ -153,6 +164,15 @@ class Reinforce(Algorithm):
             self.carry = self.carry_learned = None
         else:
             self.carry, self.carry_learned = data[:, start:], complete[:, start:]  # complete steps are learned now
+
+
+def policy_entropy(dist) -> torch.Tensor:
+    """Per-step entropy of the policy: exact where the distribution has it (Categorical), else the
+    one-sample estimate -log pi(a|s), a ~ pi (TanhNormal has no closed form; reparameterised)."""
+    try:
+        return dist.entropy()
+    except NotImplementedError:
+        return -dist.log_prob(dist.rsample())
 
 
 def _mean(x: torch.Tensor, mask: Optional[torch.Tensor]) -> torch.Tensor:

@@ -78,3 +78,16 @@ def make_deterministic_actor(network_cfg: NetworkConfig, obs_shape, action_spec:
         TensorDictModule(mlp, in_keys=["observation"], out_keys=["action_preactivation"]),
         TanhModule(in_keys=["action_preactivation"], out_keys=["action"], spec=action_spec),
     )
+
+
+def deterministic_action(actor: TensorDictSequential, observation: torch.Tensor) -> torch.Tensor:
+    """What `make_deterministic_actor`'s module writes as "action", computed on a plain tensor (no
+    tensordict in between): its MLP, then TanhModule's squash into the bounds."""
+    mlp, squash = actor[0].module, actor[1]
+    action = mlp(observation).tanh()
+    if squash.clamp:
+        eps = torch.finfo(action.dtype).resolution
+        action = action.clamp(-1 + eps, 1 - eps)
+    if squash.non_trivial:
+        action = squash.action_low + (squash.action_high - squash.action_low) * (action + 1) / 2
+    return action
