@@ -43,3 +43,24 @@ def test_without_a_target_network_the_loss_bootstraps_from_the_online_net():
     env = make_env(cfg.env, 1, CPU, 0)
     agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU)
     assert agent.target_updater is None and not agent.loss.delay_value
+
+
+def test_soft_target_update_follows_the_polyak_rule():
+    tau = 0.1
+    cfg = compose_config(["experiment=cartpole_dqn", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32",
+                          f"algo.tau={tau}", "env.num_envs=2"])
+    env = make_env(cfg.env, 2, CPU, 0)
+    agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32)
+    batch = env.rollout(32, agent.collect_policy)
+    loss = agent.loss
+    for _ in range(3):
+        before, online_before = loss.target_value_network_params.clone(), loss.value_network_params.detach().clone()
+        agent.update(batch, buffer)  # one gradient step, then the soft update
+        online, target = loss.value_network_params.detach(), loss.target_value_network_params
+        weights = [k for k in online.keys(True, True) if k[-1] == "weight"]
+        assert weights
+        for key in weights:
+            assert not torch.equal(online[key], online_before[key])
+            torch.testing.assert_close(target[key], (1 - tau) * before[key] + tau * online[key])
+            assert not torch.allclose(target[key], online[key])  # it lags behind

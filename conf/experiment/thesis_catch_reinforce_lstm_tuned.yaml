@@ -1,19 +1,26 @@
 # @package _global_
-# Ours against thesis Table 6's REINFORCE + LSTM on Catch. UNTUNED (9000 s budget): as
-# thesis_catch_reinforce_tuned, with one 128-unit LSTM layer instead of frame stacking.
+# Ours against thesis Table 6's REINFORCE + LSTM on Catch (thesis: 27 after 374k steps, 1906.4 s).
+# thesis_catch_reinforce_tuned (return_horizon 150, gamma 0.97, the cheap CNN on one frame) with
+# one 128-unit LSTM layer after the CNN instead of the 256-unit layer: the LSTM carries the history.
+# Its cost: each update runs the CNN and LSTM over every env's carried sequence (the 150 steps
+# still waiting plus the new ones), so larger batches (32 steps) spread it over more learned steps.
 defaults:
   - override /env: catch
   - override /algo: reinforce
   - override /network: lstm
 env:
-  num_envs: 16
-  frame_stack: 1                     # the LSTM carries the history
+  num_envs: 8
+  frame_stack: 1
 algo:
   lr: 2.5e-4
+  gamma: 0.97
+  return_horizon: 150
   baseline: true
   normalize_advantage: true
-  steps_per_batch: 64
+  steps_per_batch: 32                # 256 frames per update
 network:
+  encoder: nips
+  downsample: 2
   hidden_size: 128
   num_layers: 1                      # one layer: half the recurrent cost of the thesis's two
   hidden: []

@@ -21,6 +21,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Categorical, OneHot, TensorSpec
 from torchrl.data.replay_buffers import ReplayBuffer
+from torchrl.objectives import LossModule, SoftUpdate
 
 from unified.registry import Registry
 
@@ -130,6 +131,23 @@ class Algorithm(ABC):
         for k, o in self.optimizers().items():
             o.load_state_dict(state["optimizers"][k])
         self.load_extra_state(state.get("extra", {}))
+
+
+class ForeachSoftUpdate(SoftUpdate):
+    """TorchRL's SoftUpdate (target <- (1 - tau) target + tau online, the same lerp), applied to all
+    parameter pairs in one fused `torch._foreach_lerp_`. TorchRL's step walks the pairs one by one
+    through TensorDict lookups: 0.38 ms per call for DDPG's two small MLPs, a tenth of a DDPG update."""
+
+    def __init__(self, loss_module: LossModule, *, tau: float):
+        super().__init__(loss_module, tau=tau)
+        keys = list(self._sources.keys(True, True))  # the distinct pairs init_ kept
+        self._source_data = [self._sources.get(key).data for key in keys]
+        self._target_data = [self._targets.get(("target_" + key[0], *key[1:]) if isinstance(key, tuple) else "target_" + key).data
+                             for key in keys]
+
+    @torch.no_grad()
+    def step(self) -> None:
+        torch._foreach_lerp_(self._target_data, self._source_data, 1 - self.eps)
 
 
 def make_adam(params, lr: float) -> torch.optim.Adam:

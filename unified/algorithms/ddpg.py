@@ -25,10 +25,10 @@ from torchrl.data import Unbounded
 from torchrl.envs import TensorDictPrimer
 from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import OrnsteinUhlenbeckProcessModule
-from torchrl.objectives import DDPGLoss, LossModule, SoftUpdate, ValueEstimators
+from torchrl.objectives import DDPGLoss, LossModule, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, ForeachSoftUpdate
 from unified.networks.critics import deterministic_action, make_deterministic_actor, make_qvalue
 
 
@@ -49,23 +49,6 @@ class ActorCriticConfig(AlgoConfig):
     critic_weight_decay: float = 0.0  # L2 penalty on the critic's parameters (Adam weight_decay, its optimiser only)
     critic_action_layer: int = 1  # hidden layer whose input the action joins (0: with the observation; 1: thesis)
     loss_function: str = "l2"  # critic regression loss: l2 | smooth_l1
-
-
-class ForeachSoftUpdate(SoftUpdate):
-    """TorchRL's SoftUpdate (target <- (1 - tau) target + tau online, the same lerp), applied to all
-    parameter pairs in one fused `torch._foreach_lerp_`. TorchRL's step walks the pairs one by one
-    through TensorDict lookups: 0.38 ms per call for DDPG's two small MLPs, a tenth of an update."""
-
-    def __init__(self, loss_module: LossModule, *, tau: float):
-        super().__init__(loss_module, tau=tau)
-        keys = list(self._sources.keys(True, True))  # the distinct pairs init_ kept
-        self._source_data = [self._sources.get(key).data for key in keys]
-        self._target_data = [self._targets.get(("target_" + key[0], *key[1:]) if isinstance(key, tuple) else "target_" + key).data
-                             for key in keys]
-
-    @torch.no_grad()
-    def step(self) -> None:
-        torch._foreach_lerp_(self._target_data, self._source_data, 1 - self.eps)
 
 
 class OffPolicyActorCritic(Algorithm):

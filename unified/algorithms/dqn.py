@@ -1,8 +1,9 @@
 """Deep Q-learning, with or without a target network.
 
 Mnih et al., "Human-level control through deep reinforcement learning", Nature 2015.
-TorchRL pieces: `QValueActor`, `DQNLoss` (TD(0) target), `HardUpdate` / `SoftUpdate` for the
-target network, `EGreedyModule` for epsilon-greedy exploration, a `TensorDictReplayBuffer`.
+TorchRL pieces: `QValueActor`, `DQNLoss` (TD(0) target), `HardUpdate` / `SoftUpdate` (as
+`ForeachSoftUpdate`, base.py) for the target network, `EGreedyModule` for epsilon-greedy
+exploration, a `TensorDictReplayBuffer`.
 
 `exploration=dropout` is the thesis's "Bayesian" method (section 3.3): always the greedy action,
 but from a Q-network whose dropout stays active while acting, so its random errors explore.
@@ -17,9 +18,9 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.modules import EGreedyModule, QValueActor
-from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
+from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, ForeachSoftUpdate, clip_and_step, make_adam
 from unified.networks import build_network
 
 
@@ -80,7 +81,7 @@ class DQN(Algorithm):
         if cfg.target_network:
             # HardUpdate copies on the call *after* its counter reaches the interval (every
             # interval + 1 calls; tests/test_algos_dqn.py), hence the - 1
-            self.target_updater = (SoftUpdate(self.loss, tau=cfg.tau) if cfg.tau > 0 else
+            self.target_updater = (ForeachSoftUpdate(self.loss, tau=cfg.tau) if cfg.tau > 0 else
                                    HardUpdate(self.loss, value_network_update_interval=max(0, cfg.target_update_interval - 1)))
         self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
         self.frames_seen = 0

@@ -1,4 +1,4 @@
-"""LSTM network: (CNN encoder for images) -> TorchRL LSTMModule -> fully connected head.
+"""LSTM network: (CNN encoder for images: `encoder`, `downsample` as network=cnn) -> TorchRL LSTMModule -> fully connected head.
 
 The recurrent state lives in the tensordict under `<out_key>_h` / `<out_key>_c`, so an actor
 and a critic can each own one. The env needs the module's primer and an InitTracker; the
@@ -16,7 +16,7 @@ from torch import nn
 from torchrl.modules import LSTMModule, MLP
 
 from unified.networks.base import NETWORKS, NetworkConfig, activation_class
-from unified.networks.cnn import NatureEncoder
+from unified.networks.cnn import make_encoder
 
 
 @dataclass
@@ -24,6 +24,8 @@ class LSTMConfig(NetworkConfig):
     name: str = "lstm"
     hidden_size: int = 128  # LSTM units
     num_layers: int = 1  # stacked LSTM layers
+    encoder: str = "nature"  # image observations: the conv stack before the LSTM (as network=cnn's)
+    downsample: int = 1  # image observations: average-pool each frame by this factor first (as network=cnn's)
 
 
 @NETWORKS.register("lstm", config=LSTMConfig)
@@ -35,7 +37,7 @@ class LSTMNetwork:
         modules = []
         lstm_in = in_key
         if len(obs_shape) == 3:
-            encoder = NatureEncoder(obs_shape)
+            encoder = make_encoder(cfg, obs_shape)
             modules.append(TensorDictModule(encoder, in_keys=[in_key], out_keys=[f"{out_key}_features"]))
             lstm_in, input_size = f"{out_key}_features", encoder.out_features
         else:
