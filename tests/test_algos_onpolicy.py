@@ -89,6 +89,30 @@ def test_reinforce_entropy_bonus_keeps_the_policy_stochastic():
     assert entropies[1.0] > entropies[0.0] + 0.05, entropies
 
 
+def test_lstm_policy_rerun_from_a_stored_state_reproduces_the_rollout():
+    """REINFORCE+LSTM learns a span of a batch from the recurrent state stored at the span's first
+    step: re-run in recurrent mode from there (episode restarts inside included), the actor gives
+    the very outputs it gave while acting."""
+    from torchrl.modules import set_recurrent_mode
+
+    from unified.algorithms import ALGORITHMS
+    from unified.envs import make_env
+    from unified.experiment import with_policy_transforms
+
+    cfg = compose_config(["algo=reinforce", "network=lstm", "env=cartpole"])
+    env = make_env(cfg.env, 2, torch.device("cpu"), 0)
+    agent = ALGORITHMS["reinforce"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, torch.device("cpu"))
+    env = with_policy_transforms(env, agent.collect_policy)
+    with torch.no_grad():
+        rollout = env.rollout(60, agent.collect_policy, break_when_any_done=False)
+    assert rollout["next", "done"].any()  # CartPole's random-ish policy ends episodes within 60 steps
+    for first in (0, 17):
+        span = rollout[:, first:]
+        with torch.no_grad(), set_recurrent_mode(True):
+            rerun = agent.actor(span.exclude("logits"))
+        torch.testing.assert_close(rerun["logits"], span["logits"])
+
+
 def test_a2c_replay_refuses_an_lstm(tmp_path):
     with pytest.raises(UserError, match="network=mlp"):
         run_config(["algo=a2c", "algo.replay=true", "network=lstm", "env=cartpole", *TINY], tmp_path / "run")

@@ -131,8 +131,15 @@ class Reinforce(Algorithm):
                     **({"entropy": NAN} if cfg.entropy_coeff > 0 else {})}
 
         data.set("value_target", returns)
-        # an LSTM needs each env's whole sequence (the mask picks the steps); an MLP only the steps
-        td, mask = (data, learn) if self.recurrent else (data[learn], None)
+        # an MLP needs only the steps; an LSTM sequences: the time span holding every env's steps to
+        # learn (one contiguous run per env; the mask picks them), started from the recurrent state
+        # the collector stored at its first step, so the carried steps before it are not re-run
+        if self.recurrent:
+            span = learn.any(0).nonzero().squeeze(-1)
+            first, last = int(span[0]), int(span[-1])
+            td, mask = data[:, first:last + 1], learn[:, first:last + 1]
+        else:
+            td, mask = data[learn], None
         with torch.no_grad(), set_recurrent_mode(self.recurrent):
             advantage = td["value_target"] - self.critic(td.select(*self.critic.in_keys, strict=False))["state_value"]
         if cfg.normalize_advantage and n > 1:

@@ -1,0 +1,81 @@
+"""Cost of one off-policy gradient step, our loss against TorchRL's, in one run.
+
+Why: on 2 CPU cores an off-policy run's speed is mostly its updates (one per frame in the DDPG
+presets), and TorchRL's DDPGLoss.forward spends much of each one swapping parameter sets in and
+out of the modules. This times a whole update (replay sample, loss, backward, Adam, soft target
+update) of a preset's DDPG with its own loss (`FastDDPGLoss`) and with `DDPGLoss.forward` on the
+same agent and buffer, the two interleaved, each the median of --repeats slices of --updates
+updates; ratios are ours over TorchRL's.
+
+    .venv/bin/python scripts/bench_updates.py                                    # HalfCheetah preset, ~1 min
+    .venv/bin/python scripts/bench_updates.py --preset thesis_ballbalance_ddpg_tuned --batch-sizes 128
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import torch  # noqa: E402
+from torchrl.objectives import DDPGLoss  # noqa: E402
+
+
+def time_updates(algo, replay_buffer, batch_size: int, updates: int, forward) -> float:
+    """ms per update with `forward` as the loss's forward."""
+    algo.loss.forward = forward.__get__(algo.loss)  # an instance attribute: nn.Module.__call__ finds it first
+    try:
+        start = time.perf_counter()
+        for _ in range(updates):
+            algo._gradient_step(algo.loss_terms(replay_buffer.sample(batch_size), True))
+            algo.target_updater.step()
+        return (time.perf_counter() - start) / updates * 1e3
+    finally:
+        del algo.loss.forward
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="thesis_halfcheetah_ddpg_tuned", help="a DDPG experiment preset")
+    parser.add_argument("--batch-sizes", type=int, nargs="+", default=[100, 256])
+    parser.add_argument("--updates", type=int, default=100, help="updates per timed slice")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (training uses 1)")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from torchrl.collectors import Collector
+
+    from unified.config import compose_config
+    from unified.experiment import Experiment
+
+    print(f"| preset | batch | ours: FastDDPGLoss (ms/update) | TorchRL: DDPGLoss (ms/update) | ours / TorchRL |\n|---|---|---|---|---|")
+    for batch_size in args.batch_sizes:
+        cfg = compose_config([f"experiment={args.preset}", f"algo.batch_size={batch_size}", "progress=none"])
+        if cfg.algo.name != "ddpg":
+            raise SystemExit(f"bench_updates.py: error: --preset {args.preset} trains {cfg.algo.name}, not ddpg; pick a *_ddpg preset")
+        with tempfile.TemporaryDirectory() as run_dir:
+            experiment = Experiment(cfg, Path(run_dir))
+            algo, replay_buffer = experiment.algo, experiment.replay_buffer
+            collector = Collector(experiment.env, algo.collect_policy, frames_per_batch=256, total_frames=-1, device=algo.device)
+            batches = iter(collector)
+            for _ in range(8):  # 2k transitions of the untrained policy
+                replay_buffer.extend(next(batches).reshape(-1))
+            collector.shutdown()
+            times = {"ours": [], "torchrl": []}
+            for name, forward in (("ours", type(algo.loss).forward), ("torchrl", DDPGLoss.forward)):
+                time_updates(algo, replay_buffer, batch_size, 10, forward)  # warm-up
+            for _ in range(args.repeats):
+                for name, forward in (("ours", type(algo.loss).forward), ("torchrl", DDPGLoss.forward)):
+                    times[name].append(time_updates(algo, replay_buffer, batch_size, args.updates, forward))
+            ours, theirs = statistics.median(times["ours"]), statistics.median(times["torchrl"])
+            print(f"| {args.preset} | {batch_size} | {ours:.2f} | {theirs:.2f} | {ours / theirs:.2f}x |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
