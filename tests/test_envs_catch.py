@@ -249,6 +249,22 @@ def test_cnn_encoders_and_downsampling_on_catch_frames():
     assert NatureEncoder((3, 80, 80)).out_features == 64 * 6 * 6
 
 
+def test_frame_pool_is_average_pooling():
+    """FramePool (the encoders' downsampling) gives nn.AvgPool2d's values: uint8 frames scaled to
+    [0, 1] as the convs see them, float inputs as they are, sizes that do not divide by k cut."""
+    from torch import nn
+
+    from unified.networks.cnn import FramePool
+
+    torch.manual_seed(0)
+    for k, shape in ((2, (5, 3, 80, 80)), (3, (2, 7, 1, 83, 85)), (2, (4, 2, 41, 40))):
+        frames = torch.randint(0, 256, shape, dtype=torch.uint8)
+        flat = frames.reshape(-1, *shape[-3:]).float()
+        expected = nn.AvgPool2d(k)(flat / 255.0).reshape(*shape[:-2], *nn.AvgPool2d(k)(flat).shape[-2:])
+        torch.testing.assert_close(FramePool(k)(frames), expected)
+        torch.testing.assert_close(FramePool(k)(flat), nn.AvgPool2d(k)(flat))
+
+
 def test_bad_encoder_settings_are_user_errors():
     for override, shape in (("network.encoder=resnet", (1, 80, 80)), ("network.downsample=0", (1, 80, 80)),
                             ("network.downsample=8", (1, 80, 80))):

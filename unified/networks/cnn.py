@@ -38,6 +38,34 @@ class CNNConfig(NetworkConfig):
     downsample: int = 1  # average-pool each frame by this factor before the convs (1: full resolution)
 
 
+class FramePool(nn.Module):
+    """`nn.AvgPool2d(k)` for frames (kernel = stride = k; trailing rows and columns that do not fill
+    a k x k block dropped, as AvgPool2d does), summed from k * k strided slices: 5x faster than
+    AvgPool2d's single-channel CPU path on 128 80x80 frames (2.5 -> 0.5 ms, one thread), where it
+    cost more than the convs after it. uint8 frames come out scaled to [0, 1]: the / 255 comes after
+    the pooling, on k * k times fewer values (their sums are exact in float32)."""
+
+    def __init__(self, k: int):
+        super().__init__()
+        self.k = k
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        k = self.k
+        scale = 1.0 / (k * k) / (255.0 if frames.dtype == torch.uint8 else 1.0)
+        x = frames.float()
+        x = x[..., : x.shape[-2] // k * k, : x.shape[-1] // k * k]
+        rows = x[..., 0::k, :]
+        for i in range(1, k):
+            rows = rows + x[..., i::k, :]
+        out = rows[..., 0::k]
+        for j in range(1, k):
+            out = out + rows[..., j::k]
+        return out.mul_(scale)
+
+    def extra_repr(self) -> str:
+        return f"kernel_size={self.k}, stride={self.k}"
+
+
 class ConvEncoder(nn.Module):
     """Optional average pooling, then conv layers (each with ReLU), then flatten."""
 
@@ -48,8 +76,9 @@ class ConvEncoder(nn.Module):
         if downsample < 1:
             raise UserError(f"network.downsample must be >= 1 (got {downsample})")
         channels, mods = obs_shape[0], []
-        if downsample > 1:
-            mods.append(nn.AvgPool2d(downsample))
+        self.pooled = downsample > 1
+        if self.pooled:
+            mods.append(FramePool(downsample))  # takes the uint8 frames itself
         for out, kernel, stride in layers:
             mods += [nn.Conv2d(channels, out, kernel, stride=stride), nn.ReLU()]
             channels = out
@@ -64,7 +93,8 @@ class ConvEncoder(nn.Module):
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         batch = pixels.shape[:-3]
         x = pixels.reshape(-1, *pixels.shape[-3:])
-        x = x.float() / 255.0 if x.dtype == torch.uint8 else x.float()
+        if not self.pooled:  # FramePool converts (and scales) the frames itself
+            x = x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
         return self.convs(x).reshape(*batch, -1)
 
 
