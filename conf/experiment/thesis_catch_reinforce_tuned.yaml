@@ -18,6 +18,7 @@ algo:
   lr: 2.5e-4
   gamma: 0.97
   return_horizon: 150
+  entropy_coeff: 0.01               # seed 2 collapsed to a deterministic policy without it (7.8 at 67 s, then nothing)
   baseline: true                     # learned V(s): same expected gradient, lower variance (Williams 1992)
   normalize_advantage: true
   steps_per_batch: 16                # 128 frames per update
