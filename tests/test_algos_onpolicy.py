@@ -91,8 +91,8 @@ def test_reinforce_entropy_bonus_keeps_the_policy_stochastic():
 
 def test_lstm_policy_rerun_from_a_stored_state_reproduces_the_rollout():
     """REINFORCE+LSTM learns a span of a batch from the recurrent state stored at the span's first
-    step: re-run in recurrent mode from there (episode restarts inside included), the actor gives
-    the very outputs it gave while acting."""
+    step (with algo.bptt_steps, at each chunk's): re-run in recurrent mode from there (episode
+    restarts inside included), the actor gives the very outputs it gave while acting."""
     from torchrl.modules import set_recurrent_mode
 
     from unified.algorithms import ALGORITHMS
@@ -106,11 +106,14 @@ def test_lstm_policy_rerun_from_a_stored_state_reproduces_the_rollout():
     with torch.no_grad():
         rollout = env.rollout(60, agent.collect_policy, break_when_any_done=False)
     assert rollout["next", "done"].any()  # CartPole's random-ish policy ends episodes within 60 steps
-    for first in (0, 17):
-        span = rollout[:, first:]
+    for first, chunk in ((0, 0), (17, 0), (5, 7)):
+        span = rollout[:, first:].exclude("logits")
+        if chunk:  # algo.bptt_steps: the span cut into chunks, each from its own stored state
+            span["is_init"] = span["is_init"].clone()
+            span["is_init"][:, ::chunk] = True
         with torch.no_grad(), set_recurrent_mode(True):
-            rerun = agent.actor(span.exclude("logits"))
-        torch.testing.assert_close(rerun["logits"], span["logits"])
+            rerun = agent.actor(span)
+        torch.testing.assert_close(rerun["logits"], rollout[:, first:]["logits"])
 
 
 def test_a2c_replay_refuses_an_lstm(tmp_path):

@@ -58,6 +58,9 @@ class ReinforceConfig(AlgoConfig):
     # weight of the policy's mean entropy, added to the objective (not in ReinforceLoss, so here):
     # keeps the policy from turning deterministic before it has found the reward (Williams and Peng 1991)
     entropy_coeff: float = 0.0
+    # network=lstm: backpropagate through at most this many steps (0: the whole span learned at once);
+    # each chunk starts from the recurrent state the collector stored at its first step
+    bptt_steps: int = 0
 
 
 def monte_carlo_returns(reward: torch.Tensor, done: torch.Tensor, gamma: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -138,6 +141,11 @@ class Reinforce(Algorithm):
             span = learn.any(0).nonzero().squeeze(-1)
             first, last = int(span[0]), int(span[-1])
             td, mask = data[:, first:last + 1], learn[:, first:last + 1]
+            if cfg.bptt_steps > 0:  # LSTMModule cuts its sequences at is_init and starts each from its stored state
+                td = td.clone(False)
+                is_init = td["is_init"].clone()
+                is_init[:, ::cfg.bptt_steps] = True
+                td.set("is_init", is_init)
         else:
             td, mask = data[learn], None
         with torch.no_grad(), set_recurrent_mode(self.recurrent):
