@@ -1,11 +1,13 @@
-"""Cost of one off-policy gradient step, our loss against TorchRL's, in one run.
+"""Cost of one off-policy gradient step, our loss against TorchRL's; and of a pixel encoder's forward.
 
 Why: on 2 CPU cores an off-policy run's speed is mostly its updates (one per frame in the DDPG
 presets), and TorchRL's DDPGLoss.forward spends much of each one swapping parameter sets in and
 out of the modules. This times a whole update (replay sample, loss, backward, Adam, soft target
 update) of a preset's DDPG with its own loss (`FastDDPGLoss`) and with `DDPGLoss.forward` on the
 same agent and buffer, the two interleaved, each the median of --repeats slices of --updates
-updates; ratios are ours over TorchRL's.
+updates; ratios are ours over TorchRL's. Then the Catch presets' CNN (nips convs on frames pooled
+2x2) on a batch of 128 uint8 frames, forward only, with our `FramePool` and with `nn.AvgPool2d`
+(the same weights; interleaved, medians).
 
     .venv/bin/python scripts/bench_updates.py                                    # HalfCheetah preset, ~1 min
     .venv/bin/python scripts/bench_updates.py --preset thesis_ballbalance_ddpg_tuned --batch-sizes 128
@@ -75,6 +77,38 @@ def main() -> None:
                     times[name].append(time_updates(algo, replay_buffer, batch_size, args.updates, forward))
             ours, theirs = statistics.median(times["ours"]), statistics.median(times["torchrl"])
             print(f"| {args.preset} | {batch_size} | {ours:.2f} | {theirs:.2f} | {ours / theirs:.2f}x |", flush=True)
+    bench_encoder(args.repeats)
+
+
+def bench_encoder(repeats: int, calls: int = 50) -> None:
+    from copy import deepcopy
+
+    from torch import nn
+
+    from unified.config import compose_config
+    from unified.networks import build_network
+    from unified.networks.cnn import ConvEncoder, FramePool
+
+    cfg = compose_config(["experiment=thesis_catch_dqn_tuned"]).network
+    ours = build_network(cfg, (1, 80, 80), 3, "action_value").module
+    theirs = deepcopy(ours)
+    encoder = theirs[0]
+    assert isinstance(encoder, ConvEncoder) and isinstance(encoder.convs[0], FramePool)
+    encoder.convs[0] = nn.AvgPool2d(encoder.convs[0].k)
+    encoder.pooled = False  # AvgPool2d takes the frames scaled to [0, 1], as before FramePool
+    frames = torch.randint(0, 256, (128, 1, 80, 80), dtype=torch.uint8)
+    times = {"ours": [], "theirs": []}
+    with torch.no_grad():
+        torch.testing.assert_close(ours(frames), theirs(frames))
+        for _ in range(repeats):
+            for name, net in (("ours", ours), ("theirs", theirs)):
+                start = time.perf_counter()
+                for _ in range(calls):
+                    net(frames)
+                times[name].append((time.perf_counter() - start) / calls * 1e3)
+    a, b = statistics.median(times["ours"]), statistics.median(times["theirs"])
+    print(f"\n| Catch CNN forward, 128 frames | ours: FramePool (ms) | nn.AvgPool2d (ms) | ours / AvgPool2d |\n|---|---|---|---|\n"
+          f"| nips convs, downsample 2 | {a:.2f} | {b:.2f} | {a / b:.2f}x |")
 
 
 if __name__ == "__main__":
