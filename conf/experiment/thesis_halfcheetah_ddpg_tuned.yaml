@@ -3,7 +3,8 @@
 # fifth of that is 2512 s). The re-tuned DDPG of Fujimoto et al. (2018, "our DDPG"): action at the
 # critic's input, Adam 1e-3 for both networks, batch 100, tau 0.005, no critic weight decay, 10k
 # random frames, one update per frame, Gaussian exploration N(0, 0.1); with [256, 256] ReLU layers
-# for their 400-300 (an update costs 3.9 ms here instead of 4.9, one thread, FastDDPGLoss).
+# for their 400-300 (an update of batch 100 took 4.9 ms with them against 6.0 with 400-300: TorchRL's
+# DDPGLoss, two threads, a scratch measurement). 3 seeds: 5396.9 at 647-788 s (README.md).
 defaults:
   - override /env: halfcheetah
   - override /algo: ddpg

@@ -195,8 +195,9 @@ class FastDDPGLoss(DDPGLoss):
     """TorchRL's DDPGLoss (its parameters, targets, TD(0) settings and checkpoint layout), with its
     forward written on plain tensors: the same two losses and the same gradients (tested against
     `DDPGLoss.forward`). Written by hand because TorchRL's forward swaps parameter sets in and out
-    of the modules five times per call and copies tensordicts between them: 2.2 ms of a 4.4 ms
-    update on HalfCheetah with [256, 256] and batch 100, where the arithmetic takes ~0.7 ms.
+    of the modules five times per call and copies tensordicts between them: on HalfCheetah with
+    [256, 256] and batch 100 (two threads) its forward took 2.2 ms of a 4.4 ms update, this one
+    1.5 ms; whole updates: scripts/bench_updates.py.
 
     Each network the losses use is a copy of the module holding the loss's own tensors (online
     parameters, target buffers, the critic's parameters detached for the actor's loss), so gradients
