@@ -4,7 +4,8 @@
 # --tuned --algos ddpg --seconds 40): one env (a window of 100 needs every stream perfect, and
 # exploring envs drop the ball now and then), 4 updates per 16 frames, OU sigma 0.1 (0.25: best
 # window 98.9). 3/3 seeds reach 100 at 11k-18k frames, median 25.4 s (README.md; 24.2 s before
-# FastDDPGLoss, whose float rounding sends the seeds elsewhere). Worse: 3 updates per 16 frames, batch 64.
+# FastDDPGLoss, which agrees with DDPGLoss to float rounding, not bit for bit, so the seeds run
+# differently). Worse: 3 updates per 16 frames, batch 64.
 defaults:
   - override /env: ballbalance
   - override /algo: ddpg
