@@ -1,7 +1,8 @@
 # @package _global_
-# Ours against thesis Table 11's PPO on the driving task: Schulman et al. (2017)'s Atari values,
-# the env's 8 batched envs, the cheap CNN of the Catch presets. Seed 0 (one try, 600 s): a 266
-# window at 474 s (thesis max 263.8); 3 seeds in README.md.
+# Ours against thesis Table 11's PPO on the driving task: Schulman et al. (2017)'s Atari values
+# with twice their step size, the env's 8 batched envs, the cheap CNN of the Catch presets. 3 seeds,
+# 530 s each: best windows 257.6 / 234.1 / 263.5 at lr 5e-4 against 240.9 / 201.9 / 210.3 at 2.5e-4
+# (thesis max 263.8; README.md).
 defaults:
   - override /env: driving
   - override /algo: ppo
@@ -10,7 +11,7 @@ env:
   num_envs: 8
   frame_stack: 3
 algo:
-  lr: 2.5e-4
+  lr: 5.0e-4
   gamma: 0.99
   lmbda: 0.95
   clip_epsilon: 0.1
