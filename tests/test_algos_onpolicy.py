@@ -89,6 +89,19 @@ def test_reinforce_entropy_bonus_keeps_the_policy_stochastic():
     assert entropies[1.0] > entropies[0.0] + 0.05, entropies
 
 
+def test_policy_entropy_of_a_tanh_normal_policy_is_a_sample_estimate():
+    """TanhNormal has no closed-form entropy: policy_entropy falls back to -log pi(a|s), a ~ pi."""
+    from torchrl.modules import TanhNormal
+
+    from unified.algorithms.reinforce import policy_entropy
+
+    torch.manual_seed(0)
+    narrow, wide = (TanhNormal(torch.zeros(4096, 2), torch.full((4096, 2), scale)) for scale in (0.05, 0.5))
+    assert policy_entropy(narrow).shape == (4096,)
+    assert policy_entropy(wide).mean() > policy_entropy(narrow).mean() + 1.0  # a wider policy: more entropy
+    assert torch.isfinite(policy_entropy(wide)).all()
+
+
 def test_lstm_policy_rerun_from_a_stored_state_reproduces_the_rollout():
     """REINFORCE+LSTM learns a span of a batch from the recurrent state stored at the span's first
     step (with algo.bptt_steps, at each chunk's): re-run in recurrent mode from there (episode

@@ -14,6 +14,9 @@ once, and carries the rest over. No step is bootstrapped or cut short, so the gr
 plain REINFORCE one; a step of an episode spanning several batches is learned one or more
 updates after it was collected (slightly off-policy, like any batched REINFORCE). The carry is
 not checkpointed: a resumed run starts its envs afresh, so the open episodes end there anyway.
+With an LSTM each update runs the policy over the time span holding the steps it learns, from the
+recurrent state the collector stored at the span's first step (`algo.bptt_steps` cuts it into
+shorter chunks, each from its own stored state), not over the whole carry again.
 
 `baseline=true` subtracts a learned V(s) (trained towards G_t) from G_t: same expected gradient,
 lower variance (Williams 1992); `baseline=false` is the thesis's plain form (b(s) = 0). The
