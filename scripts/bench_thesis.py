@@ -52,7 +52,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Iterator, Optional
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -234,16 +234,18 @@ def run_one(preset: str, seed: int, seconds: Optional[float], run_dir: Path, ext
     return summary, False
 
 
-def run_seeds(preset: str, seeds: int, args, algo_dir: Path, extra: list[str]) -> list[tuple[dict, bool]]:
-    """run_one for seeds 0..seeds-1, --jobs of them at once (separate processes: each its own torch)."""
+def run_seeds(preset: str, seeds: int, args, algo_dir: Path, extra: list[str]) -> Iterator[tuple[dict, bool]]:
+    """run_one for seeds 0..seeds-1, in seed order as each finishes; --jobs of them at once
+    (separate processes: each its own torch)."""
     jobs = [(preset, seed, args.seconds, algo_dir / f"seed{seed}", extra, args.eval_every, args.keep_checkpoints) for seed in range(seeds)]
-    if args.jobs <= 1:
-        return [run_one(*job) for job in jobs]
+    if args.jobs == 1:
+        yield from (run_one(*job) for job in jobs)
+        return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return list(pool.map(run_one, *zip(*jobs)))
+        yield from pool.map(run_one, *zip(*jobs))
 
 
 def aggregate(runs: list[dict], thesis: dict) -> dict:

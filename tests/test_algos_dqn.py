@@ -12,14 +12,19 @@ from unified.envs import make_env
 CPU = torch.device("cpu")
 
 
-def test_hard_target_update_copies_every_interval_and_is_frozen_in_between():
-    interval = 3
+def one_step_agent(*overrides: str):
+    """cartpole_dqn learning from the first frame, one gradient step of 32 per update; its buffer and a batch."""
     cfg = compose_config(["experiment=cartpole_dqn", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32",
-                          f"algo.target_update_interval={interval}", "env.num_envs=2"])
+                          "env.num_envs=2", *overrides])
     env = make_env(cfg.env, 2, CPU, 0)
     agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32)
-    batch = env.rollout(32, agent.collect_policy)
+    return agent, buffer, env.rollout(32, agent.collect_policy)
+
+
+def test_hard_target_update_copies_every_interval_and_is_frozen_in_between():
+    interval = 3
+    agent, buffer, batch = one_step_agent(f"algo.target_update_interval={interval}")
     loss = agent.loss
 
     def weights(params):
@@ -47,12 +52,7 @@ def test_without_a_target_network_the_loss_bootstraps_from_the_online_net():
 
 def test_soft_target_update_follows_the_polyak_rule():
     tau = 0.1
-    cfg = compose_config(["experiment=cartpole_dqn", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32",
-                          f"algo.tau={tau}", "env.num_envs=2"])
-    env = make_env(cfg.env, 2, CPU, 0)
-    agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU)
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32)
-    batch = env.rollout(32, agent.collect_policy)
+    agent, buffer, batch = one_step_agent(f"algo.tau={tau}")
     loss = agent.loss
     for _ in range(3):
         before, online_before = loss.target_value_network_params.clone(), loss.value_network_params.detach().clone()

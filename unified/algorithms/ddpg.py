@@ -215,10 +215,10 @@ class FastDDPGLoss(DDPGLoss):
     def _bound(self) -> dict:
         """The copies, each holding the loss's current tensors."""
         sources = {"actor": self.actor_network_params, "critic": self.value_network_params,
-                   "target_actor": self.target_actor_network_params, "target_critic": self.target_value_network_params,
-                   "frozen_critic": self.value_network_params.detach()}
-        key = tuple((id(p), p.data_ptr()) for p in (next(iter(params.values(True, True))) for params in sources.values() if params is not sources["frozen_critic"]))
+                   "target_actor": self.target_actor_network_params, "target_critic": self.target_value_network_params}
+        key = tuple((id(first), first.data_ptr()) for first in (next(iter(params.values(True, True))) for params in sources.values()))
         if key != self._bound_to:
+            sources["frozen_critic"] = self.value_network_params.detach()  # views of the critic's own tensors
             for name, params in sources.items():
                 params.to_module(self._copies[name])  # permanent: the copy now holds these very tensors
             self.__dict__["_bound_to"] = key

@@ -33,7 +33,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
-from torchrl.modules import set_recurrent_mode
+from torchrl.modules import TanhNormal, set_recurrent_mode
 from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.value.functional import reward2go
 
@@ -185,12 +185,11 @@ class Reinforce(Algorithm):
 
 
 def policy_entropy(dist) -> torch.Tensor:
-    """Per-step entropy of the policy: exact where the distribution has it (Categorical), else the
-    one-sample estimate -log pi(a|s), a ~ pi (TanhNormal has no closed form; reparameterised)."""
-    try:
-        return dist.entropy()
-    except NotImplementedError:
+    """Per-step entropy of make_actor's policy: exact for its Categorical; for its TanhNormal, which
+    has no closed form, the one-sample estimate -log pi(a|s), a ~ pi (reparameterised)."""
+    if isinstance(dist, TanhNormal):
         return -dist.log_prob(dist.rsample())
+    return dist.entropy()
 
 
 def _mean(x: torch.Tensor, mask: Optional[torch.Tensor]) -> torch.Tensor:
