@@ -184,3 +184,51 @@ def test_categorical_sampler_acts_as_the_probabilistic_actor():
             torch.testing.assert_close(ours["action_log_prob"], theirs["action_log_prob"])
             torch.testing.assert_close(ours["logits"], theirs["logits"])
         assert not torch.equal(ours["action"], torch.zeros_like(ours["action"]))  # the check above saw varied actions
+
+
+@pytest.mark.parametrize("action", ["discrete", "continuous"])
+def test_ppo_shared_network_loss_reads_the_actor_pass_trunk(action):
+    """algo.shared_network: the critic's head reads the trunk output the actor's pass wrote. Its
+    losses and every gradient must equal ClipPPOLoss's with a critic that re-runs the trunk itself
+    (no stale, gradient-free trunk read), and the critic's loss must reach the trunk."""
+    from torchrl.data import Bounded
+    from torchrl.objectives import ClipPPOLoss
+
+    from unified.algorithms.ppo import PPO
+
+    spec = Categorical(3) if action == "discrete" else Bounded(-1.0, 1.0, shape=(2,))
+    cfg = compose_config(["algo=ppo", "algo.shared_network=true", "algo.entropy_coeff=0.01"])
+    torch.manual_seed(0)
+    agent = PPO(cfg.algo, cfg.network, (4,), spec, torch.device("cpu"))
+    td = TensorDict({"observation": torch.randn(32, 4)}, batch_size=[32])
+    with torch.no_grad():
+        agent.actor(td)
+    td.set("advantage", torch.randn(32, 1))
+    td.set("value_target", torch.randn(32, 1))
+    td.exclude("trunk", inplace=True)  # as in a collected batch: the sampler never writes it
+    reference = ClipPPOLoss(agent.actor, agent.critic, clip_epsilon=cfg.algo.clip_epsilon, entropy_coeff=0.01,
+                            critic_coeff=cfg.algo.critic_coeff, loss_critic_type="l2", functional=False,
+                            normalize_advantage=cfg.algo.normalize_advantage)
+    trunk = list(agent.critic.module[0].parameters())
+    grads = []
+    for loss in (agent.loss, reference):
+        torch.manual_seed(1)  # the same draws for TanhNormal's sampled entropy
+        out = loss(td.clone())
+        total = out["loss_objective"] + out["loss_critic"] + out["loss_entropy"]
+        params = list(agent.actor.parameters()) + list(agent.critic.module[1].parameters())
+        grads.append((out.select("loss_objective", "loss_critic", "loss_entropy"), torch.autograd.grad(total, params)))
+    torch.testing.assert_close(grads[0][0], grads[1][0])
+    for ours, theirs in zip(grads[0][1], grads[1][1]):
+        torch.testing.assert_close(ours, theirs)
+    critic_grad = torch.autograd.grad(agent.loss(td.clone())["loss_critic"], trunk)
+    assert all(g.abs().sum() > 0 for g in critic_grad)  # the value loss trains the shared trunk too
+    assert sum(p.numel() for p in agent.loss.parameters()) == sum(p.numel() for p in params)  # each once
+
+
+def test_ppo_shared_network_tiny_run_and_refusals(tmp_path):
+    summary = run_config(["algo=ppo", "algo.shared_network=true", "network=cnn", "network.encoder=nips", "env=catch", *TINY], tmp_path / "run")
+    assert summary["frames"] >= 512
+    with pytest.raises(UserError, match="recurrent"):
+        run_config(["algo=ppo", "algo.shared_network=true", "network=lstm", "env=cartpole", *TINY], tmp_path / "lstm")
+    with pytest.raises(UserError, match="hidden layer"):
+        run_config(["algo=ppo", "algo.shared_network=true", "network.hidden=[]", "env=cartpole", *TINY], tmp_path / "flat")

@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
+import copy
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
@@ -22,7 +24,9 @@ from torchrl.objectives.value import GAE
 from torchrl.envs.utils import ExplorationType, exploration_type
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, is_discrete, num_actions
+from unified.errors import UserError
 from unified.networks import build_network, is_recurrent
+from unified.networks.base import activation_class
 
 
 @dataclass
@@ -38,15 +42,45 @@ class PPOConfig(AlgoConfig):
     critic_coeff: float = 0.5  # value loss weight
     normalize_advantage: bool = True  # per minibatch
     max_grad_norm: float = 0.5
+    # actor and critic share the network up to its last hidden layer (mlp / cnn), each with its own
+    # linear output layer (Mnih et al. 2016, Schulman et al. 2017 on Atari): the loss runs the
+    # trunk once per minibatch, not twice
+    shared_network: bool = False
 
 
-def make_actor(network_cfg, observation_shape, action_spec) -> ProbabilisticActor:
-    """Categorical policy over logits (discrete) or TanhNormal within the action bounds."""
+def shared_trunk(network_cfg, observation_shape) -> TensorDictModule:
+    """The network of `network_cfg` (mlp or cnn) without its output layer: encoder and hidden
+    layers, the last one's activation included. Reads "observation", writes "trunk"."""
+    hidden = list(network_cfg.hidden)
+    if not hidden:
+        raise UserError("algo.shared_network=true needs at least one hidden layer to share (network.hidden is empty)")
+    trunk_cfg = copy.deepcopy(network_cfg)
+    trunk_cfg.hidden = hidden[:-1]
+    body = build_network(trunk_cfg, observation_shape, hidden[-1], "trunk").module
+    trunk = nn.Sequential(body, activation_class(network_cfg.activation)())
+    trunk.out_features = hidden[-1]
+    return TensorDictModule(trunk, in_keys=["observation"], out_keys=["trunk"])
+
+
+def trunk_and_head(trunk: TensorDictModule, out_features: int, out_key: str) -> TensorDictSequential:
+    head = TensorDictModule(nn.Linear(trunk.module.out_features, out_features), in_keys=["trunk"], out_keys=[out_key])
+    return TensorDictSequential(trunk, head)
+
+
+def make_actor(network_cfg, observation_shape, action_spec, trunk: Optional[TensorDictModule] = None) -> ProbabilisticActor:
+    """Categorical policy over logits (discrete) or TanhNormal within the action bounds; on a
+    `shared_trunk` plus its own linear layer if one is given."""
     n = num_actions(action_spec)
+
+    def network(out_features: int, out_key: str):
+        if trunk is None:
+            return build_network(network_cfg, observation_shape, out_features, out_key)
+        return trunk_and_head(trunk, out_features, out_key)
+
     if is_discrete(action_spec):
-        net = build_network(network_cfg, observation_shape, n, "logits")
+        net = network(n, "logits")
         return ProbabilisticActor(net, in_keys=["logits"], spec=action_spec, distribution_class=CategoricalDist, return_log_prob=True)
-    net = build_network(network_cfg, observation_shape, 2 * n, "actor_params")
+    net = network(2 * n, "actor_params")
     split = TensorDictModule(NormalParamExtractor(), in_keys=["actor_params"], out_keys=["loc", "scale"])
     return ProbabilisticActor(
         TensorDictSequential(net, split),
@@ -89,8 +123,9 @@ def make_collect_policy(actor: ProbabilisticActor, network_cfg, action_spec) -> 
     CategoricalSampler over the same logits network (shared parameters: training it trains both)."""
     if not is_discrete(action_spec) or is_recurrent(network_cfg):
         return actor
-    net = actor.module[0]  # the TensorDictModule writing "logits" (make_actor)
-    return TensorDictModule(CategoricalSampler(net.module), in_keys=list(net.in_keys), out_keys=["logits", "action", "action_log_prob"])
+    net = actor.module[0]  # the module writing "logits" (make_actor): one, or a trunk and a head
+    logits_net = nn.Sequential(*(m.module for m in net.module)) if isinstance(net, TensorDictSequential) else net.module
+    return TensorDictModule(CategoricalSampler(logits_net), in_keys=list(net.in_keys), out_keys=["logits", "action", "action_log_prob"])
 
 
 @ALGORITHMS.register("ppo", config=PPOConfig)
@@ -104,8 +139,19 @@ class PPO(Algorithm):
     def __init__(self, cfg: PPOConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.recurrent = is_recurrent(network_cfg)
-        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
-        self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
+        if cfg.shared_network:
+            if self.recurrent:
+                raise UserError("algo.shared_network=true is for network=mlp or cnn, not a recurrent network; drop it or pick another network")
+            trunk = shared_trunk(network_cfg, observation_shape)
+            self.actor = make_actor(network_cfg, observation_shape, action_spec, trunk).to(device)
+            self.critic = trunk_and_head(trunk, 1, "state_value").to(device)  # V(s) from an observation (GAE)
+            # ClipPPOLoss runs the actor on each minibatch before the critic, on the same tensordict
+            # (torchrl 0.14), so the critic's head reads the "trunk" the actor's pass wrote, gradient
+            # and all (tests/test_algos_onpolicy.py checks the loss and gradients against a re-run trunk)
+            loss_critic = self.critic.module[1]
+        else:
+            self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
+            self.critic = loss_critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
         self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec)
         # A recurrent critic's values are computed on whole sequences first (GAE's vmap over
         # (state, next state) cannot run an LSTM); GAE without a value network then reads them.
@@ -113,7 +159,7 @@ class PPO(Algorithm):
                              average_gae=False)
         self.loss = ClipPPOLoss(
             self.actor,
-            self.critic,
+            loss_critic,
             clip_epsilon=cfg.clip_epsilon,
             entropy_bonus=cfg.entropy_coeff > 0,
             entropy_coeff=cfg.entropy_coeff,
