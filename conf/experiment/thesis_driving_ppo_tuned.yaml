@@ -1,8 +1,9 @@
 # @package _global_
 # Ours against thesis Table 11's PPO on the driving task: Schulman et al. (2017)'s Atari values
-# with twice their step size, the env's 8 batched envs, the cheap CNN of the Catch presets. 3 seeds,
-# 530 s each: best windows 257.6 / 234.1 / 263.5 at lr 5e-4 against 240.9 / 201.9 / 210.3 at 2.5e-4
-# (thesis max 263.8; README.md).
+# with twice their step size, the env's 8 batched envs, the cheap CNN of the Catch presets, one
+# trunk shared by actor and critic (algo.shared_network). 3 seeds, 530 s each (a fifth of the
+# thesis's time): 3/3 past the thesis's 263.8, at 245.0 / 449.3 / 239.8 s (README.md). With two
+# networks the bests were 257.6 / 234.1 / 263.5 at lr 5e-4 and 240.9 / 201.9 / 210.3 at 2.5e-4.
 defaults:
   - override /env: driving
   - override /algo: ppo
@@ -19,6 +20,7 @@ algo:
   epochs: 4
   minibatches: 4
   entropy_coeff: 0.01
+  shared_network: true               # one trunk for actor and critic (as Schulman et al. on Atari)
 network:
   # Mnih et al. (2013)'s two convs on frames average-pooled to 42x42 (as thesis_catch_ppo_tuned)
   encoder: nips
