@@ -225,10 +225,55 @@ def test_ppo_shared_network_loss_reads_the_actor_pass_trunk(action):
     assert sum(p.numel() for p in agent.loss.parameters()) == sum(p.numel() for p in params)  # each once
 
 
-def test_ppo_shared_network_tiny_run_and_refusals(tmp_path):
-    summary = run_config(["algo=ppo", "algo.shared_network=true", "network=cnn", "network.encoder=nips", "env=catch", *TINY], tmp_path / "run")
-    assert summary["frames"] >= 512
-    with pytest.raises(UserError, match="recurrent"):
-        run_config(["algo=ppo", "algo.shared_network=true", "network=lstm", "env=cartpole", *TINY], tmp_path / "lstm")
+@pytest.mark.parametrize("algo", ["ppo", "reinforce"])
+def test_shared_network_tiny_runs_and_refusals(tmp_path, algo):
+    for name, overrides in [("cnn", ["network=cnn", "network.encoder=nips", "env=catch"]),
+                            ("lstm", ["network=lstm", "network.hidden=[]", "env=cartpole"]),
+                            ("lstm_hidden", ["network=lstm", "network.hidden=[16]", "env=cartpole"])]:
+        summary = run_config([f"algo={algo}", "algo.shared_network=true", *overrides, *TINY], tmp_path / name)
+        assert summary["frames"] >= 512, name
     with pytest.raises(UserError, match="hidden layer"):
-        run_config(["algo=ppo", "algo.shared_network=true", "network.hidden=[]", "env=cartpole", *TINY], tmp_path / "flat")
+        run_config([f"algo={algo}", "algo.shared_network=true", "network.hidden=[]", "env=cartpole", *TINY], tmp_path / "flat")
+    if algo == "reinforce":
+        with pytest.raises(UserError, match="baseline=true"):
+            run_config(["algo=reinforce", "algo.shared_network=true", "algo.baseline=false", "env=cartpole", *TINY], tmp_path / "plain")
+
+
+@pytest.mark.parametrize("network", ["mlp", "lstm"])
+def test_reinforce_shared_network_loss_reads_the_actor_pass_trunk(network):
+    """As the PPO test: the baseline head on the policy's trunk gets the same losses and gradients
+    as ReinforceLoss with a critic that re-runs the trunk, on sequences for an LSTM."""
+    from torchrl.modules import set_recurrent_mode
+    from torchrl.objectives import ReinforceLoss
+
+    cfg = compose_config(["algo=reinforce", "algo.shared_network=true", f"network={network}", "network.hidden=[16]"])
+    torch.manual_seed(0)
+    agent = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+    envs, steps = 3, 5
+    td = TensorDict({"observation": torch.randn(envs, steps, 4)}, batch_size=[envs, steps])
+    if network == "lstm":
+        is_init = torch.zeros(envs, steps, 1, dtype=torch.bool)
+        is_init[:, 0] = True
+        td.update({"is_init": is_init, "trunk_h": torch.randn(envs, steps, 1, 128) * 0.1,
+                   "trunk_c": torch.randn(envs, steps, 1, 128) * 0.1})
+    with torch.no_grad(), set_recurrent_mode(network == "lstm"):
+        agent.actor(td)
+    td.set("advantage", torch.randn(envs, steps, 1))
+    td.set("value_target", torch.randn(envs, steps, 1))
+    td.exclude("trunk", inplace=True)
+    reference = ReinforceLoss(agent.actor, agent.critic, loss_critic_type="l2", reduction="none")
+    params = agent.learned
+    results = []
+    for loss in (agent.loss, reference):
+        with set_recurrent_mode(network == "lstm"):
+            out = loss(td.clone())
+        total = out["loss_actor"].mean() + out["loss_value"].mean()
+        results.append((out["loss_actor"], out["loss_value"], torch.autograd.grad(total, params)))
+    torch.testing.assert_close(results[0][0], results[1][0])
+    torch.testing.assert_close(results[0][1], results[1][1])
+    for ours, theirs in zip(results[0][2], results[1][2]):
+        torch.testing.assert_close(ours, theirs)
+    with set_recurrent_mode(network == "lstm"):
+        value_grad = torch.autograd.grad(agent.loss(td.clone())["loss_value"].mean(), list(agent.critic.module[0].parameters()),
+                                         allow_unused=True)
+    assert sum(float(g.abs().sum()) for g in value_grad if g is not None) > 0  # the value loss trains the trunk

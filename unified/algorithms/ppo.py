@@ -11,8 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
-import copy
-
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
@@ -24,9 +22,7 @@ from torchrl.objectives.value import GAE
 from torchrl.envs.utils import ExplorationType, exploration_type
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, is_discrete, num_actions
-from unified.errors import UserError
-from unified.networks import build_network, is_recurrent
-from unified.networks.base import activation_class
+from unified.networks import build_network, build_trunk, is_recurrent
 
 
 @dataclass
@@ -42,34 +38,28 @@ class PPOConfig(AlgoConfig):
     critic_coeff: float = 0.5  # value loss weight
     normalize_advantage: bool = True  # per minibatch
     max_grad_norm: float = 0.5
-    # actor and critic share the network up to its last hidden layer (mlp / cnn), each with its own
+    # actor and critic share the network up to its last hidden layer (or an LSTM's output), each with its own
     # linear output layer (Mnih et al. 2016, Schulman et al. 2017 on Atari): the loss runs the
     # trunk once per minibatch, not twice
     shared_network: bool = False
 
 
-def shared_trunk(network_cfg, observation_shape) -> TensorDictModule:
-    """The network of `network_cfg` (mlp or cnn) without its output layer: encoder and hidden
-    layers, the last one's activation included. Reads "observation", writes "trunk"."""
-    hidden = list(network_cfg.hidden)
-    if not hidden:
-        raise UserError("algo.shared_network=true needs at least one hidden layer to share (network.hidden is empty)")
-    trunk_cfg = copy.deepcopy(network_cfg)
-    trunk_cfg.hidden = hidden[:-1]
-    body = build_network(trunk_cfg, observation_shape, hidden[-1], "trunk").module
-    trunk = nn.Sequential(body, activation_class(network_cfg.activation)())
-    trunk.out_features = hidden[-1]
-    return TensorDictModule(trunk, in_keys=["observation"], out_keys=["trunk"])
-
-
 def trunk_and_head(trunk: TensorDictModule, out_features: int, out_key: str) -> TensorDictSequential:
-    head = TensorDictModule(nn.Linear(trunk.module.out_features, out_features), in_keys=["trunk"], out_keys=[out_key])
+    """A `build_trunk` trunk and a linear output layer of its own (module[1], reading "trunk")."""
+    head = TensorDictModule(nn.Linear(trunk.out_features, out_features), in_keys=["trunk"], out_keys=[out_key])
     return TensorDictSequential(trunk, head)
+
+
+def _plain_module(module: TensorDictModule) -> nn.Module:
+    """The nn.Module of a chain of one-input, one-output TensorDict modules."""
+    if isinstance(module, TensorDictSequential):
+        return nn.Sequential(*(_plain_module(m) for m in module.module))
+    return module.module
 
 
 def make_actor(network_cfg, observation_shape, action_spec, trunk: Optional[TensorDictModule] = None) -> ProbabilisticActor:
     """Categorical policy over logits (discrete) or TanhNormal within the action bounds; on a
-    `shared_trunk` plus its own linear layer if one is given."""
+    `build_trunk` trunk plus its own linear layer if one is given."""
     n = num_actions(action_spec)
 
     def network(out_features: int, out_key: str):
@@ -124,7 +114,7 @@ def make_collect_policy(actor: ProbabilisticActor, network_cfg, action_spec) -> 
     if not is_discrete(action_spec) or is_recurrent(network_cfg):
         return actor
     net = actor.module[0]  # the module writing "logits" (make_actor): one, or a trunk and a head
-    logits_net = nn.Sequential(*(m.module for m in net.module)) if isinstance(net, TensorDictSequential) else net.module
+    logits_net = _plain_module(net)
     return TensorDictModule(CategoricalSampler(logits_net), in_keys=list(net.in_keys), out_keys=["logits", "action", "action_log_prob"])
 
 
@@ -140,9 +130,7 @@ class PPO(Algorithm):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.recurrent = is_recurrent(network_cfg)
         if cfg.shared_network:
-            if self.recurrent:
-                raise UserError("algo.shared_network=true is for network=mlp or cnn, not a recurrent network; drop it or pick another network")
-            trunk = shared_trunk(network_cfg, observation_shape)
+            trunk = build_trunk(network_cfg, observation_shape)
             self.actor = make_actor(network_cfg, observation_shape, action_spec, trunk).to(device)
             self.critic = trunk_and_head(trunk, 1, "state_value").to(device)  # V(s) from an observation (GAE)
             # ClipPPOLoss runs the actor on each minibatch before the critic, on the same tensordict

@@ -22,6 +22,8 @@ shorter chunks, each from its own stored state), not over the whole carry again.
 lower variance (Williams 1992); `baseline=false` is the thesis's plain form (b(s) = 0). The
 baseline has its own Adam and gradient clip: its squared errors grow with the returns, and in a
 joint clip they would shrink the policy's step (measured: REINFORCE+LSTM on CartPole stalled).
+`shared_network=true` trades that for speed: the baseline becomes a head on the policy's own
+trunk (one network to run and train instead of two), with one Adam and one clip for both losses.
 """
 
 from __future__ import annotations
@@ -38,8 +40,9 @@ from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.value.functional import reward2go
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
-from unified.algorithms.ppo import make_actor, make_collect_policy
-from unified.networks import build_network, is_recurrent
+from unified.algorithms.ppo import make_actor, make_collect_policy, trunk_and_head
+from unified.errors import UserError
+from unified.networks import build_network, build_trunk, is_recurrent
 
 NAN = float("nan")
 
@@ -64,6 +67,11 @@ class ReinforceConfig(AlgoConfig):
     # network=lstm: backpropagate through at most this many steps (0: the whole span learned at once);
     # each chunk starts from the recurrent state the collector stored at its first step
     bptt_steps: int = 0
+    # with baseline=true: the baseline is a linear head on the policy's network up to its last hidden
+    # layer (or an LSTM's output), so one network is run and trained, not two; policy and value
+    # then share one optimizer and one gradient clip, the value loss weighted by critic_coeff
+    shared_network: bool = False
+    critic_coeff: float = 0.5
 
 
 def monte_carlo_returns(reward: torch.Tensor, done: torch.Tensor, gamma: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -100,15 +108,29 @@ class Reinforce(Algorithm):
     def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.recurrent = is_recurrent(network_cfg)
-        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
-        if cfg.baseline:
-            self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)
+        if cfg.shared_network:
+            if not cfg.baseline:
+                raise UserError("algo.shared_network=true shares the policy's network with the learned baseline; it needs algo.baseline=true")
+            trunk = build_trunk(network_cfg, observation_shape)
+            self.actor = make_actor(network_cfg, observation_shape, action_spec, trunk).to(device)
+            self.critic = trunk_and_head(trunk, 1, "state_value").to(device)  # V(s) from an observation
+            # ReinforceLoss runs the actor before the critic, on the same tensordict (torchrl 0.14), so
+            # the value head reads the "trunk" the actor's pass wrote, gradient and all (tested)
+            loss_critic = self.critic.module[1]
+            self.learned = list(self.actor.parameters()) + list(loss_critic.parameters())
         else:
-            self.critic = TensorDictModule(ZeroValue(len(observation_shape)), in_keys=["observation"], out_keys=["state_value"])
+            self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
+            if cfg.baseline:
+                self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)
+            else:
+                self.critic = TensorDictModule(ZeroValue(len(observation_shape)), in_keys=["observation"], out_keys=["state_value"])
+            loss_critic = self.critic
+            self.learned = list(self.actor.parameters())  # the policy's; a baseline has its own optimizer
         self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec)
-        self.loss = ReinforceLoss(self.actor, self.critic, loss_critic_type="l2", reduction="none")
-        self.actor_optimizer = make_adam(self.actor.parameters(), cfg.lr)
-        self.critic_optimizer = make_adam(self.critic.parameters(), cfg.lr) if cfg.baseline else None
+        self.loss = ReinforceLoss(self.actor, loss_critic, loss_critic_type="l2", reduction="none")
+        self.actor_optimizer = make_adam(self.learned, cfg.lr)
+        separate = cfg.baseline and not cfg.shared_network
+        self.critic_optimizer = make_adam(self.critic.parameters(), cfg.lr) if separate else None
         self.carry: Optional[TensorDictBase] = None  # [envs, L] steps of still-open episodes (and learned ones before them)
         self.carry_learned: Optional[torch.Tensor] = None  # [envs, L] which of those were learned already
 
@@ -116,7 +138,7 @@ class Reinforce(Algorithm):
         return {"actor": self.actor, "critic": self.critic}
 
     def optimizers(self):
-        return {"actor": self.actor_optimizer, **({"critic": self.critic_optimizer} if self.cfg.baseline else {})}
+        return {"actor": self.actor_optimizer, **({"critic": self.critic_optimizer} if self.critic_optimizer is not None else {})}
 
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
         cfg = self.cfg
@@ -167,11 +189,13 @@ class Reinforce(Algorithm):
                 entropy = _mean(policy_entropy(self.actor.get_dist(td)), mask)
             objective = loss_actor - cfg.entropy_coeff * entropy
             logs["entropy"] = float(entropy.detach())
-        grad_norm = clip_and_step(objective, list(self.actor.parameters()), self.actor_optimizer, cfg.max_grad_norm)
-        if cfg.baseline:
+        if cfg.shared_network:
+            objective = objective + cfg.critic_coeff * loss_value
+        grad_norm = clip_and_step(objective, self.learned, self.actor_optimizer, cfg.max_grad_norm)
+        if self.critic_optimizer is not None:
             clip_and_step(loss_value, list(self.critic.parameters()), self.critic_optimizer, cfg.max_grad_norm)
         return {"loss_actor": float(loss_actor.detach()), "loss_value": float(loss_value.detach()),
-                "learned_steps": float(n), "grad_norm": grad_norm, **logs}  # grad_norm: the policy's
+                "learned_steps": float(n), "grad_norm": grad_norm, **logs}  # grad_norm: the policy's (and a shared baseline's)
 
     def _keep_open(self, data: TensorDictBase, complete: torch.Tensor) -> None:
         """Carries the steps from the first open one of any env on (all envs share the time dim)."""

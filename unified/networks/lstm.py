@@ -46,15 +46,18 @@ class LSTMNetwork:
                 modules.append(TensorDictModule(nn.Flatten(-len(obs_shape)), in_keys=[in_key], out_keys=[f"{out_key}_features"]))
                 lstm_in = f"{out_key}_features"
         h, c = f"{out_key}_h", f"{out_key}_c"
+        headless = out_features == 0  # build_trunk: the LSTM's output is the network's
         modules.append(
             LSTMModule(
                 input_size=input_size,
                 hidden_size=cfg.hidden_size,
                 num_layers=cfg.num_layers,
                 in_keys=[lstm_in, h, c],
-                out_keys=[f"{out_key}_embed", ("next", h), ("next", c)],
+                out_keys=[out_key if headless else f"{out_key}_embed", ("next", h), ("next", c)],
             )
         )
+        if headless:
+            return TensorDictSequential(*modules)
         head = MLP(in_features=cfg.hidden_size, out_features=out_features, num_cells=list(cfg.hidden),
                    activation_class=activation_class(cfg.activation), dropout=dropout or None)
         modules.append(TensorDictModule(head, in_keys=[f"{out_key}_embed"], out_keys=[out_key]))
