@@ -4,7 +4,7 @@
 # 16 envs (4 steps each per batch) and eps_end 0.01 ran ~1400 frames/s and plateaued at windows of
 # 24.6-25.7 from 130 s to 240 s (a few misses per window among 16 streams); hence 4 envs and almost
 # no exploration noise at the end. The 3-seed result is in README.md (scripts/bench_thesis.py --table 6
-# --tuned --algos dqn --seeds 3 --seconds 600 --stop-at-max).
+# --tuned --algos dqn --seeds 3 --seconds 600 --stop-at-max): 3/3 at lr 2.5e-4, 2/3 at 5e-4.
 defaults:
   - override /env: catch
   - override /algo: dqn
@@ -15,7 +15,7 @@ env:
   num_envs: 4
   frame_stack: 1                     # one frame shows Catch's whole state (straight, constant-speed balls)
 algo:
-  lr: 5.0e-4
+  lr: 2.5e-4                         # Nature DQN's; at 5e-4 seed 2 plateaued at 23-26 per window
   gamma: 0.99
   steps_per_batch: 16                # 64 frames per learning phase ...
   updates_per_batch: 2               # ... 2 updates of 128: 4 replayed samples per frame
