@@ -1,28 +1,32 @@
 # @package _global_
 # Ours against thesis Table 6's REINFORCE + LSTM on Catch (thesis: 27 after 374k steps, 1906.4 s).
 # thesis_catch_reinforce_tuned (return_horizon 150, gamma 0.97, the cheap CNN on one frame) with
-# one 128-unit LSTM layer after the CNN instead of the 256-unit layer: the LSTM carries the history.
-# Each update runs the CNN and LSTM over the span of steps it learns, from the recurrent states the
-# collector stored, cut into 16-step chunks for backpropagation (algo.bptt_steps): on CartPole at lr
-# 1e-3, whole spans reached returns of 80 and then diverged (gradient norm 130), 16-step chunks 500
-# within 82k frames (one seed each). NOT YET TUNED for Catch: seed 0 (these values) was still at
-# random level (-9 to -16 per window) after 400k frames / 275 s, where the CNN preset is at ~24.
+# one 128-unit LSTM layer after the CNN, and the baseline as a head on the policy's CNN and LSTM
+# (algo.shared_network: one network to run and train, not two). Each update runs the network over
+# the span of steps it learns, from the recurrent states the collector stored, one step per chunk
+# (algo.bptt_steps=1: the state carries the history forward, the gradient stops at it).
+# Tried on seed 0 (381 s each, a fifth of the thesis's time; README.md): 16-step chunks stayed at
+# random level for 400k frames; 4-step chunks reached 18.0 in 300 s; 1-step chunks with a separate
+# baseline 22.1, shared 26.75, shared with 16-step batches 26.25, with lr 3.5e-4 25.6 (plateaus of
+# ~25: a window of 27 needs every stream to catch all its balls, and 8 streams rarely all do).
+# 4 envs x 32 steps at lr 3.5e-4 (these values): 27 at 322.1 s.
 defaults:
   - override /env: catch
   - override /algo: reinforce
   - override /network: lstm
 env:
-  num_envs: 8
+  num_envs: 4                        # 4 streams per window (as thesis_catch_dqn_tuned): 8 rarely all catch every ball
   frame_stack: 1
 algo:
-  lr: 2.5e-4
+  lr: 3.5e-4
   gamma: 0.97
   return_horizon: 150
   baseline: true
   normalize_advantage: true
-  steps_per_batch: 32                # 256 frames per update
+  steps_per_batch: 32                # 128 frames per update
   entropy_coeff: 0.01
-  bptt_steps: 16
+  bptt_steps: 1
+  shared_network: true
 network:
   encoder: nips
   downsample: 2
