@@ -9,7 +9,8 @@
 # random level for 400k frames; 4-step chunks reached 18.0 in 300 s; 1-step chunks with a separate
 # baseline 22.1, shared 26.75, shared with 16-step batches 26.25, with lr 3.5e-4 25.6 (plateaus of
 # ~25: a window of 27 needs every stream to catch all its balls, and 8 streams rarely all do).
-# 4 envs x 32 steps at lr 3.5e-4 (these values): 27 at 322.1 s.
+# 4 envs x 32 steps at lr 3.5e-4 (these values): seed 0 at 27 in 322.1 s; the 3-seed bench: 1/3
+# (305.3 s; seeds 1 / 2 best 25.5 / 26.5, seed 2 fell back to random level at 162 s for 2 minutes).
 defaults:
   - override /env: catch
   - override /algo: reinforce
