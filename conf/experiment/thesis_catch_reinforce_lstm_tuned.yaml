@@ -9,8 +9,10 @@
 # random level for 400k frames; 4-step chunks reached 18.0 in 300 s; 1-step chunks with a separate
 # baseline 22.1, shared 26.75, shared with 16-step batches 26.25, with lr 3.5e-4 25.6 (plateaus of
 # ~25: a window of 27 needs every stream to catch all its balls, and 8 streams rarely all do).
-# 4 envs x 32 steps at lr 3.5e-4 (these values): seed 0 at 27 in 322.1 s; the 3-seed bench: 1/3
-# (305.3 s; seeds 1 / 2 best 25.5 / 26.5, seed 2 fell back to random level at 162 s for 2 minutes).
+# 4 envs x 32 steps at lr 3.5e-4: seed 0 at 27 in 322.1 s; the 3-seed bench: 1/3 at entropy_coeff
+# 0.01 (305.3 s; seeds 1 / 2 best 25.5 / 26.5, seed 2's policy turned deterministic at 150 s and
+# stayed at random level for 2 minutes), 1/3 at 0.02 (these values: seed 2 at 263.2 s, seeds 0 / 1
+# best 26.8 / 26.5, no collapse).
 defaults:
   - override /env: catch
   - override /algo: reinforce
@@ -25,7 +27,7 @@ algo:
   baseline: true
   normalize_advantage: true
   steps_per_batch: 32                # 128 frames per update
-  entropy_coeff: 0.01
+  entropy_coeff: 0.02
   bptt_steps: 1
   shared_network: true
 network:
