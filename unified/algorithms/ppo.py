@@ -108,6 +108,18 @@ class CategoricalSampler(nn.Module):
         return logits, action.reshape(log_probs.shape[:-1]), log_prob
 
 
+def make_shared_actor_critic(network_cfg, observation_shape, action_spec, device):
+    """`algo.shared_network`: an actor and a V(s) critic on one `build_trunk` trunk, each with its own
+    linear layer; returns them and the critic's head alone, the critic to give a loss. ClipPPOLoss and
+    ReinforceLoss run the actor before the critic on the same tensordict (torchrl 0.14), so that head
+    reads the "trunk" the actor's pass wrote, gradient and all: the trunk runs once per loss call
+    (tests/test_algos_onpolicy.py checks losses and gradients against a critic re-running the trunk)."""
+    trunk = build_trunk(network_cfg, observation_shape)
+    actor = make_actor(network_cfg, observation_shape, action_spec, trunk).to(device)
+    critic = trunk_and_head(trunk, 1, "state_value").to(device)  # V(s) from an observation (GAE, baselines)
+    return actor, critic, critic.module[1]
+
+
 def make_collect_policy(actor: ProbabilisticActor, network_cfg, action_spec) -> TensorDictModuleBase:
     """The module that acts: `actor` itself, or for a discrete, non-recurrent one the faster
     CategoricalSampler over the same logits network (shared parameters: training it trains both)."""
@@ -130,13 +142,7 @@ class PPO(Algorithm):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.recurrent = is_recurrent(network_cfg)
         if cfg.shared_network:
-            trunk = build_trunk(network_cfg, observation_shape)
-            self.actor = make_actor(network_cfg, observation_shape, action_spec, trunk).to(device)
-            self.critic = trunk_and_head(trunk, 1, "state_value").to(device)  # V(s) from an observation (GAE)
-            # ClipPPOLoss runs the actor on each minibatch before the critic, on the same tensordict
-            # (torchrl 0.14), so the critic's head reads the "trunk" the actor's pass wrote, gradient
-            # and all (tests/test_algos_onpolicy.py checks the loss and gradients against a re-run trunk)
-            loss_critic = self.critic.module[1]
+            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device)
         else:
             self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
             self.critic = loss_critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)

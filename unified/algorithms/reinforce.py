@@ -40,9 +40,9 @@ from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.value.functional import reward2go
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
-from unified.algorithms.ppo import make_actor, make_collect_policy, trunk_and_head
+from unified.algorithms.ppo import make_actor, make_collect_policy, make_shared_actor_critic
 from unified.errors import UserError
-from unified.networks import build_network, build_trunk, is_recurrent
+from unified.networks import build_network, is_recurrent
 
 NAN = float("nan")
 
@@ -111,12 +111,7 @@ class Reinforce(Algorithm):
         if cfg.shared_network:
             if not cfg.baseline:
                 raise UserError("algo.shared_network=true shares the policy's network with the learned baseline; it needs algo.baseline=true")
-            trunk = build_trunk(network_cfg, observation_shape)
-            self.actor = make_actor(network_cfg, observation_shape, action_spec, trunk).to(device)
-            self.critic = trunk_and_head(trunk, 1, "state_value").to(device)  # V(s) from an observation
-            # ReinforceLoss runs the actor before the critic, on the same tensordict (torchrl 0.14), so
-            # the value head reads the "trunk" the actor's pass wrote, gradient and all (tested)
-            loss_critic = self.critic.module[1]
+            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device)
             self.learned = list(self.actor.parameters()) + list(loss_critic.parameters())
         else:
             self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
