@@ -59,6 +59,22 @@ def test_reinforce_learns_each_finished_step_once_and_carries_open_episodes():
     assert idle["learned_steps"] == 0 and math.isnan(idle["loss_actor"])
 
 
+def test_reinforce_min_learn_steps_waits_and_minibatches_split_one_pass():
+    cfg = compose_config(["algo=reinforce", "network=mlp", "algo.min_learn_steps=6", "algo.minibatches=3"])
+    algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+    # as in the test above, but the 2 finished steps of the first batch are too few: they wait
+    first = algo.update(_batch(algo, [[1], []], 4))
+    assert first["learned_steps"] == 0 and algo.carry.shape == (2, 4) and not algo.carry_learned.any()
+    second = algo.update(_batch(algo, [[3], [2]], 4))
+    assert second["learned_steps"] == 8 + 7  # env 0: steps 0-7 (the 2 that waited included), env 1: 0-6
+    assert algo.carry.shape == (2, 1) and algo.carry_learned.tolist() == [[True], [False]]
+    steps = {int(state["step"]) for state in algo.actor_optimizer.state.values()}
+    assert steps == {3}  # one Adam step per minibatch, none for the batch that waited
+    with pytest.raises(UserError, match="minibatches"):
+        Reinforce(compose_config(["algo=reinforce", "network=lstm", "algo.minibatches=2"]).algo,
+                  compose_config(["network=lstm"]).network, (4,), Categorical(2), torch.device("cpu"))
+
+
 def test_reinforce_return_horizon_learns_steps_of_open_episodes_once_their_horizon_is_known():
     cfg = compose_config(["algo=reinforce", "network=mlp", "algo.return_horizon=3"])
     algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
@@ -87,6 +103,19 @@ def test_reinforce_entropy_bonus_keeps_the_policy_stochastic():
         with torch.no_grad():
             entropies[coeff] = algo.actor.get_dist(batches[-1]).entropy().mean().item()
     assert entropies[1.0] > entropies[0.0] + 0.05, entropies
+
+
+def test_reinforce_entropy_weight_anneals_linearly_per_frame_and_resumes():
+    cfg = compose_config(["algo=reinforce", "network=mlp", "algo.return_horizon=1", "algo.entropy_coeff=0.02",
+                          "algo.entropy_coeff_final=0.004", "algo.entropy_anneal_start=16", "algo.entropy_anneal_frames=32"])
+    algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+    weights = [algo.update(_batch(algo, [[], []], 8))["entropy_coeff"] for _ in range(5)]  # 16 frames each
+    torch.testing.assert_close(weights, [0.02, 0.02, 0.012, 0.004, 0.004])  # the weight each batch was learned with
+    resumed = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+    resumed.load_extra_state(algo.extra_state())
+    assert resumed.entropy_weight() == pytest.approx(0.004)
+    with pytest.raises(UserError, match="entropy_anneal_frames"):
+        Reinforce(compose_config(["algo=reinforce", "algo.entropy_anneal_frames=-1"]).algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
 
 
 def test_policy_entropy_of_a_tanh_normal_policy_is_a_sample_estimate():

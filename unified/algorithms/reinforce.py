@@ -60,10 +60,26 @@ class ReinforceConfig(AlgoConfig):
     # rewards past them are left out: an error of at most gamma^H of the tail; 0.99^460 < 1%). For
     # long episodes (Catch's last ~1500 steps): an update every batch instead of one per episode end.
     return_horizon: int = 0
+    # learn only once at least this many steps (all envs together) are learnable; fewer wait for
+    # later batches. With return_horizon 0 the episodes end at scattered times, so without it an
+    # update may hold a few dozen steps, each update a full Adam step (measured on Driving: when
+    # the 8 envs' episodes fell out of step, updates went from one per 2400 frames to one per ~130,
+    # and the policy's entropy collapsed within 10k frames)
+    min_learn_steps: int = 0
+    # gradient steps per update, each on its own share of the steps (one pass: each step is still
+    # learned once, from advantages computed before the first); feed-forward networks only
+    minibatches: int = 1
     max_grad_norm: float = 1.0
     # weight of the policy's mean entropy, added to the objective (not in ReinforceLoss, so here):
     # keeps the policy from turning deterministic before it has found the reward (Williams and Peng 1991)
     entropy_coeff: float = 0.0
+    # entropy_anneal_frames > 0: after entropy_anneal_start frames the weight falls linearly from
+    # entropy_coeff to entropy_coeff_final over this many frames, then stays there: exploration early,
+    # a sharp policy late (Catch windows of 27 need every stream to catch every ball; a constant 0.02
+    # kept the policy's entropy at ~0.7, and a weight of 0.01 early on let some seeds collapse)
+    entropy_coeff_final: float = 0.0
+    entropy_anneal_start: int = 0
+    entropy_anneal_frames: int = 0
     # network=lstm: backpropagate through at most this many steps (0: the whole span learned at once);
     # each chunk starts from the recurrent state the collector stored at its first step
     bptt_steps: int = 0
@@ -108,6 +124,10 @@ class Reinforce(Algorithm):
     def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.recurrent = is_recurrent(network_cfg)
+        if cfg.minibatches < 1 or cfg.min_learn_steps < 0:
+            raise UserError(f"algo.minibatches={cfg.minibatches} must be >= 1 and algo.min_learn_steps={cfg.min_learn_steps} >= 0")
+        if cfg.minibatches > 1 and self.recurrent:
+            raise UserError("algo.minibatches > 1 splits an update's steps, which an LSTM learns as sequences; use algo.minibatches=1 with network=lstm")
         if cfg.shared_network:
             if not cfg.baseline:
                 raise UserError("algo.shared_network=true shares the policy's network with the learned baseline; it needs algo.baseline=true")
@@ -128,6 +148,9 @@ class Reinforce(Algorithm):
         self.critic_optimizer = make_adam(self.critic.parameters(), cfg.lr) if separate else None
         self.carry: Optional[TensorDictBase] = None  # [envs, L] steps of still-open episodes (and learned ones before them)
         self.carry_learned: Optional[torch.Tensor] = None  # [envs, L] which of those were learned already
+        self.frames_seen = 0  # for the entropy weight's schedule
+        if min(cfg.entropy_coeff, cfg.entropy_coeff_final, cfg.entropy_anneal_start, cfg.entropy_anneal_frames) < 0:
+            raise UserError("algo.entropy_coeff, entropy_coeff_final, entropy_anneal_start and entropy_anneal_frames must be >= 0")
 
     def modules(self):
         return {"actor": self.actor, "critic": self.critic}
@@ -135,8 +158,24 @@ class Reinforce(Algorithm):
     def optimizers(self):
         return {"actor": self.actor_optimizer, **({"critic": self.critic_optimizer} if self.critic_optimizer is not None else {})}
 
+    def extra_state(self):
+        return {"frames_seen": self.frames_seen}
+
+    def load_extra_state(self, state):
+        self.frames_seen = state.get("frames_seen", 0)
+
+    def entropy_weight(self) -> float:
+        """The entropy bonus's weight now: entropy_coeff, annealed linearly to entropy_coeff_final."""
+        cfg = self.cfg
+        if cfg.entropy_anneal_frames <= 0:
+            return cfg.entropy_coeff
+        done = min(1.0, max(0, self.frames_seen - cfg.entropy_anneal_start) / cfg.entropy_anneal_frames)
+        return cfg.entropy_coeff + done * (cfg.entropy_coeff_final - cfg.entropy_coeff)
+
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
         cfg = self.cfg
+        entropy_weight = self.entropy_weight()  # the weight for this batch, before counting its frames
+        self.frames_seen += batch.numel()
         fresh = torch.zeros(batch.shape, dtype=torch.bool, device=batch.device)
         if self.carry is None:
             data, learned = batch, fresh
@@ -147,11 +186,15 @@ class Reinforce(Algorithm):
             known_after = torch.arange(data.shape[1] - 1, -1, -1, device=complete.device)
             complete = complete | (known_after >= cfg.return_horizon)
         learn = complete & ~learned
-        self._keep_open(data, complete)
         n = int(learn.sum())
+        if n < max(1, cfg.min_learn_steps):  # nothing learned now: the learnable steps wait with the open ones
+            self._keep_open(data, learned)
+            n = 0
+        else:
+            self._keep_open(data, complete)
         if n == 0:  # the same columns as a learning step (updates.csv takes its header from the first row)
             return {"loss_actor": NAN, "loss_value": NAN, "learned_steps": 0.0, "grad_norm": NAN,
-                    **({"entropy": NAN} if cfg.entropy_coeff > 0 else {})}
+                    **self._entropy_columns(NAN, entropy_weight)}
 
         data.set("value_target", returns)
         # an MLP needs only the steps; an LSTM sequences: the time span holding every env's steps to
@@ -174,23 +217,42 @@ class Reinforce(Algorithm):
             chosen = advantage[mask] if mask is not None else advantage
             advantage = (advantage - chosen.mean()) / (chosen.std() + 1e-8)
         td.set("advantage", advantage)
+        if cfg.minibatches == 1:
+            logs = self._learn(td, mask, entropy_weight)
+        else:  # feed-forward: td is [n] steps; a random split, each share one gradient step
+            shares = [self._learn(td[i], None, entropy_weight) for i in torch.randperm(n, device=td.device).chunk(cfg.minibatches)]
+            logs = {k: sum(share[k] for share in shares) / len(shares) for k in shares[0]}
+        return {"loss_actor": logs.pop("loss_actor"), "loss_value": logs.pop("loss_value"), "learned_steps": float(n),
+                "grad_norm": logs.pop("grad_norm"), **logs}  # grad_norm: the policy's (and a shared baseline's)
+
+    def _learn(self, td: TensorDictBase, mask: Optional[torch.Tensor], entropy_weight: float) -> dict[str, float]:
+        """One gradient step on the steps of td (those of mask, for sequences) with their advantages."""
+        cfg = self.cfg
         with set_recurrent_mode(self.recurrent):
             out = self.loss(td)
         loss_actor, loss_value = _mean(out["loss_actor"], mask), _mean(out["loss_value"], mask)
         logs = {}
         objective = loss_actor
-        if cfg.entropy_coeff > 0:  # a second pass through the actor: ReinforceLoss keeps its distribution to itself
+        if self._uses_entropy():  # a second pass through the actor: ReinforceLoss keeps its distribution to itself
             with set_recurrent_mode(self.recurrent):
                 entropy = _mean(policy_entropy(self.actor.get_dist(td)), mask)
-            objective = loss_actor - cfg.entropy_coeff * entropy
-            logs["entropy"] = float(entropy.detach())
+            objective = loss_actor - entropy_weight * entropy
+            logs = self._entropy_columns(float(entropy.detach()), entropy_weight)
         if cfg.shared_network:
             objective = objective + cfg.critic_coeff * loss_value
         grad_norm = clip_and_step(objective, self.learned, self.actor_optimizer, cfg.max_grad_norm)
         if self.critic_optimizer is not None:
             clip_and_step(loss_value, list(self.critic.parameters()), self.critic_optimizer, cfg.max_grad_norm)
-        return {"loss_actor": float(loss_actor.detach()), "loss_value": float(loss_value.detach()),
-                "learned_steps": float(n), "grad_norm": grad_norm, **logs}  # grad_norm: the policy's (and a shared baseline's)
+        return {"loss_actor": float(loss_actor.detach()), "loss_value": float(loss_value.detach()), "grad_norm": grad_norm, **logs}
+
+    def _uses_entropy(self) -> bool:
+        return self.cfg.entropy_coeff > 0 or (self.cfg.entropy_anneal_frames > 0 and self.cfg.entropy_coeff_final > 0)
+
+    def _entropy_columns(self, entropy: float, weight: float) -> dict[str, float]:
+        """updates.csv's entropy columns (the same ones on every row: the csv's header is the first row's)."""
+        if not self._uses_entropy():
+            return {}
+        return {"entropy": entropy, **({"entropy_coeff": weight} if self.cfg.entropy_anneal_frames > 0 else {})}
 
     def _keep_open(self, data: TensorDictBase, complete: torch.Tensor) -> None:
         """Carries the steps from the first open one of any env on (all envs share the time dim)."""
