@@ -7,7 +7,8 @@ update) of a preset's DDPG with its own loss (`FastDDPGLoss`) and with `DDPGLoss
 same agent and buffer, the two interleaved, each the median of --repeats slices of --updates
 updates; ratios are ours over TorchRL's. Then the Catch presets' CNN (nips convs on frames pooled
 2x2) on a batch of 128 uint8 frames, forward only, with our `FramePool` and with `nn.AvgPool2d`
-(the same weights; interleaved, medians).
+(the same weights; interleaved, medians). Last, one collection step of the Catch REINFORCE+LSTM
+preset's policy (4 envs) with our `StepLSTMModule` and with TorchRL's `LSTMModule` (same weights).
 
     .venv/bin/python scripts/bench_updates.py                                    # HalfCheetah preset, ~1 min
     .venv/bin/python scripts/bench_updates.py --preset thesis_ballbalance_ddpg_tuned --batch-sizes 128
@@ -78,6 +79,7 @@ def main() -> None:
             ours, theirs = statistics.median(times["ours"]), statistics.median(times["torchrl"])
             print(f"| {args.preset} | {batch_size} | {ours:.2f} | {theirs:.2f} | {ours / theirs:.2f}x |", flush=True)
     bench_encoder(args.repeats)
+    bench_lstm_step(args.repeats)
 
 
 def bench_encoder(repeats: int, calls: int = 50) -> None:
@@ -109,6 +111,49 @@ def bench_encoder(repeats: int, calls: int = 50) -> None:
     a, b = statistics.median(times["ours"]), statistics.median(times["theirs"])
     print(f"\n| Catch CNN forward, 128 frames | ours: FramePool (ms) | nn.AvgPool2d (ms) | ours / AvgPool2d |\n|---|---|---|---|\n"
           f"| nips convs, downsample 2 | {a:.2f} | {b:.2f} | {a / b:.2f}x |")
+
+
+def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
+    from copy import deepcopy
+
+    from tensordict import TensorDict
+    from torchrl.modules import LSTMModule
+
+    from unified.algorithms import ALGORITHMS
+    from unified.config import compose_config
+    from unified.networks.lstm import StepLSTMModule
+
+    cfg = compose_config(["experiment=thesis_catch_reinforce_lstm_tuned"])
+    algo = ALGORITHMS["reinforce"].target(cfg.algo, cfg.network, (1, 80, 80), _catch_actions(), torch.device("cpu"))
+    ours = algo.collect_policy
+    theirs = deepcopy(ours)
+    for module in theirs.modules():
+        if isinstance(module, StepLSTMModule):
+            module.__class__ = LSTMModule  # the same module and weights, TorchRL's forward
+    size, layers = cfg.network.hidden_size, cfg.network.num_layers
+    lstm = next(m for m in ours.modules() if isinstance(m, StepLSTMModule))
+    td = TensorDict({"observation": torch.randint(0, 256, (envs, 1, 80, 80), dtype=torch.uint8),
+                     "is_init": torch.arange(envs).unsqueeze(-1) % 3 == 0}, batch_size=[envs])
+    for key in lstm.in_keys[1:3]:  # the recurrent states the collector stored
+        td.set(key, torch.randn(envs, layers, size))
+    times = {"ours": [], "theirs": []}
+    with torch.no_grad():
+        torch.testing.assert_close(ours(td.clone())["logits"], theirs(td.clone())["logits"])
+        for _ in range(repeats):
+            for name, policy in (("ours", ours), ("theirs", theirs)):
+                start = time.perf_counter()
+                for _ in range(calls):
+                    policy(td.clone())
+                times[name].append((time.perf_counter() - start) / calls * 1e3)
+    a, b = statistics.median(times["ours"]), statistics.median(times["theirs"])
+    print(f"\n| Catch REINFORCE+LSTM policy step, {envs} envs | ours: StepLSTMModule (ms) | LSTMModule (ms) | ours / LSTMModule |\n"
+          f"|---|---|---|---|\n| {cfg.network.encoder} convs, LSTM {size} | {a:.3f} | {b:.3f} | {a / b:.2f}x |")
+
+
+def _catch_actions():
+    from torchrl.data import Categorical
+
+    return Categorical(3)
 
 
 if __name__ == "__main__":

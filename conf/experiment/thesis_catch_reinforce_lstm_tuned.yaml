@@ -12,7 +12,11 @@
 # 4 envs x 32 steps at lr 3.5e-4: seed 0 at 27 in 322.1 s; the 3-seed bench: 1/3 at entropy_coeff
 # 0.01 (305.3 s; seeds 1 / 2 best 25.5 / 26.5, seed 2's policy turned deterministic at 150 s and
 # stayed at random level for 2 minutes), 1/3 at 0.02 (these values: seed 2 at 263.2 s, seeds 0 / 1
-# best 26.8 / 26.5, no collapse).
+# best 26.8 / 26.5, no collapse; the policy's entropy stayed near 0.7). Hence the late anneal below:
+# 0.02 while the policy learns to catch, then down to 0.005 over 200k frames, a sharper policy for
+# the last windows: 3/3 (334.1 / 322.5 / 274.0 s). Annealed from 250k frames: 2/3 (seed 0 at 430.4
+# s); from the start (to 0 over 400k frames): seed 0 collapsed at a weight of 0.009 (entropy 0.22,
+# windows ~10 from 160 s on).
 defaults:
   - override /env: catch
   - override /algo: reinforce
@@ -28,6 +32,9 @@ algo:
   normalize_advantage: true
   steps_per_batch: 32                # 128 frames per update
   entropy_coeff: 0.02
+  entropy_anneal_start: 200000       # frames (~160 s): most seeds catch ~20 of 27 balls by then
+  entropy_anneal_frames: 200000
+  entropy_coeff_final: 0.005
   bptt_steps: 1
   shared_network: true
 network:

@@ -56,15 +56,17 @@ class ReinforceConfig(AlgoConfig):
     normalize_advantage: bool = True  # standardize the advantages over each update's steps
     max_carry: int = 4096  # steps per env kept while their episode is open; older ones are dropped (no time limit)
     # 0: learn a step only once its episode has ended (the exact Monte Carlo return). H > 0: also once
-    # H later steps of its still-open episode are known, from the return summed over those (the
-    # rewards past them are left out: an error of at most gamma^H of the tail; 0.99^460 < 1%). For
+    # H later steps of its still-open episode are known, at the first update that has them, from the
+    # return summed over the later steps known then (H to H + steps_per_batch - 1 of them; the rewards
+    # past them are left out: an error of at most gamma^H of the tail; 0.99^460 < 1%). For
     # long episodes (Catch's last ~1500 steps): an update every batch instead of one per episode end.
     return_horizon: int = 0
     # learn only once at least this many steps (all envs together) are learnable; fewer wait for
     # later batches. With return_horizon 0 the episodes end at scattered times, so without it an
     # update may hold a few dozen steps, each update a full Adam step (measured on Driving: when
     # the 8 envs' episodes fell out of step, updates went from one per 2400 frames to one per ~130,
-    # and the policy's entropy collapsed within 10k frames)
+    # and the policy's entropy collapsed within 10k frames; with 2048 it did not, though the policy
+    # learned no better)
     min_learn_steps: int = 0
     # gradient steps per update, each on its own share of the steps (one pass: each step is still
     # learned once, from advantages computed before the first); feed-forward networks only
