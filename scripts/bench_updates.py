@@ -5,13 +5,15 @@ presets), and TorchRL's DDPGLoss.forward spends much of each one swapping parame
 out of the modules. This times a whole update (replay sample, loss, backward, Adam, soft target
 update) of a preset's DDPG with its own loss (`FastDDPGLoss`) and with `DDPGLoss.forward` on the
 same agent and buffer, the two interleaved, each the median of --repeats slices of --updates
-updates; ratios are ours over TorchRL's. Then the Catch presets' CNN (nips convs on frames pooled
+updates; ratios are ours over TorchRL's. A SAC preset (`--preset halfcheetah_sac`) does the same
+with `FastSACLoss` against `SACLoss.forward`. Then the Catch presets' CNN (nips convs on frames pooled
 2x2) on a batch of 128 uint8 frames, forward only, with our `FramePool` and with `nn.AvgPool2d`
 (the same weights; interleaved, medians). Last, one collection step of the Catch REINFORCE+LSTM
 preset's policy (4 envs) with our `StepLSTMModule` and with TorchRL's `LSTMModule` (same weights).
 
     .venv/bin/python scripts/bench_updates.py                                    # HalfCheetah preset, ~1 min
     .venv/bin/python scripts/bench_updates.py --preset thesis_ballbalance_ddpg_tuned --batch-sizes 128
+    .venv/bin/python scripts/bench_updates.py --preset halfcheetah_sac --batch-sizes 256
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import torch  # noqa: E402
-from torchrl.objectives import DDPGLoss  # noqa: E402
+from torchrl.objectives import DDPGLoss, SACLoss  # noqa: E402
+
+REFERENCE = {"ddpg": DDPGLoss, "sac": SACLoss}  # the TorchRL loss whose forward ours replaces
 
 
 def time_updates(algo, replay_buffer, batch_size: int, updates: int, forward) -> float:
@@ -44,7 +48,7 @@ def time_updates(algo, replay_buffer, batch_size: int, updates: int, forward) ->
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--preset", default="thesis_halfcheetah_ddpg_tuned", help="a DDPG experiment preset")
+    parser.add_argument("--preset", default="thesis_halfcheetah_ddpg_tuned", help="a DDPG or SAC experiment preset")
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[100, 256])
     parser.add_argument("--updates", type=int, default=100, help="updates per timed slice")
     parser.add_argument("--repeats", type=int, default=5)
@@ -57,11 +61,13 @@ def main() -> None:
     from unified.config import compose_config
     from unified.experiment import Experiment
 
-    print(f"| preset | batch | ours: FastDDPGLoss (ms/update) | TorchRL: DDPGLoss (ms/update) | ours / TorchRL |\n|---|---|---|---|---|")
+    name = compose_config([f"experiment={args.preset}"]).algo.name
+    if name not in REFERENCE:
+        raise SystemExit(f"bench_updates.py: error: --preset {args.preset} trains {name}, not ddpg or sac; pick a *_ddpg or *_sac preset")
+    reference = REFERENCE[name]
+    print(f"| preset | batch | ours: Fast{reference.__name__} (ms/update) | TorchRL: {reference.__name__} (ms/update) | ours / TorchRL |\n|---|---|---|---|---|")
     for batch_size in args.batch_sizes:
         cfg = compose_config([f"experiment={args.preset}", f"algo.batch_size={batch_size}", "progress=none"])
-        if cfg.algo.name != "ddpg":
-            raise SystemExit(f"bench_updates.py: error: --preset {args.preset} trains {cfg.algo.name}, not ddpg; pick a *_ddpg preset")
         with tempfile.TemporaryDirectory() as run_dir:
             experiment = Experiment(cfg, Path(run_dir))
             algo, replay_buffer = experiment.algo, experiment.replay_buffer
@@ -71,10 +77,10 @@ def main() -> None:
                 replay_buffer.extend(next(batches).reshape(-1))
             collector.shutdown()
             times = {"ours": [], "torchrl": []}
-            for name, forward in (("ours", type(algo.loss).forward), ("torchrl", DDPGLoss.forward)):
+            for name, forward in (("ours", type(algo.loss).forward), ("torchrl", reference.forward)):
                 time_updates(algo, replay_buffer, batch_size, 10, forward)  # warm-up
             for _ in range(args.repeats):
-                for name, forward in (("ours", type(algo.loss).forward), ("torchrl", DDPGLoss.forward)):
+                for name, forward in (("ours", type(algo.loss).forward), ("torchrl", reference.forward)):
                     times[name].append(time_updates(algo, replay_buffer, batch_size, args.updates, forward))
             ours, theirs = statistics.median(times["ours"]), statistics.median(times["torchrl"])
             print(f"| {args.preset} | {batch_size} | {ours:.2f} | {theirs:.2f} | {ours / theirs:.2f}x |", flush=True)

@@ -177,6 +177,53 @@ def test_fast_ddpg_loss_matches_torchrl_ddpg_loss():
     torch.testing.assert_close(losses_and_grads(fresh, DDPGLoss.forward)[0], losses_and_grads(agent, DDPGLoss.forward)[0])
 
 
+def test_fast_sac_loss_matches_torchrl_sac_loss():
+    """FastSACLoss.forward writes out SACLoss.forward (version 2): from the same random state, the
+    same actions drawn, the same three losses, alpha, entropy and the same gradient for every
+    parameter; with targets apart from the online critics, after optimiser steps, a soft update and
+    a moved alpha, after a checkpoint load into a fresh agent, and on a deep copy."""
+    import copy
+
+    from torchrl.objectives import SACLoss
+
+    torch.manual_seed(0)
+    agent, env = build("sac", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.alpha_lr=0.1")
+    batch = env.rollout(64, agent.collect_policy).reshape(-1).detach()
+    batch["next", "terminated"][::5] = True  # Pendulum only truncates: mark some terminal ends by hand
+    batch["next", "done"] = batch["next", "terminated"] | batch["next", "truncated"]
+    keys = ["loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"]
+
+    def losses_and_grads(agent, forward):
+        loss = agent.loss
+        for p in loss.parameters():
+            p.grad = None
+        torch.manual_seed(7)  # the same draws for both: the next-state action, then the actor's
+        out = forward(loss, batch.clone())
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+        grads = {n: p.grad.clone() for n, p in loss.named_parameters() if p.grad is not None}
+        return torch.stack([out[k].detach().reshape(()) for k in keys]), grads
+
+    def check(agent):
+        (ours, our_grads), (theirs, their_grads) = (losses_and_grads(agent, f) for f in (type(agent.loss).forward, SACLoss.forward))
+        torch.testing.assert_close(ours, theirs)
+        assert sorted(our_grads) == sorted(their_grads) and "log_alpha" in our_grads
+        assert any("actor" in n for n in our_grads) and any("qvalue" in n for n in our_grads)
+        for name in our_grads:
+            torch.testing.assert_close(our_grads[name], their_grads[name], msg=name)
+
+    with torch.no_grad():  # targets apart from the online critics
+        for value in agent.loss.target_qvalue_network_params.values(True, True):
+            value.add_(0.05 * torch.randn_like(value))
+    check(agent)
+    agent.update(env.rollout(64, agent.collect_policy), _buffer(agent))  # optimiser steps, soft updates, alpha moves
+    assert agent.loss.log_alpha.abs() > 0
+    check(agent)
+    fresh, _ = build("sac", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32")
+    fresh.load_state_dict(agent.state_dict())
+    check(fresh)
+    check(copy.deepcopy(agent))
+
+
 # ---------------------------------------------------------------------------------- checkpoints
 @pytest.mark.parametrize("algo", ALGOS)
 def test_resume_restores_online_and_target_networks(tmp_path, algo):

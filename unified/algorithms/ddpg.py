@@ -191,6 +191,12 @@ class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):
         )
 
 
+def held_tensors(param_sets) -> tuple:
+    """Which tensors these parameter sets hold now (each set's first: its identity and storage); the
+    fast losses' bound copies are stale once it changes (`.to(device)`, `load_state_dict(assign=True)`)."""
+    return tuple((id(first), first.data_ptr()) for first in (next(iter(params.values(True, True))) for params in param_sets))
+
+
 class FastDDPGLoss(DDPGLoss):
     """TorchRL's DDPGLoss (its parameters, targets, TD(0) settings and checkpoint layout), with its
     forward written on plain tensors: the same two losses and the same gradients (tested against
@@ -216,7 +222,7 @@ class FastDDPGLoss(DDPGLoss):
         """The copies, each holding the loss's current tensors."""
         sources = {"actor": self.actor_network_params, "critic": self.value_network_params,
                    "target_actor": self.target_actor_network_params, "target_critic": self.target_value_network_params}
-        key = tuple((id(first), first.data_ptr()) for first in (next(iter(params.values(True, True))) for params in sources.values()))
+        key = held_tensors(sources.values())
         if key != self._bound_to:
             sources["frozen_critic"] = self.value_network_params.detach()  # views of the critic's own tensors
             for name, params in sources.items():

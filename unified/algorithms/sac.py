@@ -5,19 +5,94 @@ temperature and no separate value network). TorchRL pieces: `SACLoss` (critic ta
 of two target critics minus alpha * log-prob at a freshly sampled next action; alpha tuned so the
 policy's entropy tracks -action_dim), `SoftUpdate` for the target critics. The actor is PPO's
 continuous one (`make_actor`); exploration is its own sampling. The loop, replay and optimisers are
-DDPG's (`OffPolicyActorCritic` in ddpg.py).
+DDPG's (`OffPolicyActorCritic` in ddpg.py). The loss is `FastSACLoss`: SACLoss with its forward
+on plain tensors (0.84x the update time on HalfCheetah, scripts/bench_updates.py).
 """
 
 from __future__ import annotations
 
+from copy import deepcopy
 from dataclasses import dataclass
 
+import torch
+from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import SACLoss
+from torchrl.objectives.sac import compute_rsample_log_prob
+from torchrl.objectives.utils import distance_loss
 
 from unified.algorithms.base import ALGORITHMS, num_actions
-from unified.algorithms.ddpg import ActorCriticConfig, OffPolicyActorCritic
+from unified.algorithms.ddpg import ActorCriticConfig, OffPolicyActorCritic, held_tensors
 from unified.algorithms.ppo import make_actor
 from unified.networks.critics import make_qvalue
+
+
+class FastSACLoss(SACLoss):
+    """TorchRL's SACLoss (version 2: twin Q critics, no value network; its parameters, targets,
+    TD(0) settings, alpha and checkpoint layout), with its forward written on plain tensors: the
+    same three losses, the same samples drawn in the same order, the same gradients (tested against
+    `SACLoss.forward`). Written by hand because TorchRL's forward runs the twin critics through
+    vmap over tensordicts and swaps parameter sets in and out of the modules on every call
+    (scripts/bench_updates.py --algo sac times both).
+
+    As FastDDPGLoss (ddpg.py): each network is a copy of the module holding the loss's own tensors
+    (the actor's parameters; each critic's slice of the stacked online parameters, of the target
+    buffers, and of the online parameters detached for the actor's loss), so gradients reach the
+    parameters the optimisers step, and in-place soft updates and checkpoint loads reach the copies;
+    they are rebound if those tensors are ever replaced."""
+
+    def __init__(self, actor_network, qvalue_network, **kwargs):
+        super().__init__(actor_network, qvalue_network, **kwargs)
+        if self._version != 2 or self.skip_done_states:
+            raise ValueError("FastSACLoss computes SAC version 2 (no value network) without skip_done_states")
+        # kept out of the module tree (no new checkpoint keys); the copies are made when first bound
+        self.__dict__["_templates"] = (deepcopy(actor_network), deepcopy(qvalue_network))
+        self.__dict__["_copies"] = self.__dict__["_bound_to"] = None
+
+    def __getstate__(self):
+        """Copies and pickles leave the bound copies out (they hold views, which deepcopy refuses)."""
+        return {**super().__getstate__(), "_copies": None, "_bound_to": None}
+
+    def _bound(self) -> dict:
+        sources = {"actor": self.actor_network_params, "critic": self.qvalue_network_params,
+                   "target_critic": self.target_qvalue_network_params}
+        key = held_tensors(sources.values())
+        if self._copies is None or key != self._bound_to:
+            actor, qvalue = self._templates
+            self.__dict__["_copies"] = {"actor": deepcopy(actor), **{group: [deepcopy(qvalue) for _ in range(self.num_qvalue_nets)]
+                                                                      for group in ("critic", "target_critic", "frozen_critic")}}
+            self.actor_network_params.to_module(self._copies["actor"])
+            sources["frozen_critic"] = self.qvalue_network_params.detach()
+            for group in ("critic", "target_critic", "frozen_critic"):
+                for i, copy in enumerate(self._copies[group]):
+                    sources[group][i].to_module(copy)  # views of the stacked tensors: steps and soft updates show
+            self.__dict__["_bound_to"] = key
+        return self._copies
+
+    def _sample(self, actor, observation: torch.Tensor):
+        """A reparameterised action and its log-prob, as the actor's get_dist and compute_rsample_log_prob."""
+        loc, scale = actor.module[0].module[1].module(actor.module[0].module[0].module(observation))
+        head = actor.module[-1]
+        return compute_rsample_log_prob(head.distribution_class(loc=loc, scale=scale, **head.distribution_kwargs))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        nets = self._bound()
+        observation, action = tensordict["observation"].detach(), tensordict["action"].detach()
+        nxt = tensordict["next"]
+        alpha = self._alpha
+        with torch.no_grad():  # the soft TD(0) target: min over the target critics at a fresh next action
+            next_action, next_log_prob = self._sample(nets["actor"], nxt["observation"])
+            next_q = torch.stack([q.module(nxt["observation"], next_action) for q in nets["target_critic"]])
+            next_value = (next_q - alpha * next_log_prob.unsqueeze(-1)).min(0)[0]
+            target = (nxt["reward"] + self.value_estimator.gamma * (~nxt["terminated"]).to(next_value.dtype) * next_value).squeeze(-1)
+        predicted = torch.stack([q.module(observation, action) for q in nets["critic"]]).squeeze(-1)
+        loss_qvalue = distance_loss(predicted, target.expand_as(predicted), loss_function=self.loss_function).sum(0).mean()
+        new_action, log_prob = self._sample(nets["actor"], observation)
+        # the actor's loss reaches the critics only through detached parameters
+        min_q = torch.stack([q.module(observation, new_action) for q in nets["frozen_critic"]]).min(0)[0].squeeze(-1)
+        loss_actor = (alpha * log_prob - min_q).mean()
+        loss_alpha = self._alpha_loss(log_prob.detach()).mean()
+        return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_alpha": loss_alpha,
+                           "alpha": alpha, "entropy": -log_prob.detach().mean()}, batch_size=[])
 
 
 @dataclass
@@ -42,7 +117,7 @@ class SAC(OffPolicyActorCritic):
         self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
         critic = make_qvalue(network_cfg, observation_shape, action_spec, cfg.critic_action_layer).to(device)
         self.collect_policy = self.actor
-        loss = SACLoss(self.actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=action_spec,
+        loss = FastSACLoss(self.actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=action_spec,
                        target_entropy=-float(num_actions(action_spec)), loss_function=cfg.loss_function)
         self._setup(loss, {
             "actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
