@@ -32,7 +32,7 @@ class FastSACLoss(SACLoss):
     same three losses, the same samples drawn in the same order, the same gradients (tested against
     `SACLoss.forward`). Written by hand because TorchRL's forward runs the twin critics through
     vmap over tensordicts and swaps parameter sets in and out of the modules on every call
-    (scripts/bench_updates.py --algo sac times both).
+    (scripts/bench_updates.py --preset halfcheetah_sac times both; the critics are mlp-only, as DDPG's).
 
     As FastDDPGLoss (ddpg.py): each network is a copy of the module holding the loss's own tensors
     (the actor's parameters; each critic's slice of the stacked online parameters, of the target
