@@ -6,7 +6,8 @@ out of the modules. This times a whole update (replay sample, loss, backward, Ad
 update) of a preset's DDPG with its own loss (`FastDDPGLoss`) and with `DDPGLoss.forward` on the
 same agent and buffer, the two interleaved, each the median of --repeats slices of --updates
 updates; ratios are ours over TorchRL's. A SAC preset (`--preset halfcheetah_sac`) does the same
-with `FastSACLoss` against `SACLoss.forward`. Then the Catch presets' CNN (nips convs on frames pooled
+with `FastSACLoss` against `SACLoss.forward`, a TD3 one (`--preset pendulum_td3`) with `FastTD3Loss`
+against `TD3Loss`'s forward, actor_loss and value_loss. Then the Catch presets' CNN (nips convs on frames pooled
 2x2) on a batch of 128 uint8 frames, forward only, with our `FramePool` and with `nn.AvgPool2d`
 (the same weights; interleaved, medians). Last, one collection step of the Catch REINFORCE+LSTM
 preset's policy (4 envs) with our `StepLSTMModule` and with TorchRL's `LSTMModule` (same weights).
@@ -14,6 +15,7 @@ preset's policy (4 envs) with our `StepLSTMModule` and with TorchRL's `LSTMModul
     .venv/bin/python scripts/bench_updates.py                                    # HalfCheetah preset, ~1 min
     .venv/bin/python scripts/bench_updates.py --preset thesis_ballbalance_ddpg_tuned --batch-sizes 128
     .venv/bin/python scripts/bench_updates.py --preset halfcheetah_sac --batch-sizes 256
+    .venv/bin/python scripts/bench_updates.py --preset pendulum_td3 --batch-sizes 128
 """
 
 from __future__ import annotations
@@ -28,14 +30,18 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import torch  # noqa: E402
-from torchrl.objectives import DDPGLoss, SACLoss  # noqa: E402
+from torchrl.objectives import DDPGLoss, SACLoss, TD3Loss  # noqa: E402
 
-REFERENCE = {"ddpg": DDPGLoss, "sac": SACLoss}  # the TorchRL loss whose forward ours replaces
+REFERENCE = {"ddpg": DDPGLoss, "sac": SACLoss, "td3": TD3Loss}  # the TorchRL loss each of ours rewrites
+REFERENCE_METHODS = {DDPGLoss: ("forward",), SACLoss: ("forward",), TD3Loss: ("forward", "actor_loss", "value_loss")}
 
 
-def time_updates(algo, replay_buffer, batch_size: int, updates: int, forward) -> float:
-    """ms per update with `forward` as the loss's forward."""
-    algo.loss.forward = forward.__get__(algo.loss)  # an instance attribute: nn.Module.__call__ finds it first
+def time_updates(algo, replay_buffer, batch_size: int, updates: int, reference=None) -> float:
+    """ms per update; with `reference` (a TorchRL loss class) the loss runs that class's forward and
+    the methods it calls that ours replace, instead of ours."""
+    names = REFERENCE_METHODS.get(reference, ()) if reference is not None else ()
+    for name in names:  # instance attributes: attribute lookup finds them before the class's
+        setattr(algo.loss, name, getattr(reference, name).__get__(algo.loss))
     try:
         start = time.perf_counter()
         for _ in range(updates):
@@ -43,12 +49,13 @@ def time_updates(algo, replay_buffer, batch_size: int, updates: int, forward) ->
             algo.target_updater.step()
         return (time.perf_counter() - start) / updates * 1e3
     finally:
-        del algo.loss.forward
+        for name in names:
+            delattr(algo.loss, name)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--preset", default="thesis_halfcheetah_ddpg_tuned", help="a DDPG or SAC experiment preset")
+    parser.add_argument("--preset", default="thesis_halfcheetah_ddpg_tuned", help="a DDPG, TD3 or SAC experiment preset")
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[100, 256])
     parser.add_argument("--updates", type=int, default=100, help="updates per timed slice")
     parser.add_argument("--repeats", type=int, default=5)
@@ -63,7 +70,7 @@ def main() -> None:
 
     name = compose_config([f"experiment={args.preset}"]).algo.name
     if name not in REFERENCE:
-        raise SystemExit(f"bench_updates.py: error: --preset {args.preset} trains {name}, not ddpg or sac; pick a *_ddpg or *_sac preset")
+        raise SystemExit(f"bench_updates.py: error: --preset {args.preset} trains {name}, not ddpg, td3 or sac; pick a *_ddpg, *_td3 or *_sac preset")
     reference = REFERENCE[name]
     print(f"| preset | batch | ours: Fast{reference.__name__} (ms/update) | TorchRL: {reference.__name__} (ms/update) | ours / TorchRL |\n|---|---|---|---|---|")
     for batch_size in args.batch_sizes:
@@ -77,11 +84,11 @@ def main() -> None:
                 replay_buffer.extend(next(batches).reshape(-1))
             collector.shutdown()
             times = {"ours": [], "torchrl": []}
-            for name, forward in (("ours", type(algo.loss).forward), ("torchrl", reference.forward)):
-                time_updates(algo, replay_buffer, batch_size, 10, forward)  # warm-up
+            for name, ref in (("ours", None), ("torchrl", reference)):
+                time_updates(algo, replay_buffer, batch_size, 10, ref)  # warm-up
             for _ in range(args.repeats):
-                for name, forward in (("ours", type(algo.loss).forward), ("torchrl", reference.forward)):
-                    times[name].append(time_updates(algo, replay_buffer, batch_size, args.updates, forward))
+                for name, ref in (("ours", None), ("torchrl", reference)):
+                    times[name].append(time_updates(algo, replay_buffer, batch_size, args.updates, ref))
             ours, theirs = statistics.median(times["ours"]), statistics.median(times["torchrl"])
             print(f"| {args.preset} | {batch_size} | {ours:.2f} | {theirs:.2f} | {ours / theirs:.2f}x |", flush=True)
     bench_encoder(args.repeats)

@@ -134,6 +134,24 @@ def test_ou_noise_fast_path_matches_torchrl():
 
 
 # ---------------------------------------------------------------------------------- DDPG's loss
+def assert_same_losses_and_grads(ours, theirs) -> dict:
+    """Two (losses, {parameter name: gradient}) pairs agree; returns the gradients."""
+    (our_losses, our_grads), (their_losses, their_grads) = ours, theirs
+    torch.testing.assert_close(our_losses, their_losses)
+    assert sorted(our_grads) == sorted(their_grads)
+    for name in our_grads:
+        torch.testing.assert_close(our_grads[name], their_grads[name], msg=name)
+    return our_grads
+
+
+def move_apart(*param_sets) -> None:
+    """Targets apart from the online networks (they start as copies)."""
+    with torch.no_grad():
+        for params in param_sets:
+            for value in params.values(True, True):
+                value.add_(0.05 * torch.randn_like(value))
+
+
 def test_fast_ddpg_loss_matches_torchrl_ddpg_loss():
     """FastDDPGLoss.forward writes out DDPGLoss.forward: the same losses and the same gradient for
     every parameter, with targets apart from the online networks, after the targets and the critic
@@ -158,16 +176,10 @@ def test_fast_ddpg_loss_matches_torchrl_ddpg_loss():
         return torch.stack([out["loss_actor"].detach(), out["loss_value"].detach()]), grads
 
     def check(agent):
-        (ours, our_grads), (theirs, their_grads) = (losses_and_grads(agent, f) for f in (type(agent.loss).forward, DDPGLoss.forward))
-        torch.testing.assert_close(ours, theirs)
-        assert sorted(our_grads) == sorted(their_grads) and any("actor" in n for n in our_grads) and any("value" in n for n in our_grads)
-        for name in our_grads:
-            torch.testing.assert_close(our_grads[name], their_grads[name], msg=name)
+        grads = assert_same_losses_and_grads(*(losses_and_grads(agent, f) for f in (type(agent.loss).forward, DDPGLoss.forward)))
+        assert any("actor" in n for n in grads) and any("value" in n for n in grads)
 
-    with torch.no_grad():  # targets apart from the online networks
-        for params in (agent.loss.target_actor_network_params, agent.loss.target_value_network_params):
-            for value in params.values(True, True):
-                value.add_(0.05 * torch.randn_like(value))
+    move_apart(agent.loss.target_actor_network_params, agent.loss.target_value_network_params)
     check(agent)
     agent.update(env.rollout(64, agent.collect_policy), _buffer(agent))  # optimiser steps and a soft update
     check(agent)
@@ -204,16 +216,10 @@ def test_fast_sac_loss_matches_torchrl_sac_loss():
         return torch.stack([out[k].detach().reshape(()) for k in keys]), grads
 
     def check(agent):
-        (ours, our_grads), (theirs, their_grads) = (losses_and_grads(agent, f) for f in (type(agent.loss).forward, SACLoss.forward))
-        torch.testing.assert_close(ours, theirs)
-        assert sorted(our_grads) == sorted(their_grads) and "log_alpha" in our_grads
-        assert any("actor" in n for n in our_grads) and any("qvalue" in n for n in our_grads)
-        for name in our_grads:
-            torch.testing.assert_close(our_grads[name], their_grads[name], msg=name)
+        grads = assert_same_losses_and_grads(*(losses_and_grads(agent, f) for f in (type(agent.loss).forward, SACLoss.forward)))
+        assert "log_alpha" in grads and any("actor" in n for n in grads) and any("qvalue" in n for n in grads)
 
-    with torch.no_grad():  # targets apart from the online critics
-        for value in agent.loss.target_qvalue_network_params.values(True, True):
-            value.add_(0.05 * torch.randn_like(value))
+    move_apart(agent.loss.target_qvalue_network_params)
     check(agent)
     agent.update(env.rollout(64, agent.collect_policy), _buffer(agent))  # optimiser steps, soft updates, alpha moves
     assert agent.loss.log_alpha.abs() > 0
@@ -223,6 +229,51 @@ def test_fast_sac_loss_matches_torchrl_sac_loss():
     check(fresh)
     check(copy.deepcopy(agent))
 
+
+def test_fast_td3_loss_matches_torchrl_td3_loss():
+    """FastTD3Loss writes out TD3Loss: from the same random state, the same smoothing noise, the same
+    actor and critic losses (forward, and value_loss alone, as on the steps that leave the delayed
+    actor alone) and the same gradient for every parameter; with targets apart from the online
+    networks, after optimiser steps and soft updates, after a checkpoint load, and on a deep copy."""
+    import copy
+
+    from torchrl.objectives import TD3Loss
+
+    torch.manual_seed(0)
+    agent, env = build("td3", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.policy_delay=1")
+    batch = env.rollout(64, agent.collect_policy).reshape(-1).detach()
+    batch["next", "terminated"][::5] = True  # Pendulum only truncates: mark some terminal ends by hand
+    batch["next", "done"] = batch["next", "terminated"] | batch["next", "truncated"]
+
+    def losses_and_grads(agent, cls, value_only):
+        loss = agent.loss
+        for p in loss.parameters():
+            p.grad = None
+        torch.manual_seed(7)  # the same smoothing noise for both
+        if value_only:
+            losses = [cls.value_loss(loss, batch.clone())[0]]
+        elif cls is TD3Loss:  # what TD3Loss.forward computes (it would call our overrides of these two)
+            losses = [TD3Loss.actor_loss(loss, batch.clone())[0], TD3Loss.value_loss(loss, batch.clone())[0]]
+        else:
+            out = cls.forward(loss, batch.clone())
+            losses = [out["loss_actor"], out["loss_qvalue"]]
+        sum(losses).backward()
+        grads = {n: p.grad.clone() for n, p in loss.named_parameters() if p.grad is not None}
+        return torch.stack([x.detach() for x in losses]), grads
+
+    def check(agent):
+        for value_only in (False, True):
+            grads = assert_same_losses_and_grads(*(losses_and_grads(agent, cls, value_only) for cls in (type(agent.loss), TD3Loss)))
+            assert any("qvalue" in n for n in grads) and any("actor" in n for n in grads) != value_only
+
+    move_apart(agent.loss.target_actor_network_params, agent.loss.target_qvalue_network_params)
+    check(agent)
+    agent.update(env.rollout(64, agent.collect_policy), _buffer(agent))  # optimiser steps and soft updates
+    check(agent)
+    fresh, _ = build("td3", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.policy_delay=1")
+    fresh.load_state_dict(agent.state_dict())
+    check(fresh)
+    check(copy.deepcopy(agent))
 
 # ---------------------------------------------------------------------------------- checkpoints
 @pytest.mark.parametrize("algo", ALGOS)

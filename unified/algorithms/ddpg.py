@@ -197,6 +197,38 @@ def held_tensors(param_sets) -> tuple:
     return tuple((id(first), first.data_ptr()) for first in (next(iter(params.values(True, True))) for params in param_sets))
 
 
+class BoundCopies:
+    """For FastSACLoss and FastTD3Loss: plain-module copies of a TorchRL loss's networks, each holding
+    the loss's own tensors, so a forward written on plain tensors needs no parameter swapping.
+    Stacked parameters (TorchRL's twin critics, batch dim 2) give one copy per slice, bound to views
+    of it: optimiser steps and in-place soft updates show in them. The copies live outside the module
+    tree (no new checkpoint keys), are rebuilt when the loss's tensors are replaced (`.to(device)`,
+    `load_state_dict(assign=True)`), and are left out of deep copies and pickles (deepcopy refuses views)."""
+
+    def _keep_templates(self, **modules) -> None:
+        self.__dict__["_templates"] = {name: deepcopy(module) for name, module in modules.items()}
+        self.__dict__["_copies"] = self.__dict__["_bound_to"] = None
+
+    def __getstate__(self):
+        return {**super().__getstate__(), "_copies": None, "_bound_to": None}
+
+    def _bound_copies(self, watched: list, groups) -> dict:
+        """`groups()` -> {name: (template name, parameters)}, called only to (re)bind; `watched`: the
+        parameter sets whose tensors, if replaced, make the copies stale."""
+        key = held_tensors(watched)
+        if self._copies is None or key != self._bound_to:
+            copies = {}
+            for name, (template, params) in groups().items():
+                slices = [params[i] for i in range(params.batch_size[0])] if params.batch_size else [params]
+                copies[name] = [deepcopy(self._templates[template]) for _ in slices]
+                for part, copy in zip(slices, copies[name]):
+                    part.to_module(copy)
+                if not params.batch_size:
+                    copies[name] = copies[name][0]
+            self.__dict__["_copies"], self.__dict__["_bound_to"] = copies, key
+        return self._copies
+
+
 class FastDDPGLoss(DDPGLoss):
     """TorchRL's DDPGLoss (its parameters, targets, TD(0) settings and checkpoint layout), with its
     forward written on plain tensors: the same two losses and the same gradients (tested against

@@ -11,7 +11,6 @@ on plain tensors (0.84x the update time on HalfCheetah, scripts/bench_updates.py
 
 from __future__ import annotations
 
-from copy import deepcopy
 from dataclasses import dataclass
 
 import torch
@@ -21,12 +20,12 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
 from unified.algorithms.base import ALGORITHMS, num_actions
-from unified.algorithms.ddpg import ActorCriticConfig, OffPolicyActorCritic, held_tensors
+from unified.algorithms.ddpg import ActorCriticConfig, BoundCopies, OffPolicyActorCritic
 from unified.algorithms.ppo import make_actor
 from unified.networks.critics import make_qvalue
 
 
-class FastSACLoss(SACLoss):
+class FastSACLoss(BoundCopies, SACLoss):
     """TorchRL's SACLoss (version 2: twin Q critics, no value network; its parameters, targets,
     TD(0) settings, alpha and checkpoint layout), with its forward written on plain tensors: the
     same three losses, the same samples drawn in the same order, the same gradients (tested against
@@ -34,39 +33,20 @@ class FastSACLoss(SACLoss):
     vmap over tensordicts and swaps parameter sets in and out of the modules on every call
     (scripts/bench_updates.py --preset halfcheetah_sac times both; the critics are mlp-only, as DDPG's).
 
-    As FastDDPGLoss (ddpg.py): each network is a copy of the module holding the loss's own tensors
-    (the actor's parameters; each critic's slice of the stacked online parameters, of the target
-    buffers, and of the online parameters detached for the actor's loss), so gradients reach the
-    parameters the optimisers step, and in-place soft updates and checkpoint loads reach the copies;
-    they are rebound if those tensors are ever replaced."""
+    The networks are `BoundCopies` (ddpg.py): the actor, each critic's slice of the stacked online
+    parameters, of the target buffers, and of the online parameters detached for the actor's loss."""
 
     def __init__(self, actor_network, qvalue_network, **kwargs):
         super().__init__(actor_network, qvalue_network, **kwargs)
         if self._version != 2 or self.skip_done_states:
             raise ValueError("FastSACLoss computes SAC version 2 (no value network) without skip_done_states")
-        # kept out of the module tree (no new checkpoint keys); the copies are made when first bound
-        self.__dict__["_templates"] = (deepcopy(actor_network), deepcopy(qvalue_network))
-        self.__dict__["_copies"] = self.__dict__["_bound_to"] = None
-
-    def __getstate__(self):
-        """Copies and pickles leave the bound copies out (they hold views, which deepcopy refuses)."""
-        return {**super().__getstate__(), "_copies": None, "_bound_to": None}
+        self._keep_templates(actor=actor_network, qvalue=qvalue_network)
 
     def _bound(self) -> dict:
-        sources = {"actor": self.actor_network_params, "critic": self.qvalue_network_params,
-                   "target_critic": self.target_qvalue_network_params}
-        key = held_tensors(sources.values())
-        if self._copies is None or key != self._bound_to:
-            actor, qvalue = self._templates
-            self.__dict__["_copies"] = {"actor": deepcopy(actor), **{group: [deepcopy(qvalue) for _ in range(self.num_qvalue_nets)]
-                                                                      for group in ("critic", "target_critic", "frozen_critic")}}
-            self.actor_network_params.to_module(self._copies["actor"])
-            sources["frozen_critic"] = self.qvalue_network_params.detach()
-            for group in ("critic", "target_critic", "frozen_critic"):
-                for i, copy in enumerate(self._copies[group]):
-                    sources[group][i].to_module(copy)  # views of the stacked tensors: steps and soft updates show
-            self.__dict__["_bound_to"] = key
-        return self._copies
+        online, target = self.qvalue_network_params, self.target_qvalue_network_params
+        return self._bound_copies([self.actor_network_params, online, target], lambda: {
+            "actor": ("actor", self.actor_network_params), "critic": ("qvalue", online),
+            "target_critic": ("qvalue", target), "frozen_critic": ("qvalue", online.detach())})
 
     def _sample(self, actor, observation: torch.Tensor):
         """A reparameterised action and its log-prob, as the actor's get_dist and compute_rsample_log_prob."""
