@@ -25,3 +25,6 @@ network:
   activation: relu
 metrics:
   target_return: 5397
+train:
+  frames: 1000000                    # the hour binds first (the default 100k frames stopped a run at 5015)
+  seconds: 3600
