@@ -95,6 +95,18 @@ def main() -> None:
     bench_lstm_step(args.repeats)
 
 
+def interleaved_medians(calls_of: list, repeats: int, calls: int) -> list[float]:
+    """ms per call of each function: the median of `repeats` slices of `calls` calls, the functions interleaved."""
+    times = [[] for _ in calls_of]
+    for _ in range(repeats):
+        for fn, slices in zip(calls_of, times):
+            start = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            slices.append((time.perf_counter() - start) / calls * 1e3)
+    return [statistics.median(slices) for slices in times]
+
+
 def bench_encoder(repeats: int, calls: int = 50) -> None:
     from copy import deepcopy
 
@@ -112,16 +124,9 @@ def bench_encoder(repeats: int, calls: int = 50) -> None:
     encoder.convs[0] = nn.AvgPool2d(encoder.convs[0].k)
     encoder.pooled = False  # AvgPool2d takes the frames scaled to [0, 1], as before FramePool
     frames = torch.randint(0, 256, (128, 1, 80, 80), dtype=torch.uint8)
-    times = {"ours": [], "theirs": []}
     with torch.no_grad():
         torch.testing.assert_close(ours(frames), theirs(frames))
-        for _ in range(repeats):
-            for name, net in (("ours", ours), ("theirs", theirs)):
-                start = time.perf_counter()
-                for _ in range(calls):
-                    net(frames)
-                times[name].append((time.perf_counter() - start) / calls * 1e3)
-    a, b = statistics.median(times["ours"]), statistics.median(times["theirs"])
+        a, b = interleaved_medians([lambda: ours(frames), lambda: theirs(frames)], repeats, calls)
     print(f"\n| Catch CNN forward, 128 frames | ours: FramePool (ms) | nn.AvgPool2d (ms) | ours / AvgPool2d |\n|---|---|---|---|\n"
           f"| nips convs, downsample 2 | {a:.2f} | {b:.2f} | {a / b:.2f}x |")
 
@@ -130,6 +135,7 @@ def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
     from copy import deepcopy
 
     from tensordict import TensorDict
+    from torchrl.data import Categorical
     from torchrl.modules import LSTMModule
 
     from unified.algorithms import ALGORITHMS
@@ -137,7 +143,7 @@ def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
     from unified.networks.lstm import StepLSTMModule
 
     cfg = compose_config(["experiment=thesis_catch_reinforce_lstm_tuned"])
-    algo = ALGORITHMS["reinforce"].target(cfg.algo, cfg.network, (1, 80, 80), _catch_actions(), torch.device("cpu"))
+    algo = ALGORITHMS["reinforce"].target(cfg.algo, cfg.network, (1, 80, 80), Categorical(3), torch.device("cpu"))  # Catch: 3 actions
     ours = algo.collect_policy
     theirs = deepcopy(ours)
     for module in theirs.modules():
@@ -149,24 +155,11 @@ def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
                      "is_init": torch.arange(envs).unsqueeze(-1) % 3 == 0}, batch_size=[envs])
     for key in lstm.in_keys[1:3]:  # the recurrent states the collector stored
         td.set(key, torch.randn(envs, layers, size))
-    times = {"ours": [], "theirs": []}
     with torch.no_grad():
         torch.testing.assert_close(ours(td.clone())["logits"], theirs(td.clone())["logits"])
-        for _ in range(repeats):
-            for name, policy in (("ours", ours), ("theirs", theirs)):
-                start = time.perf_counter()
-                for _ in range(calls):
-                    policy(td.clone())
-                times[name].append((time.perf_counter() - start) / calls * 1e3)
-    a, b = statistics.median(times["ours"]), statistics.median(times["theirs"])
+        a, b = interleaved_medians([lambda: ours(td.clone()), lambda: theirs(td.clone())], repeats, calls)
     print(f"\n| Catch REINFORCE+LSTM policy step, {envs} envs | ours: StepLSTMModule (ms) | LSTMModule (ms) | ours / LSTMModule |\n"
           f"|---|---|---|---|\n| {cfg.network.encoder} convs, LSTM {size} | {a:.3f} | {b:.3f} | {a / b:.2f}x |")
-
-
-def _catch_actions():
-    from torchrl.data import Categorical
-
-    return Categorical(3)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import A2CLoss
 from torchrl.objectives.value import GAE, TD0Estimator
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs
 from unified.algorithms.ppo import PPO, make_actor, make_collect_policy
 from unified.errors import UserError
 from unified.networks import build_network, is_recurrent
@@ -102,8 +102,7 @@ class A2C(Algorithm):
         if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
             # the same columns as a learning step (updates.csv takes its header from the first row)
             return dict.fromkeys([*self.loss_keys, "grad_norm"], float("nan"))
-        logs = [self._step(self.buffer.sample()) for _ in range(self.cfg.updates_per_batch)]
-        return {k: sum(log[k] for log in logs) / len(logs) for k in logs[0]}
+        return mean_logs([self._step(self.buffer.sample()) for _ in range(self.cfg.updates_per_batch)])
 
     def _step(self, td: TensorDictBase) -> dict[str, float]:
         """One gradient step on `td`: a batch [num_envs, T] (on-policy) or a sampled minibatch [B]."""

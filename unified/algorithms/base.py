@@ -150,6 +150,11 @@ class ForeachSoftUpdate(SoftUpdate):
         torch._foreach_lerp_(self._target_data, self._source_data, 1 - self.eps)
 
 
+def mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:
+    """The mean of each scalar over several gradient steps' logs (the same keys in each)."""
+    return {k: sum(log[k] for log in logs) / len(logs) for k in logs[0]}
+
+
 def make_adam(params, lr: float) -> torch.optim.Adam:
     """Adam with the fused kernel: measured ~1.6x faster per step than the default for our
     small networks on CPU (the per-step cost is overhead, not arithmetic)."""

@@ -197,12 +197,29 @@ def held_tensors(param_sets) -> tuple:
     return tuple((id(first), first.data_ptr()) for first in (next(iter(params.values(True, True))) for params in param_sets))
 
 
+def td0_target(nxt: TensorDictBase, gamma: float, next_value: torch.Tensor) -> torch.Tensor:
+    """r + gamma * V(s'), cut at terminal states ([B, 1]): TorchRL's TD0Estimator on plain tensors."""
+    return nxt["reward"] + gamma * (~nxt["terminated"]).to(next_value.dtype) * next_value
+
+
+def stacked_q(critics: list, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """[n, B, 1]: each of the twin critics' Q(s, a)."""
+    return torch.stack([critic.module(observation, action) for critic in critics])
+
+
+def twin_critic_loss(loss: LossModule, critics: list, observation, action, target: torch.Tensor) -> torch.Tensor:
+    """Each critic's distance to the same target ([B]), summed over the critics, averaged over the batch (as SACLoss and TD3Loss)."""
+    predicted = stacked_q(critics, observation, action).squeeze(-1)
+    return distance_loss(predicted, target.expand_as(predicted), loss_function=loss.loss_function).sum(0).mean()
+
+
 class BoundCopies:
-    """For FastSACLoss and FastTD3Loss: plain-module copies of a TorchRL loss's networks, each holding
-    the loss's own tensors, so a forward written on plain tensors needs no parameter swapping.
-    Stacked parameters (TorchRL's twin critics, batch dim 2) give one copy per slice, bound to views
-    of it: optimiser steps and in-place soft updates show in them. The copies live outside the module
-    tree (no new checkpoint keys), are rebuilt when the loss's tensors are replaced (`.to(device)`,
+    """For the fast losses (FastDDPGLoss, FastTD3Loss, FastSACLoss): plain-module copies of a TorchRL
+    loss's networks, each holding the loss's own tensors, so a forward written on plain tensors needs
+    no parameter swapping; gradients reach the parameters the optimisers step. Stacked parameters
+    (TorchRL's twin critics, batch dim 2) give one copy per slice, bound to views of it: optimiser
+    steps and in-place soft updates show in them. The copies live outside the module tree (no new
+    checkpoint keys), are rebuilt when the loss's tensors are replaced (`.to(device)`,
     `load_state_dict(assign=True)`), and are left out of deep copies and pickles (deepcopy refuses views)."""
 
     def _keep_templates(self, **modules) -> None:
@@ -217,50 +234,36 @@ class BoundCopies:
         parameter sets whose tensors, if replaced, make the copies stale."""
         key = held_tensors(watched)
         if self._copies is None or key != self._bound_to:
-            copies = {}
-            for name, (template, params) in groups().items():
-                slices = [params[i] for i in range(params.batch_size[0])] if params.batch_size else [params]
-                copies[name] = [deepcopy(self._templates[template]) for _ in slices]
-                for part, copy in zip(slices, copies[name]):
-                    part.to_module(copy)
-                if not params.batch_size:
-                    copies[name] = copies[name][0]
+            def bind(template: str, params: TensorDictBase):
+                copy = deepcopy(self._templates[template])
+                params.to_module(copy)  # permanent: the copy now holds these very tensors
+                return copy
+
+            copies = {name: [bind(template, params[i]) for i in range(params.batch_size[0])] if params.batch_size else bind(template, params)
+                      for name, (template, params) in groups().items()}
             self.__dict__["_copies"], self.__dict__["_bound_to"] = copies, key
         return self._copies
 
 
-class FastDDPGLoss(DDPGLoss):
+class FastDDPGLoss(BoundCopies, DDPGLoss):
     """TorchRL's DDPGLoss (its parameters, targets, TD(0) settings and checkpoint layout), with its
     forward written on plain tensors: the same two losses and the same gradients (tested against
     `DDPGLoss.forward`). Written by hand because TorchRL's forward swaps parameter sets in and out
     of the modules five times per call and copies tensordicts between them: on HalfCheetah with
     [256, 256] and batch 100 (two threads) its forward took 2.2 ms of a 4.4 ms update, this one
-    1.5 ms; whole updates: scripts/bench_updates.py.
-
-    Each network the losses use is a copy of the module holding the loss's own tensors (online
-    parameters, target buffers, the critic's parameters detached for the actor's loss), so gradients
-    reach the parameters the optimisers step, and soft updates, optimiser steps and checkpoint loads
-    reach the copies in place; they are rebound if those tensors are ever replaced (`.to(device)`,
-    `load_state_dict(assign=True)`)."""
+    1.5 ms; whole updates: scripts/bench_updates.py. The networks are `BoundCopies`: online and
+    target actor and critic, and the critic's parameters detached for the actor's loss."""
 
     def __init__(self, actor_network, value_network, **kwargs):
         super().__init__(actor_network, value_network, **kwargs)
-        # kept out of the module tree (as TorchRL keeps `actor_critic`): no new checkpoint keys
-        self.__dict__["_copies"] = {name: deepcopy(actor_network if "actor" in name else value_network)
-                                    for name in ("actor", "critic", "target_actor", "target_critic", "frozen_critic")}
-        self.__dict__["_bound_to"] = None
+        self._keep_templates(actor=actor_network, critic=value_network)
 
     def _bound(self) -> dict:
-        """The copies, each holding the loss's current tensors."""
-        sources = {"actor": self.actor_network_params, "critic": self.value_network_params,
-                   "target_actor": self.target_actor_network_params, "target_critic": self.target_value_network_params}
-        key = held_tensors(sources.values())
-        if key != self._bound_to:
-            sources["frozen_critic"] = self.value_network_params.detach()  # views of the critic's own tensors
-            for name, params in sources.items():
-                params.to_module(self._copies[name])  # permanent: the copy now holds these very tensors
-            self.__dict__["_bound_to"] = key
-        return self._copies
+        actor, target_actor = self.actor_network_params, self.target_actor_network_params
+        critic, target_critic = self.value_network_params, self.target_value_network_params
+        return self._bound_copies([actor, critic, target_actor, target_critic], lambda: {
+            "actor": ("actor", actor), "critic": ("critic", critic), "target_actor": ("actor", target_actor),
+            "target_critic": ("critic", target_critic), "frozen_critic": ("critic", critic.detach())})
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         nets = self._bound()
@@ -269,7 +272,7 @@ class FastDDPGLoss(DDPGLoss):
         with torch.no_grad():  # TD(0) target from the target actor and critic, cut at terminal states
             next_observation = nxt["observation"]
             next_q = nets["target_critic"].module(next_observation, deterministic_action(nets["target_actor"], next_observation))
-            target = nxt["reward"] + self.value_estimator.gamma * (~nxt["terminated"]).to(next_q.dtype) * next_q
+            target = td0_target(nxt, self.value_estimator.gamma, next_q)
         predicted = nets["critic"].module(observation, action)
         loss_value = distance_loss(predicted, target, loss_function=self.loss_function).mean()
         # the actor's loss reaches the critic only through detached parameters: no critic gradient

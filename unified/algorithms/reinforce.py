@@ -39,7 +39,7 @@ from torchrl.modules import TanhNormal, set_recurrent_mode
 from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.value.functional import reward2go
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs
 from unified.algorithms.ppo import make_actor, make_collect_policy, make_shared_actor_critic
 from unified.errors import UserError
 from unified.networks import build_network, is_recurrent
@@ -191,12 +191,10 @@ class Reinforce(Algorithm):
         n = int(learn.sum())
         if n < max(1, cfg.min_learn_steps):  # nothing learned now: the learnable steps wait with the open ones
             self._keep_open(data, learned)
-            n = 0
-        else:
-            self._keep_open(data, complete)
-        if n == 0:  # the same columns as a learning step (updates.csv takes its header from the first row)
+            # the same columns as a learning step (updates.csv takes its header from the first row)
             return {"loss_actor": NAN, "loss_value": NAN, "learned_steps": 0.0, "grad_norm": NAN,
                     **self._entropy_columns(NAN, entropy_weight)}
+        self._keep_open(data, complete)
 
         data.set("value_target", returns)
         # an MLP needs only the steps; an LSTM sequences: the time span holding every env's steps to
@@ -222,8 +220,7 @@ class Reinforce(Algorithm):
         if cfg.minibatches == 1:
             logs = self._learn(td, mask, entropy_weight)
         else:  # feed-forward: td is [n] steps; a random split, each share one gradient step
-            shares = [self._learn(td[i], None, entropy_weight) for i in torch.randperm(n, device=td.device).chunk(cfg.minibatches)]
-            logs = {k: sum(share[k] for share in shares) / len(shares) for k in shares[0]}
+            logs = mean_logs([self._learn(td[i], None, entropy_weight) for i in torch.randperm(n, device=td.device).chunk(cfg.minibatches)])
         return {"loss_actor": logs.pop("loss_actor"), "loss_value": logs.pop("loss_value"), "learned_steps": float(n),
                 "grad_norm": logs.pop("grad_norm"), **logs}  # grad_norm: the policy's (and a shared baseline's)
 

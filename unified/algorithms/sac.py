@@ -17,10 +17,9 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import SACLoss
 from torchrl.objectives.sac import compute_rsample_log_prob
-from torchrl.objectives.utils import distance_loss
 
 from unified.algorithms.base import ALGORITHMS, num_actions
-from unified.algorithms.ddpg import ActorCriticConfig, BoundCopies, OffPolicyActorCritic
+from unified.algorithms.ddpg import ActorCriticConfig, BoundCopies, OffPolicyActorCritic, stacked_q, td0_target, twin_critic_loss
 from unified.algorithms.ppo import make_actor
 from unified.networks.critics import make_qvalue
 
@@ -61,14 +60,13 @@ class FastSACLoss(BoundCopies, SACLoss):
         alpha = self._alpha
         with torch.no_grad():  # the soft TD(0) target: min over the target critics at a fresh next action
             next_action, next_log_prob = self._sample(nets["actor"], nxt["observation"])
-            next_q = torch.stack([q.module(nxt["observation"], next_action) for q in nets["target_critic"]])
+            next_q = stacked_q(nets["target_critic"], nxt["observation"], next_action)
             next_value = (next_q - alpha * next_log_prob.unsqueeze(-1)).min(0)[0]
-            target = (nxt["reward"] + self.value_estimator.gamma * (~nxt["terminated"]).to(next_value.dtype) * next_value).squeeze(-1)
-        predicted = torch.stack([q.module(observation, action) for q in nets["critic"]]).squeeze(-1)
-        loss_qvalue = distance_loss(predicted, target.expand_as(predicted), loss_function=self.loss_function).sum(0).mean()
+            target = td0_target(nxt, self.value_estimator.gamma, next_value).squeeze(-1)
+        loss_qvalue = twin_critic_loss(self, nets["critic"], observation, action, target)
         new_action, log_prob = self._sample(nets["actor"], observation)
         # the actor's loss reaches the critics only through detached parameters
-        min_q = torch.stack([q.module(observation, new_action) for q in nets["frozen_critic"]]).min(0)[0].squeeze(-1)
+        min_q = stacked_q(nets["frozen_critic"], observation, new_action).min(0)[0].squeeze(-1)
         loss_actor = (alpha * log_prob - min_q).mean()
         loss_alpha = self._alpha_loss(log_prob.detach()).mean()
         return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_alpha": loss_alpha,

@@ -16,10 +16,9 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import TD3Loss
-from torchrl.objectives.utils import distance_loss
 
 from unified.algorithms.base import ALGORITHMS
-from unified.algorithms.ddpg import ActorCriticConfig, BoundCopies, OffPolicyActorCritic
+from unified.algorithms.ddpg import ActorCriticConfig, BoundCopies, OffPolicyActorCritic, stacked_q, td0_target, twin_critic_loss
 from unified.networks.critics import deterministic_action, make_deterministic_actor, make_qvalue
 
 
@@ -60,10 +59,9 @@ class FastTD3Loss(BoundCopies, TD3Loss):
         with torch.no_grad():
             next_observation = nxt["observation"]
             next_action = (deterministic_action(nets["target_actor"], next_observation) + noise).clamp(self.min_action, self.max_action)
-            next_q = torch.stack([q.module(next_observation, next_action) for q in nets["target_critic"]]).min(0)[0]
-            target = (nxt["reward"] + self.value_estimator.gamma * (~nxt["terminated"]).to(next_q.dtype) * next_q).squeeze(-1)
-        predicted = torch.stack([q.module(observation, action) for q in nets["critic"]]).squeeze(-1)
-        return distance_loss(predicted, target.expand_as(predicted), loss_function=self.loss_function).sum(0).mean(), {}
+            next_q = stacked_q(nets["target_critic"], next_observation, next_action).min(0)[0]
+            target = td0_target(nxt, self.value_estimator.gamma, next_q).squeeze(-1)
+        return twin_critic_loss(self, nets["critic"], observation, action, target), {}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         loss_actor, _ = self.actor_loss(tensordict)
