@@ -206,7 +206,7 @@ def demonstrations_for(args, table: str, env: str, out: Path):
     return demos
 
 
-def run_one(preset: str, seed: int, seconds: Optional[float], run_dir: Path, extra: list[str], eval_every: int,
+def run_one(preset: str, seed: int, budget: list[str], run_dir: Path, extra: list[str], eval_every: int,
             keep_checkpoints: bool) -> tuple[dict, bool]:
     """Trains one seed of `preset` in `run_dir` (or reuses the finished run there); (summary, reused)."""
     from omegaconf import OmegaConf
@@ -214,9 +214,8 @@ def run_one(preset: str, seed: int, seconds: Optional[float], run_dir: Path, ext
     from unified.config import compose_config
     from unified.experiment import run_experiment
 
-    # train.frames on the command line as well as in the presets: the wall clock is what ends every run
-    overrides = [f"experiment={preset}", f"seed={seed}", f"train.frames={FRAMES}", f"eval.every={eval_every}",
-                 "checkpoint.every=1000000000000", "progress=none", *([f"train.seconds={seconds}"] if seconds is not None else []), *extra]
+    overrides = [f"experiment={preset}", f"seed={seed}", f"eval.every={eval_every}", "checkpoint.every=1000000000000", "progress=none",
+                 *budget, *extra]
     cfg = compose_config(overrides)
     summary_path = run_dir / "summary.json"
     if summary_path.is_file():
@@ -234,10 +233,18 @@ def run_one(preset: str, seed: int, seconds: Optional[float], run_dir: Path, ext
     return summary, False
 
 
+def budget_overrides(args) -> list[str]:
+    """--frames: a frame budget (no wall clock); otherwise the wall clock ends every run (--seconds, or the
+    preset's thesis budget), with train.frames set so high that it never binds first."""
+    if args.frames is not None:
+        return [f"train.frames={args.frames}", "train.seconds=null"]
+    return [f"train.frames={FRAMES}", *([f"train.seconds={args.seconds}"] if args.seconds is not None else [])]
+
+
 def run_seeds(preset: str, seeds: int, args, algo_dir: Path, extra: list[str]) -> Iterator[tuple[dict, bool]]:
     """run_one for seeds 0..seeds-1, in seed order as each finishes; --jobs of them at once
     (separate processes: each its own torch)."""
-    jobs = [(preset, seed, args.seconds, algo_dir / f"seed{seed}", extra, args.eval_every, args.keep_checkpoints) for seed in range(seeds)]
+    jobs = [(preset, seed, budget_overrides(args), algo_dir / f"seed{seed}", extra, args.eval_every, args.keep_checkpoints) for seed in range(seeds)]
     if args.jobs == 1:
         yield from (run_one(*job) for job in jobs)
         return
@@ -379,6 +386,8 @@ def main(argv: Optional[list[str]] = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--table", required=True, choices=sorted(TABLE_ENVS, key=int))
     parser.add_argument("--seconds", type=float, default=None, help="training budget per run (default: the thesis's, from the preset)")
+    parser.add_argument("--frames", type=int, default=None,
+                        help="frame budget per run instead of a wall-clock one (results then do not depend on the machine's load)")
     parser.add_argument("--seeds", type=int, default=None, help="seeds per algorithm (default: 5 for table 5, else 3)")
     parser.add_argument("--tuned", action="store_true", help="our presets (thesis_<env>_<algo>_tuned) instead of the thesis's")
     parser.add_argument("--algos", nargs="+", default=None, help="only these rows of the table (e.g. ppo dqn reinforce_lstm)")
@@ -419,6 +428,8 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
             parser.error(f"--algos {sorted(unknown)}: not in Table {table} (its rows: {[r['algorithm'] for r in rows]})")
         rows = [r for r in rows if r["algorithm"] in args.algos]
     out = args.out or ROOT / "bench" / f"thesis_table{table}{'_tuned' if args.tuned else ''}_{time.strftime('%Y%m%d-%H%M%S')}"
+    if args.frames is not None and (args.frames <= 0 or args.seconds is not None):
+        fail(f"--frames {args.frames} must be positive and comes instead of --seconds; pass one of them")
     if args.record_frames <= 0:
         fail(f"--record-frames {args.record_frames} must be positive")
     if args.jobs < 1:
@@ -461,7 +472,7 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
     (out / "table.md").write_text(text + "\n")
     demonstrations = None if demos is None else {"dataset": str(demos.path), "info": {k: v for k, v in demos.info.items() if k != "fields"},
                                                   "stats": demos.stats}
-    (out / "results.json").write_text(json.dumps({"table": table, "env": env, "tuned": args.tuned, "seconds": args.seconds,
+    (out / "results.json").write_text(json.dumps({"table": table, "env": env, "tuned": args.tuned, "seconds": args.seconds, "frames": args.frames,
                                                   "seeds": seeds, "stop_at_max": args.stop_at_max, "thesis": rows, "demonstrations": demonstrations,
                                                   "results": results}, indent=1, default=str))
     png = plot_curves(table, rows, results, out / f"table{table}.png", args.tuned)

@@ -1,6 +1,6 @@
 """scripts/bench_thesis.py's imitation-learning rows: built from a given --dataset (or recorded from
 a given --expert), printed in the table with their share of the demonstrations, reused on rerun;
-bad input is one line and exit status 2. Tiny budgets: a tiny expert, a small dataset, 2 s runs."""
+bad input is one line and exit status 2. Tiny budgets: a tiny expert, a small dataset, 4096-frame runs (one 1000-step window per env stream)."""
 
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ def row(out: str, algo: str) -> list[str]:
 def test_il_rows_are_built_from_a_given_dataset_and_reused(demo, tmp_path, capsys):
     _, _, dataset = demo
     bench = load_script("bench_thesis")
-    args = ["--table", "5", "--tuned", "--seconds", "2", "--seeds", "1", "--algos", "gail", "gail_without_bc",
+    args = ["--table", "5", "--tuned", "--frames", "4096", "--seeds", "1", "--algos", "gail", "gail_without_bc",
             "--dataset", str(dataset), "--out", str(tmp_path)]
     results = bench.main(args)
     out = capsys.readouterr().out
@@ -66,7 +66,7 @@ def test_il_rows_are_built_from_a_given_dataset_and_reused(demo, tmp_path, capsy
 def test_il_rows_record_their_dataset_from_a_given_expert(demo, tmp_path, capsys):
     _, expert, _ = demo
     bench = load_script("bench_thesis")
-    args = ["--table", "5", "--tuned", "--seconds", "2", "--seeds", "1", "--algos", "gail_without_bc", "--expert", str(expert),
+    args = ["--table", "5", "--tuned", "--frames", "4096", "--seeds", "1", "--algos", "gail_without_bc", "--expert", str(expert),
             "--record-frames", "4000", "--out", str(tmp_path)]
     bench.main(args)
     out = capsys.readouterr().out
@@ -92,7 +92,7 @@ def _refused(bench, capsys, *args: str) -> str:
 def test_bad_il_input_is_one_line_and_exit_2(demo, tmp_path, capsys):
     root, expert, dataset = demo
     bench = load_script("bench_thesis")
-    common = ["--seconds", "1", "--seeds", "1", "--out", str(tmp_path / "out")]
+    common = ["--frames", "256", "--seeds", "1", "--out", str(tmp_path / "out")]
     assert "no such file" in _refused(bench, capsys, "--table", "5", "--algos", "gail", "--dataset", str(tmp_path / "missing"), *common)
     assert "no dataset there" in _refused(bench, capsys, "--table", "5", "--algos", "gail", "--dataset", str(tmp_path), *common)
     err = _refused(bench, capsys, "--table", "8", "--tuned", "--algos", "gail", "--dataset", str(dataset), *common)

@@ -42,9 +42,9 @@ def test_stop_at_window_is_checked_against_the_best_window_within_the_tie_tolera
 
 def test_bench_stop_at_max_passes_the_rows_max_reward(tmp_path, capsys):
     bench = load_script("bench_thesis")
-    # Table 5's PPO row: max 750 (a 1000-step window); a 1 s budget stops well before that
-    bench.main(["--table", "5", "--seconds", "1", "--seeds", "1", "--algos", "ppo", "--stop-at-max", "--out", str(tmp_path)])
+    # Table 5's PPO row: max 750 (a 1000-step window); a 1024-frame budget stops well before that
+    bench.main(["--table", "5", "--frames", "1024", "--seeds", "1", "--algos", "ppo", "--stop-at-max", "--out", str(tmp_path)])
     capsys.readouterr()
     cfg = OmegaConf.load(tmp_path / "ppo" / "seed0" / "config.yaml")
-    assert cfg.train.stop_at_window == 750.0 and cfg.train.seconds == 1.0
+    assert cfg.train.stop_at_window == 750.0 and cfg.train.frames == 1024 and cfg.train.seconds is None
     assert json.loads((tmp_path / "results.json").read_text())["stop_at_max"] is True

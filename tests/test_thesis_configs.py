@@ -83,7 +83,7 @@ def test_thesis_presets_carry_the_thesis_values():
 
 def test_bench_thesis_prints_the_table_and_draws_the_curves(tmp_path, capsys):
     bench = load_script("bench_thesis")
-    bench.main(["--table", "5", "--seconds", "1", "--seeds", "1", "--algos", "ppo", "--out", str(tmp_path)])
+    bench.main(["--table", "5", "--frames", "1024", "--seeds", "1", "--algos", "ppo", "--out", str(tmp_path)])
     out = capsys.readouterr().out
     assert "Thesis Table 5" in out
     ppo = next(line for line in out.splitlines() if line.startswith("| ppo |"))
@@ -94,5 +94,15 @@ def test_bench_thesis_prints_the_table_and_draws_the_curves(tmp_path, capsys):
     run = tmp_path / "ppo" / "seed0"
     assert (run / "metrics.csv").is_file() and (run / "summary.json").is_file()
     assert not (run / "checkpoints").exists()
-    assert OmegaConf.load(run / "config.yaml").train.frames >= 100_000_000  # the wall clock binds, never the frames
+    assert OmegaConf.load(run / "config.yaml").train.frames == 1024
     assert (tmp_path / "table.md").read_text().strip() in out
+
+
+def test_bench_thesis_budgets_by_the_wall_clock_unless_given_frames():
+    from argparse import Namespace
+
+    bench = load_script("bench_thesis")
+    # the wall clock binds, never the frames: --seconds, or the preset's thesis budget when neither is given
+    assert bench.budget_overrides(Namespace(frames=None, seconds=1.0)) == [f"train.frames={bench.FRAMES}", "train.seconds=1.0"]
+    assert bench.budget_overrides(Namespace(frames=None, seconds=None)) == [f"train.frames={bench.FRAMES}"]
+    assert bench.budget_overrides(Namespace(frames=512, seconds=None)) == ["train.frames=512", "train.seconds=null"]
