@@ -13,6 +13,9 @@ defaults:
 
 hydra:
   output_subdir: null      # the resolved config is written by unified itself (config.yaml), never over an earlier run
+  callbacks:
+    run_folders:           # checks values and the run folder before Hydra creates it (a refused command leaves none)
+      _target_: unified.cli.RunFolders
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${env.name}_${algo.name}
   sweep:

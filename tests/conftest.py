@@ -32,7 +32,7 @@ def run_config(overrides: list[str], run_dir: Path) -> dict:
     """Composes and runs an experiment in-process (no CLI); returns its summary."""
     from unified.experiment import run_experiment
 
-    return run_experiment(compose_config(overrides), run_dir)
+    return run_experiment(compose_config(overrides), run_dir, overrides=overrides)
 
 
 def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import signal
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
+import torch
 
 from conftest import TINY, UNIFIED_RUN, run_cli
 
@@ -116,27 +118,33 @@ def test_an_earlier_run_folder_is_never_overwritten(tmp_path):
     assert before == after
 
 
-def test_killed_run_resumes_and_finishes_its_budget(tmp_path):
-    budget = 60_000
-    args = ["env=cartpole", "algo=dqn", f"train.frames={budget}", "checkpoint.every=2048", "eval.every=0",
-            "metrics.window=100", "progress=none", "hydra.run.dir=run"]
-    proc = subprocess.Popen([UNIFIED_RUN, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+def test_sigkilled_run_resumes_exactly(tmp_path):
+    """A real SIGKILL at whatever point the run has reached past its second checkpoint; `resume=true`
+    alone then writes what the uninterrupted run writes (tests/test_resume.py kills at chosen points)."""
+    from test_resume import outputs
+
+    budget = 20_480  # whole batches of 8 envs x 32 steps
+    args = ["env=cartpole", "algo=dqn", f"train.frames={budget}", "checkpoint.every=2048", "eval.every=4096", "eval.steps=100",
+            "metrics.window=100", "progress=none"]
+    proc = subprocess.Popen([UNIFIED_RUN, *args, "hydra.run.dir=run"], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env={**os.environ, "PYTHONHASHSEED": "0"})
     latest = tmp_path / "run" / "checkpoints" / "latest"
     deadline = time.time() + 120
-    while time.time() < deadline and not (latest.exists() and latest.read_text().strip() >= "ckpt_000000004096"):
+    while time.time() < deadline and proc.poll() is None and not (latest.exists() and latest.read_text().strip() >= "ckpt_000000004096"):
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert latest.exists(), "no checkpoint before the kill"
     assert not (tmp_path / "run" / "summary.json").exists(), "the run finished before it was killed"
-    resumed = run_cli(*args, "resume=true", cwd=tmp_path)
+    resumed = run_cli("resume=true", "hydra.run.dir=run", cwd=tmp_path)
     assert resumed.returncode == 0, resumed.stderr
-    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    assert budget <= summary["frames"] < budget + 64  # whole batches of 8 envs x 8 steps
-    with open(tmp_path / "run" / "metrics.csv") as fh:
-        windows = [int(r["window"]) for r in csv.DictReader(fh)]
-    assert windows == list(range(1, len(windows) + 1))  # no window lost or written twice
-    assert len(windows) == summary["windows"]
+    full = run_cli(*args, "hydra.run.dir=full", cwd=tmp_path)
+    assert full.returncode == 0, full.stderr
+    a, b = outputs(tmp_path / "run"), outputs(tmp_path / "full")
+    assert a["frames"] == b["frames"] == budget
+    for key in ("metrics", "eval", "updates"):
+        assert a[key] == b[key], key
+    assert all(torch.equal(a["weights"]["loss"][k], v) for k, v in b["weights"]["loss"].items())
 
 
 def test_resume_with_another_config_is_refused(tmp_path):

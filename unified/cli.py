@@ -1,21 +1,31 @@
 """`unified-run`: the Hydra app. It turns a config into an experiment and reports user mistakes
-as one line on stderr with exit status 2; the library (unified.experiment) does the work."""
+as one line on stderr with exit status 2 (3: training became nan / inf); the library
+(unified.experiment) does the work.
+
+A refused command leaves no folder behind: the `RunFolders` callback (conf/config.yaml
+hydra.callbacks) checks the values and the run folder before Hydra creates the folder, and notes
+which folders Hydra is about to create, so that a mistake found later removes them again. In a sweep
+(-m) a failing trial is one line; the other trials still run, and the command exits non-zero at the end.
+"""
 
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
+from typing import Optional
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.errors import HydraException, OverrideParseException
+from hydra.experimental.callback import Callback
 from hydra.types import RunMode
-from hydra.errors import HydraException
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
 from unified.config import CONF_DIR, store_schemas
-from unified.errors import UserError
+from unified.errors import Interrupted, UserError
 
 store_schemas()
 
@@ -28,20 +38,148 @@ def _task(cfg: DictConfig):
     hydra_cfg = HydraConfig.get()
     run_dir = Path(hydra_cfg.runtime.output_dir)
     try:
-        summary = run_experiment(cfg, run_dir)
+        summary = run_experiment(cfg, run_dir, overrides=list(hydra_cfg.overrides.task))
     except UserError as err:
-        if run_dir.is_dir() and not any(run_dir.iterdir()):
-            run_dir.rmdir()  # leave no empty folder behind for a mistyped command
-        if hydra_cfg.mode == RunMode.MULTIRUN:
-            raise  # the sweep reports it once all jobs are done
-        _fail(str(err))
+        multirun = hydra_cfg.mode == RunMode.MULTIRUN
+        _remove_created(run_dir, Path(str(hydra_cfg.sweep.dir)) if multirun else None)  # no empty folder for a mistake
+        if multirun:  # one line now; the other trials still run, and the sweep exits non-zero at the end
+            trial = " ".join(o for o in hydra_cfg.overrides.task if not o.startswith("hydra"))
+            print(f"unified-run: error: trial #{hydra_cfg.job.num} ({trial}): {err}", file=sys.stderr, flush=True)
+            raise TrialFailed(err.exit_code) from None
+        _fail(str(err), err.exit_code)
+    except Interrupted as err:  # SIGINT / SIGTERM during training: a checkpoint was written first
+        print(f"unified-run: interrupted by {err}", file=sys.stderr)
+        sys.exit(128 + err.signum)
     # mode=record returns the dataset's statistics table (thesis Tables 4, 7, 9); the others, the results table
     print(summary["table"] if "table" in summary else format_table([summary]))
     print(f"run folder: {run_dir}")
     return summary
 
 
+class TrialFailed(Exception):
+    """A sweep's trial stopped on a UserError, already reported in its line; the sweep exits with `exit_code`."""
+
+    def __init__(self, exit_code: int = 2):
+        super().__init__(exit_code)
+        self.exit_code = exit_code
+
+
+# the folder Hydra is about to create for the run ("run") or the sweep ("sweep"): the outermost one that
+# does not exist yet (None: all exist), noted by RunFolders before Hydra creates any
+_CREATED: dict[str, Optional[Path]] = {}
+
+
+def _first_missing(folder: Path) -> Optional[Path]:
+    folder, top = folder.absolute(), None
+    while not folder.exists():
+        folder, top = folder.parent, folder
+    return top
+
+
+def _prune_empty(folder: Path, top: Path) -> None:
+    """Removes `folder` and its parents up to `top` (included) while they are empty."""
+    folder, top = folder.absolute(), top.absolute()
+    if folder != top and top not in folder.parents:
+        return
+    while True:
+        try:
+            folder.rmdir()  # only an empty folder
+        except OSError:
+            return
+        if folder == top:
+            return
+        folder = folder.parent
+
+
+def _remove_created(run_dir: Path, sweep_dir: Optional[Path]) -> None:
+    """After a refused run: its folder and the empty parents Hydra made for it (in a sweep: up to the sweep's folder)."""
+    run_dir = run_dir.absolute()
+    if sweep_dir is not None:
+        sweep_dir = sweep_dir.absolute()
+        if sweep_dir in run_dir.parents:
+            top = next(p for p in [run_dir, *run_dir.parents] if p.parent == sweep_dir)
+            _prune_empty(run_dir, top)
+    elif _CREATED.get("run") is not None:
+        _prune_empty(run_dir, _CREATED["run"])
+    elif "run" not in _CREATED and run_dir.is_dir() and not any(run_dir.iterdir()):
+        run_dir.rmdir()  # not noted (no callback ran): the folder alone
+
+
+def _remove_empty_sweep() -> None:
+    """After a failed sweep: its folder, when it holds nothing but Hydra's multirun.yaml."""
+    sweep_dir, top = _CREATED.get("sweep_dir"), _CREATED.get("sweep")
+    if sweep_dir is None or top is None or not sweep_dir.is_dir():
+        return
+    if {p.name for p in sweep_dir.iterdir()} <= {"multirun.yaml"}:
+        (sweep_dir / "multirun.yaml").unlink(missing_ok=True)
+        _prune_empty(sweep_dir, top)
+
+
+class RunFolders(Callback):
+    """Before Hydra creates a run's folder: refuses bad values and a folder the run must not write into
+    (unified.validation), and notes the folders Hydra will create, for `_remove_created`."""
+
+    def on_run_start(self, config: DictConfig, **kwargs) -> None:
+        from unified.validation import validate
+
+        try:
+            run_dir = Path(str(config.hydra.run.dir))
+        except Exception:  # an interpolation only the job can resolve: the task checks the folder then
+            return
+        _CREATED["run"] = _first_missing(run_dir)
+        try:
+            validate(config, run_dir)
+        except UserError as err:  # Hydra turns a callback's exceptions into warnings: exit from here
+            _fail(str(err), err.exit_code)
+
+    def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
+        from unified.validation import check_run_dir
+
+        try:
+            sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
+        except Exception:
+            return
+        _CREATED["sweep"], _CREATED["sweep_dir"] = _first_missing(sweep_dir), sweep_dir
+        try:  # each trial checks its own values and folder when it starts; the sweep's folder, here
+            check_run_dir(Path(str(config.hydra.sweep.dir)), "hydra.sweep.dir", is_ours=lambda p: (p / "multirun.yaml").is_file())
+        except UserError as err:
+            _fail(str(err), err.exit_code)
+
+
+QUOTE_HINT = "quote a value that holds spaces, '=', ',', brackets or non-ASCII letters"
+
+
+def _override_error(err: BaseException) -> Optional[str]:
+    """One line for an override Hydra cannot parse, saying how to quote it; None for other errors."""
+    if isinstance(err, OverrideParseException):
+        override = err.override
+        key, sep, value = override.partition("=")
+        if not sep:  # e.g. the second half of hydra.run.dir=my runs/x, split by the shell
+            return (f"cannot read {override!r} as KEY=VALUE (a space split a value in two?); {QUOTE_HINT}, "
+                    """e.g. 'hydra.run.dir="my runs/x"'""")
+        reason = str(err).strip().splitlines()[0] if str(err).strip() else "unexpected character"
+        if reason.startswith("LexerNoViableAltException"):
+            reason = "a character the override grammar does not allow unquoted"
+        return f"cannot read the override {override!r} ({reason}); {QUOTE_HINT}: {_quoted(key, value)}"
+    match = re.match(r"Ambiguous value for argument '([^']*)'", str(err))
+    if match:
+        key, _, value = match.group(1).partition("=")
+        return (f"{match.group(1)!r} holds a ',' (a sweep or a list?); to pass it as one value, {QUOTE_HINT}: {_quoted(key, value)}; "
+                f"a list: {key}=[{value}]; a sweep: add -m")
+    return None
+
+
+def _quoted(key: str, value: str) -> str:
+    """KEY=VALUE quoted for Hydra and, around it, for the shell."""
+    if '"' in value:
+        return f"\"{key}='{value}'\""
+    return f"""'{key}="{value}"'"""
+
+
 def _one_line(err: BaseException) -> str:
+    override = _override_error(err)
+    if override is not None:
+        return override
     text = str(err).strip().splitlines()
     line = text[0] if text else type(err).__name__
     if isinstance(err, (HydraException, OmegaConfBaseException)):
@@ -53,23 +191,54 @@ def _one_line(err: BaseException) -> str:
     return line
 
 
-def _fail(message: str):
+def _fail(message: str, exit_code: int = 2):
     print(f"unified-run: error: {message}", file=sys.stderr)
-    sys.exit(2)
+    sys.exit(exit_code)
+
+
+class _HeldJobErrorLine:
+    """sys.stderr, except that Hydra's "Error executing job with overrides: [...]" line (written as a
+    sweep re-raises its first failed trial) is held back: dropped when that trial already printed its
+    own line (TrialFailed), written out otherwise."""
+
+    PREFIX = "Error executing job with overrides:"
+
+    def __init__(self, stream):
+        self._stream, self.held = stream, ""
+
+    def write(self, text: str) -> int:
+        if text.startswith(self.PREFIX):
+            self.held += text
+            return len(text)
+        return self._stream.write(text)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 def main() -> None:
     # Let Hydra's errors reach us (instead of its multi-line report), to answer in one line.
     os.environ["HYDRA_FULL_ERROR"] = "1"
+    stderr = sys.stderr = _HeldJobErrorLine(sys.stderr)
     try:
         _task()
+    except TrialFailed as err:  # a sweep's trial: its line is printed; the others ran to their end
+        stderr.held = ""
+        _remove_empty_sweep()
+        sys.exit(err.exit_code)
     except UserError as err:
-        _fail(str(err))
+        _remove_empty_sweep()
+        _fail(str(err), err.exit_code)
     except (HydraException, OmegaConfBaseException) as err:
+        _remove_empty_sweep()
         _fail(_one_line(err))
-    except KeyboardInterrupt:
-        print("unified-run: interrupted; continue with resume=true hydra.run.dir=RUN_DIR", file=sys.stderr)
+    except KeyboardInterrupt:  # a second Ctrl-C, or one outside the training loop
+        print("unified-run: interrupted; continue from the last checkpoint with resume=true hydra.run.dir=RUN_DIR", file=sys.stderr)
         sys.exit(130)
+    finally:
+        sys.stderr = stderr._stream
+        if stderr.held:
+            sys.stderr.write(stderr.held)
 
 
 if __name__ == "__main__":

@@ -4,19 +4,102 @@ The top-level schema is `Config`; the schema of each env / algo / network option
 dataclass its component was registered with, stored under `schema/<group>/<name>` and extended
 by the option's yaml in `conf/<group>/`. A wrong type or an unknown key fails at composition,
 before any work starts.
+
+Every numeric field declares the values it accepts as field metadata (`positive`, `at_least`,
+`unit_interval`, `between`, `finite` below); unified.validation checks a composed config against
+them, in one place, before any work starts.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig
 
 CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")  # the repo's conf/ (editable install)
+
+RANGE = "unified.range"  # the field-metadata key of a numeric field's Range
+MAX_INT = 2**53  # any integer field: above this it is a typo (and no longer exact as a float)
+MAX_SEED = 2**32 - 1  # seeds torch, numpy, random and every env (TorchRL's seed chain works modulo 2**32 - 1)
+
+
+@dataclass(frozen=True)
+class Range:
+    """The values a numeric field accepts (for a list field: each of its items). nan and inf are
+    refused unless `nonfinite`; `example` is the value the error message suggests when the default is
+    None (an Optional field)."""
+
+    low: Optional[float] = None
+    high: Optional[float] = None
+    low_open: bool = False  # low itself is refused
+    high_open: bool = False
+    nonfinite: bool = False
+    example: Any = None
+
+    def __contains__(self, value) -> bool:
+        if isinstance(value, float) and math.isnan(value):
+            return self.nonfinite
+        if isinstance(value, float) and math.isinf(value) and not self.nonfinite:
+            return False
+        if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
+            return False
+        return not (self.high is not None and (value > self.high or (self.high_open and value == self.high)))
+
+    def describe(self, integer: bool = False) -> str:
+        """'positive (> 0)', '>= 1', 'in [0, 1]', 'in (0, 1]', ... ('' when any finite number goes);
+        `integer`: open bounds as the closed integer ones ((0, 8] as [1, 8])."""
+        if self.low is not None and self.low == 0 and self.low_open and self.high is None:
+            return "positive (> 0)"
+        low, low_open, high, high_open = self.low, self.low_open, self.high, self.high_open
+        if integer and low is not None and low_open:
+            low, low_open = math.floor(low) + 1, False
+        if integer and high is not None and high_open:
+            high, high_open = math.ceil(high) - 1, False
+        if low is not None and high is not None:
+            return f"in {'(' if low_open else '['}{_number(low)}, {_number(high)}{')' if high_open else ']'}"
+        if low is not None:
+            return f"{'>' if low_open else '>='} {_number(low)}"
+        if high is not None:
+            return f"{'<' if high_open else '<='} {_number(high)}"
+        return ""
+
+
+def _number(value) -> str:
+    return str(int(value)) if isinstance(value, float) and value.is_integer() and abs(value) < 1e16 else str(value)
+
+
+def between(low: Optional[float], high: Optional[float], default: Any = None, *, factory: Optional[Callable[[], Any]] = None,
+            low_open: bool = False, high_open: bool = False, example: Any = None, nonfinite: bool = False):
+    """A dataclass field (default or factory) whose values must lie between low and high (None: unbounded)."""
+    metadata = {RANGE: Range(low, high, low_open, high_open, nonfinite, example)}
+    if factory is not None:
+        return field(default_factory=factory, metadata=metadata)
+    return field(default=default, metadata=metadata)
+
+
+def positive(default: Any = None, *, high: Optional[float] = None, **kwargs):
+    """> 0 (an int: >= 1), at most `high`."""
+    return between(0, high, default, low_open=True, **kwargs)
+
+
+def at_least(low: float, default: Any = None, *, high: Optional[float] = None, **kwargs):
+    """>= low, at most `high`."""
+    return between(low, high, default, **kwargs)
+
+
+def unit_interval(default: Any = None, *, low_open: bool = False, high_open: bool = False, **kwargs):
+    """In [0, 1] (a probability, a discount, a mixing rate); low_open / high_open exclude 0 / 1."""
+    return between(0, 1, default, low_open=low_open, high_open=high_open, **kwargs)
+
+
+def finite(default: Any = None, **kwargs):
+    """Any finite number (a reward, a target): only nan and inf are refused."""
+    return between(None, None, default, **kwargs)
 
 
 class Mode(str, Enum):
@@ -47,42 +130,44 @@ class Progress(str, Enum):
 
 @dataclass
 class TrainConfig:
-    frames: int = 100_000  # total env interactions (all envs together)
-    seconds: Optional[float] = None  # wall-clock training budget (collection + learning)
-    episodes: Optional[int] = None  # finished-episode budget (the thesis's --epis)
+    frames: int = positive(100_000)  # total env interactions (all envs together)
+    seconds: Optional[float] = positive(None, example=3600)  # wall-clock training budget (collection + learning)
+    episodes: Optional[int] = positive(None, example=100)  # finished-episode budget (the thesis's --epis)
     stop_at_target: StopAt = StopAt.none  # none | train | eval | both: end early once metrics.target_return is reached
     # end early once a training window's reward (docs/metrics.md: mean over env streams) reaches this
     # (within 1e-9), e.g. the thesis's max reward of a table row; the batch holding that window is finished
-    stop_at_window: Optional[float] = None
+    stop_at_window: Optional[float] = finite(None, example=200)
 
 
 @dataclass
 class EvalConfig:
-    every: int = 10_000  # frames between evaluations of the current policy; 0 turns them off
-    steps: int = 1_000  # env interactions per evaluation rollout (the thesis's window)
+    every: int = at_least(0, 10_000)  # frames between evaluations of the current policy; 0 turns them off
+    steps: int = positive(1_000)  # env interactions per evaluation rollout (the thesis's window)
 
 
 @dataclass
 class CheckpointConfig:
-    every: int = 50_000  # frames between checkpoints (one is always written at the end)
+    every: int = positive(50_000)  # frames between checkpoints (one is always written at the end)
     load: Optional[str] = None  # a checkpoint folder or run folder to start from (the thesis's --load)
-    keep: int = 2  # checkpoints kept in the run folder (the newest ones)
+    keep: int = positive(2)  # checkpoints kept in the run folder (the newest ones)
+    # also a checkpoint every this many seconds of wall clock (so a kill loses at most that); None: by frames only
+    every_seconds: Optional[float] = positive(300.0)
 
 
 @dataclass
 class RecordConfig:
-    frames: int = 100_000  # mode=record: env interactions to record (all envs together; rounded up to a multiple of env.num_envs)
+    frames: int = positive(100_000)  # mode=record: env interactions to record (all envs together; rounded up to a multiple of env.num_envs)
 
 
 @dataclass
 class MetricsConfig:
     name: str = "thesis"
-    window: int = 1_000  # interactions of one env stream per reward window (thesis 4.1)
+    window: int = positive(1_000)  # interactions of one env stream per reward window (thesis 4.1)
     # "solved" criterion (e.g. 475 on CartPole-v1): the summary reports the frames and seconds at
     # which the mean return of the last `target_episodes` training episodes first reached it, and
     # at which an evaluation's mean episode return first did
-    target_return: Optional[float] = None
-    target_episodes: int = 10
+    target_return: Optional[float] = finite(None, example=475)
+    target_episodes: int = positive(10)
 
 
 @dataclass
@@ -90,7 +175,7 @@ class LoggerConfig:
     name: str = "csv"
     rerun: bool = False  # write a Rerun recording (recording.rrd) of the learning curves
     spawn: bool = False  # also open a live Rerun viewer (never in tests or CI)
-    replay_every: int = 0  # frames between greedy replay episodes drawn into recording.rrd (needs rerun); 0: none
+    replay_every: int = at_least(0, 0)  # frames between greedy replay episodes drawn into recording.rrd (needs rerun); 0: none
 
 
 @dataclass
@@ -105,11 +190,11 @@ class Config:
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     record: RecordConfig = field(default_factory=RecordConfig)
     mode: Mode = Mode.train
-    seed: int = 0  # seeds torch, numpy, random and the envs
+    seed: int = between(0, MAX_SEED, 0)  # seeds torch, numpy, random and the envs
     device: Device = Device.cpu
     resume: bool = False  # continue the run in hydra.run.dir from its last checkpoint
     progress: Progress = Progress.auto
-    threads: int = 1  # torch CPU threads (1 is fastest for small networks on 2 cores)
+    threads: int = positive(1, high=1024)  # torch CPU threads (1 is fastest for small networks on 2 cores)
 
 
 def store_schemas() -> None:

@@ -280,8 +280,12 @@ class Demonstrations:
         want = describe_action_spec(action_spec)
         keys = ("kind", "shape", "dtype", "n") if want["kind"] == "discrete" else ("kind", "shape", "dtype")
         differs = [k for k in keys if act.get(k) != want.get(k)]
-        if want["kind"] == "continuous" and not differs and not (np.allclose(act["low"], want["low"]) and np.allclose(act["high"], want["high"])):
-            differs = ["bounds"]
+        if want["kind"] == "continuous" and not differs:
+            try:
+                same = np.allclose(act["low"], want["low"]) and np.allclose(act["high"], want["high"])
+            except (KeyError, TypeError, ValueError):  # bounds missing or garbled in dataset.json
+                same = False
+            differs = [] if same else ["bounds"]
         if differs:
             raise UserError(f"algo.dataset={self.path}: its actions are {_action_text(act)}, this env's are {_action_text(want)}; "
                             f"record a dataset on this env or pick its env")
@@ -318,7 +322,7 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
     bad = f"{option}={path}"
     try:
         info = json.loads((root / INFO).read_text())
-    except (OSError, ValueError) as err:
+    except (OSError, ValueError, RecursionError) as err:
         raise UserError(f"{bad}: {INFO} is unreadable ({type(err).__name__}); record the dataset again") from None
     if not isinstance(info, dict) or info.get("format") != FORMAT:
         raise UserError(f"{bad}: {INFO} is not a unified dataset description; pass a folder written by mode=record")
@@ -351,11 +355,16 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
         if value is None or list(value.shape) != f["shape"] or str(value.dtype).replace("torch.", "") != f["dtype"]:
             raise UserError(f"{bad}: {DATA}/ does not match {INFO} at {name}; record the dataset again")
     stats = None
-    if (root / STATS_JSON).is_file():
+    if (root / STATS_JSON).exists():  # optional; damaged, it is refused like the rest (it feeds the run's summary)
         try:
             stats = json.loads((root / STATS_JSON).read_text())
-        except ValueError:
-            stats = None
+            for per in ("episodes", "windows"):
+                value = stats[per]["average_reward"]
+                if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                    raise TypeError(f"{per}.average_reward is not a number")
+        except (OSError, ValueError, RecursionError, KeyError, TypeError) as err:
+            raise UserError(f"{bad}: {STATS_JSON} is damaged ({type(err).__name__}); delete it (the dataset is then used without "
+                            "its statistics) or record the dataset again") from None
     return Demonstrations(root, info, data, stats)
 
 
@@ -378,6 +387,7 @@ def export_minari(path: str | Path, dataset_id: str, out_dir: Optional[str | Pat
         raise UserError(f"Minari dataset id {dataset_id!r} must look like NAMESPACE/NAME-vVERSION, e.g. cartpole/ppo-expert-v0")
     demos = load_dataset(path, option="dataset")
     info, env_cfg = demos.info, demos.info.get("env_config", {})
+    env_cfg = env_cfg if isinstance(env_cfg, dict) else {}
     gym_id = env_id or (env_cfg.get("id") if env_cfg.get("adapter") == "gym" else None)
     if gym_id is None:
         raise UserError(f"dataset {path} was recorded on env={info.get('env')}, not a gymnasium env (env=gym env.id=ID); "

@@ -7,3 +7,28 @@ keeps its traceback.
 
 class UserError(Exception):
     """A mistake in the user's input: the message names the problem and the fix."""
+
+    exit_code = 2  # what `unified-run` exits with
+
+
+class DiskFullError(UserError):
+    """A write into the run folder found the disk (or the user's quota) full: the run stops with its
+    last complete checkpoint intact; free space, then continue it with resume=true."""
+
+
+class NonFiniteError(UserError):
+    """A loss or a parameter became nan or inf during training: the run stops before any checkpoint of
+    the bad state is written; the CLI exits 3, apart from the input mistakes' 2."""
+
+    exit_code = 3
+
+
+class Interrupted(Exception):
+    """SIGINT / SIGTERM stopped a training run after writing a checkpoint; the CLI exits 128 + signal."""
+
+    def __init__(self, signum: int, run_dir, frames: int):
+        import signal
+
+        self.signum, self.run_dir, self.frames = signum, run_dir, frames
+        super().__init__(f"{signal.Signals(signum).name} at frame {frames}: checkpoint written; continue with "
+                         f"`unified-run resume=true hydra.run.dir={run_dir}`")

@@ -10,9 +10,13 @@ from __future__ import annotations
 
 import json
 import random
+import signal
+import sys
+import threading
 import time
+from dataclasses import asdict
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 import torch
@@ -27,12 +31,15 @@ from unified import checkpoint as ckpt
 from unified.algorithms import ALGORITHMS, Algorithm
 from unified.algorithms.base import is_discrete
 from unified.envs import make_env
-from unified.errors import UserError
+from unified.envs.base import env_state, env_state_exact, load_env_state
+from unified.errors import Interrupted, UserError
 from unified.loggers import CSVLogger, Logger
 from unified.metrics import BestWindow, ReturnTarget, RewardWindows, Window, mean_step_ms
 from unified.metrics.windows import TIE_TOLERANCE
 from unified.networks import NETWORKS
 from unified.progress import Progress
+from unified.state import rng_states, set_rng_states, tensordict_from_items, tensordict_items
+from unified.validation import check_finite, check_run_dir, stop_on_full_disk, validate  # noqa: F401  (validate: also unified.experiment's)
 
 EVAL_SEED_OFFSET = 1_000_003  # the evaluation env's seed, away from the training envs'
 
@@ -114,6 +121,10 @@ class Experiment:
         self.episode_returns = torch.zeros(self.num_envs, dtype=torch.float64)
         self.loggers: list[Logger] = []
         self._replayer = None  # logger.replay_every: built at the first replay (unified/replay.py)
+        self._collector: Optional[Collector] = None  # while training: its open rollout goes into checkpoints
+        self._stop_signal: Optional[int] = None  # SIGINT / SIGTERM received: checkpoint and stop at the batch's end
+        self.clock = time.monotonic  # wall clock of checkpoint.every_seconds (tests replace it)
+        self.env_exact, self.env_inexact_reason = True, ""  # after a resume: was the envs' simulator state restored
 
     # ------------------------------------------------------------------ identity / checkpoints
     def meta(self) -> dict:
@@ -133,11 +144,16 @@ class Experiment:
         ckpt.check_compatible(meta, expected, source)
         try:
             self.algo.load_state_dict(state["algorithm"])
-        except (KeyError, RuntimeError) as err:
+        except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as err:
             raise UserError(f"checkpoint {source} does not fit this algorithm/network ({type(err).__name__}); load a checkpoint made with the same config") from None
         if full:
-            self._restore(state)
-            ckpt.load_replay_buffer(path, self.replay_buffer)
+            try:
+                self._restore(state)
+            except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as err:  # a state.pt damaged inside
+                raise UserError(f"checkpoint {source}: state.pt lacks or garbles the run's counters ({type(err).__name__}); resume from an intact checkpoint") from None
+            obs = (self.obs_shape, self.env.observation_spec["observation"].dtype)  # the buffers' rows must be this env's
+            ckpt.load_replay_buffer(path, ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers()),
+                                    expect={"observation": obs, "next/observation": obs})
         return path
 
     def _state(self) -> dict:
@@ -149,7 +165,12 @@ class Experiment:
                         "best_eval": self.best_eval.state_dict(), "episode_returns": self.episode_returns.clone(),
                         "max_eval_return": self.max_eval_return, "target": self.target.state_dict()},
             "loggers": [lg.position() for lg in self.loggers],
-            "rng": {"torch": torch.get_rng_state(), "numpy": _numpy_state(), "python": random.getstate()},
+            "last_eval": None if self.last_eval is None else asdict(self.last_eval),
+            # the collector's open rollout (its carrier: observations, recurrent and noise states) and
+            # the envs' simulator state, so that a resumed run collects exactly what this one would
+            "rollout": None if self._collector is None else {"carrier": tensordict_items(self._collector._carrier),
+                                                              "env": env_state(self.env)},
+            "rng": rng_states(),
         }
 
     def _restore(self, state: dict) -> None:
@@ -164,12 +185,33 @@ class Experiment:
         self.max_eval_return = m["max_eval_return"]
         self.target.load_state_dict(m["target"])
         self._logger_positions = state["loggers"]
-        torch.set_rng_state(state["rng"]["torch"])
-        _set_numpy_state(state["rng"]["numpy"])
-        random.setstate(state["rng"]["python"])
+        self.last_eval = None if state.get("last_eval") is None else Window(**state["last_eval"])
+        self._resumed_state = state  # its rollout and RNG states are restored once the collector exists
+
+    def _resume_rollout(self, collector: Collector) -> None:
+        """Puts back the checkpoint's open rollout and env state, then the RNG states, last: building
+        the collector reset the envs and may have drawn random numbers."""
+        state = self._resumed_state
+        rollout = state.get("rollout")
+        if rollout is not None:
+            self.env_exact, self.env_inexact_reason = env_state_exact(rollout["env"])
+        if rollout is not None and self.env_exact:
+            try:
+                carrier = collector._carrier
+                carrier.update(tensordict_from_items(rollout["carrier"], carrier.batch_size, carrier.device))
+                load_env_state(self.env, rollout["env"])
+            except (KeyError, TypeError, ValueError, RuntimeError) as err:
+                raise UserError(f"checkpoint in {self.run_dir}: its open rollout does not fit this env ({type(err).__name__}: "
+                                f"{str(err).splitlines()[0] if str(err) else ''}); resume with the run's own code version") from None
+        elif rollout is not None:  # the collector's fresh episodes stand in for the open ones
+            print(f"resume=true: the envs' simulator state could not be saved ({self.env_inexact_reason}); the run continues "
+                  "from its checkpoint with fresh episodes, so it will not match an uninterrupted run exactly", file=sys.stderr)
+        set_rng_states(state["rng"])
 
     def save(self) -> Path:
-        return ckpt.save_checkpoint(self.run_dir, self.frames, self.meta(), self._state(), self.replay_buffer, keep=self.cfg.checkpoint.keep)
+        self._last_save = self.clock()
+        return ckpt.save_checkpoint(self.run_dir, self.frames, self.meta(), self._state(),
+                                    ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers()), keep=self.cfg.checkpoint.keep)
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self) -> Window:
@@ -209,13 +251,16 @@ class Experiment:
         return (not reached and self.frames < t.frames and (t.seconds is None or self.seconds < t.seconds)
                 and (t.episodes is None or self.episodes < t.episodes))
 
-    def train(self, resume: bool = False) -> dict:
+    def train(self, resume: bool = False, restart: bool = False) -> dict:
+        """Trains to the budget. resume: continue from the run folder's newest checkpoint; restart: the
+        folder holds a run stopped before its first checkpoint, whose logs are cut to start it over."""
         cfg = self.cfg
         if resume:
             self.load_weights(str(self.run_dir), full=True)
         self.open_loggers()
-        if resume:
-            for logger, position in zip(self.loggers, self._logger_positions):
+        if resume or restart:
+            positions = self._logger_positions if resume else [{} for _ in self.loggers]
+            for logger, position in zip(self.loggers, positions):
                 logger.rewind(position)
         replay_every = cfg.logger.replay_every  # replays: see _log_replay
         self.next_replay = (self.frames // replay_every + 1) * replay_every if replay_every > 0 and cfg.logger.rerun else None
@@ -240,14 +285,20 @@ class Experiment:
             trust_policy=True,  # our policies write the action spec's shapes: skip the per-step check
             track_traj_ids=False,  # nothing here reads trajectory ids; saves work on every step
         )
+        self._collector = collector
+        if resume:
+            self._resume_rollout(collector)
         progress = Progress(cfg.progress.value if hasattr(cfg.progress, "value") else cfg.progress, cfg.train.frames, f"{cfg.algo.name} {cfg.env.name}")
         batches = iter(collector)
+        self._last_save = self.clock()
+        previous_handlers = self._catch_stop_signals()
         try:
             while self.budget_left():
                 start = time.perf_counter()
                 batch = next(batches)  # [num_envs, T]
                 collected = time.perf_counter()
                 scalars = {**first_scalars, **self.algo.update(batch, self.replay_buffer)}
+                check_finite(scalars, self.algo.modules(), self.frames + batch.numel())  # nan / inf: stop before logging or saving it
                 first_scalars = {}
                 learned = time.perf_counter()
 
@@ -282,22 +333,48 @@ class Experiment:
                     self._log_replay()
                     while self.next_replay <= self.frames:
                         self.next_replay += replay_every
-                if self.frames >= self.next_checkpoint and self.budget_left():
+                if self._stop_signal is not None:
                     self.save()
-                    while self.next_checkpoint <= self.frames:
-                        self.next_checkpoint += cfg.checkpoint.every
+                    raise Interrupted(self._stop_signal, self.run_dir, self.frames)
+                if self._checkpoint_due() and self.budget_left():
+                    self.save()
+                while self.next_checkpoint <= self.frames:
+                    self.next_checkpoint += cfg.checkpoint.every
                 progress.update(self.frames, self.seconds, self.best_train.last_reward)
+            if cfg.eval.every > 0 and (self.last_eval is None or self.last_eval.frames != self.frames):
+                self._log_eval()  # the final policy is always evaluated (once: the last batch may have been)
+            self.save()  # before the collector shuts down: its open rollout is part of the checkpoint
         finally:
+            _restore_signal_handlers(previous_handlers)
             progress.close()
+            batches.close()  # the collector's generator holds global contexts (exploration type): leave them now
             collector.shutdown()
-        if cfg.eval.every > 0:
-            self._log_eval()  # the final policy is always evaluated
-        self.save()
+            self._collector = None
         summary = self.summary()
         self.write_summary(summary)
         for logger in self.loggers:
             logger.close()
         return summary
+
+    def _checkpoint_due(self) -> bool:
+        """Every checkpoint.every frames, and every checkpoint.every_seconds of wall clock (so a kill loses
+        at most that); checkpoints are written between batches, where a resumed run can continue exactly."""
+        every_seconds = self.cfg.checkpoint.every_seconds
+        return self.frames >= self.next_checkpoint or (every_seconds is not None and self.clock() - self._last_save >= every_seconds)
+
+    def _catch_stop_signals(self) -> dict:
+        """SIGINT and SIGTERM end the run at the next batch boundary, with a checkpoint; a second one stops
+        at once. Only the main thread may install handlers (a sweep launcher's worker thread keeps Python's)."""
+        self._stop_signal = None
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+
+        def on_signal(signum, frame):
+            if self._stop_signal is not None:
+                raise KeyboardInterrupt
+            self._stop_signal = signum
+
+        return {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def _finished_episode_returns(self, rewards: torch.Tensor, dones: torch.Tensor) -> list[float]:
         """Returns of the episodes that ended in this batch; carries the open ones over."""
@@ -321,12 +398,10 @@ class Experiment:
 
         if self._replayer is None:
             self._replayer = Replayer.build(self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET)
-        rng = torch.get_rng_state(), np.random.get_state(), random.getstate()
+        rng = rng_states()
         self._replayer.reseed()
         episode = self._replayer.episode(max_steps=self.cfg.eval.steps)  # at most an evaluation's length
-        torch.set_rng_state(rng[0])
-        np.random.set_state(rng[1])
-        random.setstate(rng[2])
+        set_rng_states(rng)
         for logger in self.loggers:
             logger.log_replay(self.frames, self.seconds, episode)
 
@@ -422,83 +497,95 @@ def _episode_returns(rewards: torch.Tensor, dones: torch.Tensor, running: Option
     return returns[np.lexsort((envs, steps))].tolist()
 
 
-def _numpy_state() -> dict:
-    name, keys, pos, has_gauss, cached = np.random.get_state()
-    return {"name": name, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos), "has_gauss": int(has_gauss), "cached": float(cached)}
-
-
-def _set_numpy_state(s: dict) -> None:
-    np.random.set_state((s["name"], s["keys"].numpy().astype(np.uint32), s["pos"], s["has_gauss"], s["cached"]))
-
-
-def validate(cfg: DictConfig) -> None:
-    """Values the schema's types cannot rule out."""
-    positive = {"train.frames": cfg.train.frames, "env.num_envs": cfg.env.num_envs, "env.eval_num_envs": cfg.env.eval_num_envs,
-                "env.frame_stack": cfg.env.frame_stack, "eval.steps": cfg.eval.steps, "metrics.window": cfg.metrics.window,
-                "checkpoint.every": cfg.checkpoint.every, "algo.steps_per_batch": cfg.algo.steps_per_batch, "threads": cfg.threads,
-                "metrics.target_episodes": cfg.metrics.target_episodes}
-    for key in ("train.seconds", "train.episodes", "env.max_steps"):
-        value = OmegaConf.select(cfg, key)
-        if value is not None:
-            positive[key] = value
-    for key, value in positive.items():
-        if value <= 0:
-            raise UserError(f"{key}={value} must be positive; pass a value above 0")
-    if cfg.eval.every < 0:
-        raise UserError(f"eval.every={cfg.eval.every} must be >= 0 (0 turns evaluation off)")
-    replay_every = cfg.logger.replay_every
-    if replay_every < 0 or (replay_every > 0 and not cfg.logger.rerun):
-        raise UserError(f"logger.replay_every={replay_every} needs logger=rerun and a value >= 0 (0: no replays); "
-                        "pass logger=rerun logger.replay_every=FRAMES")
-    stop_at = getattr(cfg.train.stop_at_target, "value", cfg.train.stop_at_target)
-    if stop_at != "none" and cfg.metrics.target_return is None:
-        raise UserError(f"train.stop_at_target={stop_at} needs a target: pass metrics.target_return=VALUE (e.g. 475 on CartPole-v1)")
-    if stop_at in ("eval", "both") and cfg.eval.every == 0:
-        raise UserError("train.stop_at_target=eval needs evaluations: pass eval.every=FRAMES above 0")
-    if getattr(cfg.mode, "value", cfg.mode) == "eval" and not cfg.checkpoint.load:
-        raise UserError("mode=eval needs a policy: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
-    if getattr(cfg.mode, "value", cfg.mode) == "record":
-        if not cfg.checkpoint.load:
-            raise UserError("mode=record needs a trained policy to record: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
-        if cfg.record.frames <= 0 or cfg.resume:
-            raise UserError(f"mode=record needs record.frames above 0 (got {cfg.record.frames}) and a new run folder (no resume=true)")
+def _restore_signal_handlers(handlers: dict) -> None:
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
 
 
 IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
+BUDGET_KEYS = ("train.frames", "train.seconds", "train.episodes")  # given beside resume=true, they extend the run
+FREE_ON_RESUME = ("resume", "progress")  # change nothing the run computes
 
 
-def run_experiment(cfg: DictConfig, run_dir: Path) -> dict:
-    """What `unified-run` does with a composed config: train or evaluate, in `run_dir`."""
-    run_dir = Path(run_dir)
-    validate(cfg)
-    saved = run_dir / "config.yaml"
-    if cfg.resume:
-        if not saved.is_file():
-            raise UserError(f"resume=true: {run_dir} holds no run (no config.yaml); pass hydra.run.dir=RUN_DIR of the run to continue")
-        before = OmegaConf.load(saved)
-        now = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
-        for key in IGNORED_ON_RESUME:
-            before.pop(key, None)
-            now.pop(key, None)
-        now = _only_keys_in(now, before)  # a field added to the schema since the run started had its default then
-        if before != now:
-            diff = _first_difference(OmegaConf.to_container(before), OmegaConf.to_container(now))
-            raise UserError(f"resume=true: this config differs from the run's at {diff}; resume with the run's own overrides")
+def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictConfig:
+    """`resume=true hydra.run.dir=RUN [budget keys]`: RUN's own config.yaml, with the budget keys given.
+    Any other key must repeat the run's value; one that would change it is refused, naming it."""
+    from unified.replay import load_run_config
+
+    if not (run_dir / "config.yaml").is_file():
+        raise UserError(f"resume=true: {run_dir} holds no run (no config.yaml); pass hydra.run.dir=RUN_DIR of the run to continue")
+    run_cfg = load_run_config(run_dir)
+    given = {_override_key(o) for o in overrides}
+    for key in sorted(given):
+        if key.startswith("hydra.") or key in FREE_ON_RESUME or key in BUDGET_KEYS:
+            continue
+        now, before = _config_at(cfg, key), _config_at(run_cfg, key)
+        if now != before:
+            raise UserError(f"resume=true continues {run_dir} with its own config.yaml, so {key} cannot change (run: {_short(before)}, "
+                            f"given: {_short(now)}); drop it (only {', '.join(BUDGET_KEYS)} extend a run), or start a new run")
+    for key in (*BUDGET_KEYS, "progress"):
+        if key in given:
+            OmegaConf.update(run_cfg, key, OmegaConf.select(cfg, key))
+    run_cfg.resume = True
+    return run_cfg
+
+
+def _override_key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def _config_at(cfg: DictConfig, key: str):
+    """What `key` (a dotted key, a group such as algo, or experiment: the whole config) sets, as plain data."""
+    if key == "experiment":
+        node = OmegaConf.masked_copy(cfg, [k for k in cfg if k not in IGNORED_ON_RESUME])
     else:
+        node = OmegaConf.select(cfg, key, default=None)
+    return OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else getattr(node, "value", node)
+
+
+def _short(value) -> str:
+    text = str(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+@stop_on_full_disk  # ENOSPC / EDQUOT from any write: one line (DiskFullError), not a traceback
+def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[str]] = None) -> dict:
+    """What `unified-run OVERRIDES` does with the config composed from them: train or evaluate, in
+    `run_dir`. With resume=true the run's own config.yaml is used, extended by the budget keys among
+    `overrides` (the command line's key=value list)."""
+    run_dir = Path(run_dir)
+    check_run_dir(run_dir)  # never into / or a folder holding other files
+    saved = run_dir / "config.yaml"
+    restart = False
+    if cfg.resume:
+        cfg = resume_config(cfg, run_dir, overrides or [])
+        validate(cfg)
+        ckpt.remove_leftovers(run_dir)  # a checkpoint being written when the run was killed
+        restart = not (run_dir / "checkpoints" / ckpt.LATEST).is_file()
+        if restart:
+            print(f"resume=true: {run_dir} has no checkpoint yet (stopped before its first); starting it over from its config.yaml",
+                  file=sys.stderr)
+    else:
+        validate(cfg)
         if saved.exists() or (run_dir / "checkpoints").exists():
             raise UserError(f"{run_dir} already holds a run; pass resume=true to continue it, or choose another hydra.run.dir")
     experiment = Experiment(cfg, run_dir)  # user mistakes in env/algo/network surface here, before any file
     if cfg.checkpoint.load and not cfg.resume:
         experiment.load_weights(cfg.checkpoint.load, full=False)  # start from (or evaluate) a trained policy
-    if not cfg.resume:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        saved.write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(saved, cfg)  # on resume too: a budget extended there is the run's budget from now on
     mode = getattr(cfg.mode, "value", cfg.mode)
     if mode == "eval":
         return experiment.run_eval_only()
     if mode == "record":
         return experiment.record()
-    return experiment.train(resume=cfg.resume)
+    return experiment.train(resume=cfg.resume and not restart, restart=restart)
+
+
+def write_config(path: Path, cfg: DictConfig) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    tmp.replace(path)
 
 
 def _only_keys_in(config, reference):

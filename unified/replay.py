@@ -633,12 +633,10 @@ def load_run_config(run_dir: Path) -> DictConfig:
     from unified.config import Config
     from unified.envs import ENVS
     from unified.networks import NETWORKS
+    from unified.safe_io import read_run_config
 
     path = run_dir / "config.yaml"
-    try:
-        raw = OmegaConf.load(path)
-    except Exception as err:  # yaml's and OmegaConf's many error types
-        raise UserError(f"{path} is unreadable ({type(err).__name__}); pass a run folder with an intact config.yaml") from None
+    raw = read_run_config(path, fix="pass a run folder with an intact config.yaml")  # plain YAML only: no tag runs code
     if not isinstance(raw, DictConfig) or any(not isinstance(raw.get(k), DictConfig) for k in ("env", "algo", "network")):
         raise UserError(f"{path} is not a unified run config (no env, algo and network sections); pass a folder unified-run wrote")
     try:
@@ -648,7 +646,7 @@ def load_run_config(run_dir: Path) -> DictConfig:
         cfg = OmegaConf.merge(OmegaConf.structured(Config), {k: v for k, v in raw.items() if k not in typed})
         for key, value in typed.items():
             cfg[key] = value
-    except OmegaConfBaseException as err:
+    except (OmegaConfBaseException, TypeError, ValueError) as err:  # TypeError: e.g. a list where a name belongs
         line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise UserError(f"{path} does not fit this version of unified ({line}); replay it with the version that trained it") from None
     return cfg

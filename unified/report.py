@@ -23,9 +23,10 @@ from pathlib import Path
 from typing import Optional
 
 import numpy as np
-import yaml
+from omegaconf import OmegaConf
 
 from unified.errors import UserError
+from unified.safe_io import read_run_config
 from unified.metrics.thesis import thesis_results
 
 CI = 0.95  # coverage of every interval in the report
@@ -110,16 +111,20 @@ def _read_curve(path: Path) -> np.ndarray:
     return np.array(rows, dtype=float).reshape(-1, 3)
 
 
+def _is_number(value) -> bool:
+    """None (not measured) or an int or float of JSON or YAML; True/False are not numbers here."""
+    return value is None or (isinstance(value, (int, float)) and not isinstance(value, bool))
+
+
 def load_run(folder: Path) -> Optional[Run]:
     """The run in `folder`, or None for a config.yaml that is not a run's (no env/algo, no run files)."""
     run_files = any((folder / name).exists() for name in ("metrics.csv", "summary.json"))
-    try:
-        config = yaml.safe_load((folder / "config.yaml").read_text())
-    except (OSError, yaml.YAMLError, UnicodeDecodeError) as err:
+    try:  # plain YAML only (no tag runs code), interpolations resolved
+        config = OmegaConf.to_container(read_run_config(folder / "config.yaml", fix="restore it from the run's sweep or remove that run folder"))
+    except UserError:
         if not run_files:
-            return None
-        raise UserError(f"unreadable {folder / 'config.yaml'} ({type(err).__name__}); restore it from the run's sweep "
-                        "or remove that run folder") from None
+            return None  # e.g. a Hydra config tree's own config.yaml, with ${...} of Hydra's
+        raise
     env = config.get("env") if isinstance(config, dict) else None
     algo = config.get("algo") if isinstance(config, dict) else None
     if not (isinstance(env, dict) and env.get("name") and isinstance(algo, dict) and algo.get("name")):
@@ -134,14 +139,23 @@ def load_run(folder: Path) -> Optional[Run]:
         try:
             summary = json.loads((folder / "summary.json").read_text())
             missing = [k for k in SUMMARY_KEYS if k not in summary]
-        except (OSError, ValueError, UnicodeDecodeError, TypeError) as err:
+        except (OSError, ValueError, UnicodeDecodeError, TypeError, RecursionError) as err:
             raise UserError(f"unreadable {folder / 'summary.json'} ({type(err).__name__}); delete it to report that run as "
                             "partial, or rerun it") from None
+        if not isinstance(summary, dict):
+            missing = list(SUMMARY_KEYS)
         if missing:
             raise UserError(f"{folder / 'summary.json'} lacks {', '.join(missing)}; delete it to report that run as "
                             "partial, or rerun it")
+        garbled = [k for k in SUMMARY_KEYS if not _is_number(summary[k])]
+        if garbled or not isinstance(summary.get("eval") or {}, dict):
+            raise UserError(f"{folder / 'summary.json'} has non-numbers at {', '.join(garbled) or 'eval'}; delete it to report "
+                            "that run as partial, or rerun it")
     curve = _read_curve(folder / "metrics.csv")
     seed = config.get("seed", summary.get("seed") if summary else None)
+    if not all(v is None or (_is_number(v) and float(v).is_integer()) for v in (seed, window)):
+        raise UserError(f"{folder / 'config.yaml'} has a seed or metrics.window that is not a whole number; restore it from the "
+                        "run's sweep or remove that run folder")
     run = Run(path=folder, env=env_label(env), algo=str(algo["name"]), seed=int(seed) if seed is not None else -1,
               window=int(window) if window is not None else None, config=config, summary=summary, curve=curve)
     if summary is None and len(curve):

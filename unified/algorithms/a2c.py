@@ -27,6 +27,7 @@ from torchrl.objectives.value import GAE, TD0Estimator
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs
 from unified.algorithms.ppo import PPO, make_actor, make_collect_policy
+from unified.config import at_least, positive, unit_interval
 from unified.errors import UserError
 from unified.networks import build_network, is_recurrent
 
@@ -36,18 +37,18 @@ REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "rewar
 @dataclass
 class A2CConfig(AlgoConfig):
     name: str = "a2c"
-    lr: float = 1e-3
-    steps_per_batch: int = 16  # env steps per env per batch (on-policy: the n of n-step returns)
-    lmbda: float = 1.0  # GAE lambda (on-policy); 1: n-step returns, < 1 trades variance for bias
-    entropy_coeff: float = 0.0  # entropy bonus weight
-    critic_coeff: float = 0.5  # value loss weight
+    lr: float = positive(1e-3)
+    steps_per_batch: int = positive(16)  # env steps per env per batch (on-policy: the n of n-step returns)
+    lmbda: float = unit_interval(1.0)  # GAE lambda (on-policy); 1: n-step returns, < 1 trades variance for bias
+    entropy_coeff: float = at_least(0, 0.0)  # entropy bonus weight
+    critic_coeff: float = at_least(0, 0.5)  # value loss weight
     normalize_advantage: bool = False  # standardize advantages over each gradient step's transitions
-    max_grad_norm: float = 0.5
+    max_grad_norm: float = at_least(0, 0.5)
     replay: bool = False  # true: thesis Algorithm 3, minibatches sampled from a replay buffer (mlp/cnn)
-    buffer_size: int = 100_000  # replay: buffer capacity (transitions)
-    batch_size: int = 50  # replay: transitions per gradient step
-    updates_per_batch: int = 4  # replay: gradient steps after each collected batch
-    learning_starts: int = 500  # replay: frames of uniformly random actions before learning starts
+    buffer_size: int = positive(100_000)  # replay: buffer capacity (transitions)
+    batch_size: int = positive(50)  # replay: transitions per gradient step
+    updates_per_batch: int = positive(4)  # replay: gradient steps after each collected batch
+    learning_starts: int = at_least(0, 500)  # replay: frames of uniformly random actions before learning starts
 
 
 @ALGORITHMS.register("a2c", config=A2CConfig)
@@ -59,8 +60,7 @@ class A2C(Algorithm):
     def on_policy() -> bool:
         # True even with replay=true: a staticmethod cannot see the config, and False would make
         # the experiment build a buffer for every A2C run; so the replay variant owns its buffer
-        # (self.buffer). That buffer is not checkpointed: a resumed run refills it, learning
-        # again once it holds `learning_starts` transitions.
+        # (self.buffer), which checkpoints save and restore through `replay_buffers()`.
         return True
 
     def __init__(self, cfg: A2CConfig, network_cfg, observation_shape, action_spec, device):
@@ -94,6 +94,9 @@ class A2C(Algorithm):
 
     def optimizers(self):
         return {"optimizer": self.optimizer}
+
+    def replay_buffers(self):
+        return {} if self.buffer is None else {"buffer": self.buffer}
 
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
         if not self.cfg.replay:

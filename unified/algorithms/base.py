@@ -5,7 +5,8 @@ An algorithm is one file: a config dataclass (its Hydra schema), capability flag
   - `frames_per_batch(num_envs)` and `init_random_frames`: what the collector is asked for;
   - `start()`: work done once before the first batch is collected (IL's supervised stage);
   - `update(batch, replay_buffer)`: learn from one collected batch [num_envs, T];
-  - `state_dict()` / `load_state_dict()`: everything a checkpoint needs to continue.
+  - `state_dict()` / `load_state_dict()`: everything a checkpoint needs to continue;
+  - `replay_buffers()`: the replay buffers it keeps itself (default none), which checkpoints save too.
 Evaluation runs `collect_policy` under `ExplorationType.DETERMINISTIC` with dropout off.
 """
 
@@ -23,6 +24,7 @@ from torchrl.data import Categorical, OneHot, TensorSpec
 from torchrl.data.replay_buffers import ReplayBuffer
 from torchrl.objectives import LossModule, SoftUpdate
 
+from unified.config import at_least, positive, unit_interval
 from unified.registry import Registry
 
 ALGORITHMS: Registry[type] = Registry("algo")
@@ -31,10 +33,10 @@ ALGORITHMS: Registry[type] = Registry("algo")
 @dataclass
 class AlgoConfig:
     name: str = MISSING  # the algorithm (a key of ALGORITHMS)
-    lr: float = 3e-4  # Adam learning rate
-    gamma: float = 0.99  # reward discount
-    steps_per_batch: int = 32  # env steps per env in one collected batch (batch = num_envs x this)
-    max_grad_norm: float = 10.0  # gradient-norm clip; 0 disables
+    lr: float = positive(3e-4)  # Adam learning rate
+    gamma: float = unit_interval(0.99)  # reward discount
+    steps_per_batch: int = positive(32)  # env steps per env in one collected batch (batch = num_envs x this)
+    max_grad_norm: float = at_least(0, 10.0)  # gradient-norm clip; 0 disables
 
 
 def is_discrete(action_spec: TensorSpec) -> bool:
@@ -102,6 +104,11 @@ class Algorithm(ABC):
     def replay_buffer_size(self) -> int:
         """Transitions kept by the experiment's replay buffer (off-policy: `buffer_size`; 0: none)."""
         return 0 if self.on_policy() else self.cfg.buffer_size
+
+    def replay_buffers(self) -> dict[str, ReplayBuffer]:
+        """Replay buffers the algorithm keeps itself (A2C's replay variant), by name: checkpoints save
+        and restore them exactly, beside the experiment's buffer. {} for none (the default)."""
+        return {}
 
     @abstractmethod
     def modules(self) -> dict[str, torch.nn.Module]:

@@ -34,6 +34,7 @@ from torchrl.objectives import BCLoss
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, is_discrete, make_adam
 from unified.algorithms.ppo import make_actor
+from unified.config import positive
 from unified.datasets import Demonstrations, load_dataset
 from unified.errors import UserError
 
@@ -48,10 +49,10 @@ class BCLossKind(str, Enum):
 class BCConfig(AlgoConfig):
     name: str = "bc"
     dataset: Optional[str] = None  # the demonstrations: a dataset folder written by mode=record, or its run folder
-    lr: float = 1e-3
-    steps_per_batch: int = 32  # env steps per env between updates (the loop's collection, for the metrics)
-    batch_size: int = 256  # dataset transitions per gradient step
-    updates_per_batch: int = 16  # gradient steps per collected batch
+    lr: float = positive(1e-3)
+    steps_per_batch: int = positive(32)  # env steps per env between updates (the loop's collection, for the metrics)
+    batch_size: int = positive(256)  # dataset transitions per gradient step
+    updates_per_batch: int = positive(16)  # gradient steps per collected batch
     loss: BCLossKind = BCLossKind.auto
 
 

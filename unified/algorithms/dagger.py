@@ -42,7 +42,9 @@ from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, make_adam
 from unified.algorithms.bc import (BCLossKind, DemonstrationSampler, bc_steps, epoch_steps, make_bc_loss,
                                    require_demonstrations)
 from unified.algorithms.ppo import make_actor
+from unified.config import positive, unit_interval
 from unified.errors import UserError
+from unified.safe_io import read_run_config
 
 
 class BetaSchedule(str, Enum):
@@ -60,13 +62,13 @@ class DAggerConfig(AlgoConfig):
     name: str = "dagger"
     dataset: Optional[str] = None  # demonstrations (thesis variant: what the expert network learns from)
     expert: Optional[str] = None  # standard variant: a trained run folder or checkpoint that labels the learner's states
-    lr: float = 1e-3  # thesis (3DBall): 1e-4
-    steps_per_batch: int = 32
-    batch_size: int = 32  # thesis: 32
-    expert_epochs: float = 20.0  # thesis variant: supervised epochs of the expert network on the dataset, once
-    aggregate_every: int = 10_000  # interactions in the buffer before each aggregation and learner update (thesis: 10000)
-    epochs: float = 2.0  # learner epochs on the aggregate at each update (thesis: 100)
-    beta: float = 0.5  # the schedule's base (thesis: 0.5)
+    lr: float = positive(1e-3)  # thesis (3DBall): 1e-4
+    steps_per_batch: int = positive(32)
+    batch_size: int = positive(32)  # thesis: 32
+    expert_epochs: float = positive(20.0)  # thesis variant: supervised epochs of the expert network on the dataset, once
+    aggregate_every: int = positive(10_000)  # interactions in the buffer before each aggregation and learner update (thesis: 10000)
+    epochs: float = positive(2.0)  # learner epochs on the aggregate at each update (thesis: 100)
+    beta: float = unit_interval(0.5)  # the schedule's base (thesis: 0.5)
     beta_schedule: BetaSchedule = BetaSchedule.geometric
     labels: Labels = Labels.expert
     learner_from_expert: bool = True  # thesis variant: the learner starts as a copy of the trained expert network
@@ -125,8 +127,8 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
         raise UserError(f"algo.expert={path} acts on observations {meta.get('observation_shape')} with actions {meta.get('action_spec')}, "
                         f"this env has {list(observation_shape)} and {want_spec}; pass an expert trained on this env")
     config = found.parent.parent / "config.yaml"
+    run_cfg = read_run_config(config, fix="pass as algo.expert a checkpoint inside its run folder, as unified-run wrote it")
     try:
-        run_cfg = OmegaConf.load(config)  # a YAML safe load
         entry = ALGORITHMS[meta["algo"]]
         algo_cfg = OmegaConf.merge(OmegaConf.structured(entry.config), run_cfg.algo)
         net_cfg = OmegaConf.merge(OmegaConf.structured(NETWORKS[meta["network"]].config), run_cfg.network)
@@ -140,7 +142,7 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
     expert = entry.target(algo_cfg, net_cfg, observation_shape, action_spec, device)
     try:
         expert.load_state_dict(state["algorithm"])
-    except (KeyError, RuntimeError) as err:
+    except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as err:
         raise UserError(f"algo.expert={path} does not fit its own config ({type(err).__name__}); pass an intact checkpoint") from None
     policy = expert.collect_policy
     for p in policy.parameters():
@@ -206,6 +208,8 @@ class DAgger(Algorithm):
         buf = self._buffer_tensors()
         return {"beta": self.beta, "updates": self.updates, "started": self.started,
                 "aggregated": {"observation": agg_obs.cpu(), "action": agg_act.cpu()},
+                # the sampler gathers a minibatch part by part: the same parts keep its order exactly
+                "aggregated_parts": [len(o) for o, _ in self.sampler.parts[1:]],
                 "buffer": {"observation": buf[0].cpu(), "action": buf[1].cpu()}}
 
     def load_extra_state(self, state: dict) -> None:
@@ -214,7 +218,10 @@ class DAgger(Algorithm):
         self.beta, self.updates, self.started = float(state["beta"]), int(state["updates"]), bool(state["started"])
         self.collect_policy.beta = self.beta
         self.sampler.parts = self.sampler.parts[:1]
-        self.sampler.add(state["aggregated"]["observation"].to(self.device), state["aggregated"]["action"].to(self.device))
+        observations, actions = state["aggregated"]["observation"].to(self.device), state["aggregated"]["action"].to(self.device)
+        sizes = state.get("aggregated_parts", [len(observations)])
+        for part in zip(observations.split(sizes), actions.split(sizes)):
+            self.sampler.add(*part)
         self.buffer = []
         if len(state["buffer"]["observation"]):
             self.buffer.append((state["buffer"]["observation"].to(self.device), state["buffer"]["action"].to(self.device)))

@@ -29,6 +29,7 @@ from torchrl.objectives import DDPGLoss, LossModule, ValueEstimators
 from torchrl.objectives.utils import distance_loss
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, ForeachSoftUpdate
+from unified.config import at_least, positive, unit_interval
 from unified.networks.critics import deterministic_action, make_deterministic_actor, make_qvalue
 
 
@@ -37,17 +38,17 @@ class ActorCriticConfig(AlgoConfig):
     """Fields every off-policy actor-critic here shares (defaults: the thesis's DDPG, 4.4/4.5,
     and Lillicrap et al.'s tau, which the thesis does not give)."""
 
-    lr: float = 1e-4  # actor Adam learning rate
-    critic_lr: float = 1e-3  # critic Adam learning rate
-    max_grad_norm: float = 0.0  # gradient-norm clip, per network; 0 disables
-    steps_per_batch: int = 1  # env steps per env between learning phases
-    updates_per_batch: int = 1  # gradient steps after each collected batch
-    batch_size: int = 128  # transitions per gradient step
-    buffer_size: int = 100_000  # replay buffer capacity (transitions)
-    learning_starts: int = 1_000  # frames of uniformly random actions before learning starts
-    tau: float = 0.001  # soft target update rate: target <- (1 - tau) target + tau online
-    critic_weight_decay: float = 0.0  # L2 penalty on the critic's parameters (Adam weight_decay, its optimiser only)
-    critic_action_layer: int = 1  # hidden layer whose input the action joins (0: with the observation; 1: thesis)
+    lr: float = positive(1e-4)  # actor Adam learning rate
+    critic_lr: float = positive(1e-3)  # critic Adam learning rate
+    max_grad_norm: float = at_least(0, 0.0)  # gradient-norm clip, per network; 0 disables
+    steps_per_batch: int = positive(1)  # env steps per env between learning phases
+    updates_per_batch: int = positive(1)  # gradient steps after each collected batch
+    batch_size: int = positive(128)  # transitions per gradient step
+    buffer_size: int = positive(100_000)  # replay buffer capacity (transitions)
+    learning_starts: int = at_least(0, 1_000)  # frames of uniformly random actions before learning starts
+    tau: float = unit_interval(0.001, low_open=True)  # soft target update rate: target <- (1 - tau) target + tau online
+    critic_weight_decay: float = at_least(0, 0.0)  # L2 penalty on the critic's parameters (Adam weight_decay, its optimiser only)
+    critic_action_layer: int = at_least(0, 1)  # hidden layer whose input the action joins (0: with the observation; 1: thesis)
     loss_function: str = "l2"  # critic regression loss: l2 | smooth_l1
 
 
@@ -283,10 +284,10 @@ class FastDDPGLoss(BoundCopies, DDPGLoss):
 @dataclass
 class DDPGConfig(ActorCriticConfig):
     name: str = "ddpg"
-    critic_weight_decay: float = 1e-2  # L2 weight decay on the critic (Lillicrap et al.; thesis 2.2)
-    ou_theta: float = 0.15  # OU mean reversion rate: noise -= theta * noise * dt each step
-    ou_sigma: float = 0.2  # OU noise scale (action units): noise += sigma * sqrt(dt) * N(0, 1) each step
-    ou_dt: float = 1.0  # OU time step (TorchRL's default 0.01 makes a near random walk, slow to grow)
+    critic_weight_decay: float = at_least(0, 1e-2)  # L2 weight decay on the critic (Lillicrap et al.; thesis 2.2)
+    ou_theta: float = at_least(0, 0.15)  # OU mean reversion rate: noise -= theta * noise * dt each step
+    ou_sigma: float = at_least(0, 0.2)  # OU noise scale (action units): noise += sigma * sqrt(dt) * N(0, 1) each step
+    ou_dt: float = positive(1.0)  # OU time step (TorchRL's default 0.01 makes a near random walk, slow to grow)
 
 
 @ALGORITHMS.register("ddpg", config=DDPGConfig)

@@ -21,6 +21,7 @@ from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, ForeachSoftUpdate, clip_and_step, make_adam
+from unified.config import at_least, positive, unit_interval
 from unified.networks import build_network
 
 
@@ -32,21 +33,21 @@ class Exploration(str, Enum):
 @dataclass
 class DQNConfig(AlgoConfig):
     name: str = "dqn"
-    lr: float = 2.5e-3
-    steps_per_batch: int = 8  # env steps per env between learning phases
-    updates_per_batch: int = 4  # gradient steps after each collected batch
-    batch_size: int = 128  # transitions per gradient step
-    buffer_size: int = 100_000  # replay buffer capacity (transitions)
-    learning_starts: int = 1_000  # frames of uniformly random actions before learning starts
+    lr: float = positive(2.5e-3)
+    steps_per_batch: int = positive(8)  # env steps per env between learning phases
+    updates_per_batch: int = positive(4)  # gradient steps after each collected batch
+    batch_size: int = positive(128)  # transitions per gradient step
+    buffer_size: int = positive(100_000)  # replay buffer capacity (transitions)
+    learning_starts: int = at_least(0, 1_000)  # frames of uniformly random actions before learning starts
     target_network: bool = True  # False: bootstrap from the online network (thesis's variant)
-    target_update_interval: int = 50  # hard update every this many gradient steps (when tau == 0)
-    tau: float = 0.0  # > 0: soft (Polyak) target update with this rate after every gradient step
+    target_update_interval: int = positive(50)  # hard update every this many gradient steps (when tau == 0)
+    tau: float = unit_interval(0.0)  # > 0: soft (Polyak) target update with this rate after every gradient step
     double_dqn: bool = False  # Double DQN target (needs target_network)
     exploration: Exploration = Exploration.egreedy  # egreedy | dropout (thesis "Bayesian")
-    eps_start: float = 1.0  # epsilon-greedy: initial random-action probability
-    eps_end: float = 0.02  # epsilon-greedy: final probability
-    eps_frames: int = 10_000  # epsilon-greedy: frames over which epsilon decays linearly
-    dropout: float = 0.1  # dropout exploration: drop probability in the hidden layers
+    eps_start: float = unit_interval(1.0)  # epsilon-greedy: initial random-action probability
+    eps_end: float = unit_interval(0.02)  # epsilon-greedy: final probability
+    eps_frames: int = at_least(0, 10_000)  # epsilon-greedy: frames over which epsilon decays linearly
+    dropout: float = unit_interval(0.1, high_open=True)  # dropout exploration: drop probability in the hidden layers
     loss_function: str = "l2"  # l2 | smooth_l1
 
 
@@ -93,12 +94,17 @@ class DQN(Algorithm):
         return {"optimizer": self.optimizer}
 
     def extra_state(self):
-        return {"frames_seen": self.frames_seen, "eps": None if self.egreedy is None else self.egreedy.eps.clone()}
+        # HardUpdate's step counter is no module state: without it a resumed run copies the target at other steps
+        counter = getattr(self.target_updater, "counter", None)
+        return {"frames_seen": self.frames_seen, "eps": None if self.egreedy is None else self.egreedy.eps.clone(),
+                "target_update_counter": counter}
 
     def load_extra_state(self, state):
         self.frames_seen = state["frames_seen"]
         if self.egreedy is not None:
             self.egreedy.eps.copy_(state["eps"])
+        if state.get("target_update_counter") is not None and isinstance(self.target_updater, HardUpdate):
+            self.target_updater.counter = state["target_update_counter"]
 
     def update(self, batch: TensorDictBase, replay_buffer) -> dict[str, float]:
         cfg = self.cfg

@@ -34,6 +34,7 @@ from unified.algorithms.base import ALGORITHMS, clip_and_step, is_discrete, make
 from unified.algorithms.bc import (BCLossKind, DemonstrationSampler, bc_steps, epoch_steps, make_bc_loss,
                                    require_demonstrations)
 from unified.algorithms.ppo import PPO, PPOConfig
+from unified.config import at_least, positive
 from unified.networks.base import activation_class
 
 
@@ -41,14 +42,14 @@ from unified.networks.base import activation_class
 class GAILConfig(PPOConfig):
     name: str = "gail"
     dataset: Optional[str] = None  # the demonstrations: a dataset folder written by mode=record, or its run folder
-    disc_lr: float = 3e-4  # discriminator Adam learning rate (thesis CartPole: 3e-4)
-    disc_updates: int = 1  # discriminator steps per collected batch (each: the batch vs as many demonstrations)
-    disc_hidden: Optional[list[int]] = None  # discriminator hidden widths; None: network.hidden
+    disc_lr: float = positive(3e-4)  # discriminator Adam learning rate (thesis CartPole: 3e-4)
+    disc_updates: int = positive(1)  # discriminator steps per collected batch (each: the batch vs as many demonstrations)
+    disc_hidden: Optional[list[int]] = positive(None, high=65536, example=[64, 64])  # discriminator hidden widths; None: network.hidden
     grad_penalty: bool = False  # GAILLoss's gradient penalty on mixed (state, action) pairs
     bc_warmstart: bool = True  # behaviour cloning of the actor first (false: the thesis's "GAIL w/o BC")
-    bc_epochs: float = 10.0  # warm start epochs over the dataset (thesis: 100)
-    bc_batch_size: int = 256  # thesis: 256
-    bc_lr: float = 1e-3  # thesis: 1e-4
+    bc_epochs: float = at_least(0, 10.0)  # warm start epochs over the dataset (thesis: 100)
+    bc_batch_size: int = positive(256)  # thesis: 256
+    bc_lr: float = positive(1e-3)  # thesis: 1e-4
     bc_loss: BCLossKind = BCLossKind.auto
 
 

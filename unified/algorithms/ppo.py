@@ -22,22 +22,23 @@ from torchrl.objectives.value import GAE
 from torchrl.envs.utils import ExplorationType, exploration_type
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, is_discrete, num_actions
+from unified.config import at_least, positive, unit_interval
 from unified.networks import build_network, build_trunk, is_recurrent
 
 
 @dataclass
 class PPOConfig(AlgoConfig):
     name: str = "ppo"
-    lr: float = 2.5e-3
-    steps_per_batch: int = 32
-    epochs: int = 4  # passes over each batch
-    minibatches: int = 4  # minibatches per pass
-    lmbda: float = 0.95  # GAE lambda
-    clip_epsilon: float = 0.2  # ratio clip
-    entropy_coeff: float = 0.0  # entropy bonus weight
-    critic_coeff: float = 0.5  # value loss weight
+    lr: float = positive(2.5e-3)
+    steps_per_batch: int = positive(32)
+    epochs: int = positive(4)  # passes over each batch
+    minibatches: int = positive(4)  # minibatches per pass
+    lmbda: float = unit_interval(0.95)  # GAE lambda
+    clip_epsilon: float = positive(0.2)  # ratio clip
+    entropy_coeff: float = at_least(0, 0.0)  # entropy bonus weight
+    critic_coeff: float = at_least(0, 0.5)  # value loss weight
     normalize_advantage: bool = True  # per minibatch
-    max_grad_norm: float = 0.5
+    max_grad_norm: float = at_least(0, 0.5)
     # actor and critic share the network up to its last hidden layer (or an LSTM's output), each with its own
     # linear output layer (Mnih et al. 2016, Schulman et al. 2017 on Atari): the loss runs the
     # trunk once per minibatch, not twice

@@ -41,8 +41,10 @@ from torchrl.objectives.value.functional import reward2go
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs
 from unified.algorithms.ppo import make_actor, make_collect_policy, make_shared_actor_critic
+from unified.config import at_least, positive
 from unified.errors import UserError
 from unified.networks import build_network, is_recurrent
+from unified.state import tensordict_from_items, tensordict_items
 
 NAN = float("nan")
 
@@ -50,46 +52,46 @@ NAN = float("nan")
 @dataclass
 class ReinforceConfig(AlgoConfig):
     name: str = "reinforce"
-    lr: float = 1e-3
-    steps_per_batch: int = 64  # env steps per env between updates; open episodes wait for the next ones
+    lr: float = positive(1e-3)
+    steps_per_batch: int = positive(64)  # env steps per env between updates; open episodes wait for the next ones
     baseline: bool = True  # subtract a learned V(s) from the return; false: the thesis's plain REINFORCE
     normalize_advantage: bool = True  # standardize the advantages over each update's steps
-    max_carry: int = 4096  # steps per env kept while their episode is open; older ones are dropped (no time limit)
+    max_carry: int = positive(4096)  # steps per env kept while their episode is open; older ones are dropped (no time limit)
     # 0: learn a step only once its episode has ended (the exact Monte Carlo return). H > 0: also once
     # H later steps of its still-open episode are known, at the first update that has them, from the
     # return summed over the later steps known then (H to H + steps_per_batch - 1 of them; the rewards
     # past them are left out: an error of at most gamma^H of the tail; 0.99^460 < 1%). For
     # long episodes (Catch's last ~1500 steps): an update every batch instead of one per episode end.
-    return_horizon: int = 0
+    return_horizon: int = at_least(0, 0)
     # learn only once at least this many steps (all envs together) are learnable; fewer wait for
     # later batches. With return_horizon 0 the episodes end at scattered times, so without it an
     # update may hold a few dozen steps, each update a full Adam step (measured on Driving: when
     # the 8 envs' episodes fell out of step, updates went from one per 2400 frames to one per ~130,
     # and the policy's entropy collapsed within 10k frames; with 2048 it did not, though the policy
     # learned no better)
-    min_learn_steps: int = 0
+    min_learn_steps: int = at_least(0, 0)
     # gradient steps per update, each on its own share of the steps (one pass: each step is still
     # learned once, from advantages computed before the first); feed-forward networks only
-    minibatches: int = 1
-    max_grad_norm: float = 1.0
+    minibatches: int = positive(1)
+    max_grad_norm: float = at_least(0, 1.0)
     # weight of the policy's mean entropy, added to the objective (not in ReinforceLoss, so here):
     # keeps the policy from turning deterministic before it has found the reward (Williams and Peng 1991)
-    entropy_coeff: float = 0.0
+    entropy_coeff: float = at_least(0, 0.0)
     # entropy_anneal_frames > 0: after entropy_anneal_start frames the weight falls linearly from
     # entropy_coeff to entropy_coeff_final over this many frames, then stays there: exploration early,
     # a sharp policy late (Catch windows of 27 need every stream to catch every ball; a constant 0.02
     # kept the policy's entropy at ~0.7, and a weight of 0.01 early on let some seeds collapse)
-    entropy_coeff_final: float = 0.0
-    entropy_anneal_start: int = 0
-    entropy_anneal_frames: int = 0
+    entropy_coeff_final: float = at_least(0, 0.0)
+    entropy_anneal_start: int = at_least(0, 0)
+    entropy_anneal_frames: int = at_least(0, 0)
     # network=lstm: backpropagate through at most this many steps (0: the whole span learned at once);
     # each chunk starts from the recurrent state the collector stored at its first step
-    bptt_steps: int = 0
+    bptt_steps: int = at_least(0, 0)
     # with baseline=true: the baseline is a linear head on the policy's network up to its last hidden
     # layer (or an LSTM's output), so one network is run and trained, not two; policy and value
     # then share one optimizer and one gradient clip, the value loss weighted by critic_coeff
     shared_network: bool = False
-    critic_coeff: float = 0.5
+    critic_coeff: float = at_least(0, 0.5)
 
 
 def monte_carlo_returns(reward: torch.Tensor, done: torch.Tensor, gamma: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -161,10 +163,19 @@ class Reinforce(Algorithm):
         return {"actor": self.actor_optimizer, **({"critic": self.critic_optimizer} if self.critic_optimizer is not None else {})}
 
     def extra_state(self):
-        return {"frames_seen": self.frames_seen}
+        # the open episodes' steps carried to the next update: without them a resumed run learns otherwise
+        carry = None if self.carry is None else {"steps": tensordict_items(self.carry), "shape": list(self.carry.shape),
+                                                 "learned": self.carry_learned.cpu()}
+        return {"frames_seen": self.frames_seen, "carry": carry}
 
     def load_extra_state(self, state):
         self.frames_seen = state.get("frames_seen", 0)
+        carry = state.get("carry")
+        if carry is None:
+            self.carry = self.carry_learned = None
+        else:
+            self.carry = tensordict_from_items(carry["steps"], carry["shape"], self.device)
+            self.carry_learned = carry["learned"].to(self.device)
 
     def entropy_weight(self) -> float:
         """The entropy bonus's weight now: entropy_coeff, annealed linearly to entropy_coeff_final."""

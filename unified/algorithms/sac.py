@@ -21,6 +21,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from unified.algorithms.base import ALGORITHMS, num_actions
 from unified.algorithms.ddpg import ActorCriticConfig, BoundCopies, OffPolicyActorCritic, stacked_q, td0_target, twin_critic_loss
 from unified.algorithms.ppo import make_actor
+from unified.config import at_least, positive, unit_interval
 from unified.networks.critics import make_qvalue
 
 
@@ -76,13 +77,13 @@ class FastSACLoss(BoundCopies, SACLoss):
 @dataclass
 class SACConfig(ActorCriticConfig):
     name: str = "sac"
-    lr: float = 3e-4
-    critic_lr: float = 3e-4
-    tau: float = 0.005
-    batch_size: int = 256
-    critic_action_layer: int = 0  # the paper's critic: observation and action concatenated at the input
-    alpha_init: float = 1.0  # initial entropy temperature
-    alpha_lr: float = 3e-4  # Adam learning rate of log(alpha)
+    lr: float = positive(3e-4)
+    critic_lr: float = positive(3e-4)
+    tau: float = unit_interval(0.005, low_open=True)
+    batch_size: int = positive(256)
+    critic_action_layer: int = at_least(0, 0)  # the paper's critic: observation and action concatenated at the input
+    alpha_init: float = positive(1.0)  # initial entropy temperature
+    alpha_lr: float = positive(3e-4)  # Adam learning rate of log(alpha)
 
 
 @ALGORITHMS.register("sac", config=SACConfig)

@@ -19,6 +19,7 @@ from torchrl.objectives import TD3Loss
 
 from unified.algorithms.base import ALGORITHMS
 from unified.algorithms.ddpg import ActorCriticConfig, BoundCopies, OffPolicyActorCritic, stacked_q, td0_target, twin_critic_loss
+from unified.config import at_least, positive, unit_interval
 from unified.networks.critics import deterministic_action, make_deterministic_actor, make_qvalue
 
 
@@ -72,14 +73,14 @@ class FastTD3Loss(BoundCopies, TD3Loss):
 @dataclass
 class TD3Config(ActorCriticConfig):
     name: str = "td3"
-    lr: float = 1e-3
-    tau: float = 0.005
-    batch_size: int = 256
-    critic_action_layer: int = 0  # the paper's critic: observation and action concatenated at the input
-    exploration_noise: float = 0.1  # std of the Gaussian added to each collected action (action units)
-    policy_noise: float = 0.2  # std of the target policy smoothing noise (action units)
-    noise_clip: float = 0.5  # the smoothing noise is clipped to +-this
-    policy_delay: int = 2  # critic updates per actor and target update
+    lr: float = positive(1e-3)
+    tau: float = unit_interval(0.005, low_open=True)
+    batch_size: int = positive(256)
+    critic_action_layer: int = at_least(0, 0)  # the paper's critic: observation and action concatenated at the input
+    exploration_noise: float = at_least(0, 0.1)  # std of the Gaussian added to each collected action (action units)
+    policy_noise: float = at_least(0, 0.2)  # std of the target policy smoothing noise (action units)
+    noise_clip: float = at_least(0, 0.5)  # the smoothing noise is clipped to +-this
+    policy_delay: int = positive(2)  # critic updates per actor and target update
 
 
 @ALGORITHMS.register("td3", config=TD3Config)

@@ -33,7 +33,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from unified.envs.base import ENVS, EnvConfig
+from unified.config import at_least, finite, positive
+from unified.envs.base import ENVS, EnvConfig, load_numpy_rng_state, numpy_rng_state
 from unified.errors import UserError
 
 PLATFORM_HALF = (2.5, 2.5, 0.25)  # the platform box's half sizes (m)
@@ -83,16 +84,16 @@ QVEL = QPOS + NQ  # qvel: rot_x rate, rot_y rate, ball linear velocity (3, world
 class BallBalanceConfig(EnvConfig):
     name: str = "ballbalance"
     adapter: str = "ballbalance"
-    max_steps: Optional[int] = 1000  # truncation: 1000 steps x 0.1 = the thesis's 100-point maximum
-    max_rate: float = 1.75  # platform tilt rate (rad/s) at |action| = 1 (Unity: 2 degrees per 0.02 s)
-    max_tilt: float = 0.5  # hinge range (rad) on each axis (Unity: quaternion component 0.25, ~0.5 rad)
-    frame_skip: int = 5  # 0.02 s physics steps per action (Unity 3DBall decides every 5: 0.1 s)
-    init_tilt: float = 0.17  # initial platform angles drawn uniformly in +-this (rad; Unity: +-10 degrees)
-    init_offset: float = 1.5  # initial ball offset from the centre, uniform in +-this per axis (m; Unity: 1.5)
-    init_speed: float = 0.5  # initial ball velocity along the platform, uniform in +-this per axis (m/s)
-    step_reward: float = 0.1  # reward of each step the ball stays on the platform
-    fall_reward: float = -1.0  # reward of the step the ball falls (the episode then terminates)
-    render_size: int = 240  # height and width (pixels) of render()'s image
+    max_steps: Optional[int] = positive(1000)  # truncation: 1000 steps x 0.1 = the thesis's 100-point maximum
+    max_rate: float = positive(1.75)  # platform tilt rate (rad/s) at |action| = 1 (Unity: 2 degrees per 0.02 s)
+    max_tilt: float = positive(0.5)  # hinge range (rad) on each axis (Unity: quaternion component 0.25, ~0.5 rad)
+    frame_skip: int = positive(5, high=10_000)  # 0.02 s physics steps per action (Unity 3DBall decides every 5: 0.1 s)
+    init_tilt: float = at_least(0, 0.17)  # initial platform angles drawn uniformly in +-this (rad; Unity: +-10 degrees)
+    init_offset: float = at_least(0, 1.5)  # initial ball offset from the centre, uniform in +-this per axis (m; Unity: 1.5)
+    init_speed: float = at_least(0, 0.5)  # initial ball velocity along the platform, uniform in +-this per axis (m/s)
+    step_reward: float = finite(0.1)  # reward of each step the ball stays on the platform
+    fall_reward: float = finite(-1.0)  # reward of the step the ball falls (the episode then terminates)
+    render_size: int = positive(240, high=8192)  # height and width (pixels) of render()'s image
 
 
 def _rotations(tilt_x: np.ndarray, tilt_y: np.ndarray) -> np.ndarray:
@@ -145,6 +146,22 @@ class BallBalanceEnv(EnvBase):
         # one stream per env: env i's episodes depend on its own seed and actions only, whatever
         # the other envs do (and env 0 of N matches the single env with the same seed)
         self.rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(self.num_envs)]
+
+    def sim_state(self) -> dict:
+        """Every env's MuJoCo state, step counter and generator (unified.envs.base.env_state).
+
+        That is all: each rollout call starts from `self.state` alone (no solver warmstart carries
+        over from the scratch MjData), so there is no hidden MuJoCo state between steps.
+        """
+        return {"state": torch.from_numpy(self.state.copy()), "steps": torch.from_numpy(self.steps.copy()),
+                "rngs": [numpy_rng_state(rng) for rng in self.rngs]}
+
+    def load_sim_state(self, state: dict) -> None:
+        if len(state["rngs"]) != self.num_envs:
+            raise ValueError(f"ballbalance state of {len(state['rngs'])} envs; this env has {self.num_envs}")
+        self.state[...] = state["state"].numpy()
+        self.steps[...] = state["steps"].numpy()
+        self.rngs = [load_numpy_rng_state(rng, saved) for rng, saved in zip(self.rngs, state["rngs"])]
 
     def _reset(self, tensordict: Optional[TensorDictBase]) -> TensorDictBase:
         reset = None if tensordict is None else tensordict.get("_reset", None)

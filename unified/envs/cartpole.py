@@ -21,14 +21,15 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from unified.envs.base import ENVS, EnvConfig
+from unified.config import finite, positive
+from unified.envs.base import ENVS, EnvConfig, load_tensors_state, tensors_state
 
 
 @dataclass
 class CartPoleConfig(EnvConfig):
     adapter: str = "cartpole"
-    max_steps: Optional[int] = 500  # CartPole-v1's limit; the thesis protocol uses 200
-    end_penalty: float = 0.0  # added to the reward of the step that ends an episode (thesis: -50)
+    max_steps: Optional[int] = positive(500)  # CartPole-v1's limit; the thesis protocol uses 200
+    end_penalty: float = finite(0.0)  # added to the reward of the step that ends an episode (thesis: -50)
 
 
 class CartPoleEnv(EnvBase):
@@ -71,6 +72,14 @@ class CartPoleEnv(EnvBase):
 
     def _set_seed(self, seed: Optional[int]) -> None:
         self.rng.manual_seed(int(seed) if seed is not None else torch.seed())
+
+    def sim_state(self) -> dict:
+        """The carts, step counters and generator (unified.envs.base.env_state)."""
+        return {**tensors_state(self, ("_state", "_steps")), "rng": self.rng.get_state()}
+
+    def load_sim_state(self, state: dict) -> None:
+        load_tensors_state(self, state, ("_state", "_steps"))
+        self.rng.set_state(state["rng"])
 
     def _reset(self, tensordict: Optional[TensorDictBase]) -> TensorDictBase:
         reset = None if tensordict is None else tensordict.get("_reset", None)

@@ -29,21 +29,22 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from unified.envs.base import ENVS, EnvConfig
+from unified.config import positive
+from unified.envs.base import ENVS, EnvConfig, load_tensors_state, tensors_state
 from unified.errors import UserError
 
 
 @dataclass
 class CatchConfig(EnvConfig):
     adapter: str = "catch"
-    size: int = 80  # screen width and height in pixels (thesis: 80x80)
-    ball_size: int = 4  # side of the square ball in pixels
-    ball_speed: int = 2  # pixels the ball moves left per step
-    bar_height: int = 16  # length of the agent's bar in pixels
-    bar_width: int = 2  # thickness of the bar, the columns it occupies at the left edge
-    bar_speed: int = 4  # pixels the bar moves per up/down action
-    end_score: int = 25  # an episode ends when the running score reaches +end_score or -end_score
-    max_steps: Optional[int] = None  # no step limit: episodes end on the score (thesis)
+    size: int = positive(80, high=8192)  # screen width and height in pixels (thesis: 80x80)
+    ball_size: int = positive(4, high=8192)  # side of the square ball in pixels
+    ball_speed: int = positive(2, high=8192)  # pixels the ball moves left per step
+    bar_height: int = positive(16, high=8192)  # length of the agent's bar in pixels
+    bar_width: int = positive(2, high=8192)  # thickness of the bar, the columns it occupies at the left edge
+    bar_speed: int = positive(4, high=8192)  # pixels the bar moves per up/down action
+    end_score: int = positive(25)  # an episode ends when the running score reaches +end_score or -end_score
+    max_steps: Optional[int] = positive(None, example=10_000)  # no step limit: episodes end on the score (thesis)
 
 
 class CatchEnv(EnvBase):
@@ -96,6 +97,16 @@ class CatchEnv(EnvBase):
 
     def _set_seed(self, seed: Optional[int]) -> None:
         self.rng.manual_seed(int(seed) if seed is not None else torch.seed())
+
+    STATE = ("ball_x", "ball_y", "bar_y", "score", "arrived", "steps")
+
+    def sim_state(self) -> dict:
+        """Ball, bar, scores, step counters and the generator (unified.envs.base.env_state)."""
+        return {**tensors_state(self, self.STATE), "rng": self.rng.get_state()}
+
+    def load_sim_state(self, state: dict) -> None:
+        load_tensors_state(self, state, self.STATE)
+        self.rng.set_state(state["rng"])
 
     def _random_rows(self) -> torch.Tensor:
         return torch.randint(0, self.size - self.ball_size + 1, (self.num_envs,), generator=self.rng, device=self.device)

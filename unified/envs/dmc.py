@@ -22,13 +22,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; dm_control read
 from dataclasses import dataclass
 from typing import Optional
 
+import mujoco
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase, TransformedEnv
 
-from unified.envs.base import ENVS, EnvConfig
+from unified.config import at_least, positive
+from unified.envs.base import (ENVS, EnvConfig, InexactState, is_stateless, load_mujoco_state, load_object_state, mujoco_state,
+                               object_state)
 from unified.envs.gym import image_transforms
 from unified.errors import UserError
 
@@ -40,10 +43,10 @@ class DMCConfig(EnvConfig):
     domain: str = "cheetah"  # a dm_control suite domain (cartpole, walker, cheetah, ...)
     task: str = "run"  # a task of that domain (suite.ALL_TASKS lists the pairs)
     pixels: bool = False  # observe camera frames instead of the flattened state
-    image_size: int = 84  # pixels: height and width of the rendered frame
+    image_size: int = positive(84, high=8192)  # pixels: height and width of the rendered frame
     grayscale: bool = True  # pixels: one luminance channel; false keeps 3 (RGB)
-    camera: int = 0  # pixels: the camera id to render (quadruped's usual view is 2)
-    action_repeat: int = 1  # env steps per action, rewards summed (pixel agents often use 2-8)
+    camera: int = at_least(0, 0, high=1024)  # pixels: the camera id to render (quadruped's usual view is 2)
+    action_repeat: int = positive(1, high=10_000)  # env steps per action, rewards summed (pixel agents often use 2-8)
     render_shadows: bool = False  # pixels: keep shadows and reflections (~8x slower with software GL)
 
 
@@ -140,6 +143,40 @@ class DMControlBatch(EnvBase):
              "done": flag(terminated | truncated), "terminated": flag(terminated), "truncated": flag(truncated)},
             batch_size=self.batch_size, device=self.device,
         )
+
+    # ------------------------------------------------------------------ exact resume
+    def sim_state(self) -> dict:
+        """Each copy's MuJoCo state (with the model arrays tasks move, such as reacher's target),
+        its step count and the task's attributes with its RandomState (unified.envs.base.env_state)."""
+        copies = []
+        for i, env in enumerate(self.envs):
+            where = f"dm_control {self.cfg.domain}-{self.cfg.task} copy {i}"
+            copy = {"physics": mujoco_state(env.physics.model.ptr, env.physics.data.ptr)}
+            for key, obj, skip in (("environment", env, ("_physics", "_task")), ("task", env.task, ())):
+                copy[key], objects = object_state(obj, skip)
+                unsaved = [name for name, value in objects.items() if not is_stateless(value)]
+                if unsaved:
+                    raise InexactState(f"{where}: {type(obj).__name__}.{unsaved[0]} is a {type(objects[unsaved[0]]).__qualname__}, "
+                                       "whose state cannot be saved")
+            copies.append(copy)
+        return {"steps": torch.from_numpy(self.steps.copy()), "obs": None if self._obs is None else torch.from_numpy(self._obs.copy()),
+                "copies": copies}
+
+    def load_sim_state(self, state: dict) -> None:
+        if len(state["copies"]) != self.num_envs:
+            raise ValueError(f"dm_control state of {len(state['copies'])} copies; this env has {self.num_envs}")
+        for env, copy in zip(self.envs, state["copies"]):
+            load_object_state(env, copy["environment"])
+            load_object_state(env.task, copy["task"])
+            physics = env.physics
+            load_mujoco_state(physics.model.ptr, physics.data.ptr, copy["physics"])
+            contexts = getattr(physics, "_contexts", None)
+            if contexts is not None and physics.model.nhfield:  # a redrawn terrain (quadruped escape) goes to the GPU too
+                with contexts.gl.make_current() as ctx:
+                    for i in range(physics.model.nhfield):
+                        ctx.call(mujoco.mjr_uploadHField, physics.model.ptr, contexts.mujoco.ptr, i)
+        self.steps[...] = state["steps"].numpy()
+        self._obs = None if state["obs"] is None else state["obs"].numpy().copy()
 
     def render(self, env_index: int = 0, size: int = 240) -> np.ndarray:
         """An RGB image [size, size, 3] uint8 of copy `env_index` (for videos and replays)."""

@@ -49,37 +49,38 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from unified.envs.base import ENVS, EnvConfig
+from unified.config import at_least, finite, positive
+from unified.envs.base import ENVS, EnvConfig, load_numpy_rng_state, load_tensors_state, numpy_rng_state, tensors_state
 from unified.errors import UserError
 
 
 @dataclass
 class DrivingConfig(EnvConfig):
     adapter: str = "driving"
-    max_steps: Optional[int] = 300  # time limit (truncated); the fastest run needs about 115 steps
-    street_length: float = 120.0  # metres from the start to the goal line
-    lane_width: float = 3.5  # width of each of the two lanes (m)
-    sidewalk_width: float = 2.5  # width of each sidewalk (m); building walls stand beyond
-    num_obstacles: int = 4  # parked cars placed at random along the street
-    max_speed: float = 12.0  # top speed (m/s)
-    accel: float = 4.0  # speed gained per second while accelerating (m/s^2)
-    brake: float = 8.0  # speed lost per second while braking (m/s^2)
-    drag: float = 0.5  # speed lost per second while turning, as if coasting (m/s^2)
-    turn_radius: float = 8.0  # radius of the circle driven while turning (m)
-    dt: float = 0.1  # simulated seconds per step
-    view_length: float = 28.0  # metres of street the 84x84 frame shows along the street
-    view_width: float = 14.0  # metres the frame shows across the street (street and sidewalks: 12 m)
-    crash_impulse: float = 4.0  # a collision impulse (m/s of speed lost) above this ends the episode
-    progress_weight: float = 1.0  # reward per metre advanced towards the goal
-    speed_weight: float = 0.05  # reward per m/s of speed, every step
+    max_steps: Optional[int] = positive(300)  # time limit (truncated); the fastest run needs about 115 steps
+    street_length: float = positive(120.0)  # metres from the start to the goal line
+    lane_width: float = positive(3.5)  # width of each of the two lanes (m)
+    sidewalk_width: float = at_least(0, 2.5)  # width of each sidewalk (m); building walls stand beyond
+    num_obstacles: int = at_least(0, 4, high=10_000)  # parked cars placed at random along the street
+    max_speed: float = positive(12.0)  # top speed (m/s)
+    accel: float = positive(4.0)  # speed gained per second while accelerating (m/s^2)
+    brake: float = positive(8.0)  # speed lost per second while braking (m/s^2)
+    drag: float = at_least(0, 0.5)  # speed lost per second while turning, as if coasting (m/s^2)
+    turn_radius: float = positive(8.0)  # radius of the circle driven while turning (m)
+    dt: float = positive(0.1)  # simulated seconds per step
+    view_length: float = positive(28.0)  # metres of street the 84x84 frame shows along the street
+    view_width: float = positive(14.0)  # metres the frame shows across the street (street and sidewalks: 12 m)
+    crash_impulse: float = at_least(0, 4.0)  # a collision impulse (m/s of speed lost) above this ends the episode
+    progress_weight: float = at_least(0, 1.0)  # reward per metre advanced towards the goal
+    speed_weight: float = at_least(0, 0.05)  # reward per m/s of speed, every step
     # Penalty per unit of collision impulse (m/s of speed lost). At 1.0 a crash cost less than the
     # metres driven before it, so a policy that only accelerated and crashed into the first parked
     # car, episode after episode, scored ~1050 per 1000-step window (above any learned policy the
     # thesis reports); at 10 a crash at speed costs more than the run-up earned.
-    collision_weight: float = 10.0
-    sidewalk_weight: float = 1.0  # penalty per step with the whole car on a sidewalk
-    opposite_weight: float = 0.5  # penalty per step with the whole car in the opposite lane
-    goal_reward: float = 20.0  # bonus on reaching the goal line
+    collision_weight: float = at_least(0, 10.0)
+    sidewalk_weight: float = at_least(0, 1.0)  # penalty per step with the whole car on a sidewalk
+    opposite_weight: float = at_least(0, 0.5)  # penalty per step with the whole car in the opposite lane
+    goal_reward: float = finite(20.0)  # bonus on reaching the goal line
 
 
 # Class ids of the rasterised scene, and their grey level (observation) and colour (render).
@@ -157,6 +158,11 @@ class DrivingEnv(EnvBase):
         self.spaces: list[Optional[pymunk.Space]] = [None] * num_envs
         self.bodies: list[Optional[pymunk.Body]] = [None] * num_envs
         self.np_rng = np.random.default_rng()
+        # What rebuilds each env's pymunk Space exactly (sim_state): the parked cars as drawn (float64),
+        # and every command since the reset, rows (op, a, b, c, d): op 0 steps with velocity (a, b)
+        # and yaw rate c, op 1 is place_car(x=a, y=b, heading=c, speed=d).
+        self._layouts = np.zeros((num_envs, k, 2))
+        self._history: list[list[tuple[float, ...]]] = [[] for _ in range(num_envs)]
 
     # ------------------------------------------------------------------ layout
     def _set_seed(self, seed: Optional[int]) -> None:
@@ -222,6 +228,7 @@ class DrivingEnv(EnvBase):
         obstacles = self._random_obstacles(len(envs))
         for j, i in enumerate(envs.tolist()):
             self.spaces[i], self.bodies[i] = self._build_space(obstacles[j])
+            self._layouts[i], self._history[i] = obstacles[j], []
         envs = envs.to(self.device)
         self.obstacles[envs] = torch.as_tensor(obstacles, dtype=torch.float32, device=self.device)
         self._draw_layouts(envs)
@@ -245,20 +252,12 @@ class DrivingEnv(EnvBase):
         commands = torch.stack([speed * torch.cos(heading), speed * torch.sin(heading), yaw_rate], -1).tolist()
 
         # --- physics, one pymunk Space per env ---
-        h = cfg.dt / self.substeps
-        state, impulse = [], [0.0]
-
-        def add(arbiter: pymunk.Arbiter) -> None:
-            impulse[0] += arbiter.total_impulse.length
-
-        for body, space, (vx, vy, w) in zip(self.bodies, self.spaces, commands):
-            body.velocity, body.angular_velocity = (vx, vy), w
-            impulse[0] = 0.0
-            for _ in range(self.substeps):
-                space.step(h)
-                body.each_arbiter(add)
+        state = []
+        for body, space, history, (vx, vy, w) in zip(self.bodies, self.spaces, self._history, commands):
+            impulse = self._advance(body, space, vx, vy, w)
+            history.append((0.0, vx, vy, w, 0.0))
             (x, y), (bvx, bvy) = body.position, body.velocity
-            state.append((x, y, body.angle, bvx, bvy, impulse[0]))
+            state.append((x, y, body.angle, bvx, bvy, impulse))
         state = torch.tensor(state, dtype=torch.float32, device=self.device)
         x_before = self.pose[:, 0]
         self.pose = state[:, :3]
@@ -268,6 +267,20 @@ class DrivingEnv(EnvBase):
         self.impulse = state[:, 5]
         self.steps = self.steps + 1
         return self._outcome(progress=self.pose[:, 0] - x_before)
+
+    def _advance(self, body: pymunk.Body, space: pymunk.Space, vx: float, vy: float, w: float) -> float:
+        """One env step of one Space with the car driven at (vx, vy, w); returns the contact impulse."""
+        body.velocity, body.angular_velocity = (vx, vy), w
+        impulse = [0.0]
+
+        def add(arbiter: pymunk.Arbiter) -> None:
+            impulse[0] += arbiter.total_impulse.length
+
+        h = self.cfg.dt / self.substeps
+        for _ in range(self.substeps):
+            space.step(h)
+            body.each_arbiter(add)
+        return impulse[0]
 
     def _corners_y(self) -> torch.Tensor:
         """[N, 4] lateral positions of the car's corners."""
@@ -303,12 +316,58 @@ class DrivingEnv(EnvBase):
 
     def place_car(self, env_index: int, x: float, y: float, heading: float = 0.0, speed: float = 0.0) -> None:
         """Puts env `env_index`'s car at (x, y) with this heading and forward speed (for tests)."""
-        body = self.bodies[env_index]
-        body.position, body.angle = (x, y), heading
-        body.velocity, body.angular_velocity = (speed * math.cos(heading), speed * math.sin(heading)), 0.0
-        self.spaces[env_index].reindex_shapes_for_body(body)
+        self._place(self.bodies[env_index], self.spaces[env_index], x, y, heading, speed)
+        self._history[env_index].append((1.0, x, y, heading, speed))
         self.pose[env_index] = torch.tensor([x, y, heading], device=self.device)
         self.speed[env_index] = speed
+
+    @staticmethod
+    def _place(body: pymunk.Body, space: pymunk.Space, x: float, y: float, heading: float, speed: float) -> None:
+        body.position, body.angle = (x, y), heading
+        body.velocity, body.angular_velocity = (speed * math.cos(heading), speed * math.sin(heading)), 0.0
+        space.reindex_shapes_for_body(body)
+
+    # ------------------------------------------------------------------ exact resume
+    STATE = ("obstacles", "pose", "speed", "impulse", "sidewalk", "opposite", "steps")
+
+    def sim_state(self) -> dict:
+        """The batched tensors, the generator, and what rebuilds each pymunk Space (see env_state in base.py).
+
+        A Space keeps more than its bodies' poses: the contacts of its last steps with their
+        accumulated impulses (the solver's warm start), timestamps and its last time step. Rather
+        than reach into that, each Space is rebuilt as it was made, from the episode's parked cars,
+        and its episode's commands are replayed: the same operations give the same floats.
+        """
+        bodies = [None if car is None else [*car.position, car.angle, *car.velocity, car.angular_velocity] for car in self.bodies]
+        return {**tensors_state(self, self.STATE), "rng": numpy_rng_state(self.np_rng),
+                "layouts": torch.from_numpy(self._layouts.copy()),
+                "history": [None if body is None else torch.tensor(ops, dtype=torch.float64).reshape(-1, 5)
+                            for body, ops in zip(self.bodies, self._history)],
+                "bodies": bodies}
+
+    def load_sim_state(self, state: dict) -> None:
+        if len(state["history"]) != self.num_envs:
+            raise ValueError(f"driving state of {len(state['history'])} envs; this env has {self.num_envs}")
+        load_tensors_state(self, state, self.STATE)
+        self.np_rng = load_numpy_rng_state(self.np_rng, state["rng"])
+        self._layouts[...] = state["layouts"].numpy()
+        self._draw_layouts(torch.arange(self.num_envs, device=self.device))  # from the float32 obstacles, as at reset
+        for i, (ops, saved) in enumerate(zip(state["history"], state["bodies"])):
+            if ops is None:  # never reset
+                self.spaces[i] = self.bodies[i] = None
+                self._history[i] = []
+                continue
+            space, body = self._build_space(self._layouts[i])
+            self._history[i] = [tuple(row) for row in ops.tolist()]
+            for op, a, b, c, d in self._history[i]:
+                if op == 0.0:
+                    self._advance(body, space, a, b, c)
+                else:
+                    self._place(body, space, a, b, c, d)
+            self.spaces[i], self.bodies[i] = space, body
+            replayed = [*body.position, body.angle, *body.velocity, body.angular_velocity]
+            if replayed != saved:
+                raise RuntimeError(f"driving env {i}: replaying its episode gave the car {replayed}, not the saved {saved}")
 
     # ------------------------------------------------------------------ rendering
     def _view(self, strips: torch.Tensor, car_value: int, envs: slice = slice(None)) -> torch.Tensor:

@@ -24,6 +24,7 @@ from functools import partial
 from typing import Any, Callable, Optional, Sequence
 
 import gymnasium
+import numpy as np
 import torch
 import torch.nn.functional as F
 from gymnasium.wrappers import AddRenderObservation
@@ -33,7 +34,9 @@ from torchrl.envs import Compose, DoubleToFloat, EnvBase, GrayScale, GymWrapper,
 from torchrl.envs.transforms.transforms import _apply_to_composite
 from torchrl.envs.transforms.utils import _set_missing_tolerance
 
-from unified.envs.base import ENVS, EnvConfig
+from unified.config import positive
+from unified.envs.base import (ENVS, EnvConfig, InexactState, decode, encode, is_stateless, load_mujoco_state, load_object_state,
+                               mujoco_state, object_state, register_state_handler)
 from unified.errors import UserError
 
 # entry-point packages whose envs take `width`/`height` render arguments (MujocoEnv, MujocoRobotEnv)
@@ -47,7 +50,7 @@ class GymConfig(EnvConfig):
     id: str = "CartPole-v1"  # any registered gymnasium id
     kwargs: dict[str, Any] = field(default_factory=dict)  # passed to gymnasium.make
     pixels: bool = False  # observe rendered frames (render_mode="rgb_array") instead of the state
-    image_size: int = 84  # pixels: height and width of the observed image
+    image_size: int = positive(84, high=8192)  # pixels: height and width of the observed image
     grayscale: bool = True  # pixels: one luminance channel; false keeps 3 (RGB)
     render_shadows: bool = False  # pixels, MuJoCo envs: keep shadows and reflections (~8x slower frames)
 
@@ -161,3 +164,98 @@ def build_gym(cfg: GymConfig, num_envs: int, device: torch.device) -> EnvBase:
     wrappers.append(partial(AddRenderObservation, render_only=True))
     env = wrap_vector_env(make_vector_env(cfg.id, num_envs, kwargs, cfg.max_steps, wrappers=wrappers), device)
     return TransformedEnv(env, image_transforms(cfg.image_size, cfg.grayscale), auto_unwrap=True)
+
+
+# ------------------------------------------------------------------ exact resume (unified.envs.base.env_state)
+# modules whose objects, found as attributes of a gymnasium env, hold no simulation state: spaces,
+# specs, a maze's fixed layout, MuJoCo name tables
+STATELESS_MODULES = ("gymnasium.spaces", "gymnasium.envs.registration", "gymnasium_robotics.envs.maze.maze",
+                     "gymnasium_robotics.utils.mujoco_utils", "pygame")
+
+
+def _layers(env: gymnasium.Env) -> list[gymnasium.Env]:
+    """A sub-env's wrappers, outermost first, then the env they wrap."""
+    layers = [env]
+    while isinstance(layers[-1], gymnasium.Wrapper):
+        layers.append(layers[-1].env)
+    return layers
+
+
+def _gym_object_state(obj, where: str, skip=()) -> dict:
+    """One gymnasium env, wrapper or vector env: its plain attributes (arrays, counters, np_random),
+    its MuJoCo simulation, and the envs it holds (PointMaze's point_env)."""
+    import mujoco
+
+    attrs, objects = object_state(obj, skip)
+    state = {"type": type(obj).__name__, "attrs": attrs, "nested": {}}
+    if isinstance(objects.get("model"), mujoco.MjModel) and isinstance(objects.get("data"), mujoco.MjData):
+        state["mujoco"] = mujoco_state(objects.pop("model"), objects.pop("data"))
+    for name, value in objects.items():
+        if isinstance(value, gymnasium.Env):
+            state["nested"][name] = _gym_object_state(value, f"{where}.{name}")
+        elif type(value).__name__ == "MujocoRenderer" and type(value).__module__.startswith("gymnasium.envs.mujoco"):
+            state.setdefault("renderers", {})[name] = _renderer_state(value)
+        elif not (is_stateless(value) or type(value).__module__.startswith(STATELESS_MODULES)):
+            raise InexactState(f"{where}.{name} is a {type(value).__module__}.{type(value).__qualname__}, "
+                               "whose state cannot be saved")
+    return state
+
+
+def _load_gym_object_state(obj, state: dict) -> None:
+    if type(obj).__name__ != state["type"]:
+        raise ValueError(f"env state of a {state['type']}; this env has a {type(obj).__name__} there")
+    load_object_state(obj, state["attrs"])
+    for name, nested in state["nested"].items():
+        _load_gym_object_state(getattr(obj, name), nested)
+    for name, renderer in state.get("renderers", {}).items():
+        _load_renderer_state(getattr(obj, name), renderer)
+    if "mujoco" in state:  # last: arrays viewing the MjData then read the restored values
+        load_mujoco_state(obj.model, obj.data, state["mujoco"])
+
+
+def _renderer_state(renderer) -> dict:
+    """Each viewer's camera: a free camera looks at where the bodies were when it was first made."""
+    return {mode: {name: encode(getattr(viewer.cam, name)) for name in dir(viewer.cam)
+                   if not name.startswith("_") and isinstance(getattr(viewer.cam, name), (int, float, np.ndarray))}
+            for mode, viewer in renderer._viewers.items()}
+
+
+def _load_renderer_state(renderer, state: dict) -> None:
+    for mode, camera in state.items():
+        cam = renderer._get_viewer(mode).cam  # made now if this env has not rendered yet
+        for name, value in camera.items():
+            if isinstance(getattr(cam, name), np.ndarray):
+                getattr(cam, name)[...] = decode(value)
+            else:
+                setattr(cam, name, decode(value))
+
+
+def _gym_wrapper_state(env: GymWrapper) -> dict:
+    """The sync vector env's bookkeeping, then every copy's wrappers (TimeLimit's step count, ...)
+    and env (classic-control `state`, MuJoCo simulation, np_random)."""
+    vec = env._env
+    if not isinstance(vec, gymnasium.vector.SyncVectorEnv):
+        raise InexactState(f"a {type(vec).__name__} runs its envs where their state cannot be read")
+    copies = [[_gym_object_state(layer, f"{_env_id(sub)} copy {i} {type(layer).__name__}", skip=("env",)) for layer in _layers(sub)]
+              for i, sub in enumerate(vec.envs)]
+    return {"vector": _gym_object_state(vec, f"{vec}", skip=("envs", "env_fns")), "envs": copies}
+
+
+def _load_gym_wrapper_state(env: GymWrapper, state: dict) -> None:
+    vec = env._env
+    if len(state["envs"]) != vec.num_envs:
+        raise ValueError(f"env state of {len(state['envs'])} gymnasium envs; this env has {vec.num_envs}")
+    _load_gym_object_state(vec, state["vector"])
+    for sub, saved in zip(vec.envs, state["envs"]):
+        layers = _layers(sub)
+        if len(layers) != len(saved):
+            raise ValueError(f"env state of {[s['type'] for s in saved]}; this env has {[type(l).__name__ for l in layers]}")
+        for layer, layer_state in zip(layers, saved):
+            _load_gym_object_state(layer, layer_state)
+
+
+def _env_id(env: gymnasium.Env) -> str:
+    return env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+
+
+register_state_handler(GymWrapper, _gym_wrapper_state, _load_gym_wrapper_state)

@@ -4,10 +4,12 @@ metrics.csv (training-stream windows), eval.csv (evaluation windows), updates.cs
 from __future__ import annotations
 
 import csv
+import os
 from pathlib import Path
 
 from unified.loggers.base import Logger
 from unified.metrics import Window
+from unified.validation import disk_full_error, is_disk_full
 
 COLUMNS = {"train": ["window", "frames", "seconds", "reward"], "eval": ["window", "frames", "seconds", "reward", "episode_return"]}
 FILES = {"train": "metrics.csv", "eval": "eval.csv"}
@@ -16,7 +18,11 @@ FILES = {"train": "metrics.csv", "eval": "eval.csv"}
 class _CSVFile:
     """One CSV file, flushed per row, whose rows can be counted and cut. Its header is fixed
     (`columns`) or grows with the keys it is given (updates.csv: an off-policy algorithm logs its
-    losses only once learning starts): a new key rewrites the file once with the wider header."""
+    losses only once learning starts): a new key rewrites the file once with the wider header.
+
+    A full disk never leaves the file half-written: the header and every rewrite go through a
+    temporary file and a rename, and a row that does not fit is cut off again, so the file keeps its
+    header and whole rows only; the write then raises DiskFullError (one line, naming the file)."""
 
     def __init__(self, path: Path, columns: list[str] | None = None):
         self.path, self.columns, self.rows = path, columns, 0
@@ -25,11 +31,10 @@ class _CSVFile:
         self._writer = None
 
     def _open(self):
-        new = not self.path.exists() or self.path.stat().st_size == 0
+        if not self.path.exists() or self.path.stat().st_size == 0:
+            self._replace_with(lambda fh: csv.DictWriter(fh, fieldnames=self.columns).writeheader())
         self._fh = open(self.path, "a", newline="")
         self._writer = csv.DictWriter(self._fh, fieldnames=self.columns, extrasaction="ignore")
-        if new:
-            self._writer.writeheader()
 
     def ensure_header(self) -> None:
         if self._writer is None:
@@ -42,36 +47,74 @@ class _CSVFile:
             self._open()
         if self.growing and not set(row) <= set(self.columns):
             self._widen([key for key in row if key not in self.columns])
-        self._writer.writerow(row)
-        self._fh.flush()
+        size = os.fstat(self._fh.fileno()).st_size  # whole rows only: every row is flushed
+        try:
+            self._writer.writerow(row)
+            self._fh.flush()
+        except OSError as err:
+            self._cut(size)
+            raise self._error(err) from None
         self.rows += 1
+
+    def _cut(self, size: int) -> None:
+        """After a failed write: drops the buffered rest of the row and whatever part reached the file."""
+        fh, self._fh, self._writer = self._fh, None, None
+        try:
+            fh.close()  # may flush more of the row, or fail again: cut below either way
+        except OSError:
+            pass
+        try:
+            os.truncate(self.path, size)
+        except OSError:
+            pass
+
+    def _error(self, err: OSError) -> Exception:
+        return disk_full_error(self.path.parent, str(self.path)) if is_disk_full(err) else err
+
+    def _replace_with(self, write) -> None:
+        """Writes the whole file anew through `write(fh)` into a temporary file, then renames it over
+        the old one: a failure leaves the old file as it was."""
+        tmp = self.path.with_name(f".{self.path.name}.tmp")
+        try:
+            with open(tmp, "w", newline="") as fh:
+                write(fh)
+        except OSError as err:
+            tmp.unlink(missing_ok=True)
+            raise self._error(err) from None
+        tmp.replace(self.path)
 
     def _widen(self, new_columns: list[str]) -> None:
         self.close()
         with open(self.path, newline="") as fh:
             old = list(csv.DictReader(fh))
-        self.columns = [*self.columns, *new_columns]
-        tmp = self.path.with_suffix(".csv.tmp")
-        with open(tmp, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=self.columns)
+        columns = [*self.columns, *new_columns]
+
+        def write(fh):
+            writer = csv.DictWriter(fh, fieldnames=columns)
             writer.writeheader()
             writer.writerows(old)
-        tmp.replace(self.path)
+
+        self._replace_with(write)
+        self.columns = columns
         self._open()
 
     def truncate(self, rows: int) -> None:
+        self.close()  # the file is replaced below: the next row opens the new one
         if not self.path.exists():
             return
         lines = self.path.read_text().splitlines(keepends=True)
         if lines:
             self.columns = next(csv.reader([lines[0]]))
-        self.path.write_text("".join(lines[: rows + 1]))
+        self._replace_with(lambda fh: fh.write("".join(lines[: rows + 1])))
         self.rows = max(0, min(rows, len(lines) - 1))
 
     def close(self) -> None:
         if self._fh is not None:
-            self._fh.close()
-            self._fh, self._writer = None, None
+            fh, self._fh, self._writer = self._fh, None, None
+            try:
+                fh.close()
+            except OSError as err:
+                raise self._error(err) from None
 
 
 class CSVLogger(Logger):

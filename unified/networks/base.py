@@ -7,11 +7,12 @@ specs at build time, never from yaml.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from omegaconf import MISSING
 from torch import nn
 
+from unified.config import positive
 from unified.registry import Registry
 
 NETWORKS: Registry[type] = Registry("network")
@@ -22,7 +23,7 @@ ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 @dataclass
 class NetworkConfig:
     name: str = MISSING  # the option's name (a key of NETWORKS)
-    hidden: list[int] = field(default_factory=lambda: [64, 64])  # widths of the fully connected layers
+    hidden: list[int] = positive(factory=lambda: [64, 64], high=65536)  # widths of the fully connected layers
     activation: str = "tanh"  # tanh | relu | elu
 
 

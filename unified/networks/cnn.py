@@ -13,13 +13,14 @@ replay buffers keep the compact uint8 form) or float already in [0, 1].
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import MLP
 
+from unified.config import positive
 from unified.networks.base import NETWORKS, NetworkConfig, activation_class
 
 # (out channels, kernel, stride) of each conv layer, each followed by a ReLU
@@ -32,10 +33,10 @@ ENCODERS = {
 @dataclass
 class CNNConfig(NetworkConfig):
     name: str = "cnn"
-    hidden: list[int] = field(default_factory=lambda: [512])
+    hidden: list[int] = positive(factory=lambda: [512], high=65536)
     activation: str = "relu"
     encoder: str = "nature"  # nature (Mnih et al. 2015) | nips (Mnih et al. 2013: 2 convs, ~1/3 of the cost)
-    downsample: int = 1  # average-pool each frame by this factor before the convs (1: full resolution)
+    downsample: int = positive(1, high=1024)  # average-pool each frame by this factor before the convs (1: full resolution)
 
 
 class FramePool(nn.Module):

@@ -17,6 +17,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.modules import LSTMModule, MLP
 
+from unified.config import positive
 from unified.networks.base import NETWORKS, NetworkConfig, activation_class
 from unified.networks.cnn import make_encoder
 
@@ -24,10 +25,10 @@ from unified.networks.cnn import make_encoder
 @dataclass
 class LSTMConfig(NetworkConfig):
     name: str = "lstm"
-    hidden_size: int = 128  # LSTM units
-    num_layers: int = 1  # stacked LSTM layers
+    hidden_size: int = positive(128, high=65536)  # LSTM units
+    num_layers: int = positive(1, high=64)  # stacked LSTM layers
     encoder: str = "nature"  # image observations: the conv stack before the LSTM (as network=cnn's)
-    downsample: int = 1  # image observations: average-pool each frame by this factor first (as network=cnn's)
+    downsample: int = positive(1, high=1024)  # image observations: average-pool each frame by this factor first (as network=cnn's)
 
 
 class StepLSTMModule(LSTMModule):
