@@ -17,11 +17,11 @@ $(STAMP): pyproject.toml
 run: setup  ## the main job: PPO on the thesis's CartPole, printing the thesis's results table
 	$(BIN)/unified-run experiment=cartpole_seed_ppo
 
-test: setup  ## the whole suite (CI runs this)
-	$(BIN)/pytest
+test: setup  ## the whole suite (CI runs this), one worker per core
+	$(BIN)/pytest -n auto
 
 test-fast: setup  ## everything but the learning tests
-	$(BIN)/pytest -m "not learning"
+	$(BIN)/pytest -n auto -m "not learning"
 
 bench: setup  ## thesis Table 5 protocol: our PPO and DQN on seed-protocol CartPole (5 seeds)
 	$(BIN)/python scripts/bench_cartpole.py

@@ -40,6 +40,29 @@ def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.Completed
     return subprocess.run([UNIFIED_RUN, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
+def run_main(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """`unified-run ARGS` in this process: the CLI's own main() (Hydra, the one-line errors, the exit
+    status), without a new interpreter's seconds of imports. run_cli is the real process."""
+    import contextlib
+    import io
+
+    from unified import cli
+
+    out, err, code = io.StringIO(), io.StringIO(), 0
+    argv, here = sys.argv, os.getcwd()
+    sys.argv = ["unified-run", *args]
+    os.chdir(cwd)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            cli.main()
+    except SystemExit as exit_:
+        code = exit_.code if isinstance(exit_.code, int) else (0 if exit_.code is None else 1)
+    finally:
+        sys.argv = argv
+        os.chdir(here)
+    return subprocess.CompletedProcess(["unified-run", *args], code, out.getvalue(), err.getvalue())
+
+
 def step_envs(env, *actions: int):
     """One step of every env of a native batched env with these actions: (reward, terminated,
     truncated, observation) of the step, each without the trailing singleton dim."""

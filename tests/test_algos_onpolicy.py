@@ -13,6 +13,7 @@ from torchrl.data import Categorical
 from conftest import TINY, compose_config, run_config
 from unified.algorithms.reinforce import Reinforce, monte_carlo_returns
 from unified.errors import UserError
+from unified.validation import validate
 
 STOP_AT_475 = ["train.stop_at_target=eval", "checkpoint.every=1000000", "progress=none", "seed=0"]
 
@@ -115,7 +116,7 @@ def test_reinforce_entropy_weight_anneals_linearly_per_frame_and_resumes():
     resumed.load_extra_state(algo.extra_state())
     assert resumed.entropy_weight() == pytest.approx(0.004)
     with pytest.raises(UserError, match="entropy_anneal_frames"):
-        Reinforce(compose_config(["algo=reinforce", "algo.entropy_anneal_frames=-1"]).algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+        validate(compose_config(["algo=reinforce", "algo.entropy_anneal_frames=-1"]))
 
 
 def test_policy_entropy_of_a_tanh_normal_policy_is_a_sample_estimate():

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from conftest import TINY, UNIFIED_RUN, run_cli
+from conftest import TINY, UNIFIED_RUN, run_cli, run_main
 
 
 def run_dirs(root: Path) -> list[Path]:
@@ -87,7 +87,7 @@ BAD_INPUTS = [
 
 @pytest.mark.parametrize("args,expected", BAD_INPUTS, ids=[" ".join(a) for a, _ in BAD_INPUTS])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, expected):
-    result = run_cli(*args, "train.frames=256" if not any(a.startswith("train.frames") for a in args) else "progress=none", cwd=tmp_path)
+    result = run_main(*args, "train.frames=256" if not any(a.startswith("train.frames") for a in args) else "progress=none", cwd=tmp_path)
     assert result.returncode == 2, (result.stdout, result.stderr)
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, result.stderr
@@ -97,22 +97,22 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, expected):
 
 
 def test_checkpoint_of_another_algo_and_corrupt_checkpoint(tmp_path):
-    ok = run_cli("env=cartpole", *TINY, "hydra.run.dir=first", cwd=tmp_path)
+    ok = run_main("env=cartpole", *TINY, "hydra.run.dir=first", cwd=tmp_path)
     assert ok.returncode == 0, ok.stderr
-    other = run_cli("env=cartpole", "algo=dqn", "mode=eval", "checkpoint.load=first", *TINY, cwd=tmp_path)
+    other = run_main("env=cartpole", "algo=dqn", "mode=eval", "checkpoint.load=first", *TINY, cwd=tmp_path)
     assert other.returncode == 2 and "algo=ppo" in other.stderr and len(other.stderr.strip().splitlines()) == 1
     latest = (tmp_path / "first" / "checkpoints" / "latest").read_text().strip()
     state = tmp_path / "first" / "checkpoints" / latest / "state.pt"
     state.write_bytes(state.read_bytes()[:100])  # truncated
-    corrupt = run_cli("env=cartpole", "mode=eval", "checkpoint.load=first", *TINY, cwd=tmp_path)
+    corrupt = run_main("env=cartpole", "mode=eval", "checkpoint.load=first", *TINY, cwd=tmp_path)
     assert corrupt.returncode == 2 and "corrupt" in corrupt.stderr and "Traceback" not in corrupt.stderr
 
 
 def test_an_earlier_run_folder_is_never_overwritten(tmp_path):
-    first = run_cli("env=cartpole", *TINY, "hydra.run.dir=same", cwd=tmp_path)
+    first = run_main("env=cartpole", *TINY, "hydra.run.dir=same", cwd=tmp_path)
     assert first.returncode == 0
     before = {p: p.read_bytes() for p in (tmp_path / "same").rglob("*") if p.is_file()}
-    again = run_cli("env=cartpole", *TINY, "seed=3", "hydra.run.dir=same", cwd=tmp_path)
+    again = run_main("env=cartpole", *TINY, "seed=3", "hydra.run.dir=same", cwd=tmp_path)
     assert again.returncode == 2 and "already holds a run" in again.stderr
     after = {p: p.read_bytes() for p in (tmp_path / "same").rglob("*") if p.is_file()}
     assert before == after
@@ -148,7 +148,7 @@ def test_sigkilled_run_resumes_exactly(tmp_path):
 
 
 def test_resume_with_another_config_is_refused(tmp_path):
-    first = run_cli("env=cartpole", *TINY, "hydra.run.dir=run", cwd=tmp_path)
+    first = run_main("env=cartpole", *TINY, "hydra.run.dir=run", cwd=tmp_path)
     assert first.returncode == 0
-    other = run_cli("env=cartpole", *TINY, "algo.lr=0.5", "resume=true", "hydra.run.dir=run", cwd=tmp_path)
+    other = run_main("env=cartpole", *TINY, "algo.lr=0.5", "resume=true", "hydra.run.dir=run", cwd=tmp_path)
     assert other.returncode == 2 and "algo.lr" in other.stderr

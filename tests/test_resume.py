@@ -130,8 +130,10 @@ MAIN = {
 }
 
 
-@pytest.mark.parametrize("kill", list(KILLS))
-@pytest.mark.parametrize("name", list(MAIN))
+# PPO at every kill point; the others where their own state matters most (a buffer, a write, the end)
+@pytest.mark.parametrize("name,kill", [("ppo", kill) for kill in KILLS] +
+                         [(name, kill) for name in MAIN if name != "ppo"
+                          for kill in ("between_checkpoints", "in_a_checkpoint_write", "after_the_last_checkpoint")])
 def test_killed_run_resumes_exactly(tmp_path, monkeypatch, uninterrupted, name, kill):
     overrides = [*BASE, *MAIN[name]]
     algo = MAIN[name][0].split("=")[1]
@@ -249,8 +251,7 @@ def test_the_final_evaluation_is_logged_once(tmp_path):
     assert frames == [256, 512, 768, 1024]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
-def test_a_signal_writes_a_checkpoint_and_names_the_run_folder(tmp_path, sig):
+def test_sigterm_writes_a_checkpoint_and_names_the_run_folder(tmp_path):
     args = ["env=cartpole", "algo=dqn", "train.frames=10000000", "checkpoint.every=100000000", "eval.every=0", "progress=none",
             "hydra.run.dir=run"]
     proc = subprocess.Popen([UNIFIED_RUN, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -259,11 +260,36 @@ def test_a_signal_writes_a_checkpoint_and_names_the_run_folder(tmp_path, sig):
     deadline = time.time() + 240
     while time.time() < deadline and proc.poll() is None and not (updates.exists() and updates.read_text().count("\n") > 3):
         time.sleep(0.1)
-    proc.send_signal(sig)
+    proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 128 + sig, err
+    assert proc.returncode == 128 + signal.SIGTERM, err
     assert len(err.strip().splitlines()) == 1, err
-    assert f"resume=true hydra.run.dir={tmp_path / 'run'}" in err or "resume=true hydra.run.dir=run" in err
+    assert f"resume=true hydra.run.dir={tmp_path / 'run'}" in err
     assert (tmp_path / "run" / "checkpoints" / ckpt.LATEST).is_file()
     resumed = run_cli("resume=true", "train.frames=4096", "hydra.run.dir=run", cwd=tmp_path)
     assert resumed.returncode == 0, resumed.stderr
+
+
+def test_ctrl_c_ends_the_batch_writes_a_checkpoint_and_the_run_resumes_exactly(tmp_path, monkeypatch, uninterrupted):
+    """SIGINT in the middle of a batch: the run finishes that batch, checkpoints, and stops; resumed, it
+    writes what the uninterrupted run writes."""
+    from unified.errors import Interrupted
+
+    overrides = [*BASE, *MAIN["ppo"]]
+    cls, update, calls = ALGORITHMS["ppo"].target, ALGORITHMS["ppo"].target.update, [0]
+
+    def interrupted(self, *args, **kwargs):
+        calls[0] += 1
+        if calls[0] == 6:
+            os.kill(os.getpid(), signal.SIGINT)  # arrives while the 6th batch is being learned from
+        return update(self, *args, **kwargs)
+
+    with monkeypatch.context() as m:
+        m.setattr(cls, "update", interrupted)
+        with pytest.raises(Interrupted) as err:
+            run_config(overrides, tmp_path / "run")
+    assert err.value.frames == 6 * 64 and f"resume=true hydra.run.dir={tmp_path / 'run'}" in str(err.value)
+    assert (tmp_path / "run" / "checkpoints" / "ckpt_000000000384").is_dir()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Python's handler is back
+    run_config(["resume=true"], tmp_path / "run")
+    assert_same(outputs(tmp_path / "run"), uninterrupted(tuple(overrides)))

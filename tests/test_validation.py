@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from conftest import CONF, TINY, compose_config, run_cli, run_config
+from conftest import CONF, TINY, compose_config, run_cli, run_config, run_main
 from unified import checkpoint as ckpt
 from unified.config import MAX_SEED, RANGE, Config, Range
 from unified.errors import DiskFullError, NonFiniteError, UserError
@@ -430,7 +430,8 @@ CLI_BAD = [
 
 @pytest.mark.parametrize("args,expected", CLI_BAD, ids=[" ".join(a) for a, _ in CLI_BAD])
 def test_cli_bad_value_is_one_line_exit_2_and_leaves_no_folder(tmp_path, args, expected):
-    result = run_cli(*args, "train.frames=64", "progress=none", cwd=tmp_path)
+    # the first in a process of its own; the rest through the same main() in this one (no start-up)
+    result = (run_cli if args == CLI_BAD[0][0] else run_main)(*args, "train.frames=64", "progress=none", cwd=tmp_path)
     assert result.returncode == 2, (result.stdout, result.stderr)
     assert expected in stderr_line(result)
     assert not list(tmp_path.iterdir()), "a refused command left a folder"  # not even outputs/DATE/
@@ -439,7 +440,7 @@ def test_cli_bad_value_is_one_line_exit_2_and_leaves_no_folder(tmp_path, args, e
 def test_cli_refuses_a_folder_of_other_files_and_leaves_it_alone(tmp_path):
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "thesis.tex").write_text("x")
-    result = run_cli("hydra.run.dir=mine", *SMALL, cwd=tmp_path)
+    result = run_main("hydra.run.dir=mine", *SMALL, cwd=tmp_path)
     assert result.returncode == 2 and "already holds other files (thesis.tex" in stderr_line(result)
     assert [p.name for p in (tmp_path / "mine").iterdir()] == ["thesis.tex"]
 
@@ -447,13 +448,13 @@ def test_cli_refuses_a_folder_of_other_files_and_leaves_it_alone(tmp_path):
 def test_cli_refuses_a_sweep_folder_of_other_files(tmp_path):
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "thesis.tex").write_text("x")
-    result = run_cli("-m", "hydra.sweep.dir=mine", "seed=0,1", *SMALL, cwd=tmp_path)
+    result = run_main("-m", "hydra.sweep.dir=mine", "seed=0,1", *SMALL, cwd=tmp_path)
     assert result.returncode == 2 and "already holds other files (thesis.tex, ...) and no unified sweep" in stderr_line(result)
     assert [p.name for p in (tmp_path / "mine").iterdir()] == ["thesis.tex"]
 
 
 def test_cli_nan_training_exits_3_in_one_line(tmp_path):
-    result = run_cli("algo.lr=1e30", *SMALL, "hydra.run.dir=run", cwd=tmp_path)
+    result = run_main("algo.lr=1e30", *SMALL, "hydra.run.dir=run", cwd=tmp_path)
     assert result.returncode == 3, (result.stdout, result.stderr)
     line = stderr_line(result)
     assert "became nan at frame" in line or "became inf at frame" in line
@@ -487,14 +488,14 @@ PATH_ERRORS = [
 
 @pytest.mark.parametrize("args,expected", PATH_ERRORS, ids=[" ".join(a) for a, _ in PATH_ERRORS])
 def test_cli_an_unparsable_path_says_how_to_quote_it(tmp_path, args, expected):
-    result = run_cli(*args, "train.frames=64", cwd=tmp_path)
+    result = run_main(*args, "train.frames=64", cwd=tmp_path)
     assert result.returncode == 2
     assert expected in stderr_line(result)
     assert not list(tmp_path.iterdir())
 
 
 def test_cli_quoted_paths_with_spaces_unicode_and_equals_work(tmp_path):
-    result = run_cli('hydra.run.dir="my runs/résultats ü/lr=0.1"', *SMALL, "train.frames=64", cwd=tmp_path)
+    result = run_main('hydra.run.dir="my runs/résultats ü/lr=0.1"', *SMALL, "train.frames=64", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     run = tmp_path / "my runs" / "résultats ü" / "lr=0.1"
     assert json.loads((run / "summary.json").read_text())["frames"] == 64

@@ -162,10 +162,6 @@ class DAgger(Algorithm):
 
     def __init__(self, cfg: DAggerConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
-        if not 0.0 <= cfg.beta <= 1.0:
-            raise UserError(f"algo.beta={cfg.beta} must be within [0, 1]")
-        if cfg.aggregate_every <= 0 or cfg.epochs <= 0 or cfg.expert_epochs <= 0 or cfg.batch_size <= 0:
-            raise UserError("algo.aggregate_every, algo.epochs, algo.expert_epochs and algo.batch_size must be positive")
         self.standard = bool(cfg.expert)
         if cfg.dataset or not self.standard:
             self.demonstrations = require_demonstrations(cfg, observation_shape, action_spec, "dagger")

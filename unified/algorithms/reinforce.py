@@ -128,8 +128,6 @@ class Reinforce(Algorithm):
     def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.recurrent = is_recurrent(network_cfg)
-        if cfg.minibatches < 1 or cfg.min_learn_steps < 0:
-            raise UserError(f"algo.minibatches={cfg.minibatches} must be >= 1 and algo.min_learn_steps={cfg.min_learn_steps} >= 0")
         if cfg.minibatches > 1 and self.recurrent:
             raise UserError("algo.minibatches > 1 splits an update's steps, which an LSTM learns as sequences; use algo.minibatches=1 with network=lstm")
         if cfg.shared_network:
@@ -153,8 +151,6 @@ class Reinforce(Algorithm):
         self.carry: Optional[TensorDictBase] = None  # [envs, L] steps of still-open episodes (and learned ones before them)
         self.carry_learned: Optional[torch.Tensor] = None  # [envs, L] which of those were learned already
         self.frames_seen = 0  # for the entropy weight's schedule
-        if min(cfg.entropy_coeff, cfg.entropy_coeff_final, cfg.entropy_anneal_start, cfg.entropy_anneal_frames) < 0:
-            raise UserError("algo.entropy_coeff, entropy_coeff_final, entropy_anneal_start and entropy_anneal_frames must be >= 0")
 
     def modules(self):
         return {"actor": self.actor, "critic": self.critic}
