@@ -42,7 +42,8 @@ def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.Completed
 
 def run_main(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     """`unified-run ARGS` in this process: the CLI's own main() (Hydra, the one-line errors, the exit
-    status), without a new interpreter's seconds of imports. run_cli is the real process."""
+    status), without a new interpreter's seconds of imports. run_cli is the real process. Hydra's
+    logging set-up is left out: its dictConfig would close the test runner's own log handlers."""
     import contextlib
     import io
 
@@ -50,8 +51,7 @@ def run_main(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
     out, err, code = io.StringIO(), io.StringIO(), 0
     argv, here = sys.argv, os.getcwd()
-    handlers = _logging_handlers()
-    sys.argv = ["unified-run", *args]
+    sys.argv = ["unified-run", *args, "hydra/job_logging=none", "hydra/hydra_logging=none"]
     os.chdir(cwd)
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -61,28 +61,7 @@ def run_main(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     finally:
         sys.argv = argv
         os.chdir(here)
-        _restore_logging_handlers(handlers)  # Hydra's job logging holds this call's streams: later tests must not write to them
     return subprocess.CompletedProcess(["unified-run", *args], code, out.getvalue(), err.getvalue())
-
-
-def _loggers() -> list:
-    import logging
-
-    return [logging.getLogger(), *(lg for lg in logging.Logger.manager.loggerDict.values() if isinstance(lg, logging.Logger))]
-
-
-def _logging_handlers() -> dict:
-    return {lg: (list(lg.handlers), lg.level, lg.propagate) for lg in _loggers()}
-
-
-def _restore_logging_handlers(saved: dict) -> None:
-    import logging
-
-    for lg in _loggers():
-        handlers, level, propagate = saved.get(lg, ([], logging.NOTSET, True))
-        lg.handlers[:] = handlers
-        lg.setLevel(level)
-        lg.propagate = propagate
 
 
 def step_envs(env, *actions: int):
