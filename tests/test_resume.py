@@ -284,12 +284,17 @@ def test_ctrl_c_ends_the_batch_writes_a_checkpoint_and_the_run_resumes_exactly(t
             os.kill(os.getpid(), signal.SIGINT)  # arrives while the 6th batch is being learned from
         return update(self, *args, **kwargs)
 
+    before = signal.getsignal(signal.SIGINT)
     with monkeypatch.context() as m:
         m.setattr(cls, "update", interrupted)
-        with pytest.raises(Interrupted) as err:
-            run_config(overrides, tmp_path / "run")
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal (a test worker may ignore SIGINT)
+        try:
+            with pytest.raises(Interrupted) as err:
+                run_config(overrides, tmp_path / "run")
+            assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the run's handler is gone again
+        finally:
+            signal.signal(signal.SIGINT, before)
     assert err.value.frames == 6 * 64 and f"resume=true hydra.run.dir={tmp_path / 'run'}" in str(err.value)
     assert (tmp_path / "run" / "checkpoints" / "ckpt_000000000384").is_dir()
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # Python's handler is back
     run_config(["resume=true"], tmp_path / "run")
     assert_same(outputs(tmp_path / "run"), uninterrupted(tuple(overrides)))
