@@ -28,7 +28,6 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 from enum import Enum
-from pathlib import Path
 from typing import Optional
 
 import torch
