@@ -97,13 +97,13 @@ def test_return_target_uses_the_last_episodes_in_order_and_records_the_first_rea
 def test_finished_episode_returns_in_ending_order_with_open_episodes_carried():
     import torch
 
-    from unified.experiment import _episode_returns
+    from unified.metrics import episode_returns
 
     # env 0: an open episode (2 so far) ends at t=1, another ends at t=3; env 1 ends at t=1 and stays open
     rewards = torch.tensor([[1.0, 1.0, 2.0, 3.0, 4.0], [5.0, 6.0, 7.0, 0.0, 1.0]], dtype=torch.float64)
     dones = torch.tensor([[False, True, False, True, False], [False, True, False, False, False]])
     running = torch.tensor([2.0, 0.0], dtype=torch.float64)
-    assert _episode_returns(rewards, dones, running) == [4.0, 11.0, 5.0]  # by step, then env
+    assert episode_returns(rewards, dones, running) == [4.0, 11.0, 5.0]  # by step, then env
     assert running.tolist() == [4.0, 8.0]
-    assert _episode_returns(rewards[:, :1], torch.zeros(2, 1, dtype=torch.bool), running) == []
+    assert episode_returns(rewards[:, :1], torch.zeros(2, 1, dtype=torch.bool), running) == []
     assert running.tolist() == [5.0, 13.0]

@@ -29,12 +29,12 @@ from torchrl.modules import get_primers_from_module
 
 from unified import checkpoint as ckpt
 from unified.algorithms import ALGORITHMS, Algorithm
-from unified.algorithms.base import is_discrete
+from unified.algorithms.base import describe_action_spec, is_discrete
 from unified.envs import make_env
 from unified.envs.base import env_state, env_state_exact, load_env_state
 from unified.errors import Interrupted, UserError
 from unified.loggers import CSVLogger, Logger
-from unified.metrics import BestWindow, ReturnTarget, RewardWindows, Window, mean_step_ms
+from unified.metrics import BestWindow, ReturnTarget, RewardWindows, Window, episode_returns, mean_step_ms
 from unified.metrics.windows import TIE_TOLERANCE
 from unified.networks import NETWORKS
 from unified.progress import Progress
@@ -133,7 +133,7 @@ class Experiment:
             "algo": self.cfg.algo.name,
             "network": self.cfg.network.name,
             "observation_shape": list(self.obs_shape),
-            "action_spec": repr(self.algo.action_spec.__class__.__name__) + str(list(self.algo.action_spec.shape)),
+            "action_spec": describe_action_spec(self.algo.action_spec),
         }
 
     def load_weights(self, source: str, full: bool) -> Path:
@@ -227,7 +227,7 @@ class Experiment:
         envs = self.eval_env.batch_size.numel()
         rewards = rollout["next", "reward"].reshape(envs, -1).double()
         dones = rollout["next", "done"].reshape(envs, -1)
-        returns = _episode_returns(rewards, dones)
+        returns = episode_returns(rewards, dones)
         self.evaluations += 1
         return Window(self.evaluations, self.frames, self.seconds, float(rewards.sum(-1).mean()),
                       episode_return=float(np.mean(returns)) if returns else None)
@@ -307,7 +307,7 @@ class Experiment:
                 step_times = self.seconds + (collected - start) * np.arange(1, steps + 1) / steps
                 rewards = batch["next", "reward"].reshape(self.num_envs, steps).double().cpu()
                 dones = batch["next", "done"].reshape(self.num_envs, steps).cpu()
-                returns = self._finished_episode_returns(rewards, dones)
+                returns = self._finishedepisode_returns(rewards, dones)
                 self.frames += batch.numel()
                 self.seconds += learned - start
                 self.episodes += len(returns)
@@ -376,9 +376,9 @@ class Experiment:
 
         return {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
 
-    def _finished_episode_returns(self, rewards: torch.Tensor, dones: torch.Tensor) -> list[float]:
+    def _finishedepisode_returns(self, rewards: torch.Tensor, dones: torch.Tensor) -> list[float]:
         """Returns of the episodes that ended in this batch; carries the open ones over."""
-        return _episode_returns(rewards, dones, self.episode_returns)
+        return episode_returns(rewards, dones, self.episode_returns)
 
     def _log_eval(self) -> None:
         window = self.evaluate()
@@ -473,28 +473,6 @@ class Experiment:
                                          self.cfg.metrics.window, self.device, progress)
         finally:
             progress.close()
-
-
-def _episode_returns(rewards: torch.Tensor, dones: torch.Tensor, running: Optional[torch.Tensor] = None) -> list[float]:
-    """Returns of the episodes ending in rewards/dones [envs, T], in the order they ended (by step,
-    then env); `running` [envs] carries the open episodes' partial returns in and out (in place).
-    Vectorised: a loop over T steps cost ~2 ms per PPO batch of 128 steps."""
-    running = torch.zeros(rewards.shape[0], dtype=torch.float64) if running is None else running
-    r = rewards.double().cpu().numpy()
-    d = dones.cpu().numpy().astype(bool)
-    total = np.cumsum(r, axis=1) + running.numpy()[:, None]  # each env's return since its open episode began
-    envs, steps = np.nonzero(d)  # env-major: each env's episode ends in time order
-    if len(envs) == 0:
-        running.copy_(torch.from_numpy(total[:, -1]))
-        return []
-    at_end = total[envs, steps]
-    first = np.r_[True, envs[1:] != envs[:-1]]  # an env's first ending in this batch
-    returns = at_end - np.where(first, 0.0, np.r_[0.0, at_end[:-1]])
-    last = np.r_[envs[1:] != envs[:-1], True]  # an env's last ending
-    before_open = np.zeros(len(r))
-    before_open[envs[last]] = at_end[last]
-    running.copy_(torch.from_numpy(total[:, -1] - before_open))
-    return returns[np.lexsort((envs, steps))].tolist()
 
 
 def _restore_signal_handlers(handlers: dict) -> None:

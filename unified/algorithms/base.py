@@ -43,6 +43,11 @@ def is_discrete(action_spec: TensorSpec) -> bool:
     return isinstance(action_spec, (Categorical, OneHot))
 
 
+def describe_action_spec(action_spec: TensorSpec) -> str:
+    """The action space in a few characters (its spec class and shape), as run metadata records it."""
+    return repr(action_spec.__class__.__name__) + str(list(action_spec.shape))
+
+
 def num_actions(action_spec: TensorSpec) -> int:
     """Discrete: the number of actions; continuous: the action vector's length."""
     if is_discrete(action_spec):

@@ -37,7 +37,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 
 from unified import checkpoint as ckpt
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, make_adam
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, describe_action_spec, make_adam
 from unified.algorithms.bc import (BCLossKind, DemonstrationSampler, bc_steps, epoch_steps, make_bc_loss,
                                    require_demonstrations)
 from unified.algorithms.ppo import make_actor
@@ -121,7 +121,7 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
         meta, state = ckpt.read_checkpoint(found)
     except UserError as err:
         raise UserError(str(err).replace("checkpoint.load=", "algo.expert=", 1)) from None
-    want_spec = repr(action_spec.__class__.__name__) + str(list(action_spec.shape))  # as Experiment.meta writes it
+    want_spec = describe_action_spec(action_spec)
     if meta.get("observation_shape") != list(observation_shape) or meta.get("action_spec") != want_spec:
         raise UserError(f"algo.expert={path} acts on observations {meta.get('observation_shape')} with actions {meta.get('action_spec')}, "
                         f"this env has {list(observation_shape)} and {want_spec}; pass an expert trained on this env")
