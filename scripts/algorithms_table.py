@@ -1,4 +1,4 @@
-"""Writes docs/algorithms.md: the thesis's Table 3 regenerated from the algorithms' declarations.
+"""Writes docs/algorithms.md: the thesis's Table 3 regenerated from the algorithms' and networks' declarations.
 
     .venv/bin/python scripts/algorithms_table.py          # rewrite docs/algorithms.md
     .venv/bin/python scripts/algorithms_table.py --check  # exit 1 if the file is out of date
@@ -19,9 +19,11 @@ DOC = ROOT / "docs" / "algorithms.md"
 HEADER = """# Algorithms
 
 What each algorithm supports (the thesis's Table 3), generated from the code's own declarations
-(`supports_discrete`, `supports_continuous`, `networks`, `on_policy`, `needs_demonstrations`)
-by `scripts/algorithms_table.py`; `tests/test_algorithms_table.py` fails when this file and the
-code disagree. Asking for a pairing marked `-` is a user mistake: `unified-run` says so in one line.
+(`supports_discrete`, `supports_continuous`, `accepts_recurrent`, `accepts_image_input`,
+`on_policy`, `needs_demonstrations`) and each registered network's capabilities (`recurrent`,
+`image_input`), one column per network, by `scripts/algorithms_table.py`;
+`tests/test_algorithms_table.py` fails when this file and the code disagree. Asking for a pairing
+marked `-` is a user mistake: `unified-run` says so in one line.
 
 """
 

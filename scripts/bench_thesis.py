@@ -45,7 +45,6 @@ interrupted bench continues; the curves and table can be redrawn from the folder
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import shutil
 import statistics
@@ -63,8 +62,8 @@ IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # imitation learning: r
 THESIS_INTERACTIONS = 100_000  # the thesis's datasets (Tables 4, 7, 9): 100k interactions of its expert
 # our own demonstrator, trained when neither --dataset nor --expert is given: (preset, overrides)
 EXPERTS = {
-    "5": ("cartpole_seed_ppo", ["train.frames=100000"]),  # README: its 100k-frame dataset scores 750 in every window
-    "8": ("thesis_ballbalance_ppo_tuned", ["train.seconds=30"]),  # /work/scratch/il_bb.sh: 96 episodes, all 100.0
+    "5": ("cartpole_seed_ppo", ["train.frames=100000"]),  # the README's seed-protocol CartPole expert
+    "8": ("thesis_ballbalance_ppo_tuned", ["train.seconds=30"]),  # the tuned BallBalance preset, briefly
 }
 NO_EXPERT = {"10": "training its SAC expert (experiment=halfcheetah_sac) takes ~40 min here"}
 FRAMES = 1_000_000_000  # frame budget of every run: never binds before the wall clock
@@ -76,12 +75,10 @@ def preset_name(env: str, algo: str, tuned: bool) -> str:
 
 
 def read_curve(run_dir: Path) -> list[tuple[int, float, float]]:
-    """(frames, seconds, reward) of each closed training window (metrics.csv)."""
-    path = Path(run_dir) / "metrics.csv"
-    if not path.is_file():
-        return []
-    with open(path) as fh:
-        return [(int(r["frames"]), float(r["seconds"]), float(r["reward"])) for r in csv.DictReader(fh)]
+    """(frames, seconds, reward) of each closed training window (metrics.csv, read as unified-report reads it)."""
+    from unified.report import read_curve as read_metrics
+
+    return [(int(frames), seconds, reward) for frames, seconds, reward in read_metrics(Path(run_dir) / "metrics.csv").tolist()]
 
 
 def first_reaching(curve: list[tuple[int, float, float]], level: float) -> Optional[tuple[int, float]]:
@@ -124,8 +121,8 @@ def expert_run_dir(path: Path) -> Path:
 
 def train_expert(table: str, out: Path) -> Path:
     """Our own demonstrator for `table`, trained from its tuned RL preset into <out>/expert (reused when finished)."""
-    from unified.config import compose_config
-    from unified.experiment import run_experiment
+    from unified.schemas import compose_config
+    from unified.launch import run_experiment
 
     preset, overrides = EXPERTS[table]
     run_dir = out / "expert"
@@ -147,9 +144,9 @@ def record_dataset(checkpoint: Path, expert: Path, env: str, out: Path, frames: 
     same checkpoint and size there is reused."""
     from omegaconf import OmegaConf
 
-    from unified.config import compose_config
+    from unified.schemas import compose_config
     from unified.datasets import find_dataset
-    from unified.experiment import run_experiment
+    from unified.launch import run_experiment
 
     saved = OmegaConf.load(expert / "config.yaml")
     if saved.env.name != env:
@@ -211,8 +208,9 @@ def run_one(preset: str, seed: int, budget: list[str], run_dir: Path, extra: lis
     """Trains one seed of `preset` in `run_dir` (or reuses the finished run there); (summary, reused)."""
     from omegaconf import OmegaConf
 
-    from unified.config import compose_config
-    from unified.experiment import run_experiment
+    from unified.schemas import compose_config
+    from unified.launch import run_experiment
+    from unified.report import read_summary
 
     overrides = [f"experiment={preset}", f"seed={seed}", f"eval.every={eval_every}", "checkpoint.every=1000000000000", "progress=none",
                  *budget, *extra]
@@ -224,7 +222,7 @@ def run_one(preset: str, seed: int, budget: list[str], run_dir: Path, extra: lis
             c.pop("progress", None)
         if saved != now:
             raise SystemExit(f"{run_dir} holds a finished run of another config; pass another --out")
-        return json.loads(summary_path.read_text()), True
+        return read_summary(run_dir), True
     if run_dir.exists():
         shutil.rmtree(run_dir)  # an interrupted run: start it again
     summary = run_experiment(cfg, run_dir)
@@ -341,19 +339,18 @@ def format_rows(table: str, rows: list[dict], results: dict[str, dict], tuned: b
 
 
 def plot_curves(table: str, rows: list[dict], results: dict[str, dict], path: Path, tuned: bool) -> Path:
-    """Reward per window against training seconds; mean over seeds, min-max shaded; thesis max starred."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    """Reward per window against training seconds; mean over seeds, min-max shaded; thesis max starred.
+    unified-report's figures' backend and colours (one per algorithm, in the table's order)."""
     import numpy as np
 
+    from unified.report import algo_colors, pyplot
+
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 5))
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    drawn = 0
-    for i, row in enumerate(r for r in rows if r["algorithm"] in results and "status" not in results[r["algorithm"]]):
-        algo, color = row["algorithm"], colors[drawn % len(colors)]
-        drawn += 1
+    built = [r for r in rows if r["algorithm"] in results and "status" not in results[r["algorithm"]]]
+    colors = algo_colors([r["algorithm"] for r in built])
+    for row in built:
+        algo, color = row["algorithm"], colors[row["algorithm"]]
         curves = [np.array([(s, r) for _, s, r in run["curve"]]) for run in results[algo]["runs"] if run["curve"]]
         if curves:
             end = max(c[-1, 0] for c in curves)
@@ -374,7 +371,7 @@ def plot_curves(table: str, rows: list[dict], results: dict[str, dict], path: Pa
     which = "tuned presets" if tuned else "thesis hyperparameters"
     ax.set_title(f"Thesis Table {table}: {TABLE_ENVS[table]}, {which}")
     ax.grid(alpha=0.3)
-    if drawn:
+    if built:
         ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -10,13 +10,36 @@ from pathlib import Path
 
 import pytest
 from unified.config import CONF_DIR as CONF
-from unified.config import compose_config
+from unified.schemas import compose_config as _compose_config
 
 ROOT = Path(__file__).resolve().parent.parent
 UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")
 
 # Tiny budgets for end-to-end tests: a few batches, small windows, quick evaluations.
 TINY = ["train.frames=512", "metrics.window=16", "eval.every=256", "eval.steps=50", "checkpoint.every=256", "progress=none"]
+
+# `pytest --fast=false`: every config the tests compose or run gets fast=false (TorchRL's own modules
+# instead of unified's hand-written fast paths), so the whole suite checks both paths.
+SWITCHES: list[str] = []
+
+
+def pytest_addoption(parser):
+    parser.addoption("--fast", choices=["true", "false"], default="true",
+                     help="compose every test config with fast=true (default) or fast=false")
+
+
+def pytest_configure(config):
+    SWITCHES[:] = [] if config.getoption("--fast") == "true" else ["fast=false"]
+
+
+def with_switches(overrides) -> list[str]:
+    """The overrides with the suite's switches (--fast) first, so that an override in a test wins."""
+    return [*SWITCHES, *overrides]
+
+
+def compose_config(overrides: list[str]):
+    """The config `unified-run OVERRIDES` would run (unified.schemas.compose_config), with the suite's switches."""
+    return _compose_config(with_switches(overrides))
 
 
 
@@ -30,14 +53,14 @@ def load_script(name: str):
 
 def run_config(overrides: list[str], run_dir: Path) -> dict:
     """Composes and runs an experiment in-process (no CLI); returns its summary."""
-    from unified.experiment import run_experiment
+    from unified.launch import run_experiment
 
-    return run_experiment(compose_config(overrides), run_dir, overrides=overrides)
+    return run_experiment(compose_config(overrides), run_dir, overrides=with_switches(overrides))
 
 
 def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONHASHSEED": "0"}
-    return subprocess.run([UNIFIED_RUN, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
+    return subprocess.run([UNIFIED_RUN, *with_switches(args)], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
 def run_main(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -51,7 +74,7 @@ def run_main(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
     out, err, code = io.StringIO(), io.StringIO(), 0
     argv, here = sys.argv, os.getcwd()
-    sys.argv = ["unified-run", *args, "hydra/job_logging=none", "hydra/hydra_logging=none"]
+    sys.argv = ["unified-run", *with_switches(args), "hydra/job_logging=none", "hydra/hydra_logging=none"]
     os.chdir(cwd)
     try:
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

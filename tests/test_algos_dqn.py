@@ -1,23 +1,26 @@
-"""DQN's target network lags by the hard-update rule: frozen between updates, a copy at each."""
+"""DQN's target network lags by the hard-update rule (frozen between updates, a copy at each) or by
+the soft one (fast=true: ForeachSoftUpdate; fast=false: TorchRL's SoftUpdate)."""
 
 from __future__ import annotations
 
+import pytest
 import torch
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from conftest import compose_config
 from unified.algorithms import ALGORITHMS
-from unified.config import compose_config
 from unified.envs import make_env
 
 CPU = torch.device("cpu")
 
 
-def one_step_agent(*overrides: str):
-    """cartpole_dqn learning from the first frame, one gradient step of 32 per update; its buffer and a batch."""
+def one_step_agent(*overrides: str, fast: bool | None = None):
+    """cartpole_dqn learning from the first frame, one gradient step of 32 per update (fast: the
+    run's `fast` unless given); its buffer and a batch."""
     cfg = compose_config(["experiment=cartpole_dqn", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32",
                           "env.num_envs=2", *overrides])
     env = make_env(cfg.env, 2, CPU, 0)
-    agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU)
+    agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU, fast=cfg.fast if fast is None else fast)
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32)
     return agent, buffer, env.rollout(32, agent.collect_policy)
 
@@ -46,13 +49,19 @@ def test_hard_target_update_copies_every_interval_and_is_frozen_in_between():
 def test_without_a_target_network_the_loss_bootstraps_from_the_online_net():
     cfg = compose_config(["algo=dqn", "algo.target_network=false", "env=cartpole"])
     env = make_env(cfg.env, 1, CPU, 0)
-    agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU)
+    agent = ALGORITHMS["dqn"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU, fast=cfg.fast)
     assert agent.target_updater is None and not agent.loss.delay_value
 
 
-def test_soft_target_update_follows_the_polyak_rule():
+@pytest.mark.parametrize("fast", [True, False])
+def test_soft_target_update_follows_the_polyak_rule(fast):
+    from torchrl.objectives import SoftUpdate
+
+    from unified.algorithms.fast_losses import ForeachSoftUpdate
+
     tau = 0.1
-    agent, buffer, batch = one_step_agent(f"algo.tau={tau}")
+    agent, buffer, batch = one_step_agent(f"algo.tau={tau}", fast=fast)
+    assert type(agent.target_updater) is (ForeachSoftUpdate if fast else SoftUpdate)
     loss = agent.loss
     for _ in range(3):
         before, online_before = loss.target_value_network_params.clone(), loss.value_network_params.detach().clone()

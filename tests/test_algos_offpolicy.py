@@ -1,5 +1,6 @@
 """DDPG, TD3 and SAC: they learn Pendulum-v1, their target networks lag by the soft-update rule,
-and DDPG's Ornstein-Uhlenbeck noise is temporally correlated and restarts with each episode."""
+DDPG's Ornstein-Uhlenbeck noise is temporally correlated and restarts with each episode, and their
+fast losses (fast=true) compute what TorchRL's (fast=false) do."""
 
 from __future__ import annotations
 
@@ -7,23 +8,32 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from conftest import TINY, run_config
+from conftest import TINY, compose_config, run_config
 from unified.algorithms import ALGORITHMS
-from unified.config import compose_config
 from unified.envs import make_env
-from unified.experiment import with_policy_transforms
+from unified.envs.base import with_policy_transforms
 
 CPU = torch.device("cpu")
 ALGOS = ["ddpg", "td3", "sac"]
 TARGETS = {"ddpg": ["actor_network", "value_network"], "td3": ["actor_network", "qvalue_network"], "sac": ["qvalue_network"]}
 
 
-def build(algo: str, *overrides: str, num_envs: int = 1):
-    """The preset's algorithm and a training env with the transforms the experiment adds."""
+def build(algo: str, *overrides: str, num_envs: int = 1, fast: bool | None = None):
+    """The preset's algorithm (fast: the run's `fast` unless given) and a training env with the
+    transforms the experiment adds."""
     cfg = compose_config([f"experiment=pendulum_{algo}", *overrides])
     env = make_env(cfg.env, num_envs, CPU, cfg.seed)
-    agent = ALGORITHMS[algo].target(cfg.algo, cfg.network, (3,), env.action_spec_unbatched, CPU)
+    agent = ALGORITHMS[algo].target(cfg.algo, cfg.network, (3,), env.action_spec_unbatched, CPU,
+                                    fast=cfg.fast if fast is None else fast)
     return agent, with_policy_transforms(env, agent.collect_policy)
+
+
+def stock_twin(agent, algo: str, *overrides: str):
+    """`agent` built with fast=false (TorchRL's own loss and soft update), holding the same
+    parameters, targets and optimiser states."""
+    twin, _ = build(algo, *overrides, fast=False)
+    twin.load_state_dict(agent.state_dict())
+    return twin
 
 
 # ---------------------------------------------------------------------------------- learning
@@ -38,10 +48,17 @@ def test_reaches_minus_300_on_pendulum_v1(tmp_path, algo, frames):
 
 
 # ---------------------------------------------------------------------------------- target networks
+@pytest.mark.parametrize("fast", [True, False])
 @pytest.mark.parametrize("algo", ALGOS)
-def test_targets_follow_the_soft_update_rule(algo):
+def test_targets_follow_the_soft_update_rule(algo, fast):
+    """With ForeachSoftUpdate (fast) and TorchRL's SoftUpdate alike."""
+    from torchrl.objectives import SoftUpdate
+
+    from unified.algorithms.fast_losses import ForeachSoftUpdate
+
     tau = 0.1
-    agent, env = build(algo, f"algo.tau={tau}", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32")
+    agent, env = build(algo, f"algo.tau={tau}", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32", fast=fast)
+    assert type(agent.target_updater) is (ForeachSoftUpdate if fast else SoftUpdate)
     batch = env.rollout(64, agent.collect_policy)  # [num_envs, T], as the collector gives it
     buffer = _buffer(agent)
     loss = agent.loss
@@ -101,9 +118,11 @@ def test_ou_noise_restarts_at_each_episode_start():
     assert first[0].abs().item() < 3 * agent.cfg.ou_sigma * agent.cfg.ou_dt ** 0.5  # one step from zero, not 5
 
 
-def test_ou_noise_fast_path_matches_torchrl():
-    """EpisodicOUNoise.forward writes out TorchRL's OU step: the same noise, steps and clamped
-    actions as OrnsteinUhlenbeckProcessModule (safe) from the same seed, restarts included."""
+@pytest.mark.parametrize("fast", [True, False])
+def test_ou_noise_fast_path_matches_torchrl(fast):
+    """EpisodicOUNoise.forward writes out TorchRL's OU step (fast=true; fast=false: TorchRL's step): the
+    same noise, steps and clamped actions as OrnsteinUhlenbeckProcessModule (safe) from the same seed,
+    restarts included."""
     from torchrl.data import Bounded
     from torchrl.modules import OrnsteinUhlenbeckProcessModule
 
@@ -111,7 +130,7 @@ def test_ou_noise_fast_path_matches_torchrl():
 
     spec = Bounded(-1.0, 1.0, shape=(3, 2))
     kwargs = dict(eps_init=1.0, eps_end=1.0, theta=0.15, sigma=0.6, dt=1.0)
-    ours, theirs = EpisodicOUNoise(spec, **kwargs), OrnsteinUhlenbeckProcessModule(spec, safe=True, **kwargs)
+    ours, theirs = EpisodicOUNoise(spec, fast=fast, **kwargs), OrnsteinUhlenbeckProcessModule(spec, safe=True, **kwargs)
     state = TensorDict({"_ou_prev_noise": torch.zeros(3, 2), "_ou_steps": torch.zeros(3, dtype=torch.long)}, [3])
     outs = {}
     for name, module in (("ours", ours), ("theirs", theirs)):
@@ -153,70 +172,80 @@ def move_apart(*param_sets) -> None:
 
 
 def test_fast_ddpg_loss_matches_torchrl_ddpg_loss():
-    """FastDDPGLoss.forward writes out DDPGLoss.forward: the same losses and the same gradient for
-    every parameter, with targets apart from the online networks, after the targets and the critic
-    moved (soft update, optimiser step) and after a checkpoint load into a fresh agent."""
+    """FastDDPGLoss (fast=true) computes what DDPGLoss (fast=false) does: the same losses and the same
+    gradient for every parameter, with targets apart from the online networks, after the targets and
+    the critic moved (soft update, optimiser step) and after a checkpoint load into a fresh agent."""
     from torchrl.objectives import DDPGLoss
 
+    from unified.algorithms.fast_losses import FastDDPGLoss
+
+    overrides = ("algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32")
     torch.manual_seed(0)
-    agent, env = build("ddpg", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32")
+    agent, env = build("ddpg", *overrides, fast=True)
     batch = env.rollout(64, agent.collect_policy).reshape(-1)  # not under no_grad: its actions carry a graph
     # Pendulum only truncates (at 200 steps): mark some ends, terminal and truncated, by hand
     batch["next", "terminated"][::5] = True
     batch["next", "truncated"][::3] = True
     batch["next", "done"] = batch["next", "terminated"] | batch["next", "truncated"]
 
-    def losses_and_grads(agent, forward):
+    def losses_and_grads(agent):
         loss = agent.loss
         for p in loss.parameters():
             p.grad = None
-        out = forward(loss, batch.clone())
+        out = loss(batch.clone())
         (out["loss_actor"] + out["loss_value"]).backward()
         grads = {n: p.grad.clone() for n, p in loss.named_parameters() if p.grad is not None}
         return torch.stack([out["loss_actor"].detach(), out["loss_value"].detach()]), grads
 
     def check(agent):
-        grads = assert_same_losses_and_grads(*(losses_and_grads(agent, f) for f in (type(agent.loss).forward, DDPGLoss.forward)))
+        twin = stock_twin(agent, "ddpg", *overrides)
+        assert type(agent.loss) is FastDDPGLoss and type(twin.loss) is DDPGLoss
+        grads = assert_same_losses_and_grads(losses_and_grads(agent), losses_and_grads(twin))
         assert any("actor" in n for n in grads) and any("value" in n for n in grads)
 
     move_apart(agent.loss.target_actor_network_params, agent.loss.target_value_network_params)
     check(agent)
     agent.update(env.rollout(64, agent.collect_policy), _buffer(agent))  # optimiser steps and a soft update
     check(agent)
-    fresh, _ = build("ddpg", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32")
+    fresh, _ = build("ddpg", *overrides, fast=True)
     fresh.load_state_dict(agent.state_dict())
     check(fresh)
-    torch.testing.assert_close(losses_and_grads(fresh, DDPGLoss.forward)[0], losses_and_grads(agent, DDPGLoss.forward)[0])
+    torch.testing.assert_close(losses_and_grads(fresh)[0], losses_and_grads(agent)[0])
 
 
 def test_fast_sac_loss_matches_torchrl_sac_loss():
-    """FastSACLoss.forward writes out SACLoss.forward (version 2): from the same random state, the
-    same actions drawn, the same three losses, alpha, entropy and the same gradient for every
-    parameter; with targets apart from the online critics, after optimiser steps, a soft update and
-    a moved alpha, after a checkpoint load into a fresh agent, and on a deep copy."""
+    """FastSACLoss (fast=true) computes what SACLoss (version 2, fast=false) does: from the same random
+    state, the same actions drawn, the same three losses, alpha, entropy and the same gradient for
+    every parameter; with targets apart from the online critics, after optimiser steps, a soft update
+    and a moved alpha, after a checkpoint load into a fresh agent, and on a deep copy."""
     import copy
 
     from torchrl.objectives import SACLoss
 
+    from unified.algorithms.fast_losses import FastSACLoss
+
+    overrides = ("algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.alpha_lr=0.1")
     torch.manual_seed(0)
-    agent, env = build("sac", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.alpha_lr=0.1")
+    agent, env = build("sac", *overrides, fast=True)
     batch = env.rollout(64, agent.collect_policy).reshape(-1).detach()
     batch["next", "terminated"][::5] = True  # Pendulum only truncates: mark some terminal ends by hand
     batch["next", "done"] = batch["next", "terminated"] | batch["next", "truncated"]
     keys = ["loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"]
 
-    def losses_and_grads(agent, forward):
+    def losses_and_grads(agent):
         loss = agent.loss
         for p in loss.parameters():
             p.grad = None
         torch.manual_seed(7)  # the same draws for both: the next-state action, then the actor's
-        out = forward(loss, batch.clone())
+        out = loss(batch.clone())
         (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
         grads = {n: p.grad.clone() for n, p in loss.named_parameters() if p.grad is not None}
         return torch.stack([out[k].detach().reshape(()) for k in keys]), grads
 
     def check(agent):
-        grads = assert_same_losses_and_grads(*(losses_and_grads(agent, f) for f in (type(agent.loss).forward, SACLoss.forward)))
+        twin = stock_twin(agent, "sac", *overrides)
+        assert type(agent.loss) is FastSACLoss and type(twin.loss) is SACLoss
+        grads = assert_same_losses_and_grads(losses_and_grads(agent), losses_and_grads(twin))
         assert "log_alpha" in grads and any("actor" in n for n in grads) and any("qvalue" in n for n in grads)
 
     move_apart(agent.loss.target_qvalue_network_params)
@@ -224,56 +253,84 @@ def test_fast_sac_loss_matches_torchrl_sac_loss():
     agent.update(env.rollout(64, agent.collect_policy), _buffer(agent))  # optimiser steps, soft updates, alpha moves
     assert agent.loss.log_alpha.abs() > 0
     check(agent)
-    fresh, _ = build("sac", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32")
+    fresh, _ = build("sac", *overrides, fast=True)
     fresh.load_state_dict(agent.state_dict())
     check(fresh)
     check(copy.deepcopy(agent))
 
 
 def test_fast_td3_loss_matches_torchrl_td3_loss():
-    """FastTD3Loss writes out TD3Loss: from the same random state, the same smoothing noise, the same
-    actor and critic losses (forward, and value_loss alone, as on the steps that leave the delayed
-    actor alone) and the same gradient for every parameter; with targets apart from the online
-    networks, after optimiser steps and soft updates, after a checkpoint load, and on a deep copy."""
+    """FastTD3Loss (fast=true) computes what TD3Loss (fast=false) does: from the same random state, the
+    same smoothing noise, the same actor and critic losses (forward, and value_loss alone, as on the
+    steps that leave the delayed actor alone) and the same gradient for every parameter; with targets
+    apart from the online networks, after optimiser steps and soft updates, after a checkpoint load,
+    and on a deep copy."""
     import copy
 
     from torchrl.objectives import TD3Loss
 
+    from unified.algorithms.fast_losses import FastTD3Loss
+
+    overrides = ("algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.policy_delay=1")
     torch.manual_seed(0)
-    agent, env = build("td3", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.policy_delay=1")
+    agent, env = build("td3", *overrides, fast=True)
     batch = env.rollout(64, agent.collect_policy).reshape(-1).detach()
     batch["next", "terminated"][::5] = True  # Pendulum only truncates: mark some terminal ends by hand
     batch["next", "done"] = batch["next", "terminated"] | batch["next", "truncated"]
 
-    def losses_and_grads(agent, cls, value_only):
+    def losses_and_grads(agent, value_only):
         loss = agent.loss
         for p in loss.parameters():
             p.grad = None
         torch.manual_seed(7)  # the same smoothing noise for both
         if value_only:
-            losses = [cls.value_loss(loss, batch.clone())[0]]
-        elif cls is TD3Loss:  # what TD3Loss.forward computes (it would call our overrides of these two)
-            losses = [TD3Loss.actor_loss(loss, batch.clone())[0], TD3Loss.value_loss(loss, batch.clone())[0]]
+            losses = [loss.value_loss(batch.clone())[0]]
         else:
-            out = cls.forward(loss, batch.clone())
+            out = loss(batch.clone())
             losses = [out["loss_actor"], out["loss_qvalue"]]
         sum(losses).backward()
         grads = {n: p.grad.clone() for n, p in loss.named_parameters() if p.grad is not None}
         return torch.stack([x.detach() for x in losses]), grads
 
     def check(agent):
+        twin = stock_twin(agent, "td3", *overrides)
+        assert type(agent.loss) is FastTD3Loss and type(twin.loss) is TD3Loss
         for value_only in (False, True):
-            grads = assert_same_losses_and_grads(*(losses_and_grads(agent, cls, value_only) for cls in (type(agent.loss), TD3Loss)))
+            grads = assert_same_losses_and_grads(losses_and_grads(agent, value_only), losses_and_grads(twin, value_only))
             assert any("qvalue" in n for n in grads) and any("actor" in n for n in grads) != value_only
 
     move_apart(agent.loss.target_actor_network_params, agent.loss.target_qvalue_network_params)
     check(agent)
     agent.update(env.rollout(64, agent.collect_policy), _buffer(agent))  # optimiser steps and soft updates
     check(agent)
-    fresh, _ = build("td3", "algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.policy_delay=1")
+    fresh, _ = build("td3", *overrides, fast=True)
     fresh.load_state_dict(agent.state_dict())
     check(fresh)
     check(copy.deepcopy(agent))
+
+
+def test_foreach_soft_update_steps_as_torchrl_soft_update():
+    """ForeachSoftUpdate (fast=true) moves every target as SoftUpdate (fast=false): target <- (1 - tau) target + tau online."""
+    from torchrl.objectives import SoftUpdate
+
+    from unified.algorithms.fast_losses import ForeachSoftUpdate
+
+    overrides = ("algo.learning_starts=0", "algo.tau=0.3")
+    torch.manual_seed(0)
+    agent, _ = build("td3", *overrides, fast=True)
+    move_apart(agent.loss.target_actor_network_params, agent.loss.target_qvalue_network_params)
+    twin = stock_twin(agent, "td3", *overrides)
+    assert type(agent.target_updater) is ForeachSoftUpdate and type(twin.target_updater) is SoftUpdate
+    before = {k: v.clone() for k, v in agent.loss.state_dict().items()}
+    for _ in range(3):
+        agent.target_updater.step()
+        twin.target_updater.step()
+    ours, theirs = agent.loss.state_dict(), twin.loss.state_dict()
+    assert sorted(ours) == sorted(theirs)
+    assert any("target" in k and not torch.equal(ours[k], before[k]) for k in ours)  # the targets moved
+    for key in ours:
+        torch.testing.assert_close(ours[key], theirs[key], msg=key)
+
 
 # ---------------------------------------------------------------------------------- checkpoints
 @pytest.mark.parametrize("algo", ALGOS)

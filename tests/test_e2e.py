@@ -1,5 +1,5 @@
-"""A tiny end-to-end run for every algorithm x action type x network it supports (parametrized
-over the registry: a newly registered algorithm is tested here the moment it exists)."""
+"""A tiny end-to-end run for every algorithm x action type x network it accepts (parametrized over
+the registries: a newly registered algorithm or network is tested here the moment it exists)."""
 
 from __future__ import annotations
 
@@ -10,13 +10,14 @@ import pytest
 
 from conftest import TINY, run_config
 from unified.algorithms import ALGORITHMS
+from unified.algorithms.base import accepted_networks
+from unified.networks import NETWORKS
 
-# One small env per action type, and a pixel one for the CNN (Catch at the Nature CNN's smallest
-# screen; Pendulum rendered to 36x36 grey frames).
+# One small env per action type, and a pixel one for networks that need images (Catch at the Nature
+# CNN's smallest screen; Pendulum rendered to 36x36 grey frames).
 ENVS = {"discrete": ["env=cartpole"], "continuous": ["env=gym", "env.id=Pendulum-v1", "env.num_envs=4"]}
 PIXEL_ENVS = {"discrete": ["env=catch", "env.size=36", "env.num_envs=4"],
               "continuous": ["env=gym", "env.id=Pendulum-v1", "env.num_envs=2", "env.pixels=true", "env.image_size=36"]}
-NETWORKS = ["mlp", "lstm", "cnn"]
 
 
 def cases():
@@ -28,17 +29,16 @@ def cases():
             supported = cls.supports_discrete() if action == "discrete" else cls.supports_continuous()
             if not supported:
                 continue
-            for network in NETWORKS:
-                if network in cls.networks:
-                    yield pytest.param(entry.name, PIXEL_ENVS[action] if network == "cnn" else env, network,
-                                       id=f"{entry.name}-{action}-{network}")
+            for network in accepted_networks(cls):
+                pixels = NETWORKS[network].target.image_input
+                yield pytest.param(entry.name, PIXEL_ENVS[action] if pixels else env, network, id=f"{entry.name}-{action}-{network}")
 
 
 @pytest.mark.parametrize("algo,env,network", list(cases()))
 def test_tiny_run_writes_metrics_and_summary(tmp_path, algo, env, network):
     run_dir = tmp_path / "run"
     overrides = [f"algo={algo}", f"network={network}", *env, *TINY]
-    if network == "cnn":
+    if NETWORKS[network].target.image_input:
         overrides.append("network.hidden=[64]")
     if not ALGORITHMS[algo].target.on_policy():
         overrides.append("algo.learning_starts=64")  # so that the tiny budget reaches the updates

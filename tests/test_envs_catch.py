@@ -254,7 +254,7 @@ def test_frame_pool_is_average_pooling():
     [0, 1] as the convs see them, float inputs as they are, sizes that do not divide by k cut."""
     from torch import nn
 
-    from unified.networks.cnn import FramePool
+    from unified.networks.fast import FramePool
 
     torch.manual_seed(0)
     for k, shape in ((2, (5, 3, 80, 80)), (3, (2, 7, 1, 83, 85)), (2, (4, 2, 41, 40))):

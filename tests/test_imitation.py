@@ -88,7 +88,7 @@ def test_recording_holds_the_experts_greedy_rollout(demo):
     expert = Experiment(cfg, demo.root / "unused")
     expert.load_weights(str(demo.expert), full=False)
     with torch.no_grad():
-        logits = expert.algo.actor.module[0](TensorDict({"observation": torch.as_tensor(data["observation"])}, [len(data)]))["logits"]
+        logits = expert.algo.actor.params_net(TensorDict({"observation": torch.as_tensor(data["observation"])}, [len(data)]))["logits"]
     assert torch.equal(logits.argmax(-1), torch.as_tensor(data["action"]))
 
 
@@ -152,8 +152,8 @@ def test_bc_learns_cartpole_from_the_recorded_dataset(demo, tmp_path):
 
 
 def test_bc_continuous_losses_are_finite_at_the_action_bounds():
-    from unified.algorithms.bc import make_bc_loss
-    from unified.algorithms.ppo import make_actor
+    from unified.algorithms.imitation import make_bc_loss
+    from unified.networks.heads import make_actor
 
     spec = Bounded(-2 * torch.ones(1), 2 * torch.ones(1), (1,))
     actor = make_actor(compose_config(["network=mlp"]).network, (3,), spec)
@@ -184,7 +184,7 @@ def _dagger(demo, *overrides):
 
     cfg = compose_config(["env=cartpole", "algo=dagger", f"algo.dataset={demo.dataset}", "algo.aggregate_every=64",
                           "algo.expert_epochs=1", "algo.epochs=0.05", "algo.batch_size=64", *overrides])
-    return DAgger(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+    return DAgger(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
 
 
 def _batch(seed: int, n: int = 4, t: int = 8) -> TensorDict:
@@ -228,7 +228,7 @@ def test_dagger_mixture_acts_with_the_expert_with_probability_beta(demo):
     algo = _dagger(demo)
     algo.update(_batch(0))  # trains the expert network; learner = copy
     for net, action in ((algo.expert_net, 0), (algo.learner, 1)):  # the expert now always picks 0, the learner 1
-        last = net.module[0].module[0][-1]
+        last = net.network.module[0][-1]  # the MLP's output layer
         torch.nn.init.zeros_(last.weight)
         torch.nn.init.zeros_(last.bias)
         last.bias.data[action] = 1.0
@@ -261,7 +261,7 @@ def _gail(demo, *overrides):
     from unified.algorithms.gail import GAIL
 
     cfg = compose_config(["env=cartpole", "algo=gail", f"algo.dataset={demo.dataset}", *overrides])
-    return GAIL(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"))
+    return GAIL(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
 
 
 def test_gail_discriminator_separates_demonstrations_from_random_pairs_and_rewards_minus_log_1_minus_d(demo):
@@ -314,7 +314,8 @@ def test_the_supervised_stage_runs_before_the_first_interaction_on_the_training_
 
     import unified.algorithms.dagger as dagger
     import unified.algorithms.gail as gail
-    from unified.algorithms.ppo import CategoricalSampler
+    from unified.networks.fast import CategoricalSampler
+    from unified.networks.heads import Actor
 
     events, spent = [], []
 
@@ -339,7 +340,8 @@ def test_the_supervised_stage_runs_before_the_first_interaction_on_the_training_
 
     if algo == "gail":
         timed(gail, "bc_steps")  # the warm start's gradient steps
-        acting(CategoricalSampler)  # PPO's acting module on CartPole
+        # PPO's acting module on CartPole: the fast sampler, or with fast=false the actor itself
+        acting(CategoricalSampler if compose_config(IL_ENV).fast else Actor)
         extra = ["algo.bc_epochs=1"]
     else:
         timed(dagger, "bc_steps")  # the expert network's training (then the learner's at each aggregation)

@@ -1,36 +1,78 @@
-"""Network pieces written by hand, checked against the TorchRL modules they stand in for."""
+"""Networks: the registry's capabilities, discovery, and the fast paths (unified.networks.fast,
+built with fast=true) checked against the stock modules that fast=false builds instead."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 from tensordict import TensorDict
+from torch import nn
 from torchrl.modules import LSTMModule
 
-from unified.networks.lstm import StepLSTMModule
+from conftest import compose_config
+from unified.networks import NETWORKS, build_network
+from unified.networks.fast import FramePool, StepLSTMModule
 
-KEYS = dict(in_keys=["x", "h", "c"], out_keys=["y", ("next", "h"), ("next", "c")])
+
+def lstm_modules(net) -> list:
+    return [m for m in net.modules() if isinstance(m, LSTMModule)]
 
 
 @pytest.mark.parametrize("layers", [1, 2])
 @pytest.mark.parametrize("shape", [[3], [2, 3], []])
 def test_step_lstm_module_steps_as_torchrl_lstm_module(layers, shape):
-    """One step (collection): the same outputs and next states, episode starts (is_init) zeroing
-    the stored states, and zero states when the tensordict has none yet."""
+    """network=lstm, one step (collection) with fast=true (StepLSTMModule) and fast=false (LSTMModule),
+    the same weights: the same outputs and next states, episode starts (is_init) zeroing the stored
+    states, and zero states when the tensordict has none yet."""
+    cfg = compose_config(["network=lstm", "network.hidden_size=7", f"network.num_layers={layers}", "network.hidden=[6]"])
     torch.manual_seed(0)
-    fast = StepLSTMModule(input_size=5, hidden_size=7, num_layers=layers, **KEYS)
-    reference = LSTMModule(input_size=5, hidden_size=7, num_layers=layers, **KEYS)
-    reference.load_state_dict(fast.state_dict())
-    td = TensorDict({"x": torch.randn(*shape, 5), "h": torch.randn(*shape, layers, 7), "c": torch.randn(*shape, layers, 7),
+    fast, stock = (build_network(cfg.network, (5,), 4, "y", fast=f) for f in (True, False))
+    assert [type(m) for m in lstm_modules(fast)] == [StepLSTMModule] and [type(m) for m in lstm_modules(stock)] == [LSTMModule]
+    stock.load_state_dict(fast.state_dict())
+    td = TensorDict({"observation": torch.randn(*shape, 5), "y_h": torch.randn(*shape, layers, 7), "y_c": torch.randn(*shape, layers, 7),
                      "is_init": torch.rand(*shape, 1) < 0.5}, batch_size=shape)
-    for inputs in (td, td.exclude("h", "c")):
-        ours, theirs = fast(inputs.clone()), reference(inputs.clone())
-        for key in KEYS["out_keys"]:
+    out_keys = ["y", ("next", "y_h"), ("next", "y_c")]
+    for inputs in (td, td.exclude("y_h", "y_c")):
+        ours, theirs = fast(inputs.clone()), stock(inputs.clone())
+        for key in out_keys:
             assert ours[key].shape == theirs[key].shape
             torch.testing.assert_close(ours[key], theirs[key])
     if td["is_init"].any():  # a fresh episode's step ignores the state stored before it
         fresh = td["is_init"].squeeze(-1)
         zeroed = td.clone()
-        zeroed["h"][fresh] = 0.0
-        zeroed["c"][fresh] = 0.0
+        zeroed["y_h"][fresh] = 0.0
+        zeroed["y_c"][fresh] = 0.0
         torch.testing.assert_close(fast(td.clone())["y"], fast(zeroed)["y"])
+
+
+@pytest.mark.parametrize("network", ["cnn", "lstm"])
+@pytest.mark.parametrize("k, frame", [(2, (2, 40, 40)), (3, (1, 83, 85))])
+def test_frame_pool_encoders_match_avg_pool_encoders(network, k, frame):
+    """network.downsample=k with fast=true (FramePool) and fast=false (nn.AvgPool2d on the frames scaled
+    to [0, 1]), the same weights: the same outputs for uint8 and float frames."""
+    cfg = compose_config([f"network={network}", "network.encoder=nips", f"network.downsample={k}", "network.hidden=[8]"])
+    torch.manual_seed(0)
+    fast, stock = (build_network(cfg.network, frame, 3, "y", fast=f) for f in (True, False))
+    pools = [[type(m) for m in net.modules() if isinstance(m, (FramePool, nn.AvgPool2d))] for net in (fast, stock)]
+    assert pools == [[FramePool], [nn.AvgPool2d]]
+    stock.load_state_dict(fast.state_dict())
+    frames = torch.randint(0, 256, (6, *frame), dtype=torch.uint8)
+    for observation in (frames, frames.float() / 255.0):
+        td = TensorDict({"observation": observation, "is_init": torch.ones(6, 1, dtype=torch.bool)}, [6])
+        torch.testing.assert_close(fast(td.clone())["y"], stock(td.clone())["y"])
+
+
+def test_every_network_declares_its_capabilities():
+    """Importing unified.networks imported every module in it (those that register nothing too) and
+    registered the kinds; each declares the two capabilities algorithms accept or refuse."""
+    import pkgutil
+    import sys
+
+    import unified.networks
+
+    modules = {m.name for m in pkgutil.iter_modules(unified.networks.__path__)}
+    assert {"base", "heads", "fast", "critics"} < modules
+    assert all(f"unified.networks.{name}" in sys.modules for name in modules)
+    assert set(NETWORKS) == {"mlp", "cnn", "lstm"}
+    capabilities = {name: (NETWORKS[name].target.recurrent, NETWORKS[name].target.image_input) for name in NETWORKS}
+    assert capabilities == {"mlp": (False, False), "cnn": (False, True), "lstm": (True, False)}

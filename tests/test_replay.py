@@ -1,4 +1,4 @@
-"""Replays (unified/replay.py): a tiny trained run's greedy episodes as a Rerun recording, read
+"""Replays (unified.replay): a tiny trained run's greedy episodes as a Rerun recording, read
 back with rerun's own reader; the training-time replays of `logger.replay_every`; user mistakes."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from rerun.chunk import RrdReader
 
 from conftest import TINY, run_config
 from unified.errors import UserError
-from unified.replay import main, replay
+from unified.replay.cli import main, replay
 
 BIN = Path(sys.executable).parent
 UNIFIED_REPLAY, RERUN = str(BIN / "unified-replay"), str(BIN / "rerun")

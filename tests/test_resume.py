@@ -83,7 +83,7 @@ def kill_in_checkpoint_write(monkeypatch, n: int) -> None:
 
 
 def kill_after_last_checkpoint(monkeypatch) -> None:
-    monkeypatch.setattr(Experiment, "write_summary", lambda self, summary: (_ for _ in ()).throw(Killed()))
+    monkeypatch.setattr(Experiment, "finish", lambda self: (_ for _ in ()).throw(Killed()))
 
 
 def killed_and_resumed(tmp_path, monkeypatch, overrides: list[str], kill) -> Path:

@@ -136,7 +136,7 @@ def op_record(run, overrides, scratch, spec):
 
 
 def op_replay(run, overrides, scratch, spec):
-    from unified.replay import replay
+    from unified.replay.cli import replay
 
     replay(run, episodes=1, out=str(scratch / "replay.rrd"), max_steps=5)
 
@@ -329,20 +329,20 @@ def test_an_experiment_buffer_round_trips_through_its_checkpoint(runs, tmp_path)
         assert (again / file.name).read_bytes() == file.read_bytes(), file.name
 
 
-def test_a2c_keeps_its_own_buffer_in_the_checkpoint(tmp_path):
-    """algo.replay=true: the algorithm's buffer (wrapped around: 512 frames into 300) is saved and restored exactly."""
+def test_a2c_replay_buffer_is_in_the_checkpoint(tmp_path):
+    """algo.replay=true: the experiment keeps A2C's buffer (wrapped around: 512 frames into 300); it is saved and restored exactly."""
     from unified.experiment import Experiment
 
     overrides = ["env=cartpole", "algo=a2c", "algo.replay=true", "algo.buffer_size=300", "algo.learning_starts=64", *TINY]
     run_config(overrides, tmp_path / "run")
-    info = json.loads((_newest(tmp_path / "run") / ckpt.BUFFERS / "algo.buffer" / ckpt.BUFFER_INFO).read_text())
+    info = json.loads((_newest(tmp_path / "run") / ckpt.BUFFERS / "replay" / ckpt.BUFFER_INFO).read_text())
     assert (info["length"], info["cursor"], info["write_count"]) == (300, 512 % 300, 512)
     e = Experiment(compose_config(overrides), tmp_path / "fresh")
     e.load_weights(str(tmp_path / "run"), full=True)
-    buffer = e.algo.replay_buffers()["buffer"]
+    buffer = e.replay_buffer
     assert len(buffer) == 300 and buffer.writer._cursor == 212 and buffer.writer._write_count == 512
     run_config([*overrides, "resume=true", "train.frames=768"], tmp_path / "run")  # and a resume carries on from it
-    info = json.loads((_newest(tmp_path / "run") / ckpt.BUFFERS / "algo.buffer" / ckpt.BUFFER_INFO).read_text())
+    info = json.loads((_newest(tmp_path / "run") / ckpt.BUFFERS / "replay" / ckpt.BUFFER_INFO).read_text())
     assert (info["length"], info["cursor"], info["write_count"]) == (300, 768 % 300, 768)
 
 

@@ -8,10 +8,6 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import torchrl  # noqa: E402,F401  (configures its logger at import: quieten it after)
 
-from unified import speedups as _speedups  # noqa: E402
-
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage and spec notices) are noise here
-
-_speedups.apply()
 
 __version__ = "0.1.0"

@@ -32,8 +32,10 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
+from unified.envs.base import env_state, env_state_exact, load_env_state
 from unified.errors import UserError
 from unified.safe_io import read_json
+from unified.state import tensordict_from_items, tensordict_items
 
 LATEST = "latest"
 BUFFERS = "buffers"  # a checkpoint's replay buffers, one folder per name
@@ -368,3 +370,24 @@ def remove_leftovers(run_dir: Path) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
         else:
             tmp.unlink(missing_ok=True)
+
+
+def rollout_state(collector, env) -> dict:
+    """The collector's open rollout (its carrier: next observations, recurrent and noise states) and the
+    envs' simulator state, so that a resumed run collects exactly what this one would have."""
+    return {"carrier": tensordict_items(collector._carrier), "env": env_state(env)}
+
+
+def load_rollout_state(collector, env, rollout: dict, run_dir: Path) -> tuple[bool, str]:
+    """Puts a rollout_state back into a freshly built collector and its env. Returns (exact, reason): an
+    env whose simulator state could not be saved is left with the collector's fresh episodes."""
+    exact, reason = env_state_exact(rollout["env"])
+    if exact:
+        try:
+            carrier = collector._carrier
+            carrier.update(tensordict_from_items(rollout["carrier"], carrier.batch_size, carrier.device))
+            load_env_state(env, rollout["env"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as err:
+            raise UserError(f"checkpoint in {run_dir}: its open rollout does not fit this env ({type(err).__name__}: "
+                            f"{str(err).splitlines()[0] if str(err) else ''}); resume with the run's own code version") from None
+    return exact, reason

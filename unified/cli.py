@@ -1,6 +1,6 @@
 """`unified-run`: the Hydra app. It turns a config into an experiment and reports user mistakes
 as one line on stderr with exit status 2 (3: training became nan / inf); the library
-(unified.experiment) does the work.
+(unified.launch, then unified.experiment) does the work.
 
 A refused command leaves no folder behind: the `RunFolders` callback (conf/config.yaml
 hydra.callbacks) checks the values and the run folder before Hydra creates the folder, and notes
@@ -24,7 +24,8 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
-from unified.config import CONF_DIR, store_schemas
+from unified.config import CONF_DIR
+from unified.schemas import store_schemas
 from unified.errors import Interrupted, UserError
 
 store_schemas()
@@ -32,7 +33,7 @@ store_schemas()
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
 def _task(cfg: DictConfig):
-    from unified.experiment import run_experiment
+    from unified.launch import run_experiment
     from unified.metrics.thesis import format_table
 
     hydra_cfg = HydraConfig.get()

@@ -1,4 +1,4 @@
-"""Typed config schemas, registered in Hydra's ConfigStore.
+"""Typed config schemas (unified.schemas stores them in Hydra's ConfigStore).
 
 The top-level schema is `Config`; the schema of each env / algo / network option is the config
 dataclass its component was registered with, stored under `schema/<group>/<name>` and extended
@@ -18,8 +18,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Any, Callable, Optional
 
-from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, DictConfig
+from omegaconf import MISSING
 
 CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")  # the repo's conf/ (editable install)
 
@@ -102,26 +101,37 @@ def finite(default: Any = None, **kwargs):
     return between(None, None, default, **kwargs)
 
 
-class Mode(str, Enum):
+class Choice(str, Enum):
+    """A config option with a fixed set of string values: it compares, prints and formats as its value
+    (`cfg.mode == "eval"`, f"{cfg.mode}" is "eval"), so nothing unwraps `.value`."""
+
+    def __str__(self) -> str:
+        return self.value
+
+    def __format__(self, spec: str) -> str:
+        return format(self.value, spec)
+
+
+class Mode(Choice):
     train = "train"  # learn, evaluating and checkpointing along the way
     eval = "eval"  # only run the policy of checkpoint.load (the thesis's --run)
     record = "record"  # roll out the policy of checkpoint.load into a demonstration dataset (the thesis's --record)
 
 
-class Device(str, Enum):
+class Device(Choice):
     cpu = "cpu"
     cuda = "cuda"
     auto = "auto"  # cuda when available
 
 
-class StopAt(str, Enum):
+class StopAt(Choice):
     none = "none"  # run the whole budget
     train = "train"  # stop once the last training episodes' mean return reaches metrics.target_return
     eval = "eval"  # stop once an evaluation's mean episode return reaches metrics.target_return
     both = "both"  # stop once both have reached it
 
 
-class Progress(str, Enum):
+class Progress(Choice):
     auto = "auto"  # a bar on a terminal, log lines otherwise
     bar = "bar"
     log = "log"
@@ -195,29 +205,4 @@ class Config:
     resume: bool = False  # continue the run in hydra.run.dir from its last checkpoint
     progress: Progress = Progress.auto
     threads: int = positive(1, high=1024)  # torch CPU threads (1 is fastest for small networks on 2 cores)
-
-
-def store_schemas() -> None:
-    """Stores `Config` and every registered component's schema in Hydra's ConfigStore."""
-    from unified.algorithms import ALGORITHMS
-    from unified.envs import ENVS
-    from unified.networks import NETWORKS
-
-    cs = ConfigStore.instance()
-    cs.store(name="config_schema", node=Config)
-    for registry in (ENVS, ALGORITHMS, NETWORKS):
-        for entry in registry.entries():
-            cs.store(group=f"schema/{registry.kind}", name=entry.name, node=entry.config)
-    cs.store(group="schema/metrics", name="thesis", node=MetricsConfig)
-    cs.store(group="schema/logger", name="logger", node=LoggerConfig)
-
-
-def compose_config(overrides: list[str]) -> DictConfig:
-    """The config `unified-run OVERRIDES` would run, composed in-process (tests, benchmarks)."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    store_schemas()
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        return compose("config", overrides=overrides)
+    fast: bool = True  # hand-written fast paths (algorithms/fast_losses.py, networks/fast.py); false: TorchRL's own modules

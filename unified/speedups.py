@@ -1,11 +1,12 @@
-"""A measured work-around for a per-call cost in tensordict 0.14.3 (written by hand: no library
-option does it).
+"""A process-wide shortcut in tensordict (written by hand: no library option does it), installed by
+`unified.launch.run_experiment` when `fast=true` and removed when `fast=false`; importing unified
+changes nothing.
 
-`TensorDictModule` passes every output tensor through `TensorDict.from_any`, which, for a plain
-tensor, ends by calling `importlib.util.find_spec("pandas")`; without pandas installed that walks
-sys.path on every call (~40 us each, several per policy step: ~35% of a CartPole policy's
-forward). A plain tensor comes back unchanged from `from_any` anyway, so we return it at once.
-Measured by scripts/bench_cartpole.py (collector frames/s).
+`TensorDictModule` passes every output tensor through `TensorDictBase.from_any`. For a plain tensor
+that ends, after all its type tests, by calling `importlib.util.find_spec("pandas")`, which walks
+sys.path on each call when pandas is not installed, several times per policy step; the tensor then
+comes back unchanged. The shortcut returns a tensor at once and leaves every other input to the
+original. Its cost is measured by scripts/bench_cartpole.py (docs/performance.md).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 _original_from_any = TensorDictBase.from_any.__func__
+_original_subclass = TensorDict.__dict__.get("from_any")  # only if the subclass overrides it
 
 
 def _from_any(cls, obj, *args, **kwargs):
@@ -22,8 +24,17 @@ def _from_any(cls, obj, *args, **kwargs):
     return _original_from_any(cls, obj, *args, **kwargs)
 
 
-def apply() -> None:
-    if getattr(TensorDictBase.from_any, "__func__", None) is not _from_any:
+def enabled() -> bool:
+    return getattr(TensorDictBase.from_any, "__func__", None) is _from_any
+
+
+def set_enabled(on: bool) -> None:
+    """Installs the shortcut (on) or puts tensordict's own method back (off); idempotent."""
+    if on:
         TensorDictBase.from_any = classmethod(_from_any)
-        if "from_any" in TensorDict.__dict__:  # only if the subclass overrides it
+        if _original_subclass is not None:
             TensorDict.from_any = classmethod(_from_any)
+    else:
+        TensorDictBase.from_any = classmethod(_original_from_any)
+        if _original_subclass is not None:
+            TensorDict.from_any = _original_subclass

@@ -38,3 +38,10 @@ def set_rng_states(state: dict) -> None:
     random.setstate(state["python"])
     s = state["numpy"]
     np.random.set_state((s["name"], s["keys"].numpy().astype(np.uint32), s["pos"], s["has_gauss"], s["cached"]))
+
+
+def seed_everything(seed: int) -> None:
+    """Seeds Python's, numpy's and torch's global generators (the envs are seeded on their own)."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)

@@ -160,12 +160,12 @@ def validate(cfg: DictConfig, run_dir: Optional[Path] = None) -> None:
     if replay_every > 0 and not cfg.logger.rerun:
         raise UserError(f"logger.replay_every={replay_every} needs logger=rerun (0: no replays); "
                         "pass logger=rerun logger.replay_every=FRAMES")
-    stop_at = getattr(cfg.train.stop_at_target, "value", cfg.train.stop_at_target)
+    stop_at = cfg.train.stop_at_target
     if stop_at != "none" and cfg.metrics.target_return is None:
         raise UserError(f"train.stop_at_target={stop_at} needs a target: pass metrics.target_return=VALUE (e.g. 475 on CartPole-v1)")
     if stop_at in ("eval", "both") and cfg.eval.every == 0:
         raise UserError("train.stop_at_target=eval needs evaluations: pass eval.every=FRAMES above 0")
-    mode = getattr(cfg.mode, "value", cfg.mode)
+    mode = cfg.mode
     if mode == "eval" and not cfg.checkpoint.load:
         raise UserError("mode=eval needs a policy: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
     if mode == "record":
@@ -285,7 +285,7 @@ def stop_on_full_disk(run: typing.Callable) -> typing.Callable:
             for tmp in Path(run_dir).glob(".*.tmp*"):
                 if tmp.is_file():
                     tmp.unlink(missing_ok=True)
-            resumable = getattr(cfg.mode, "value", cfg.mode) != "record"
+            resumable = cfg.mode != "record"
             raise disk_full_error(run_dir, err.filename and str(err.filename), resumable) from None
 
     return wrapper

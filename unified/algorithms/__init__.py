@@ -1,13 +1,13 @@
-"""Algorithms, one file each; importing this package registers them all."""
+"""Algorithms, one file each; importing this package imports every module in it, and those that
+register an algorithm (ALGORITHMS.register) add it. Shared modules (base, off_policy, imitation,
+fast_losses) register nothing, which is fine."""
 
 import importlib
 import pkgutil
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm
 
-# every module here but base registers one algorithm (ALGORITHMS.register) when imported
 for _module in pkgutil.iter_modules(__path__):
-    if _module.name != "base":
-        importlib.import_module(f"{__name__}.{_module.name}")
+    importlib.import_module(f"{__name__}.{_module.name}")
 
 __all__ = ["ALGORITHMS", "AlgoConfig", "Algorithm"]

@@ -3,7 +3,8 @@
 Mnih et al., "Asynchronous Methods for Deep Reinforcement Learning", 2016 (its synchronous form);
 thesis section 2.2 and Algorithm 3 (section 3.3). TorchRL pieces: `A2CLoss` (-log pi(a|s) * A,
 the critic's value loss, an entropy bonus), `GAE` / `TD0Estimator` for the advantage,
-`make_actor` from ppo.py, a `TensorDictReplayBuffer` for the thesis's variant.
+unified.networks.heads's `make_actor`, and for the thesis's variant the experiment's replay
+buffer (a `TensorDictReplayBuffer`, asked for by `replay_buffer_size()`).
 
 - `replay=false` (default), the standard on-policy form: each batch [num_envs, T] gives the
   advantages by GAE along time (lmbda=1: n-step returns bootstrapped from V at the batch end),
@@ -20,16 +21,15 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import A2CLoss
 from torchrl.objectives.value import GAE, TD0Estimator
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs
-from unified.algorithms.ppo import PPO, make_actor, make_collect_policy
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs, sequence_values
 from unified.config import at_least, positive, unit_interval
 from unified.errors import UserError
 from unified.networks import build_network, is_recurrent
+from unified.networks.heads import make_actor, make_collect_policy
 
 REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"))
 
@@ -54,36 +54,31 @@ class A2CConfig(AlgoConfig):
 @ALGORITHMS.register("a2c", config=A2CConfig)
 class A2C(Algorithm):
     config_class = A2CConfig
-    networks = ("mlp", "cnn", "lstm")  # lstm only with replay=false (checked in __init__)
+    # accepts every network kind (Algorithm's defaults); network=lstm only with replay=false, checked in __init__
 
     @staticmethod
     def on_policy() -> bool:
-        # True even with replay=true: a staticmethod cannot see the config, and False would make
-        # the experiment build a buffer for every A2C run; so the replay variant owns its buffer
-        # (self.buffer), which checkpoints save and restore through `replay_buffers()`.
+        # True even with replay=true (a staticmethod cannot see the config): the replay variant asks
+        # for the experiment's buffer through replay_buffer_size() instead
         return True
 
-    def __init__(self, cfg: A2CConfig, network_cfg, observation_shape, action_spec, device):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+    def __init__(self, cfg: A2CConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
         self.recurrent = is_recurrent(network_cfg)
         if cfg.replay and self.recurrent:
             raise UserError("algo=a2c algo.replay=true samples single transitions, which an LSTM cannot use; use network=mlp|cnn or algo.replay=false")
-        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
-        self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
-        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec)
+        self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
+        self.critic = build_network(network_cfg, observation_shape, 1, "state_value", fast=fast).to(device)  # V(s)
+        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec, fast=fast)
         if cfg.replay:
             self.advantage = TD0Estimator(gamma=cfg.gamma, value_network=self.critic)
-            self.buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(cfg.buffer_size, device=device), batch_size=cfg.batch_size)
         else:
-            # as in PPO: a recurrent critic's values come from whole sequences first (_sequence_values)
+            # as in PPO: a recurrent critic's values come from whole sequences first (sequence_values)
             self.advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None if self.recurrent else self.critic, average_gae=False)
-            self.buffer = None
         self.loss = A2CLoss(self.actor, self.critic, entropy_bonus=cfg.entropy_coeff > 0, entropy_coeff=cfg.entropy_coeff,
                             critic_coeff=cfg.critic_coeff, loss_critic_type="l2")
         self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
         self.loss_keys = ["loss_objective", "loss_critic", *(["loss_entropy"] if cfg.entropy_coeff > 0 else [])]
-
-    _sequence_values = PPO._sequence_values  # V(s_t), V(s_t+1) of a recurrent critic over each env's sequence
 
     @property
     def init_random_frames(self) -> int:
@@ -95,23 +90,28 @@ class A2C(Algorithm):
     def optimizers(self):
         return {"optimizer": self.optimizer}
 
-    def replay_buffers(self):
-        return {} if self.buffer is None else {"buffer": self.buffer}
+    def replay_buffer_size(self) -> int:
+        return self.cfg.buffer_size if self.cfg.replay else 0
+
+    def extra_state(self):
+        return {"frames_seen": self.frames_seen}
+
+    def load_extra_state(self, state):
+        self.frames_seen = state.get("frames_seen", 0)
 
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
         if not self.cfg.replay:
             return self._step(batch)
-        self.buffer.extend(batch.select(*REPLAY_KEYS).reshape(-1))
-        if len(self.buffer) < max(self.cfg.learning_starts, self.cfg.batch_size):
+        if not self.store_batch(batch, replay_buffer, REPLAY_KEYS) or len(replay_buffer) < self.cfg.batch_size:
             # the same columns as a learning step (updates.csv takes its header from the first row)
             return dict.fromkeys([*self.loss_keys, "grad_norm"], float("nan"))
-        return mean_logs([self._step(self.buffer.sample()) for _ in range(self.cfg.updates_per_batch)])
+        return mean_logs([self._step(replay_buffer.sample()) for _ in range(self.cfg.updates_per_batch)])
 
     def _step(self, td: TensorDictBase) -> dict[str, float]:
         """One gradient step on `td`: a batch [num_envs, T] (on-policy) or a sampled minibatch [B]."""
         with torch.no_grad():
             if self.recurrent:
-                self._sequence_values(td)
+                sequence_values(self.critic, td)
             self.advantage(td)
         if self.cfg.normalize_advantage:
             adv = td["advantage"]

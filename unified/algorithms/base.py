@@ -1,13 +1,20 @@
 """What every algorithm declares and the few hooks the experiment calls.
 
-An algorithm is one file: a config dataclass (its Hydra schema), capability flags, and
+An algorithm is one file: a config dataclass (its Hydra schema), capability flags (the action
+types it supports, `accepts_recurrent` / `accepts_image_input` for the networks' capabilities:
+`accepted_networks`, `check_supported`), and
   - `collect_policy`: the TensorDict module that acts while training (with exploration);
   - `frames_per_batch(num_envs)` and `init_random_frames`: what the collector is asked for;
   - `start()`: work done once before the first batch is collected (IL's supervised stage);
+  - `replay_buffer_size()` / `make_replay_buffer(device)`: the replay buffer the experiment keeps
+    for it (none when the size is 0) and passes to `update`;
   - `update(batch, replay_buffer)`: learn from one collected batch [num_envs, T];
   - `state_dict()` / `load_state_dict()`: everything a checkpoint needs to continue;
-  - `replay_buffers()`: the replay buffers it keeps itself (default none), which checkpoints save too.
+  - `replay_buffers()`: replay buffers it keeps itself (default none), which checkpoints save too.
+`fast` (the run's `fast`, default true) picks the hand-written fast paths (fast_losses.py,
+unified.networks.fast); false builds TorchRL's own modules instead, for the same maths.
 Evaluation runs `collect_policy` under `ExplorationType.DETERMINISTIC` with dropout off.
+Also here: helpers several algorithms share (Adam, gradient steps, recurrent critics' values).
 """
 
 from __future__ import annotations
@@ -20,11 +27,14 @@ import torch
 from omegaconf import MISSING
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.data import Categorical, OneHot, TensorSpec
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer, TensorSpec
 from torchrl.data.replay_buffers import ReplayBuffer
-from torchrl.objectives import LossModule, SoftUpdate
+from torchrl.modules import set_recurrent_mode
 
 from unified.config import at_least, positive, unit_interval
+from unified.errors import UserError
+from unified.networks import NETWORKS
+from unified.specs import is_discrete
 from unified.registry import Registry
 
 ALGORITHMS: Registry[type] = Registry("algo")
@@ -39,25 +49,10 @@ class AlgoConfig:
     max_grad_norm: float = at_least(0, 10.0)  # gradient-norm clip; 0 disables
 
 
-def is_discrete(action_spec: TensorSpec) -> bool:
-    return isinstance(action_spec, (Categorical, OneHot))
-
-
-def describe_action_spec(action_spec: TensorSpec) -> str:
-    """The action space in a few characters (its spec class and shape), as run metadata records it."""
-    return repr(action_spec.__class__.__name__) + str(list(action_spec.shape))
-
-
-def num_actions(action_spec: TensorSpec) -> int:
-    """Discrete: the number of actions; continuous: the action vector's length."""
-    if is_discrete(action_spec):
-        return int(action_spec.space.n)
-    return int(action_spec.shape[-1])
-
-
 class Algorithm(ABC):
     config_class: ClassVar[type]
-    networks: ClassVar[tuple[str, ...]] = ("mlp", "cnn", "lstm")  # network kinds it can use
+    accepts_recurrent: ClassVar[bool] = True  # can learn with a recurrent network (Network.recurrent)
+    accepts_image_input: ClassVar[bool] = True  # can use a network that needs images (Network.image_input)
     needs_demonstrations: ClassVar[bool] = False
     # IL algorithms set this to their loaded dataset (unified.datasets.Demonstrations); the
     # experiment then checks it fits the env and logs returns against the demonstrator's
@@ -81,11 +76,13 @@ class Algorithm(ABC):
     def supports_continuous() -> bool:
         return True
 
-    def __init__(self, cfg, network_cfg, observation_shape, action_spec: TensorSpec, device: torch.device):
+    def __init__(self, cfg, network_cfg, observation_shape, action_spec: TensorSpec, device: torch.device, *, fast: bool = True):
         self.cfg, self.network_cfg, self.device = cfg, network_cfg, device
+        self.fast = fast  # the hand-written fast paths; False: TorchRL's own modules
         self.observation_shape = tuple(observation_shape)
         self.action_spec = action_spec
         self.collect_policy: TensorDictModuleBase
+        self.frames_seen = 0  # frames the replay learners' `store_batch` counted (REINFORCE counts its own)
 
     def frames_per_batch(self, num_envs: int) -> int:
         return num_envs * self.cfg.steps_per_batch
@@ -110,9 +107,22 @@ class Algorithm(ABC):
         """Transitions kept by the experiment's replay buffer (off-policy: `buffer_size`; 0: none)."""
         return 0 if self.on_policy() else self.cfg.buffer_size
 
+    def make_replay_buffer(self, device: torch.device) -> TensorDictReplayBuffer:
+        """The replay buffer the experiment keeps (when `replay_buffer_size()` > 0) and passes to
+        `update`: TorchRL's, on `device`, sampling `algo.batch_size` transitions by default."""
+        return TensorDictReplayBuffer(storage=LazyTensorStorage(self.replay_buffer_size(), device=device),
+                                      batch_size=getattr(self.cfg, "batch_size", 1))
+
+    def store_batch(self, batch: TensorDictBase, replay_buffer: ReplayBuffer, keys: Optional[tuple] = None) -> bool:
+        """The replay learners' first step in `update`: the batch's transitions (only `keys`, if given)
+        into the replay buffer, counted in `frames_seen`; True once `learning_starts` frames were seen."""
+        replay_buffer.extend((batch if keys is None else batch.select(*keys)).reshape(-1))
+        self.frames_seen += batch.numel()
+        return self.frames_seen >= self.cfg.learning_starts
+
     def replay_buffers(self) -> dict[str, ReplayBuffer]:
-        """Replay buffers the algorithm keeps itself (A2C's replay variant), by name: checkpoints save
-        and restore them exactly, beside the experiment's buffer. {} for none (the default)."""
+        """Replay buffers the algorithm keeps itself, by name: checkpoints save and restore them
+        exactly, beside the experiment's buffer. {} for none (the default, and every algorithm here)."""
         return {}
 
     @abstractmethod
@@ -145,31 +155,14 @@ class Algorithm(ABC):
         self.load_extra_state(state.get("extra", {}))
 
 
-class ForeachSoftUpdate(SoftUpdate):
-    """TorchRL's SoftUpdate (target <- (1 - tau) target + tau online, the same lerp), applied to all
-    parameter pairs in one fused `torch._foreach_lerp_`. TorchRL's step walks the pairs one by one
-    through TensorDict lookups: 0.38 ms per call for DDPG's two small MLPs, a tenth of a DDPG update."""
-
-    def __init__(self, loss_module: LossModule, *, tau: float):
-        super().__init__(loss_module, tau=tau)
-        keys = list(self._sources.keys(True, True))  # the distinct pairs init_ kept
-        self._source_data = [self._sources.get(key).data for key in keys]
-        self._target_data = [self._targets.get(("target_" + key[0], *key[1:]) if isinstance(key, tuple) else "target_" + key).data
-                             for key in keys]
-
-    @torch.no_grad()
-    def step(self) -> None:
-        torch._foreach_lerp_(self._target_data, self._source_data, 1 - self.eps)
-
-
 def mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:
     """The mean of each scalar over several gradient steps' logs (the same keys in each)."""
     return {k: sum(log[k] for log in logs) / len(logs) for k in logs[0]}
 
 
 def make_adam(params, lr: float) -> torch.optim.Adam:
-    """Adam with the fused kernel: measured ~1.6x faster per step than the default for our
-    small networks on CPU (the per-step cost is overhead, not arithmetic)."""
+    """Adam with the fused kernel: one kernel per step for all parameters, where the per-step cost
+    of our small networks on CPU is overhead, not arithmetic (the same algorithm as the default)."""
     return torch.optim.Adam(params, lr=lr, fused=True)
 
 
@@ -182,19 +175,63 @@ def clip_and_step(loss: torch.Tensor, params, optimizer: torch.optim.Optimizer, 
     return float(norm)
 
 
+def sequence_values(critic: TensorDictModuleBase, batch: TensorDictBase) -> None:
+    """V(s_t) and V(s_t+1) of a recurrent critic, run over each env's sequence of `batch` [num_envs, T],
+    written as "state_value" and ("next", "state_value") (GAE's vmap over both cannot run an LSTM)."""
+    keys = [*critic.in_keys, "is_init"]
+    root = batch.select(*keys, strict=False)
+    nxt = batch.get("next").select(*keys, strict=False)
+    # a sequence restarts where the env was reset, in the "next" view too
+    nxt.set("is_init", nxt.get("is_init") | root.get("is_init"))
+    with set_recurrent_mode(True):
+        batch.set("state_value", critic(root).get("state_value"))
+        batch.set(("next", "state_value"), critic(nxt).get("state_value"))
+
+
+# ---------------------------------------------------------------------------- capabilities
+def _network_order(entry) -> tuple:
+    """Plain networks first, then image encoders, then recurrent ones (then by name)."""
+    return entry.target.recurrent, entry.target.image_input, entry.name
+
+
+def accepts(algo_cls: type[Algorithm], network_cls: type) -> bool:
+    """Whether the algorithm accepts every capability the network kind has."""
+    return (algo_cls.accepts_recurrent or not network_cls.recurrent) and (algo_cls.accepts_image_input or not network_cls.image_input)
+
+
+def accepted_networks(algo_cls: type[Algorithm]) -> list[str]:
+    """The registered network kinds the algorithm can use (plain, image, recurrent ones in that order)."""
+    return [entry.name for entry in sorted(NETWORKS.entries(), key=_network_order) if accepts(algo_cls, entry.target)]
+
+
+def check_supported(algo_cls: type[Algorithm], algo_name: str, network_name: str, env_name: str, action_spec) -> None:
+    """An algorithm asked to act where it cannot is a user mistake: one line saying what it takes."""
+    if is_discrete(action_spec) and not algo_cls.supports_discrete():
+        raise UserError(f"algo={algo_name} needs continuous actions, env={env_name} has discrete ones; pick another algo or env")
+    if not is_discrete(action_spec) and not algo_cls.supports_continuous():
+        raise UserError(f"algo={algo_name} needs discrete actions, env={env_name} has continuous ones; pick an algo such as ppo, or another env")
+    if not accepts(algo_cls, NETWORKS[network_name].target):
+        raise UserError(f"algo={algo_name} does not work with network={network_name}; use network={'|'.join(accepted_networks(algo_cls))}")
+
+
 def support_table(registry: Registry = ALGORITHMS) -> str:
-    """The thesis's Table 3 (algorithm x action type x observation type) as Markdown, from each
-    registered algorithm's own declarations (docs/algorithms.md is this, written by
-    scripts/algorithms_table.py and checked against the code by tests/test_algorithms_table.py)."""
+    """The thesis's Table 3 (algorithm x action type x network) as Markdown, from each registered
+    algorithm's own declarations and each registered network's capabilities (docs/algorithms.md is
+    this, written by scripts/algorithms_table.py and checked against the code by tests/test_algorithms_table.py)."""
 
     def mark(flag: bool) -> str:
         return "yes" if flag else "-"
 
-    lines = ["| algorithm | discrete actions | continuous actions | vector obs (mlp) | pixels (cnn) | recurrent (lstm) | learns from |",
-             "|---|---|---|---|---|---|---|"]
+    def label(entry) -> str:
+        kind = "recurrent" if entry.target.recurrent else "pixels" if entry.target.image_input else "vector obs"
+        return f"{kind} ({entry.name})"
+
+    networks = sorted(NETWORKS.entries(), key=_network_order)
+    lines = ["| algorithm | discrete actions | continuous actions | " + " | ".join(label(n) for n in networks) + " | learns from |",
+             "|---|---|---|" + "---|" * len(networks) + "---|"]
     for entry in sorted(registry.entries(), key=lambda e: e.name):
         cls = entry.target
         source = "demonstrations" if cls.needs_demonstrations else ("its own batches (on-policy)" if cls.on_policy() else "a replay buffer (off-policy)")
-        lines.append(f"| `{entry.name}` | {mark(cls.supports_discrete())} | {mark(cls.supports_continuous())} | {mark('mlp' in cls.networks)} "
-                     f"| {mark('cnn' in cls.networks)} | {mark('lstm' in cls.networks)} | {source} |")
+        marks = " | ".join(mark(accepts(cls, n.target)) for n in networks)
+        lines.append(f"| `{entry.name}` | {mark(cls.supports_discrete())} | {mark(cls.supports_continuous())} | {marks} | {source} |")
     return "\n".join(lines) + "\n"

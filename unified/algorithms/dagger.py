@@ -20,7 +20,7 @@ with probability beta and labels every state the learner visits. `algo.dataset` 
 
 Evaluation runs the learner alone, greedily. Both policies act greedily while collecting (the
 mode of their distributions): the mixture is the only exploration. Supervised learning is
-ppo.py's actor with TorchRL's BCLoss (bc.py), so the learner is a PPO/GAIL-style policy.
+unified.networks.heads's actor with TorchRL's BCLoss (imitation.py), so the learner is a PPO/GAIL-style policy.
 """
 
 from __future__ import annotations
@@ -37,13 +37,14 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 
 from unified import checkpoint as ckpt
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, describe_action_spec, make_adam
-from unified.algorithms.bc import (BCLossKind, DemonstrationSampler, bc_steps, epoch_steps, make_bc_loss,
-                                   require_demonstrations)
-from unified.algorithms.ppo import make_actor
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, make_adam
+from unified.algorithms.imitation import (BCLossKind, DemonstrationSampler, bc_steps, epoch_steps, make_bc_loss,
+                                          require_demonstrations)
 from unified.config import positive, unit_interval
 from unified.errors import UserError
+from unified.networks.heads import make_actor
 from unified.safe_io import read_run_config
+from unified.specs import action_spec_label
 
 
 class BetaSchedule(str, Enum):
@@ -71,12 +72,12 @@ class DAggerConfig(AlgoConfig):
     beta_schedule: BetaSchedule = BetaSchedule.geometric
     labels: Labels = Labels.expert
     learner_from_expert: bool = True  # thesis variant: the learner starts as a copy of the trained expert network
-    loss: BCLossKind = BCLossKind.auto  # supervised loss (bc.py)
+    loss: BCLossKind = BCLossKind.auto  # supervised loss (imitation.py)
 
 
 def next_beta(beta: float, updates: int, base: float, schedule: BetaSchedule | str) -> float:
     """beta after the `updates`-th learner update (beta is 1 before the first)."""
-    if BetaSchedule(getattr(schedule, "value", schedule)) == BetaSchedule.geometric:
+    if BetaSchedule(schedule) == BetaSchedule.geometric:
         return base ** updates
     if beta == 1.0:  # Algorithm 6: "if beta = 1 then beta = 0.5"; then "beta = beta ^ n_of_updates"
         beta = base
@@ -111,9 +112,9 @@ class MixturePolicy(TensorDictModuleBase):
         return td.set("action", torch.where(use_expert, expert, learner)).set("expert_action", expert)
 
 
-def load_expert(path: str, observation_shape, action_spec, device: torch.device):
+def load_expert(path: str, observation_shape, action_spec, device: torch.device, fast: bool = True):
     """The policy of a trained checkpoint (run folder or checkpoints/ckpt_*), rebuilt from its
-    run's config.yaml and loaded without executing code (unified.checkpoint)."""
+    run's config.yaml (with `fast`, as the learner) and loaded without executing code (unified.checkpoint)."""
     from unified.networks import NETWORKS, is_recurrent
 
     try:
@@ -121,7 +122,7 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
         meta, state = ckpt.read_checkpoint(found)
     except UserError as err:
         raise UserError(str(err).replace("checkpoint.load=", "algo.expert=", 1)) from None
-    want_spec = describe_action_spec(action_spec)
+    want_spec = action_spec_label(action_spec)
     if meta.get("observation_shape") != list(observation_shape) or meta.get("action_spec") != want_spec:
         raise UserError(f"algo.expert={path} acts on observations {meta.get('observation_shape')} with actions {meta.get('action_spec')}, "
                         f"this env has {list(observation_shape)} and {want_spec}; pass an expert trained on this env")
@@ -138,7 +139,7 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
                         "pass a checkpoint inside its run folder, as unified-run wrote it") from None
     if is_recurrent(net_cfg):
         raise UserError(f"algo.expert={path} is a recurrent ({net_cfg.name}) policy; DAgger needs a feed-forward expert (mlp or cnn)")
-    expert = entry.target(algo_cfg, net_cfg, observation_shape, action_spec, device)
+    expert = entry.target(algo_cfg, net_cfg, observation_shape, action_spec, device, fast=fast)
     try:
         expert.load_state_dict(state["algorithm"])
     except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as err:
@@ -152,24 +153,24 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
 @ALGORITHMS.register("dagger", config=DAggerConfig)
 class DAgger(Algorithm):
     config_class = DAggerConfig
-    networks = ("mlp", "cnn")
+    accepts_recurrent = False  # minibatches of single transitions: no sequences for an LSTM
     needs_demonstrations = True
 
     @staticmethod
     def on_policy() -> bool:
         return True  # its own aggregate, not the experiment's replay buffer
 
-    def __init__(self, cfg: DAggerConfig, network_cfg, observation_shape, action_spec, device):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+    def __init__(self, cfg: DAggerConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
         self.standard = bool(cfg.expert)
         if cfg.dataset or not self.standard:
             self.demonstrations = require_demonstrations(cfg, observation_shape, action_spec, "dagger")
-        self.learner = make_actor(network_cfg, observation_shape, action_spec).to(device)
+        self.learner = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
         if self.standard:
-            self.expert = load_expert(cfg.expert, observation_shape, action_spec, device)
+            self.expert = load_expert(cfg.expert, observation_shape, action_spec, device, fast=fast)
             self.expert_net = None
         else:
-            self.expert_net = make_actor(network_cfg, observation_shape, action_spec).to(device)
+            self.expert_net = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
             self.expert = self.expert_net
         self.collect_policy = MixturePolicy(self.expert, self.learner, beta=1.0)
         self.loss = make_bc_loss(self.learner, action_spec, cfg.loss)
@@ -252,7 +253,7 @@ class DAgger(Algorithm):
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
         cfg = self.cfg
         logs = self.start()
-        label_key = "expert_action" if Labels(getattr(cfg.labels, "value", cfg.labels)) == Labels.expert else "action"
+        label_key = "expert_action" if Labels(cfg.labels) == Labels.expert else "action"
         obs = batch["observation"].reshape(-1, *self.observation_shape)
         labels = batch[label_key].reshape(-1, *self.action_spec.shape).to(self.action_spec.dtype)
         self.buffer.append((obs.detach().clone(), labels.detach().clone()))  # tau_b <- tau_b + (s_t, label)

@@ -1,9 +1,9 @@
 """Deep Q-learning, with or without a target network.
 
 Mnih et al., "Human-level control through deep reinforcement learning", Nature 2015.
-TorchRL pieces: `QValueActor`, `DQNLoss` (TD(0) target), `HardUpdate` / `SoftUpdate` (as
-`ForeachSoftUpdate`, base.py) for the target network, `EGreedyModule` for epsilon-greedy
-exploration, a `TensorDictReplayBuffer`.
+TorchRL pieces: `QValueActor`, `DQNLoss` (TD(0) target), `HardUpdate` / `SoftUpdate` (with
+`fast=true` as fast_losses.py's `ForeachSoftUpdate`) for the target network, `EGreedyModule` for
+epsilon-greedy exploration, a `TensorDictReplayBuffer` (the experiment's).
 
 `exploration=dropout` is the thesis's "Bayesian" method (section 3.3): always the greedy action,
 but from a Q-network whose dropout stays active while acting, so its random errors explore.
@@ -19,7 +19,8 @@ from tensordict.nn import TensorDictSequential
 from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, ForeachSoftUpdate, clip_and_step, make_adam
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
+from unified.algorithms.fast_losses import soft_update
 from unified.config import at_least, positive, unit_interval
 from unified.networks import build_network
 
@@ -53,7 +54,7 @@ class DQNConfig(AlgoConfig):
 @ALGORITHMS.register("dqn", config=DQNConfig)
 class DQN(Algorithm):
     config_class = DQNConfig
-    networks = ("mlp", "cnn")  # sequence replay for LSTM Q-learning is not built
+    accepts_recurrent = False  # sequence replay for LSTM Q-learning is not built
 
     @staticmethod
     def on_policy() -> bool:
@@ -63,10 +64,10 @@ class DQN(Algorithm):
     def supports_continuous() -> bool:
         return False  # argmax over actions needs a finite action set
 
-    def __init__(self, cfg: DQNConfig, network_cfg, observation_shape, action_spec, device):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+    def __init__(self, cfg: DQNConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
         dropout = cfg.dropout if cfg.exploration == Exploration.dropout else 0.0
-        net = build_network(network_cfg, observation_shape, int(action_spec.space.n), "action_value", dropout=dropout)
+        net = build_network(network_cfg, observation_shape, int(action_spec.space.n), "action_value", dropout=dropout, fast=fast)
         self.qnet = QValueActor(net, in_keys=["observation"], spec=action_spec).to(device)
         if cfg.exploration == Exploration.egreedy:
             self.egreedy = EGreedyModule(action_spec, eps_init=cfg.eps_start, eps_end=cfg.eps_end, annealing_num_steps=cfg.eps_frames).to(device)
@@ -81,10 +82,9 @@ class DQN(Algorithm):
         if cfg.target_network:
             # HardUpdate copies on the call *after* its counter reaches the interval (every
             # interval + 1 calls; tests/test_algos_dqn.py), hence the - 1
-            self.target_updater = (ForeachSoftUpdate(self.loss, tau=cfg.tau) if cfg.tau > 0 else
+            self.target_updater = (soft_update(self.loss, cfg.tau, fast) if cfg.tau > 0 else
                                    HardUpdate(self.loss, value_network_update_interval=max(0, cfg.target_update_interval - 1)))
         self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
-        self.frames_seen = 0
 
     def modules(self):
         return {"loss": self.loss}  # holds the Q-network and its target copy
@@ -107,14 +107,12 @@ class DQN(Algorithm):
 
     def update(self, batch: TensorDictBase, replay_buffer) -> dict[str, float]:
         cfg = self.cfg
-        replay_buffer.extend(batch.reshape(-1))
-        self.frames_seen += batch.numel()
-        if self.frames_seen >= cfg.learning_starts and self.egreedy is not None:
+        if not self.store_batch(batch, replay_buffer):
+            return {}
+        if self.egreedy is not None:
             # EGreedyModule.step(n) loops n times: anneal once per batch, in batch units instead
             self.egreedy.annealing_num_steps = max(1.0, cfg.eps_frames / batch.numel())
             self.egreedy.step(1)
-        if self.frames_seen < cfg.learning_starts:
-            return {}
         total = 0.0
         params = list(self.loss.parameters())
         for _ in range(cfg.updates_per_batch):

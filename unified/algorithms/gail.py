@@ -8,7 +8,7 @@ r = -log(1 - D(s, a)) (thesis eq. 2.40) instead of the env's; computed as softpl
 the same value without the log's overflow near D = 1.
 
 As in the thesis, training starts with behaviour cloning of the actor on the dataset
-(`bc_warmstart=true`, on the training clock, before the first batch is collected; bc.py's BCLoss);
+(`bc_warmstart=true`, on the training clock, before the first batch is collected; imitation.py's BCLoss);
 `algo.bc_warmstart=false` is the thesis's "GAIL w/o BC". The experiment's loop only ever sees
 the env's true reward: the discriminator's reward goes into a shallow copy of each batch, so
 metrics.csv, eval.csv and the summary measure GAIL by the task's reward, as the thesis does.
@@ -30,12 +30,13 @@ from torch import nn
 from torchrl.modules import MLP
 from torchrl.objectives import GAILLoss
 
-from unified.algorithms.base import ALGORITHMS, clip_and_step, is_discrete, make_adam, num_actions
-from unified.algorithms.bc import (BCLossKind, DemonstrationSampler, bc_steps, epoch_steps, make_bc_loss,
-                                   require_demonstrations)
+from unified.algorithms.base import ALGORITHMS, clip_and_step, make_adam
+from unified.algorithms.imitation import (BCLossKind, DemonstrationSampler, bc_steps, epoch_steps, make_bc_loss,
+                                          require_demonstrations)
 from unified.algorithms.ppo import PPO, PPOConfig
 from unified.config import at_least, positive
 from unified.networks.base import activation_class
+from unified.specs import is_discrete, num_actions
 
 
 @dataclass
@@ -70,11 +71,13 @@ class Discriminator(nn.Module):
 @ALGORITHMS.register("gail", config=GAILConfig)
 class GAIL(PPO):
     config_class = GAILConfig
-    networks = ("mlp",)  # the discriminator joins flat observations and actions
+    # network=mlp only: the discriminator joins flat observations and actions
+    accepts_recurrent = False
+    accepts_image_input = False
     needs_demonstrations = True
 
-    def __init__(self, cfg: GAILConfig, network_cfg, observation_shape, action_spec, device):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+    def __init__(self, cfg: GAILConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
         self.demonstrations = require_demonstrations(cfg, observation_shape, action_spec, "gail")
         self.sampler = DemonstrationSampler(*self.demonstrations.pairs(device), action_spec, device)
         self.discrete = is_discrete(action_spec)

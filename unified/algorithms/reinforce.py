@@ -3,7 +3,7 @@
 Williams, "Simple statistical gradient-following algorithms for connectionist reinforcement
 learning", 1992. TorchRL pieces: `ReinforceLoss` (-log pi(a|s) * advantage, plus the baseline's
 value loss), `reward2go` (the discounted return-to-go, restarting at every episode end), and
-`make_actor` from ppo.py (Categorical / TanhNormal policy). Thesis Algorithm 2 (section 3.3);
+unified.networks.heads's `make_actor` (Categorical / TanhNormal policy). Thesis Algorithm 2 (section 3.3);
 `network=lstm` is its REINFORCE+LSTM.
 
 Why a carry: a Monte Carlo return G_t needs every reward up to the end of t's episode, but a
@@ -40,10 +40,10 @@ from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.value.functional import reward2go
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs
-from unified.algorithms.ppo import make_actor, make_collect_policy, make_shared_actor_critic
 from unified.config import at_least, positive
 from unified.errors import UserError
 from unified.networks import build_network, is_recurrent
+from unified.networks.heads import make_actor, make_collect_policy, make_shared_actor_critic
 from unified.state import tensordict_from_items, tensordict_items
 
 NAN = float("nan")
@@ -119,31 +119,30 @@ class ZeroValue(nn.Module):
 @ALGORITHMS.register("reinforce", config=ReinforceConfig)
 class Reinforce(Algorithm):
     config_class = ReinforceConfig
-    networks = ("mlp", "cnn", "lstm")
 
     @staticmethod
     def on_policy() -> bool:
         return True
 
-    def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+    def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
         self.recurrent = is_recurrent(network_cfg)
         if cfg.minibatches > 1 and self.recurrent:
             raise UserError("algo.minibatches > 1 splits an update's steps, which an LSTM learns as sequences; use algo.minibatches=1 with network=lstm")
         if cfg.shared_network:
             if not cfg.baseline:
                 raise UserError("algo.shared_network=true shares the policy's network with the learned baseline; it needs algo.baseline=true")
-            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device)
+            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device, fast=fast)
             self.learned = list(self.actor.parameters()) + list(loss_critic.parameters())
         else:
-            self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
+            self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
             if cfg.baseline:
-                self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)
+                self.critic = build_network(network_cfg, observation_shape, 1, "state_value", fast=fast).to(device)
             else:
                 self.critic = TensorDictModule(ZeroValue(len(observation_shape)), in_keys=["observation"], out_keys=["state_value"])
             loss_critic = self.critic
             self.learned = list(self.actor.parameters())  # the policy's; a baseline has its own optimizer
-        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec)
+        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec, fast=fast)
         self.loss = ReinforceLoss(self.actor, loss_critic, loss_critic_type="l2", reduction="none")
         self.actor_optimizer = make_adam(self.learned, cfg.lr)
         separate = cfg.baseline and not cfg.shared_network

@@ -34,7 +34,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from unified.config import at_least, finite, positive
-from unified.envs.base import ENVS, EnvConfig, load_numpy_rng_state, numpy_rng_state
+from unified.envs.base import ENVS, EnvConfig, MujocoSceneSpec, load_numpy_rng_state, numpy_rng_state
 from unified.errors import UserError
 
 PLATFORM_HALF = (2.5, 2.5, 0.25)  # the platform box's half sizes (m)
@@ -109,6 +109,7 @@ class BallBalanceEnv(EnvBase):
     """Unity 3DBall on MuJoCo: batch_size [num_envs], actions [num_envs, 2] in [-1, 1]."""
 
     _has_dynamic_specs = False
+    observation_names = ("tilt_x", "tilt_y", "ball_x", "ball_y", "ball_z", "ball_vx", "ball_vy", "ball_vz")  # replays' names
 
     def __init__(self, num_envs: int = 1, cfg: Optional[BallBalanceConfig] = None, device="cpu"):
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
@@ -146,6 +147,10 @@ class BallBalanceEnv(EnvBase):
         # one stream per env: env i's episodes depend on its own seed and actions only, whatever
         # the other envs do (and env 0 of N matches the single env with the same seed)
         self.rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(self.num_envs)]
+
+    def replay_scene(self) -> MujocoSceneSpec:
+        """Copy 0's platform and ball, for replays drawn in 3D (unified.envs.base.scene_spec)."""
+        return MujocoSceneSpec(self.model, lambda data: mujoco.mj_setState(self.model, data, self.state[0], STATE_SPEC))
 
     def sim_state(self) -> dict:
         """Every env's MuJoCo state, step counter and generator (unified.envs.base.env_state).

@@ -12,7 +12,7 @@ import functools
 import threading
 import types
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Any, Callable, Optional, Union
 
 import numpy as np
 import torch
@@ -54,6 +54,104 @@ def make_env(cfg: EnvConfig, num_envs: int, device: torch.device, seed: int) -> 
 
 def is_pixel_env(env: EnvBase) -> bool:
     return len(env.observation_spec["observation"].shape) - len(env.batch_size) == 3
+
+
+def observation_shape(env: EnvBase) -> tuple[int, ...]:
+    """One env's observation shape (the batch dims left out)."""
+    return tuple(env.observation_spec["observation"].shape[len(env.batch_size):])
+
+
+def with_policy_transforms(env: EnvBase, policy) -> EnvBase:
+    """A recurrent policy needs its hidden-state primer and an InitTracker on the env."""
+    from torchrl.envs import Compose, InitTracker
+    from torchrl.modules import get_primers_from_module
+
+    primers = get_primers_from_module(policy, warn=False, strict=False)
+    if primers is None:
+        return env
+    return TransformedEnv(env, Compose(InitTracker(), primers))
+
+
+def innermost_env(env: EnvBase) -> EnvBase:
+    """The env inside every TransformedEnv level of `env`."""
+    return _levels(env)[1]
+
+
+# ------------------------------------------------------------------ replays: what a family shows
+# A replay (unified.replay) draws copy 0 of an env and names its observation entries and actions.
+# Each family says what to draw as plain data, one of the scene specs below: a `replay_scene()`
+# method on its EnvBase, or a handler registered here for a class it does not own (TorchRL's
+# GymWrapper, in unified/envs/gym.py); an env with neither but a `render(env_index)` method is drawn
+# as that image. Class attributes `observation_names` / `action_names` name the entries (others are
+# numbered). unified.replay.scenes turns a spec into a Rerun drawing; nothing here imports unified.replay.
+
+@dataclass(frozen=True)
+class ImageSceneSpec:
+    """Copy 0 draws itself: `render()` returns its picture now, HxWx3 uint8."""
+
+    render: Callable[[], np.ndarray]
+
+
+@dataclass(frozen=True)
+class CartPoleSceneSpec:
+    """A cart and pole: `state()` is copy 0's (x, theta) now; the pole is 2 * half_length long."""
+
+    state: Callable[[], tuple[float, float]]
+    half_length: float
+    x_threshold: float
+    survives_done: bool = True  # False: the env resets itself when an episode ends (gymnasium autoreset)
+
+
+@dataclass(frozen=True)
+class MujocoSceneSpec:
+    """A MuJoCo model; `sync(data)` copies copy 0's positions into a scratch MjData of it."""
+
+    model: Any  # mujoco.MjModel
+    sync: Callable[[Any], None]
+    survives_done: bool = True
+
+
+SceneSpec = Union[ImageSceneSpec, CartPoleSceneSpec, MujocoSceneSpec]
+SceneHandler = Callable[[EnvBase], Optional[SceneSpec]]
+SCENE_HANDLERS: dict[type, SceneHandler] = {}
+
+
+def register_scene_handler(cls: type, handler: SceneHandler) -> None:
+    SCENE_HANDLERS[cls] = handler
+
+
+def scene_spec(env: EnvBase) -> Optional[SceneSpec]:
+    """What a replay draws of copy 0 of `env`, or None for an env it cannot draw."""
+    base = innermost_env(env)
+    hook = getattr(base, "replay_scene", None)
+    if callable(hook):
+        return hook()
+    for cls, handler in SCENE_HANDLERS.items():
+        if isinstance(base, cls):
+            return handler(base)
+    render = getattr(base, "render", None)
+    if callable(render):
+        return ImageSceneSpec(lambda: render(0))
+    return None
+
+
+def replay_names(env: EnvBase) -> tuple[Optional[list[str]], Optional[list[str]]]:
+    """(observation entry names, action names) of `env`'s family, each None where it names none."""
+    base = innermost_env(env)
+    observations, actions = getattr(base, "observation_names", None), getattr(base, "action_names", None)
+    return (None if observations is None else list(observations)), (None if actions is None else list(actions))
+
+
+def copy_mujoco_positions(src) -> Callable[[Any], None]:
+    """A MujocoSceneSpec's `sync` for an env copy's own MjData `src`: its qpos and mocap poses."""
+
+    def sync(data) -> None:
+        data.qpos[:] = src.qpos
+        if data.mocap_pos.size:
+            data.mocap_pos[:] = src.mocap_pos
+            data.mocap_quat[:] = src.mocap_quat
+
+    return sync
 
 
 # ------------------------------------------------------------------ exact resume: the env's own state

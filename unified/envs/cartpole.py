@@ -22,7 +22,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from unified.config import finite, positive
-from unified.envs.base import ENVS, EnvConfig, load_tensors_state, tensors_state
+from unified.envs.base import ENVS, CartPoleSceneSpec, EnvConfig, load_tensors_state, tensors_state
 
 
 @dataclass
@@ -39,6 +39,8 @@ class CartPoleEnv(EnvBase):
     theta_threshold = 12 * 2 * math.pi / 360
     x_threshold = 2.4
     _has_dynamic_specs = False
+    observation_names = ("x", "x_dot", "theta", "theta_dot")  # replays' names (unified.envs.base.replay_names)
+    action_names = ("left", "right")
 
     def __init__(self, num_envs: int = 1, max_steps: Optional[int] = 500, end_penalty: float = 0.0, device="cpu"):
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
@@ -72,6 +74,10 @@ class CartPoleEnv(EnvBase):
 
     def _set_seed(self, seed: Optional[int]) -> None:
         self.rng.manual_seed(int(seed) if seed is not None else torch.seed())
+
+    def replay_scene(self) -> CartPoleSceneSpec:
+        """Copy 0's cart and pole, for replays (unified.envs.base.scene_spec)."""
+        return CartPoleSceneSpec(lambda: self.state[0, [0, 2]].tolist(), self.length, self.x_threshold)
 
     def sim_state(self) -> dict:
         """The carts, step counters and generator (unified.envs.base.env_state)."""

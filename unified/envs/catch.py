@@ -51,6 +51,7 @@ class CatchEnv(EnvBase):
     """batch_size [num_envs]; observation uint8 [num_envs, 1, size, size] (0 black, 255 white)."""
 
     _has_dynamic_specs = False
+    action_names = ("stay", "up", "down")  # replays' names; a replay draws its render(0) image
 
     def __init__(self, num_envs: int = 1, size: int = 80, ball_size: int = 4, ball_speed: int = 2, bar_height: int = 16,
                  bar_width: int = 2, bar_speed: int = 4, end_score: int = 25, max_steps: Optional[int] = None, device="cpu"):

@@ -30,8 +30,8 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase, TransformedEnv
 
 from unified.config import at_least, positive
-from unified.envs.base import (ENVS, EnvConfig, InexactState, is_stateless, load_mujoco_state, load_object_state, mujoco_state,
-                               object_state)
+from unified.envs.base import (ENVS, EnvConfig, InexactState, MujocoSceneSpec, copy_mujoco_positions, is_stateless, load_mujoco_state,
+                               load_object_state, mujoco_state, object_state)
 from unified.envs.gym import image_transforms
 from unified.errors import UserError
 
@@ -177,6 +177,11 @@ class DMControlBatch(EnvBase):
                         ctx.call(mujoco.mjr_uploadHField, physics.model.ptr, contexts.mujoco.ptr, i)
         self.steps[...] = state["steps"].numpy()
         self._obs = None if state["obs"] is None else state["obs"].numpy().copy()
+
+    def replay_scene(self) -> MujocoSceneSpec:
+        """Copy 0's MuJoCo model, for replays drawn in 3D (unified.envs.base.scene_spec)."""
+        physics = self.envs[0].physics
+        return MujocoSceneSpec(physics.model.ptr, copy_mujoco_positions(physics.data.ptr))
 
     def render(self, env_index: int = 0, size: int = 240) -> np.ndarray:
         """An RGB image [size, size, 3] uint8 of copy `env_index` (for videos and replays)."""

@@ -50,7 +50,8 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from unified.config import at_least, finite, positive
-from unified.envs.base import ENVS, EnvConfig, load_numpy_rng_state, load_tensors_state, numpy_rng_state, tensors_state
+from unified.envs.base import (ENVS, EnvConfig, ImageSceneSpec, load_numpy_rng_state, load_tensors_state, numpy_rng_state,
+                               tensors_state)
 from unified.errors import UserError
 
 
@@ -92,6 +93,7 @@ COLOURS = [(45, 45, 55), (160, 155, 145), (75, 75, 80), (235, 235, 235), (200, 6
 class DrivingEnv(EnvBase):
     """batch_size [num_envs]; observation uint8 [num_envs, 1, 84, 84]; 4 discrete actions."""
 
+    action_names = ("accelerate", "left", "right", "brake")  # replays' names (unified.envs.base.replay_names)
     frame = 84  # pixels per side of the observation
     car_length, car_width = 4.5, 2.0  # the ego car and the parked cars (m)
     start_x = 4.0  # the car's centre at the start (m)
@@ -390,6 +392,10 @@ class DrivingEnv(EnvBase):
 
     def _observe(self) -> torch.Tensor:
         return self._view(self.grey_strips, GREY[CAR]).unsqueeze(1)
+
+    def replay_scene(self) -> ImageSceneSpec:
+        """Replays draw copy 0's colour view at half render()'s default scale."""
+        return ImageSceneSpec(lambda: self.render(0, scale=2))
 
     def render(self, env_index: int = 0, scale: int = 4) -> np.ndarray:
         """Env `env_index`'s current view in colour, HxWx3 uint8: the frame enlarged `scale` times

@@ -35,8 +35,9 @@ from torchrl.envs.transforms.transforms import _apply_to_composite
 from torchrl.envs.transforms.utils import _set_missing_tolerance
 
 from unified.config import positive
-from unified.envs.base import (ENVS, EnvConfig, InexactState, decode, encode, is_stateless, load_mujoco_state, load_object_state,
-                               mujoco_state, object_state, register_state_handler)
+from unified.envs.base import (ENVS, CartPoleSceneSpec, EnvConfig, InexactState, MujocoSceneSpec, SceneSpec, copy_mujoco_positions,
+                               decode, encode, is_stateless, load_mujoco_state, load_object_state, mujoco_state, object_state,
+                               register_scene_handler, register_state_handler)
 from unified.errors import UserError
 
 # entry-point packages whose envs take `width`/`height` render arguments (MujocoEnv, MujocoRobotEnv)
@@ -259,3 +260,20 @@ def _env_id(env: gymnasium.Env) -> str:
 
 
 register_state_handler(GymWrapper, _gym_wrapper_state, _load_gym_wrapper_state)
+
+
+def _gym_wrapper_scene(env: GymWrapper) -> Optional[SceneSpec]:
+    """Replays: gymnasium's MuJoCo envs (robotics too) in 3D, its CartPole as a cart and pole, others not at all."""
+    import mujoco
+    from gymnasium.envs.classic_control.cartpole import CartPoleEnv as GymCartPole
+
+    single = env._env.envs[0].unwrapped if hasattr(env._env, "envs") else env._env.unwrapped
+    # after a step that ends an episode the vector env has already reset this copy (SAME_STEP autoreset)
+    if isinstance(getattr(single, "model", None), mujoco.MjModel) and isinstance(getattr(single, "data", None), mujoco.MjData):
+        return MujocoSceneSpec(single.model, copy_mujoco_positions(single.data), survives_done=False)
+    if isinstance(single, GymCartPole):
+        return CartPoleSceneSpec(lambda: (single.state[0], single.state[2]), single.length, single.x_threshold, survives_done=False)
+    return None
+
+
+register_scene_handler(GymWrapper, _gym_wrapper_scene)

@@ -27,3 +27,34 @@ class Logger:
 
     def close(self) -> None:
         pass
+
+
+class Loggers(Logger):
+    """The run's loggers as one: each call goes to all of them, in order."""
+
+    def __init__(self, loggers: list[Logger]):
+        self.loggers = list(loggers)
+
+    def log_window(self, stream: str, window: Window) -> None:
+        for logger in self.loggers:
+            logger.log_window(stream, window)
+
+    def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
+        for logger in self.loggers:
+            logger.log_scalars(frames, seconds, scalars)
+
+    def log_replay(self, frames: int, seconds: float, episode) -> None:
+        for logger in self.loggers:
+            logger.log_replay(frames, seconds, episode)
+
+    def positions(self) -> list[dict]:
+        return [logger.position() for logger in self.loggers]
+
+    def rewind_to(self, positions: list[dict]) -> None:
+        """Each logger to its position; one without (an empty list: a restarted run) to the start."""
+        for i, logger in enumerate(self.loggers):
+            logger.rewind(positions[i] if i < len(positions) else {})
+
+    def close(self) -> None:
+        for logger in self.loggers:
+            logger.close()

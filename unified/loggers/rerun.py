@@ -30,9 +30,9 @@ def curves_blueprint() -> rrb.Blueprint:
 
 
 def curves_and_replay_blueprint(layout) -> rrb.Blueprint:
-    """logger.replay_every: the curves beside the latest replay (unified/replay.py); the time panel
+    """logger.replay_every: the curves beside the latest replay (unified.replay); the time panel
     stays open to scrub (train_time / frames: the curves; step: play a replay)."""
-    from unified.replay import replay_views
+    from unified.replay.drawing import replay_views
 
     return rrb.Blueprint(rrb.Horizontal(curves_views(), replay_views(layout), column_shares=[2, 3]),
                          rrb.TimePanel(timeline="train_time"), rrb.BlueprintPanel(state="collapsed"),
@@ -46,7 +46,7 @@ class RerunLogger(Logger):
         while self.path.exists():  # never overwrite an earlier part (a resumed run)
             part += 1
             self.path = run_dir / f"recording_{part}.rrd"
-        # One RecordingStream per run: Hydra runs the jobs of a sweep in one process (TRAPS.md).
+        # One RecordingStream per run: Hydra runs the jobs of a sweep in one process.
         self.rec = rr.RecordingStream("unified", recording_id=run_name)
         if spawn:  # opt-in live viewer (a local process) beside the file; never in tests or CI
             self.rec.spawn(connect=False)
@@ -72,18 +72,18 @@ class RerunLogger(Logger):
             self.rec.log(f"train/{key}", rr.Scalars(float(value)))
 
     def log_replay(self, frames: int, seconds: float, episode) -> None:
-        """One replay episode (unified/replay.py) at this point of the curves (`frames`,
+        """One replay episode (unified.replay.replayer) at this point of the curves (`frames`,
         `train_time`), on the `step` timeline after the previous replays, `episode` = its number."""
         import dataclasses
 
-        from unified import replay
+        from unified.replay import drawing
 
         if not self._replay_layout_sent:
-            replay.log_static(self.rec, episode.layout)
+            drawing.log_static(self.rec, episode.layout)
             self.rec.send_blueprint(curves_and_replay_blueprint(episode.layout), make_active=True, make_default=True)
             self._replay_layout_sent = True
         episode = dataclasses.replace(episode, index=self.replays)
-        self.replay_step = replay.draw_episode(self.rec, episode, self.replay_step, {"frames": frames, "train_time": seconds})
+        self.replay_step = drawing.draw_episode(self.rec, episode, self.replay_step, {"frames": frames, "train_time": seconds})
         self.replays += 1
 
     def position(self) -> dict:

@@ -1,18 +1,23 @@
-"""The network registry and the config fields every network kind shares.
+"""The network registry, the config fields every network kind shares, and the builders that dispatch on it.
 
-A network kind is a class with `build(cfg, obs_shape, out_features, out_key, ...)` returning a
-TensorDict module that reads "observation" and writes `out_key`. Shapes come from the env's
-specs at build time, never from yaml.
+A network kind is a `Network` subclass with `build(cfg, obs_shape, out_features, out_key, ...)`
+returning a TensorDict module that reads "observation" and writes `out_key`, and two capability
+flags (`recurrent`, `image_input`) that algorithms accept or refuse (unified.algorithms.base).
+Shapes come from the env's specs at build time, never from yaml.
 """
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
+from typing import ClassVar
 
 from omegaconf import MISSING
+from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
 from unified.config import positive
+from unified.errors import UserError
 from unified.registry import Registry
 
 NETWORKS: Registry[type] = Registry("network")
@@ -27,9 +32,52 @@ class NetworkConfig:
     activation: str = "tanh"  # tanh | relu | elu
 
 
-def activation_class(name: str) -> type[nn.Module]:
-    from unified.errors import UserError
+class Network:
+    """A network kind: its capabilities, and `build` (a staticmethod, as `build_network` calls it)."""
 
+    recurrent: ClassVar[bool] = False  # keeps a state from step to step (algorithms must learn on sequences)
+    image_input: ClassVar[bool] = False  # needs image observations [C, H, W]
+
+    @staticmethod
+    def build(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation",
+              dropout: float = 0.0, fast: bool = True) -> TensorDictModule:
+        raise NotImplementedError
+
+
+def activation_class(name: str) -> type[nn.Module]:
     if name not in ACTIVATIONS:
         raise UserError(f"unknown network.activation {name!r}; choose one of: {', '.join(ACTIVATIONS)}")
     return ACTIVATIONS[name]
+
+
+def build_network(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, dropout: float = 0.0, fast: bool = True):
+    """A TensorDict module reading "observation" and writing `out_key` ([..., out_features]);
+    `fast=False`: stock modules instead of unified.networks.fast's."""
+    return NETWORKS[cfg.name].target.build(cfg, tuple(obs_shape), out_features, out_key, dropout=dropout, fast=fast)
+
+
+def is_recurrent(cfg: NetworkConfig) -> bool:
+    return NETWORKS[cfg.name].target.recurrent
+
+
+def build_trunk(cfg: NetworkConfig, obs_shape, fast: bool = True) -> TensorDictModule:
+    """The network of `cfg` without its output layer, for heads to share (an actor's and a
+    critic's): reads "observation" (and an LSTM's state), writes "trunk", [..., trunk.out_features]:
+    the last hidden layer's activations, or for an LSTM without hidden layers after it its output."""
+    hidden = list(cfg.hidden)
+    trunk_cfg = copy.deepcopy(cfg)
+    trunk_cfg.hidden = hidden[:-1]
+    if hidden:
+        net = build_network(trunk_cfg, obs_shape, hidden[-1], "trunk", fast=fast)
+        act = activation_class(cfg.activation)()
+        if isinstance(net, TensorDictSequential):  # an LSTM's stack of modules
+            trunk = TensorDictSequential(net, TensorDictModule(act, in_keys=["trunk"], out_keys=["trunk"]))
+        else:
+            trunk = TensorDictModule(nn.Sequential(net.module, act), in_keys=list(net.in_keys), out_keys=["trunk"])
+        trunk.out_features = hidden[-1]
+    elif is_recurrent(cfg):
+        trunk = build_network(trunk_cfg, obs_shape, 0, "trunk", fast=fast)  # 0: no output layer (LSTMNetwork)
+        trunk.out_features = cfg.hidden_size
+    else:
+        raise UserError("algo.shared_network=true needs at least one hidden layer to share (network.hidden is empty)")
+    return trunk

@@ -8,7 +8,8 @@ Reinforcement Learning", NIPS workshop 2013): conv 16x8x8/4, conv 32x4x4/2. `net
 4x fewer multiply-adds in every conv.
 
 Images arrive as [C, H, W] (C = stacked frames), either uint8 (scaled to [0, 1] here, so that
-replay buffers keep the compact uint8 form) or float already in [0, 1].
+replay buffers keep the compact uint8 form) or float already in [0, 1]. The pooling is
+unified.networks.fast's `FramePool` (`fast=false`: `nn.AvgPool2d`).
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ from torch import nn
 from torchrl.modules import MLP
 
 from unified.config import positive
-from unified.networks.base import NETWORKS, NetworkConfig, activation_class
+from unified.errors import UserError
+from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class
+from unified.networks.fast import FramePool
 
 # (out channels, kernel, stride) of each conv layer, each followed by a ReLU
 ENCODERS = {
@@ -35,51 +38,21 @@ class CNNConfig(NetworkConfig):
     name: str = "cnn"
     hidden: list[int] = positive(factory=lambda: [512], high=65536)
     activation: str = "relu"
-    encoder: str = "nature"  # nature (Mnih et al. 2015) | nips (Mnih et al. 2013: 2 convs, ~1/3 of the cost)
+    encoder: str = "nature"  # nature (Mnih et al. 2015) | nips (Mnih et al. 2013: 2 smaller convs, cheaper)
     downsample: int = positive(1, high=1024)  # average-pool each frame by this factor before the convs (1: full resolution)
-
-
-class FramePool(nn.Module):
-    """`nn.AvgPool2d(k)` for frames (kernel = stride = k; trailing rows and columns that do not fill
-    a k x k block dropped, as AvgPool2d does), summed from k * k strided slices: 5x faster than
-    AvgPool2d's single-channel CPU path on 128 80x80 frames (2.5 -> 0.5 ms, one thread), where it
-    cost more than the convs after it. uint8 frames come out scaled to [0, 1]: the / 255 comes after
-    the pooling, on k * k times fewer values (their sums are exact in float32)."""
-
-    def __init__(self, k: int):
-        super().__init__()
-        self.k = k
-
-    def forward(self, frames: torch.Tensor) -> torch.Tensor:
-        k = self.k
-        scale = 1.0 / (k * k) / (255.0 if frames.dtype == torch.uint8 else 1.0)
-        x = frames.float()
-        x = x[..., : x.shape[-2] // k * k, : x.shape[-1] // k * k]
-        rows = x[..., 0::k, :]
-        for i in range(1, k):
-            rows = rows + x[..., i::k, :]
-        out = rows[..., 0::k]
-        for j in range(1, k):
-            out = out + rows[..., j::k]
-        return out.mul_(scale)
-
-    def extra_repr(self) -> str:
-        return f"kernel_size={self.k}, stride={self.k}"
 
 
 class ConvEncoder(nn.Module):
     """Optional average pooling, then conv layers (each with ReLU), then flatten."""
 
-    def __init__(self, obs_shape, layers=ENCODERS["nature"], downsample: int = 1):
+    def __init__(self, obs_shape, layers=ENCODERS["nature"], downsample: int = 1, fast: bool = True):
         super().__init__()
-        from unified.errors import UserError
-
         if downsample < 1:
             raise UserError(f"network.downsample must be >= 1 (got {downsample})")
         channels, mods = obs_shape[0], []
-        self.pooled = downsample > 1
-        if self.pooled:
-            mods.append(FramePool(downsample))  # takes the uint8 frames itself
+        self.pooled = downsample > 1 and fast  # FramePool takes the uint8 frames itself
+        if downsample > 1:
+            mods.append(FramePool(downsample) if fast else nn.AvgPool2d(downsample))
         for out, kernel, stride in layers:
             mods += [nn.Conv2d(channels, out, kernel, stride=stride), nn.ReLU()]
             channels = out
@@ -106,30 +79,28 @@ class NatureEncoder(ConvEncoder):
         super().__init__(obs_shape, ENCODERS["nature"])
 
 
-def make_encoder(cfg: NetworkConfig, obs_shape) -> ConvEncoder:
-    from unified.errors import UserError
-
+def make_encoder(cfg: NetworkConfig, obs_shape, fast: bool = True) -> ConvEncoder:
     name = getattr(cfg, "encoder", "nature")
     if name not in ENCODERS:
         raise UserError(f"unknown network.encoder {name!r}; choose one of: {', '.join(ENCODERS)}")
-    return ConvEncoder(obs_shape, ENCODERS[name], int(getattr(cfg, "downsample", 1)))
+    return ConvEncoder(obs_shape, ENCODERS[name], int(getattr(cfg, "downsample", 1)), fast=fast)
 
 
-def cnn_body(cfg: NetworkConfig, obs_shape, out_features: int, dropout: float = 0.0) -> nn.Module:
-    encoder = make_encoder(cfg, obs_shape)
+def cnn_body(cfg: NetworkConfig, obs_shape, out_features: int, dropout: float = 0.0, fast: bool = True) -> nn.Module:
+    encoder = make_encoder(cfg, obs_shape, fast=fast)
     head = MLP(in_features=encoder.out_features, out_features=out_features, num_cells=list(cfg.hidden),
                activation_class=activation_class(cfg.activation), dropout=dropout or None)
     return nn.Sequential(encoder, head)
 
 
 @NETWORKS.register("cnn", config=CNNConfig)
-class CNNNetwork:
+class CNNNetwork(Network):
     recurrent = False
+    image_input = True
 
     @staticmethod
-    def build(cfg: CNNConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
+    def build(cfg: CNNConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0,
+              fast: bool = True):
         if len(obs_shape) != 3:
-            from unified.errors import UserError
-
             raise UserError(f"network=cnn needs image observations [C, H, W], this env gives shape {list(obs_shape)}; use network=mlp")
-        return TensorDictModule(cnn_body(cfg, obs_shape, out_features, dropout), in_keys=[in_key], out_keys=[out_key])
+        return TensorDictModule(cnn_body(cfg, obs_shape, out_features, dropout, fast), in_keys=[in_key], out_keys=[out_key])

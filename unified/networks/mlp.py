@@ -9,7 +9,7 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import MLP
 
-from unified.networks.base import NETWORKS, NetworkConfig, activation_class
+from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class
 
 
 @dataclass
@@ -18,11 +18,13 @@ class MLPConfig(NetworkConfig):
 
 
 @NETWORKS.register("mlp", config=MLPConfig)
-class MLPNetwork:
+class MLPNetwork(Network):
     recurrent = False
+    image_input = False
 
     @staticmethod
-    def build(cfg: MLPConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
+    def build(cfg: MLPConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0,
+              fast: bool = True):
         layers = []
         if len(obs_shape) > 1:
             layers.append(nn.Flatten(-len(obs_shape)))

@@ -1,0 +1,125 @@
+"""The package's shape: no import circles between unified's modules, and nothing done at import."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import unified
+
+PACKAGE = Path(unified.__file__).parent
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports_of(path: Path, modules: set[str]) -> set[str]:
+    """The unified modules `path` imports anywhere (module level and inside functions): `from unified.a
+    import b` is unified.a.b when that is a module, else unified.a; relative imports are resolved."""
+    here = module_name(path)
+    package = here if path.name == "__init__.py" else here.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            for alias in node.names:
+                found.add(f"{base}.{alias.name}" if f"{base}.{alias.name}" in modules else base)
+    return {name for name in found if name in modules and name != here}
+
+
+def import_graph() -> dict[str, set[str]]:
+    paths = sorted(PACKAGE.rglob("*.py"))
+    modules = {module_name(p) for p in paths}
+    return {module_name(p): imports_of(p, modules) for p in paths}
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan's algorithm)."""
+    index, low, stack, on_stack, out = {}, {}, [], set(), []
+
+    def visit(node):
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for nxt in graph[node]:
+            if nxt not in index:
+                visit(nxt)
+                low[node] = min(low[node], low[nxt])
+            elif nxt in on_stack:
+                low[node] = min(low[node], index[nxt])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return out
+
+
+def test_the_walk_sees_imports_inside_functions_and_relative_ones(tmp_path):
+    pkg = tmp_path / "unified"
+    pkg.mkdir()
+    (pkg / "a.py").write_text("def f():\n    from unified import b\n")
+    (pkg / "b.py").write_text("from .a import f\n")
+    modules = {"unified.a", "unified.b"}
+    global PACKAGE
+    saved, PACKAGE = PACKAGE, pkg
+    try:
+        graph = {"unified.a": imports_of(pkg / "a.py", modules), "unified.b": imports_of(pkg / "b.py", modules)}
+    finally:
+        PACKAGE = saved
+    assert graph == {"unified.a": {"unified.b"}, "unified.b": {"unified.a"}}
+    assert cycles(graph) == [["unified.a", "unified.b"]]
+
+
+def test_no_module_imports_one_that_imports_it_back():
+    graph = import_graph()
+    assert len(graph) > 40 and graph["unified.experiment"]  # the walk found the package and its imports
+    assert cycles(graph) == []
+
+
+def test_importing_unified_patches_nothing():
+    """The tensordict shortcut (unified.speedups) is installed by a run with fast=true, never by an import."""
+    code = ("import unified, unified.experiment, unified.launch; from unified import speedups; "
+            "from tensordict import TensorDictBase; assert not speedups.enabled(); "
+            "assert TensorDictBase.from_any.__func__ is speedups._original_from_any")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_the_shortcut_returns_what_tensordict_would():
+    import torch
+    from tensordict import TensorDict
+
+    from unified import speedups
+
+    inputs = [torch.ones(2), {"a": torch.zeros(3)}, (torch.ones(1),), [1.0, 2.0], TensorDict(a=torch.ones(2))]
+    try:
+        speedups.set_enabled(False)
+        stock = [TensorDict.from_any(x) for x in inputs]
+        speedups.set_enabled(True)
+        assert speedups.enabled()
+        fast = [TensorDict.from_any(x) for x in inputs]
+    finally:
+        speedups.set_enabled(False)
+    assert not speedups.enabled()
+    assert fast[0] is inputs[0] and stock[0] is inputs[0]
+    for a, b in zip(stock[1:], fast[1:]):
+        assert type(a) is type(b)
+        assert (a == b).all() if isinstance(a, torch.Tensor) else (a == b).all()

@@ -1,0 +1,217 @@
+"""Hand-written stand-ins for TorchRL's off-policy losses and soft target update, used when `fast=true`.
+
+Each is the TorchRL class itself (its parameters, targets, TD(0) settings and checkpoint layout)
+with its hot method written on plain tensors: the same losses, the same random draws in the same
+order and the same gradients; `fast=false` builds the TorchRL class instead
+(tests/test_algos_offpolicy.py compares the two, scripts/bench_updates.py times them):
+  - `FastDDPGLoss`, `FastTD3Loss`, `FastSACLoss`: forward (TD3: `actor_loss`, `value_loss`) on
+    `BoundCopies` of the loss's networks, with the TD helpers below;
+  - `ForeachSoftUpdate`: SoftUpdate's step as one fused lerp over all parameter pairs.
+"""
+
+from __future__ import annotations
+
+from copy import deepcopy
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate, TD3Loss
+from torchrl.objectives.sac import compute_rsample_log_prob
+from torchrl.objectives.utils import distance_loss
+
+from unified.networks.critics import deterministic_action
+
+
+# ---------------------------------------------------------------------------- TD helpers on plain tensors
+def held_tensors(param_sets) -> tuple:
+    """Which tensors these parameter sets hold now (each set's first: its identity and storage); the
+    bound copies are stale once it changes (`.to(device)`, `load_state_dict(assign=True)`)."""
+    return tuple((id(first), first.data_ptr()) for first in (next(iter(params.values(True, True))) for params in param_sets))
+
+
+def td0_target(nxt: TensorDictBase, gamma: float, next_value: torch.Tensor) -> torch.Tensor:
+    """r + gamma * V(s'), cut at terminal states ([B, 1]): TorchRL's TD0Estimator on plain tensors."""
+    return nxt["reward"] + gamma * (~nxt["terminated"]).to(next_value.dtype) * next_value
+
+
+def stacked_q(critics: list, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """[n, B, 1]: each of the twin critics' Q(s, a)."""
+    return torch.stack([critic.module(observation, action) for critic in critics])
+
+
+def twin_critic_loss(loss: LossModule, critics: list, observation, action, target: torch.Tensor) -> torch.Tensor:
+    """Each critic's distance to the same target ([B]), summed over the critics, averaged over the batch (as SACLoss and TD3Loss)."""
+    predicted = stacked_q(critics, observation, action).squeeze(-1)
+    return distance_loss(predicted, target.expand_as(predicted), loss_function=loss.loss_function).sum(0).mean()
+
+
+# ---------------------------------------------------------------------------- the losses
+class BoundCopies:
+    """Plain-module copies of a loss's networks holding its tensors (relies on tensordict's `to_module` and TorchRL's `*_network_params`): no parameter swapping per call."""
+
+    # Stacked parameters (TorchRL's twin critics, batch dim 2) give one copy per slice, bound to views
+    # of it, so optimiser steps and in-place soft updates show in them and gradients reach the
+    # parameters the optimisers step. The copies live outside the module tree (no new checkpoint
+    # keys), are rebuilt when the loss's tensors are replaced, and are left out of deep copies and
+    # pickles (deepcopy refuses views).
+
+    def _keep_templates(self, **modules) -> None:
+        self.__dict__["_templates"] = {name: deepcopy(module) for name, module in modules.items()}
+        self.__dict__["_copies"] = self.__dict__["_bound_to"] = None
+
+    def __getstate__(self):
+        return {**super().__getstate__(), "_copies": None, "_bound_to": None}
+
+    def _bound_copies(self, watched: list, groups) -> dict:
+        """`groups()` -> {name: (template name, parameters)}, called only to (re)bind; `watched`: the
+        parameter sets whose tensors, if replaced, make the copies stale."""
+        key = held_tensors(watched)
+        if self._copies is None or key != self._bound_to:
+            def bind(template: str, params: TensorDictBase):
+                copy = deepcopy(self._templates[template])
+                params.to_module(copy)  # permanent: the copy now holds these very tensors
+                return copy
+
+            copies = {name: [bind(template, params[i]) for i in range(params.batch_size[0])] if params.batch_size else bind(template, params)
+                      for name, (template, params) in groups().items()}
+            self.__dict__["_copies"], self.__dict__["_bound_to"] = copies, key
+        return self._copies
+
+
+class FastDDPGLoss(BoundCopies, DDPGLoss):
+    """DDPGLoss with forward on plain tensors (relies on its `*_network_params`, `value_estimator.gamma`, `loss_function`): TorchRL's swaps parameter sets and copies tensordicts per call."""
+
+    # the networks: online and target actor and critic, and the critic's parameters detached for the actor's loss
+
+    def __init__(self, actor_network, value_network, **kwargs):
+        super().__init__(actor_network, value_network, **kwargs)
+        self._keep_templates(actor=actor_network, critic=value_network)
+
+    def _bound(self) -> dict:
+        actor, target_actor = self.actor_network_params, self.target_actor_network_params
+        critic, target_critic = self.value_network_params, self.target_value_network_params
+        return self._bound_copies([actor, critic, target_actor, target_critic], lambda: {
+            "actor": ("actor", actor), "critic": ("critic", critic), "target_actor": ("actor", target_actor),
+            "target_critic": ("critic", target_critic), "frozen_critic": ("critic", critic.detach())})
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        nets = self._bound()
+        observation, action = tensordict["observation"].detach(), tensordict["action"].detach()
+        nxt = tensordict["next"]
+        with torch.no_grad():  # TD(0) target from the target actor and critic, cut at terminal states
+            next_observation = nxt["observation"]
+            next_q = nets["target_critic"].module(next_observation, deterministic_action(nets["target_actor"], next_observation))
+            target = td0_target(nxt, self.value_estimator.gamma, next_q)
+        predicted = nets["critic"].module(observation, action)
+        loss_value = distance_loss(predicted, target, loss_function=self.loss_function).mean()
+        # the actor's loss reaches the critic only through detached parameters: no critic gradient
+        q = nets["frozen_critic"].module(observation, deterministic_action(nets["actor"], observation))
+        return TensorDict({"loss_actor": -q.mean(), "loss_value": loss_value}, batch_size=[])
+
+
+class FastTD3Loss(BoundCopies, TD3Loss):
+    """TD3Loss with actor_loss / value_loss on plain tensors (relies on its `*_network_params`, `policy_noise`, `noise_clip`, `min_action`, `max_action`): TorchRL's vmaps the twin critics over tensordicts."""
+
+    # the networks: online and target actor, each critic's slice of the stacked online parameters,
+    # of the target buffers, and of the online parameters detached for the actor's loss
+
+    def __init__(self, actor_network, qvalue_network, **kwargs):
+        super().__init__(actor_network, qvalue_network, **kwargs)
+        self._keep_templates(actor=actor_network, qvalue=qvalue_network)
+
+    def _bound(self) -> dict:
+        actor, target_actor = self.actor_network_params, self.target_actor_network_params
+        online, target = self.qvalue_network_params, self.target_qvalue_network_params
+        return self._bound_copies([actor, target_actor, online, target], lambda: {
+            "actor": ("actor", actor), "target_actor": ("actor", target_actor), "critic": ("qvalue", online),
+            "target_critic": ("qvalue", target), "frozen_critic": ("qvalue", online.detach())})
+
+    def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """-Q1(s, a(s)), the critic's parameters detached (TD3Loss uses the first critic only)."""
+        nets = self._bound()
+        observation = tensordict["observation"].detach()
+        q = nets["frozen_critic"][0].module(observation, deterministic_action(nets["actor"], observation))
+        return -q.squeeze(-1).mean(), {}
+
+    def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        """Both critics towards r + gamma * min_i Q'_i(s', a'(s') + clipped noise), cut at terminal states."""
+        nets = self._bound()
+        observation, action = tensordict["observation"].detach(), tensordict["action"].detach()
+        nxt = tensordict["next"]
+        noise = (torch.randn_like(action) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)  # drawn first, as TD3Loss
+        with torch.no_grad():
+            next_observation = nxt["observation"]
+            next_action = (deterministic_action(nets["target_actor"], next_observation) + noise).clamp(self.min_action, self.max_action)
+            next_q = stacked_q(nets["target_critic"], next_observation, next_action).min(0)[0]
+            target = td0_target(nxt, self.value_estimator.gamma, next_q).squeeze(-1)
+        return twin_critic_loss(self, nets["critic"], observation, action, target), {}
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        loss_actor, _ = self.actor_loss(tensordict)
+        loss_qvalue, _ = self.value_loss(tensordict)
+        return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue}, batch_size=[])
+
+
+class FastSACLoss(BoundCopies, SACLoss):
+    """SACLoss (version 2) with forward on plain tensors (relies on its `_alpha`, `_alpha_loss`, `_version`, `*_network_params`): TorchRL's vmaps the twin critics and swaps parameters per call."""
+
+    # the networks: the actor (unified.networks.heads.Actor), each critic's slice of the stacked online
+    # parameters, of the target buffers, and of the online parameters detached for the actor's loss
+
+    def __init__(self, actor_network, qvalue_network, **kwargs):
+        super().__init__(actor_network, qvalue_network, **kwargs)
+        if self._version != 2 or self.skip_done_states:
+            raise ValueError("FastSACLoss computes SAC version 2 (no value network) without skip_done_states")
+        self._keep_templates(actor=actor_network, qvalue=qvalue_network)
+
+    def _bound(self) -> dict:
+        online, target = self.qvalue_network_params, self.target_qvalue_network_params
+        return self._bound_copies([self.actor_network_params, online, target], lambda: {
+            "actor": ("actor", self.actor_network_params), "critic": ("qvalue", online),
+            "target_critic": ("qvalue", target), "frozen_critic": ("qvalue", online.detach())})
+
+    def _sample(self, actor, observation: torch.Tensor):
+        """A reparameterised action and its log-prob, as the actor's get_dist and compute_rsample_log_prob."""
+        loc, scale = actor.param_split.module(actor.network.module(observation))
+        dist = actor.dist_module
+        return compute_rsample_log_prob(dist.distribution_class(loc=loc, scale=scale, **dist.distribution_kwargs))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        nets = self._bound()
+        observation, action = tensordict["observation"].detach(), tensordict["action"].detach()
+        nxt = tensordict["next"]
+        alpha = self._alpha
+        with torch.no_grad():  # the soft TD(0) target: min over the target critics at a fresh next action
+            next_action, next_log_prob = self._sample(nets["actor"], nxt["observation"])
+            next_q = stacked_q(nets["target_critic"], nxt["observation"], next_action)
+            next_value = (next_q - alpha * next_log_prob.unsqueeze(-1)).min(0)[0]
+            target = td0_target(nxt, self.value_estimator.gamma, next_value).squeeze(-1)
+        loss_qvalue = twin_critic_loss(self, nets["critic"], observation, action, target)
+        new_action, log_prob = self._sample(nets["actor"], observation)
+        # the actor's loss reaches the critics only through detached parameters
+        min_q = stacked_q(nets["frozen_critic"], observation, new_action).min(0)[0].squeeze(-1)
+        loss_actor = (alpha * log_prob - min_q).mean()
+        loss_alpha = self._alpha_loss(log_prob.detach()).mean()
+        return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_alpha": loss_alpha,
+                           "alpha": alpha, "entropy": -log_prob.detach().mean()}, batch_size=[])
+
+
+# ---------------------------------------------------------------------------- target networks
+class ForeachSoftUpdate(SoftUpdate):
+    """SoftUpdate's step as one fused `torch._foreach_lerp_` (relies on its `_sources`, `_targets`, `eps`): TorchRL's walks the pairs one by one through TensorDict lookups."""
+
+    def __init__(self, loss_module: LossModule, *, tau: float):
+        super().__init__(loss_module, tau=tau)
+        keys = list(self._sources.keys(True, True))  # the distinct pairs init_ kept
+        self._source_data = [self._sources.get(key).data for key in keys]
+        self._target_data = [self._targets.get(("target_" + key[0], *key[1:]) if isinstance(key, tuple) else "target_" + key).data
+                             for key in keys]
+
+    @torch.no_grad()
+    def step(self) -> None:
+        torch._foreach_lerp_(self._target_data, self._source_data, 1 - self.eps)  # target <- (1 - tau) target + tau online
+
+
+def soft_update(loss: LossModule, tau: float, fast: bool) -> SoftUpdate:
+    """target <- (1 - tau) target + tau online, after each call of `step()`: ForeachSoftUpdate, or with `fast=False` TorchRL's SoftUpdate."""
+    return (ForeachSoftUpdate if fast else SoftUpdate)(loss, tau=tau)

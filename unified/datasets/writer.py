@@ -1,0 +1,154 @@
+"""Writing a dataset: `record_demonstrations` rolls a policy out greedily into RUN_DIR/dataset
+through a `DatasetWriter` (memory-mapped, in a temporary folder renamed into place when whole)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+
+from unified.checkpoint import fsync_path
+from unified.datasets.format import (DATA, DATASET_DIR, EPISODE_KEY, FORMAT, INFO, STATS_JSON, STATS_MD, TRANSITION_KEYS, VERSION,
+                                     statistics, statistics_table)
+from unified.errors import UserError
+
+
+class DatasetWriter:
+    """Fills a pre-allocated memory-mapped dataset of N streams x T steps, chunk by chunk, in a
+    temporary folder; `finish()` adds episode ids, statistics and dataset.json, then renames the
+    folder into place. Nothing is ever written over an existing dataset."""
+
+    def __init__(self, parent: Path, num_envs: int, steps: int, first_chunk: TensorDictBase, info: dict):
+        self.final = Path(parent) / DATASET_DIR
+        if self.final.exists():
+            raise UserError(f"{self.final} already exists; record into another run folder (datasets are never overwritten)")
+        self.num_envs, self.steps, self.info = num_envs, steps, dict(info)
+        self.tmp = Path(parent) / f".{DATASET_DIR}.tmp{os.getpid()}"
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        self.tmp.mkdir(parents=True)
+        row = _transitions(first_chunk)[0, 0]
+        row.set(EPISODE_KEY, torch.zeros((), dtype=torch.int64))
+        # contentless files of the final size, filled in place (datasets larger than RAM are fine)
+        self.data = row.expand(num_envs * steps).memmap_like(self.tmp / DATA)
+        self._grid = self.data.view(num_envs, steps)
+        self.written = 0
+
+    def write(self, chunk: TensorDictBase) -> None:
+        """One collected batch [N, t]; the part past T steps is dropped."""
+        t = min(chunk.shape[-1], self.steps - self.written)
+        if t <= 0:
+            return
+        self._grid[:, self.written:self.written + t].update_(_transitions(chunk)[:, :t])
+        self.written += t
+
+    def finish(self, window: int) -> tuple[Path, dict]:
+        if self.written != self.steps:
+            raise RuntimeError(f"dataset incomplete: {self.written} of {self.steps} steps written")
+        grid = self._grid
+        dones = grid["next", "done"].reshape(self.num_envs, self.steps).numpy()
+        rewards = grid["next", "reward"].reshape(self.num_envs, self.steps).double().numpy()
+        # episode ids: stream after stream, a new id after every done and at every stream's start
+        ids = np.zeros((self.num_envs, self.steps), dtype=np.int64)
+        offset = 0
+        for k in range(self.num_envs):
+            local = np.concatenate([[0], np.cumsum(dones[k, :-1])])
+            ids[k] = offset + local
+            offset = int(ids[k, -1]) + 1
+        grid[EPISODE_KEY].copy_(torch.from_numpy(ids))
+        stats = statistics(rewards, dones, window)
+        fields = {_key_name(k): {"shape": list(v.shape), "dtype": str(v.dtype).replace("torch.", "")}
+                  for k, v in self.data.items(include_nested=True, leaves_only=True)}
+        info = {"format": FORMAT, "version": VERSION, **self.info, "frames": self.num_envs * self.steps,
+                "num_envs": self.num_envs, "steps_per_env": self.steps, "episodes": offset,
+                "complete_episodes": stats["episodes"]["count"], "fields": fields, "layout": "stream-major"}
+        table = statistics_table(stats, info.get("demonstrator", "?"), info.get("env", "?"))
+        (self.tmp / STATS_JSON).write_text(json.dumps(stats, indent=2))
+        (self.tmp / STATS_MD).write_text(f"# Demonstrations: {info.get('env')} by {info.get('demonstrator')}\n\n{table}\n")
+        (self.tmp / INFO).write_text(json.dumps(info, indent=2))  # last: a folder without it is no dataset
+        del self._grid, self.data  # release the memory maps before the rename
+        _fsync_tree(self.tmp)
+        try:
+            os.rename(self.tmp, self.final)  # fails when the target appeared meanwhile: never replaces one
+        except OSError:
+            raise UserError(f"{self.final} appeared while recording; the new dataset stays in {self.tmp}") from None
+        fsync_path(self.final.parent)
+        return self.final, {**stats, "table": table}
+
+    def abort(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def _transitions(batch: TensorDictBase) -> TensorDict:
+    """The dataset's fields of a collector batch; terminated/truncated filled in when an env lacks them."""
+    out = TensorDict({}, batch_size=batch.shape, device=torch.device("cpu"))
+    nxt = batch.get("next")
+    done = nxt.get("done")
+    terminated = nxt.get("terminated", None)
+    truncated = nxt.get("truncated", None)
+    terminated = done.clone() if terminated is None else terminated
+    truncated = (done & ~terminated) if truncated is None else truncated
+    for key in TRANSITION_KEYS:
+        value = {("next", "terminated"): terminated, ("next", "truncated"): truncated}.get(key)
+        out.set(key, (batch.get(key) if value is None else value).cpu())
+    return out
+
+
+def _key_name(key) -> str:
+    return "/".join(key) if isinstance(key, tuple) else key
+
+
+def _fsync_tree(root: Path) -> None:
+    for dirpath, _, files in os.walk(root):
+        for name in files:
+            fsync_path(Path(dirpath) / name)
+        fsync_path(Path(dirpath))
+
+
+CHUNK_BYTES = 64 << 20  # about this much of the dataset is held in memory at once while recording
+
+
+def record_demonstrations(env, policy, frames: int, run_dir: Path, info: dict, window: int, device: torch.device,
+                          progress=None) -> dict:
+    """Rolls `policy` out greedily (as in evaluation: deterministic actions, dropout off) on
+    `env` (N copies, auto-reset) for ceil(frames / N) steps per copy, into RUN_DIR/dataset."""
+    from torchrl.collectors import Collector
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    n = env.batch_size.numel()
+    steps = -(-frames // n)
+    obs_spec = env.observation_spec["observation"]
+    row_bytes = 2 * math.prod(obs_spec.shape[len(env.batch_size):]) * obs_spec.dtype.itemsize + 64
+    chunk = max(1, min(steps, CHUNK_BYTES // (n * row_bytes)))
+    was_training = policy.training
+    policy.eval()
+    collector = Collector(env, policy, frames_per_batch=n * chunk, total_frames=-1, device=device,
+                          exploration_type=ExplorationType.DETERMINISTIC, auto_register_policy_transforms=False,
+                          trust_policy=True, track_traj_ids=False)
+    writer = None
+    try:
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            for batch in collector:
+                batch = batch.reshape(n, -1)
+                if writer is None:
+                    writer = DatasetWriter(run_dir, n, steps, batch, info)
+                writer.write(batch)
+                if progress is not None:
+                    progress.update(writer.written * n, 0.0, None)
+                if writer.written >= steps:
+                    break
+        path, stats = writer.finish(window)
+    except BaseException:
+        if writer is not None:
+            writer.abort()  # a killed or failed recording leaves nothing behind, not even the temporary folder
+        raise
+    finally:
+        collector.shutdown()
+        policy.train(was_training)
+    return {"mode": "record", "dataset": str(path), "frames": n * steps, "statistics": {k: v for k, v in stats.items() if k != "table"},
+            "table": stats["table"]}

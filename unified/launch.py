@@ -1,0 +1,121 @@
+"""What `unified-run` does with a composed config: check it, pick the run folder's state (a new
+run, a resume, a restart before the first checkpoint), then train, evaluate or record."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Optional, Sequence
+
+from omegaconf import DictConfig, OmegaConf
+
+from unified import checkpoint as ckpt
+from unified import speedups
+from unified.errors import UserError
+from unified.experiment import Experiment
+from unified.progress import Progress
+from unified.validation import check_run_dir, stop_on_full_disk, validate
+
+IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
+BUDGET_KEYS = ("train.frames", "train.seconds", "train.episodes")  # given beside resume=true, they extend the run
+FREE_ON_RESUME = ("resume", "progress")  # change nothing the run computes
+
+
+def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictConfig:
+    """`resume=true hydra.run.dir=RUN [budget keys]`: RUN's own config.yaml, with the budget keys given.
+    Any other key must repeat the run's value; one that would change it is refused, naming it."""
+    from unified.replay import load_run_config
+
+    if not (run_dir / "config.yaml").is_file():
+        raise UserError(f"resume=true: {run_dir} holds no run (no config.yaml); pass hydra.run.dir=RUN_DIR of the run to continue")
+    run_cfg = load_run_config(run_dir)
+    given = {_override_key(o) for o in overrides}
+    for key in sorted(given):
+        if key.startswith("hydra.") or key in FREE_ON_RESUME or key in BUDGET_KEYS:
+            continue
+        now, before = _config_at(cfg, key), _config_at(run_cfg, key)
+        if now != before:
+            raise UserError(f"resume=true continues {run_dir} with its own config.yaml, so {key} cannot change (run: {_short(before)}, "
+                            f"given: {_short(now)}); drop it (only {', '.join(BUDGET_KEYS)} extend a run), or start a new run")
+    for key in (*BUDGET_KEYS, "progress"):
+        if key in given:
+            OmegaConf.update(run_cfg, key, OmegaConf.select(cfg, key))
+    run_cfg.resume = True
+    return run_cfg
+
+
+def _override_key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def _config_at(cfg: DictConfig, key: str):
+    """What `key` (a dotted key, a group such as algo, or experiment: the whole config) sets, as plain data."""
+    if key == "experiment":
+        node = OmegaConf.masked_copy(cfg, [k for k in cfg if k not in IGNORED_ON_RESUME])
+    else:
+        node = OmegaConf.select(cfg, key, default=None)
+    return OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+
+
+def _short(value) -> str:
+    text = str(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+@stop_on_full_disk  # ENOSPC / EDQUOT from any write: one line (DiskFullError), not a traceback
+def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[str]] = None) -> dict:
+    """What `unified-run OVERRIDES` does with the config composed from them: train or evaluate, in
+    `run_dir`. With resume=true the run's own config.yaml is used, extended by the budget keys among
+    `overrides` (the command line's key=value list)."""
+    run_dir = Path(run_dir)
+    check_run_dir(run_dir)  # never into / or a folder holding other files
+    saved = run_dir / "config.yaml"
+    restart = False
+    if cfg.resume:
+        cfg = resume_config(cfg, run_dir, overrides or [])
+        validate(cfg)
+        ckpt.remove_leftovers(run_dir)  # a checkpoint being written when the run was killed
+        restart = not (run_dir / "checkpoints" / ckpt.LATEST).is_file()
+        if restart:
+            print(f"resume=true: {run_dir} has no checkpoint yet (stopped before its first); starting it over from its config.yaml",
+                  file=sys.stderr)
+    else:
+        validate(cfg)
+        if saved.exists() or (run_dir / "checkpoints").exists():
+            raise UserError(f"{run_dir} already holds a run; pass resume=true to continue it, or choose another hydra.run.dir")
+    speedups.set_enabled(cfg.fast)
+    experiment = Experiment(cfg, run_dir)  # user mistakes in env/algo/network surface here, before any file
+    if cfg.checkpoint.load and not cfg.resume:
+        experiment.load_weights(cfg.checkpoint.load, full=False)  # start from (or evaluate) a trained policy
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(saved, cfg)  # on resume too: a budget extended there is the run's budget from now on
+    if cfg.mode == "eval":
+        return experiment.run_eval_only()
+    if cfg.mode == "record":
+        return record(experiment)
+    return experiment.train(resume=cfg.resume and not restart, restart=restart)
+
+
+def write_config(path: Path, cfg: DictConfig) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    tmp.replace(path)
+
+
+def record(experiment: Experiment) -> dict:
+    """mode=record: the loaded policy, greedy as in evaluation, rolled out on the training env
+    (env.num_envs copies) into RUN_DIR/dataset, with its statistics (unified.datasets)."""
+    from unified.datasets import describe_action_spec as describe_action, describe_observation, record_demonstrations
+
+    cfg = experiment.cfg
+    info = {"env": cfg.env.name, "demonstrator": cfg.algo.name, "network": cfg.network.name,
+            "checkpoint": str(cfg.checkpoint.load), "seed": cfg.seed,
+            "observation": describe_observation(experiment.obs_shape, experiment.env.observation_spec["observation"].dtype),
+            "action": describe_action(experiment.algo.action_spec.cpu()),
+            "env_config": OmegaConf.to_container(cfg.env, resolve=True)}
+    progress = Progress(cfg.progress, cfg.record.frames, f"record {cfg.algo.name} {cfg.env.name}")
+    try:
+        return record_demonstrations(experiment.env, experiment.algo.collect_policy, cfg.record.frames, experiment.run_dir, info,
+                                     cfg.metrics.window, experiment.device, progress)
+    finally:
+        progress.close()

@@ -1,0 +1,105 @@
+"""One run's training bookkeeping: the thesis's windows and maxima, episode returns, the return
+target and the evaluations, fed by the loop batch by batch and saved in every checkpoint."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Optional
+
+import numpy as np
+import torch
+
+from unified.metrics.episodes import episode_returns
+from unified.metrics.windows import TIE_TOLERANCE, BestWindow, ReturnTarget, RewardWindows, Window, mean_step_ms
+
+
+class TrainingMetrics:
+    def __init__(self, num_envs: int, window: int, target_return: Optional[float], target_episodes: int):
+        self.windows = RewardWindows(num_envs, window)
+        self.best_train, self.best_eval = BestWindow(), BestWindow()
+        self.target = ReturnTarget(target_return, target_episodes)
+        self.open_returns = torch.zeros(num_envs, dtype=torch.float64)  # the open episodes' returns so far
+        self.episodes, self.evaluations = 0, 0
+        self.last_eval: Optional[Window] = None
+        self.max_eval_return: Optional[float] = None
+
+    def add_batch(self, rewards: torch.Tensor, dones: torch.Tensor, step_seconds: np.ndarray, frames: int, seconds: float
+                  ) -> tuple[list[float], list[Window]]:
+        """rewards, dones [num_envs, T] (cpu); step_seconds [T]: the training clock at each step; frames and
+        seconds: the totals after this batch. Returns the episodes that ended and the windows that closed."""
+        returns = episode_returns(rewards, dones, self.open_returns)
+        self.episodes += len(returns)
+        self.target.add_train(returns, frames, seconds)
+        closed = self.windows.add(rewards.numpy(), step_seconds)
+        for window in closed:
+            self.best_train.update(window)
+        return returns, closed
+
+    def add_eval(self, rewards: torch.Tensor, dones: torch.Tensor, frames: int, seconds: float) -> Window:
+        """One evaluation rollout's rewards and dones [envs, steps] as an evaluation window."""
+        returns = episode_returns(rewards, dones)
+        self.evaluations += 1
+        window = Window(self.evaluations, frames, seconds, float(rewards.sum(-1).mean()),
+                        episode_return=float(np.mean(returns)) if returns else None)
+        self.last_eval = window
+        self.best_eval.update(window)
+        if window.episode_return is not None:
+            self.max_eval_return = max(window.episode_return, self.max_eval_return or -float("inf"))
+        self.target.add_eval(window.episode_return, frames, seconds)
+        return window
+
+    def target_reached(self, stop_at: str, window_target: Optional[float]) -> bool:
+        """train.stop_at_target (none | train | eval | both) or train.stop_at_window reached."""
+        train, eval_ = self.target.train is not None, self.target.eval is not None
+        reached = (stop_at == "train" and train) or (stop_at == "eval" and eval_) or (stop_at == "both" and train and eval_)
+        if window_target is not None and self.best_train.best is not None:
+            reached = reached or self.best_train.best.reward >= window_target - TIE_TOLERANCE
+        return reached
+
+    def summary(self, frames: int, seconds: float, demonstrations=None) -> dict:
+        last = self.last_eval
+        return {
+            "frames": frames,
+            "seconds": seconds,
+            "episodes": self.episodes,
+            "windows": self.windows.closed,
+            **self.best_train.summary(),
+            "mean_step_ms": mean_step_ms(seconds, frames),
+            "eval": {**self.best_eval.summary(), "last_reward": None if last is None else last.reward,
+                     "last_episode_return": None if last is None else last.episode_return,
+                     "max_episode_return": self.max_eval_return, "evaluations": self.evaluations},
+            "target_return": self.target.summary(),
+            **self._versus_demonstrations(demonstrations),
+        }
+
+    def _versus_demonstrations(self, demos) -> dict:
+        """IL runs: the dataset's rewards beside the run's, and the run's as shares of them (thesis 4.1)."""
+        if demos is None or not demos.stats:
+            return {}
+        episode, window = demos.stats["episodes"]["average_reward"], demos.stats["windows"]["average_reward"]
+
+        def share(value, of):
+            return None if value is None or not of else value / of
+
+        last_return = None if self.last_eval is None else self.last_eval.episode_return
+        return {"demonstrations": {"dataset": str(demos.path), "average_episode_reward": episode, "average_window_reward": window,
+                                   "max_reward_share": share(self.best_train.summary().get("max_reward"), window),
+                                   "max_eval_episode_return_share": share(self.max_eval_return, episode),
+                                   "last_eval_episode_return_share": share(last_return, episode)}}
+
+    def state_dict(self) -> dict:
+        return {"train_windows": self.windows.state_dict(), "best_train": self.best_train.state_dict(),
+                "best_eval": self.best_eval.state_dict(), "episode_returns": self.open_returns.clone(),
+                "max_eval_return": self.max_eval_return, "target": self.target.state_dict(),
+                "episodes": self.episodes, "evaluations": self.evaluations,
+                "last_eval": None if self.last_eval is None else asdict(self.last_eval)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.windows.load_state_dict(state["train_windows"])
+        self.best_train.load_state_dict(state["best_train"])
+        self.best_eval.load_state_dict(state["best_eval"])
+        self.open_returns = state["episode_returns"].clone()
+        self.max_eval_return = state["max_eval_return"]
+        self.target.load_state_dict(state["target"])
+        self.episodes, self.evaluations = state["episodes"], state["evaluations"]
+        self.last_eval = None if state["last_eval"] is None else Window(**state["last_eval"])

@@ -1,0 +1,90 @@
+"""Hand-written stand-ins for stock modules on the acting path, used when `fast=true` (the default).
+
+Each computes what the module it replaces computes, from the same parameters and the same random
+draws; `fast=false` builds the stock one instead (tests/test_networks.py compares the two):
+  - `StepLSTMModule` for TorchRL's `LSTMModule` (the one-step path of collection and evaluation);
+  - `CategoricalSampler` for acting with a `ProbabilisticActor` over a Categorical;
+  - `FramePool` for `nn.AvgPool2d` on frames (the CNN encoders' `downsample`).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.envs.utils import ExplorationType, exploration_type
+from torchrl.modules import LSTMModule
+
+
+class StepLSTMModule(LSTMModule):
+    """TorchRL's LSTMModule, its one-step path on plain tensors (relies on its `lstm`, `recurrent_mode`, key order): the stock step reshapes and pads the tensordict."""
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.recurrent_mode:  # training on sequences: LSTMModule's own path
+            return super().forward(tensordict)
+        # one step: the states of the envs whose episode starts here (is_init) zeroed, one nn.LSTM
+        # step, the new states written to ("next", ...), as LSTMModule's step does
+        x_key, h_key, c_key, init_key = self.in_keys
+        batch, lstm = tensordict.shape, self.lstm
+        n, layers, size = batch.numel(), lstm.num_layers, lstm.hidden_size
+        x = tensordict.get(x_key)
+        h, c = tensordict.get(h_key, None), tensordict.get(c_key, None)
+        if h is None:
+            h = c = x.new_zeros(layers, n, size)
+        else:  # [*batch, layers, size] -> nn.LSTM's [layers, N, size], zeroed where a new episode starts
+            fresh = tensordict.get(init_key).reshape(n, 1, 1)
+            h = torch.where(fresh, 0.0, h.reshape(n, layers, size)).transpose(0, 1).contiguous()
+            c = torch.where(fresh, 0.0, c.reshape(n, layers, size)).transpose(0, 1).contiguous()
+        y, (h, c) = lstm(x.reshape(n, 1, x.shape[-1]), (h, c))
+        out_y, out_h, out_c = self.out_keys
+        tensordict.set(out_y, y.reshape(*batch, size))
+        tensordict.set(out_h, h.transpose(0, 1).reshape(*batch, layers, size))
+        tensordict.set(out_c, c.transpose(0, 1).reshape(*batch, layers, size))
+        return tensordict
+
+
+class CategoricalSampler(nn.Module):
+    """A Categorical ProbabilisticActor's acting in one module (relies on Categorical.sample's multinomial draw, `exploration_type()`): no distribution plumbing."""
+
+    def __init__(self, logits_net: nn.Module):
+        super().__init__()
+        self.logits_net = logits_net
+
+    def forward(self, observation: torch.Tensor):
+        """(logits, action, its log-prob): a draw as Categorical.sample makes it (so a seed gives the
+        same actions), the greedy action under ExplorationType.DETERMINISTIC or MODE (evaluation)."""
+        logits = self.logits_net(observation)
+        log_probs = torch.log_softmax(logits, -1)
+        flat = log_probs.reshape(-1, log_probs.shape[-1])
+        if exploration_type() in (ExplorationType.DETERMINISTIC, ExplorationType.MODE):
+            action = flat.argmax(-1, keepdim=True)
+        else:
+            action = torch.multinomial(torch.softmax(logits.reshape(flat.shape), -1), 1, True)
+        log_prob = flat.gather(-1, action).reshape(log_probs.shape[:-1])
+        return logits, action.reshape(log_probs.shape[:-1]), log_prob
+
+
+class FramePool(nn.Module):
+    """nn.AvgPool2d(k) on frames from k * k strided slices, uint8 scaled after pooling (no internals): AvgPool2d's CPU path is slow on few-channel frames."""
+
+    def __init__(self, k: int):
+        super().__init__()
+        self.k = k
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        # kernel = stride = k; rows and columns that do not fill a k x k block are dropped, as
+        # AvgPool2d does; the sums of uint8 values are exact in float32, so / 255 can come last
+        k = self.k
+        scale = 1.0 / (k * k) / (255.0 if frames.dtype == torch.uint8 else 1.0)
+        x = frames.float()
+        x = x[..., : x.shape[-2] // k * k, : x.shape[-1] // k * k]
+        rows = x[..., 0::k, :]
+        for i in range(1, k):
+            rows = rows + x[..., i::k, :]
+        out = rows[..., 0::k]
+        for j in range(1, k):
+            out = out + rows[..., j::k]
+        return out.mul_(scale)
+
+    def extra_repr(self) -> str:
+        return f"kernel_size={self.k}, stride={self.k}"

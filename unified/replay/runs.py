@@ -1,0 +1,54 @@
+"""The run folder a replay reads: its checkpoint (`locate`) and its config.yaml on today's schemas
+(`load_run_config`, also what resume=true compares against)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from unified.errors import UserError
+
+
+def locate(source: str | Path) -> tuple[Path, Path]:
+    """(run folder, checkpoint folder) of a run folder or a checkpoints/ckpt_* folder."""
+    from unified import checkpoint as ckpt
+
+    path = Path(source).expanduser()
+    fix = "pass a run folder (it holds config.yaml and checkpoints/) or one of its checkpoints/ckpt_* folders"
+    if not path.exists():
+        raise UserError(f"{source}: no such file or folder; {fix}")
+    if not path.is_dir():
+        raise UserError(f"{source} is a file; {fix}")
+    run_dir = path.parent.parent if (path / "meta.json").is_file() else path
+    if not (run_dir / "config.yaml").is_file():
+        raise UserError(f"{run_dir} holds no config.yaml, so it is not a unified run; {fix}")
+    if not (path / "meta.json").is_file() and not (run_dir / "checkpoints" / ckpt.LATEST).is_file():
+        raise UserError(f"{run_dir} holds no checkpoint (checkpoints/latest is missing); train it first, or pass a checkpoints/ckpt_* folder")
+    return run_dir, ckpt.find_checkpoint(path)
+
+
+def load_run_config(run_dir: Path) -> DictConfig:
+    """The run's config.yaml on today's schemas (new fields get their defaults, types are checked)."""
+    from unified.algorithms import ALGORITHMS
+    from unified.config import Config
+    from unified.envs import ENVS
+    from unified.networks import NETWORKS
+    from unified.safe_io import read_run_config
+
+    path = run_dir / "config.yaml"
+    raw = read_run_config(path, fix="pass a run folder with an intact config.yaml")  # plain YAML only: no tag runs code
+    if not isinstance(raw, DictConfig) or any(not isinstance(raw.get(k), DictConfig) for k in ("env", "algo", "network")):
+        raise UserError(f"{path} is not a unified run config (no env, algo and network sections); pass a folder unified-run wrote")
+    try:
+        typed = {"env": OmegaConf.merge(OmegaConf.structured(ENVS[raw.env.adapter].config), raw.env),
+                 "algo": OmegaConf.merge(OmegaConf.structured(ALGORITHMS[raw.algo.name].config), raw.algo),
+                 "network": OmegaConf.merge(OmegaConf.structured(NETWORKS[raw.network.name].config), raw.network)}
+        cfg = OmegaConf.merge(OmegaConf.structured(Config), {k: v for k, v in raw.items() if k not in typed})
+        for key, value in typed.items():
+            cfg[key] = value
+    except (OmegaConfBaseException, TypeError, ValueError) as err:  # TypeError: e.g. a list where a name belongs
+        line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise UserError(f"{path} does not fit this version of unified ({line}); replay it with the version that trained it") from None
+    return cfg
