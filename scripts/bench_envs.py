@@ -1,7 +1,7 @@
 """Env throughput: frames/s of every env at N = 1, 16, 256 copies per step call, in one run.
 
 Why: on 2 CPU cores the per-step cost of the TorchRL path, not the simulator, often sets the
-training speed (TRAPS.md: Collector(GymEnv(CartPole)) is 28x slower than raw gymnasium). This
+training speed (Collector(GymEnv(CartPole)) steps many times slower than raw gymnasium). This
 measures what training sees, a `torchrl.collectors.Collector` with a random policy over our
 adapter ("ours"), and, where a raw counterpart exists, the simulator stepped directly with random
 actions ("raw": gymnasium `make_vec` sync, or N dm_control envs in a loop), so the overhead is

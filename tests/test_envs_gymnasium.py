@@ -78,7 +78,7 @@ def test_bounded_continuous_spec_becomes_a_box():
 
 def test_ballbalance_form_passes_the_checker():
     """Runs in a fresh process: MuJoCo picks its GL backend when first imported, and in this one
-    torchrl imported it before MUJOCO_GL=egl (headless rendering, TRAPS.md) could be set."""
+    torchrl imported it before MUJOCO_GL=egl (headless rendering through Mesa's EGL) could be set."""
     if not adapter_available("ballbalance"):
         pytest.skip("adapter 'ballbalance' is not registered (unified/envs/ballbalance.py not written yet)")
     code = ("import gymnasium, unified.envs\n"

@@ -240,9 +240,9 @@ def check_finite(scalars: Mapping[str, Any], modules: Mapping[str, torch.nn.Modu
 
 @torch.no_grad()
 def _all_finite(params: list[torch.Tensor]) -> bool:
-    """The fast test: every tensor's 2-norm, all in one fused kernel (~7x faster than testing each entry or
-    the max-norm on CPU: 0.15 ms for SAC's three 256x256 MLPs). A norm is also inf for finite entries
-    above ~1e19, so False asks for the entry-by-entry check, not an error."""
+    """The fast test: every tensor's 2-norm, all in one fused kernel (on CPU much cheaper than testing each
+    entry or taking the max-norm). A norm is also inf for finite entries above ~1e19, so False asks for
+    the entry-by-entry check, not an error."""
     return not params or bool(torch.isfinite(torch.stack(torch._foreach_norm(params))).all())
 
 

@@ -1,5 +1,5 @@
 # SAC: TanhNormal actor, twin Q critics, soft target updates, learned entropy temperature
-# (unified/algorithms/sac.py; every field documented there and in ddpg.py's ActorCriticConfig).
+# (unified/algorithms/sac.py; every field documented there and in off_policy.py's ActorCriticConfig).
 defaults:
   - /schema/algo/sac@_here_
   - _self_

@@ -1,6 +1,5 @@
 # @package _global_
-# A2C (on-policy, 16-step returns) tuned on CartPole-v1 (tests/test_algos_onpolicy.py):
-# eval return 475 within ~8-20k frames for seeds 0-2 (eval.every=2048).
+# A2C (on-policy, 16-step returns) tuned on CartPole-v1 (tests/test_algos_onpolicy.py; results: docs/tuning.md).
 defaults:
   - override /env: cartpole
   - override /algo: a2c

@@ -1,9 +1,7 @@
 # @package _global_
 # PPO tuned on CartPole-v1 for wall-clock time to "the last 10 training episodes average 475"
-# (scripts/bench_peers.py; README "Results"): big full-pass batches (16 envs x 128 steps, 2 minibatches
-# of 1024) keep the per-frame cost low, and a high learning rate with 10 epochs sharpens the sampling
-# policy fast. Random search over 54 settings on seeds 0-2 (/work/scratch/s3/rsearch.py); this one then
-# reached the train criterion on 10/10 seeds (0-9), median 28.7k frames.
+# (scripts/bench_peers.py; README "Results"): big full-pass batches (16 envs x 128 steps, 2 minibatches of
+# 1024) keep the per-frame cost low, a high learning rate with 10 epochs sharpens the policy fast (docs/tuning.md).
 defaults:
   - override /env: cartpole
   - override /algo: ppo

@@ -1,6 +1,5 @@
 # @package _global_
-# REINFORCE (with a learned baseline) tuned on CartPole-v1 (tests/test_algos_onpolicy.py):
-# eval return 475 within ~20-27k frames for seeds 0-2 (eval.every=2048).
+# REINFORCE (with a learned baseline) tuned on CartPole-v1 (tests/test_algos_onpolicy.py; results: docs/tuning.md).
 defaults:
   - override /env: cartpole
   - override /algo: reinforce

@@ -1,7 +1,6 @@
 # @package _global_
-# Behaviour cloning on HalfCheetah-v5 from a recorded dataset (algo.dataset=RUN_DIR/dataset). Measured
-# here (one seed, 16 envs, 90 s, eval.every=10000; 100k frames of the SAC run, 96 episodes averaging
-# 5407.9): best greedy evaluation 5367 (99.2%), last 5192 (96.0%).
+# Behaviour cloning on HalfCheetah-v5 from a recorded dataset (algo.dataset=RUN_DIR/dataset), with the
+# SAC expert's [256, 256] ReLU MLP (results: docs/tuning.md).
 defaults:
   - override /env: halfcheetah
   - override /algo: bc

@@ -1,15 +1,13 @@
 # @package _global_
-# SAC on HalfCheetah-v5 with the SAC paper's values (Haarnoja et al. 2018, Table 1: Adam 3e-4,
-# batch 256, [256, 256] ReLU, tau 0.005, one gradient step per env step, a 1M buffer) and
-# 5000 random frames first; 4 envs per call and 4 updates per batch keep that 1:1 ratio while
-# paying the collector's per-call cost once per 4 frames. Target: the thesis's best RL result on
-# HalfCheetah (DDPG, 5397, Table 10) within an hour on 2 CPU cores.
+# SAC on HalfCheetah-v5 with the SAC paper's values (Haarnoja et al. 2018, Table 1: Adam 3e-4, batch 256,
+# [256, 256] ReLU, tau 0.005, one gradient step per env step, a 1M buffer) and 5000 random frames first.
+# Target: the thesis's best RL result on HalfCheetah (DDPG, 5397, Table 10) within an hour on 2 CPU cores.
 defaults:
   - override /env: halfcheetah
   - override /algo: sac
   - override /network: mlp
 env:
-  num_envs: 4
+  num_envs: 4                        # with 4 updates per batch: one update per frame, the per-call cost once per 4 frames
 algo:
   lr: 3e-4
   critic_lr: 3e-4
@@ -26,5 +24,5 @@ network:
 metrics:
   target_return: 5397
 train:
-  frames: 1000000                    # the hour binds first (the default 100k frames stopped a run at 5015)
+  frames: 1000000                    # the hour binds first (the default 100k frames stop a run short of the target)
   seconds: 3600

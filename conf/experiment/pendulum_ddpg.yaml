@@ -1,8 +1,7 @@
 # @package _global_
-# DDPG tuned on Pendulum-v1 (tests/test_algos_offpolicy.py): ReLU [128, 128] actor and critic (the
-# action joins the critic's second layer), 32 updates of 128 transitions per 64 frames (4 envs x 16
-# steps), tau 0.005, a light critic L2 (the thesis's 1e-2 slows it here), OU noise of stationary
-# std ~1 on the [-2, 2] torque. Seeds 0-2 reached an evaluation mean return of -300 in 6-7k frames.
+# DDPG tuned on Pendulum-v1 (tests/test_algos_offpolicy.py): ReLU [128, 128] actor and critic (the action
+# joins the critic's second layer), 32 updates of 128 transitions per 64 frames (4 envs x 16 steps), tau 0.005,
+# a light critic L2, OU noise of stationary std ~1 on the [-2, 2] torque (results: docs/tuning.md).
 defaults:
   - override /env: pendulum
   - override /algo: ddpg

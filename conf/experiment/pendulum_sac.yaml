@@ -1,7 +1,7 @@
 # @package _global_
 # SAC tuned on Pendulum-v1 (tests/test_algos_offpolicy.py): ReLU [128, 128] networks, 32 updates
-# of 128 transitions per 64 frames (4 envs x 16 steps), tau 0.005, alpha learned (target entropy
-# -1). Seeds 0-2 reached an evaluation mean return of -300 in 6k frames.
+# of 128 transitions per 64 frames (4 envs x 16 steps), tau 0.005, alpha learned (target entropy -1;
+# results: docs/tuning.md).
 defaults:
   - override /env: pendulum
   - override /algo: sac

@@ -1,8 +1,7 @@
 # @package _global_
 # TD3 tuned on Pendulum-v1 (tests/test_algos_offpolicy.py): ReLU [128, 128] networks, 32 updates
 # of 128 transitions per 64 frames (4 envs x 16 steps), actor and targets every 2nd update; the
-# paper's noises scaled to the [-2, 2] torque (smoothing 0.2 and clip 0.5 of max_action).
-# Seeds 0-2 reached an evaluation mean return of -300 in 9-10k frames.
+# paper's noises scaled to the [-2, 2] torque (smoothing 0.2 and clip 0.5 of max_action; results: docs/tuning.md).
 defaults:
   - override /env: pendulum
   - override /algo: td3

@@ -1,9 +1,7 @@
 # @package _global_
-# Thesis Table 8, DAgger on Unity 3DBall (our MuJoCo rebuild) (section 3.3, Algorithm 6; 4.4), with the
-# thesis's values as unified/algorithms/dagger.py records them: lr 1e-4, batch 32, aggregation every
-# 10000 interactions, 100 learner epochs per aggregation, beta 0.5; the expert network's epochs are not
-# in the thesis (our default, 20). The thesis's BallBalance network (128 and 200 tanh units). Slow here:
-# the expert network's 20 epochs at batch 32 take ~2 min, each 100-epoch update several. Pass algo.dataset=PATH.
+# Thesis Table 8, DAgger on Unity 3DBall (our MuJoCo rebuild) (section 3.3, Algorithm 6; 4.4), with the thesis's
+# values as unified/algorithms/dagger.py records them, the expert network's epochs ours (20), and its BallBalance
+# network (128 and 200 tanh units). Slow here: each 100-epoch update takes minutes. Pass algo.dataset=PATH.
 defaults:
   - override /env: ballbalance
   - override /algo: dagger

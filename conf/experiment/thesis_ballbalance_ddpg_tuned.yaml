@@ -1,12 +1,7 @@
 # @package _global_
 # Ours against thesis Table 8's DDPG on BallBalance: the values tuned for DDPG on Pendulum-v1
-# (conf/experiment/pendulum_ddpg.yaml), then, tried here (scripts/bench_thesis.py --table 8 --tuned
-# --algos ddpg --seconds 40 --stop-at-max): one env (a window of 100 needs every stream perfect, and
-# exploring envs drop the ball now and then), 4 updates per 16 frames, OU sigma 0.1 (0.25: best
-# window 98.9), and fast-moving targets: frames to the first window of 100 on seeds 0 / 1 / 2 were
-# 15k / 11k / 18k at tau 0.005, 11k / 11k / 11k at 0.01, 7k / 6k / 7k at 0.02, 5k each at 0.05 and
-# 4k each at 0.1 and 0.2 (the first 1k are random actions): 3/3 at a median 5.3 s (README.md).
-# Worse at tau 0.005: 3 updates per 16 frames, batch 64, learning_starts 500, OU sigma 0.2, lr 2e-3.
+# (conf/experiment/pendulum_ddpg.yaml), then, tuned here: one env, 4 updates per 16 frames, OU sigma 0.1
+# and fast-moving targets (tau 0.1) (tuning history: docs/tuning.md).
 defaults:
   - override /env: ballbalance
   - override /algo: ddpg

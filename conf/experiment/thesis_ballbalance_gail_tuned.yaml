@@ -1,6 +1,6 @@
 # @package _global_
 # Ours against thesis Table 8's GAIL: ballbalance_gail.yaml (16 envs, 30 BC epochs, PPO lr 1e-4 so PPO
-# keeps the warm start; measured there) with the thesis's 1000 s budget. Pass algo.dataset=PATH.
+# keeps the warm start; tuning history: docs/tuning.md) with the thesis's 1000 s budget. Pass algo.dataset=PATH.
 defaults:
   - ballbalance_gail
 train:

@@ -1,8 +1,7 @@
 # @package _global_
-# Thesis Table 5, GAIL (with its behaviour-cloning warm start) on Gym CartPole (section 4.2; Algorithm 7),
-# with the thesis's values where unified/algorithms/gail.py records them (discriminator lr 3e-4, BC warm
-# start: 100 epochs, batch 256, lr 1e-4) and its PPO's (thesis_cartpole_seed_ppo.yaml) for the policy.
-# Pass algo.dataset=PATH (scripts/bench_thesis.py records one from our own PPO expert, 100k interactions).
+# Thesis Table 5, GAIL (with its behaviour-cloning warm start) on Gym CartPole (section 4.2; Algorithm 7): the
+# thesis's values where unified/algorithms/gail.py records them, its PPO's (thesis_cartpole_seed_ppo.yaml) for
+# the policy. Pass algo.dataset=PATH (scripts/bench_thesis.py records one from our own PPO expert, 100k interactions).
 # No frame stack: the demonstrations are single observations (the expert, cartpole_seed_ppo, has none).
 defaults:
   - override /env: cartpole_seed

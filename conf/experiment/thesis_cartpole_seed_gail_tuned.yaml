@@ -1,8 +1,7 @@
 # @package _global_
-# Ours against thesis Table 5's GAIL: the values measured on the seed-protocol CartPole (README,
-# "Imitation learning": 4 envs, PPO lr 2.5e-3, 64-step batches, one minibatch, as cartpole_seed_ppo;
-# the BC warm start's defaults, 10 epochs; one seed reached 750 at 8k steps / 8.8 s), with the thesis's
-# 150 s budget. Pass algo.dataset=PATH.
+# Ours against thesis Table 5's GAIL: the values tuned on the seed-protocol CartPole (README, "Imitation
+# learning": 4 envs, PPO lr 2.5e-3, 64-step batches, one minibatch, as cartpole_seed_ppo; the BC warm
+# start's defaults, 10 epochs), with the thesis's 150 s budget (results: docs/tuning.md). Pass algo.dataset=PATH.
 defaults:
   - override /env: cartpole_seed
   - override /algo: gail

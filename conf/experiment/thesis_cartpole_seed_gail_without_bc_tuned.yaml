@@ -1,6 +1,6 @@
 # @package _global_
 # Ours against thesis Table 5's "GAIL w/o BC": thesis_cartpole_seed_gail_tuned.yaml without the warm start
-# (README: one seed reached 750 at 20k steps / 3.6 s).
+# (results: docs/tuning.md).
 defaults:
   - thesis_cartpole_seed_gail_tuned
 algo:

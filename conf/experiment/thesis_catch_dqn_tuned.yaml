@@ -1,10 +1,7 @@
 # @package _global_
-# Ours against thesis Table 6's DQL on Catch (thesis: 27 after 76k steps, 7475.5 s).
-# Measured here (2-core CPU, torch single-threaded, one job at a time), seed 0: the same learner with
-# 16 envs (4 steps each per batch) and eps_end 0.01 ran ~1400 frames/s and plateaued at windows of
-# 24.6-25.7 from 130 s to 240 s (a few misses per window among 16 streams); hence 4 envs and almost
-# no exploration noise at the end. The 3-seed result is in README.md (scripts/bench_thesis.py --table 6
-# --tuned --algos dqn --seeds 3 --seconds 600 --stop-at-max): 3/3 at lr 2.5e-4, 2/3 at 5e-4.
+# Ours against thesis Table 6's DQL on Catch (thesis: 27 after 76k steps, 7475.5 s): Nature DQN's
+# stabilisers (target network, double DQN, Huber loss) on 4 envs with almost no exploration noise at the
+# end, and the cheap CNN of the PPO preset (tuning history: docs/tuning.md).
 defaults:
   - override /env: catch
   - override /algo: dqn
@@ -15,7 +12,7 @@ env:
   num_envs: 4
   frame_stack: 1                     # one frame shows Catch's whole state (straight, constant-speed balls)
 algo:
-  lr: 2.5e-4                         # Nature DQN's; at 5e-4 seed 2 plateaued at 23-26 per window
+  lr: 2.5e-4                         # Nature DQN's (twice that plateaued below the thesis's max)
   gamma: 0.99
   steps_per_batch: 16                # 64 frames per learning phase ...
   updates_per_batch: 2               # ... 2 updates of 128: 4 replayed samples per frame

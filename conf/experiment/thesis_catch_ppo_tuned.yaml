@@ -1,9 +1,6 @@
 # @package _global_
-# Ours against thesis Table 6's PPO on Catch (thesis: 27 after 470k steps, 2812.3 s).
-# Measured here (2-core CPU, torch single-threaded, one job at a time), seed 0, train.stop_at_window=27:
-# these values reached a 27 window at 195.5 s (288k frames, ~1500 frames/s); the same with 32 envs x 64
-# steps and entropy_coeff 0.01 peaked at 26.6 in 240 s (~1840 frames/s). The 3-seed result is in README.md
-# (scripts/bench_thesis.py --table 6 --tuned --algos ppo --seeds 3 --seconds 600 --stop-at-max).
+# Ours against thesis Table 6's PPO on Catch (thesis: 27 after 470k steps, 2812.3 s): 8 envs, one frame,
+# Mnih et al. (2013)'s small CNN on pooled frames, no entropy bonus (tuning history: docs/tuning.md).
 defaults:
   - override /env: catch
   - override /algo: ppo
@@ -26,7 +23,7 @@ algo:
   entropy_coeff: 0.0                 # the training windows count sampled actions: no bonus that keeps them random
 network:
   # Mnih et al. (2013)'s two convs (16x8x8/4, 32x4x4/2) on frames average-pooled to 40x40 (the 4x4 ball
-  # stays a 2x2 blob), then 256 units: ~1/7 of the Nature CNN's training cost per frame on 80x80 here
+  # stays a 2x2 blob), then 256 units: a small fraction of the Nature CNN's training cost per frame on 80x80
   encoder: nips
   downsample: 2
   hidden: [256]

@@ -1,12 +1,7 @@
 # @package _global_
-# Ours against thesis Table 6's REINFORCE on Catch (thesis: 27 after 530k steps, 1971.5 s).
-# Catch episodes last until the score reaches +-25 (~1500 steps): waiting for each to end gave
-# about one gradient step per 1500 frames and no progress in 275 s. With return_horizon a step is
-# learned once 150 of its successors are known (0.97^150 < 1%), so every 128-frame batch is one
-# update; gamma 0.97 keeps the return about the next ball or two, not the many after it (less
-# variance; the action only moves the bar for the current ball). lr 1e-3 collapsed the policy to a
-# deterministic one within 80k frames (gradient norm 1e-5). Seed 0 (200 s, while another
-# benchmark shared the 2 cores): a 21 window at 102 s; 3 seeds in README.md.
+# Ours against thesis Table 6's REINFORCE on Catch (thesis: 27 after 530k steps, 1971.5 s): returns
+# cut at a 150-step horizon so that every 128-frame batch is an update, gamma 0.97, an entropy bonus
+# and the cheap CNN of thesis_catch_ppo_tuned on one frame (tuning history: docs/tuning.md).
 defaults:
   - override /env: catch
   - override /algo: reinforce
@@ -16,9 +11,9 @@ env:
   frame_stack: 1                     # one frame shows the whole state (see thesis_catch_ppo_tuned)
 algo:
   lr: 2.5e-4
-  gamma: 0.97
-  return_horizon: 150
-  entropy_coeff: 0.01               # seed 2 collapsed to a deterministic policy without it (7.8 at 67 s, then nothing)
+  gamma: 0.97                        # the return is about the next ball or two: the action only moves the bar for the current one
+  return_horizon: 150                # a step is learned once 150 successors are known (0.97^150 < 1%): an update every batch
+  entropy_coeff: 0.01               # without it a policy can collapse to a deterministic one early
   baseline: true                     # learned V(s): same expected gradient, lower variance (Williams 1992)
   normalize_advantage: true
   steps_per_batch: 16                # 128 frames per update

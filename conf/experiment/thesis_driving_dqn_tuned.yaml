@@ -1,7 +1,6 @@
 # @package _global_
 # Ours against thesis Table 11's DQL on the driving task: the Nature-DQN-style choices of
-# thesis_catch_dqn_tuned, the env's 8 batched envs, the cheap CNN of the Catch presets. Seed 0
-# (one try, 300 s): a 357 window at 177 s (thesis max 131.2), 1326 at 296 s; 3 seeds in README.md.
+# thesis_catch_dqn_tuned, the env's 8 batched envs, the cheap CNN of the Catch presets (results: docs/tuning.md).
 defaults:
   - override /env: driving
   - override /algo: dqn

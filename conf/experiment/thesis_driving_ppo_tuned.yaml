@@ -1,9 +1,7 @@
 # @package _global_
 # Ours against thesis Table 11's PPO on the driving task: Schulman et al. (2017)'s Atari values
 # with twice their step size, the env's 8 batched envs, the cheap CNN of the Catch presets, one
-# trunk shared by actor and critic (algo.shared_network). 3 seeds, 530 s each (a fifth of the
-# thesis's time): 3/3 past the thesis's 263.8, at 245.0 / 449.3 / 239.8 s (README.md). With two
-# networks the bests were 257.6 / 234.1 / 263.5 at lr 5e-4 and 240.9 / 201.9 / 210.3 at 2.5e-4.
+# trunk shared by actor and critic (algo.shared_network; tuning history: docs/tuning.md).
 defaults:
   - override /env: driving
   - override /algo: ppo

@@ -1,10 +1,7 @@
 # @package _global_
-# Ours against thesis Table 10's DDPG on HalfCheetah (thesis: 5396.9 at 911k steps, 12560.9 s; a
-# fifth of that is 2512 s). The re-tuned DDPG of Fujimoto et al. (2018, "our DDPG"): action at the
-# critic's input, Adam 1e-3 for both networks, batch 100, tau 0.005, no critic weight decay, 10k
-# random frames, one update per frame, Gaussian exploration N(0, 0.1); with [256, 256] ReLU layers
-# for their 400-300 (an update of batch 100 took 4.9 ms with them against 6.0 with 400-300: TorchRL's
-# DDPGLoss, two threads, a scratch measurement). 3 seeds: 5396.9 at 647-788 s (README.md).
+# Ours against thesis Table 10's DDPG on HalfCheetah (thesis: 5396.9 at 911k steps, 12560.9 s): the re-tuned
+# DDPG of Fujimoto et al. (2018, "our DDPG"): action at the critic's input, Adam 1e-3 for both networks, batch 100,
+# tau 0.005, no critic weight decay, 10k random frames, one update per frame, N(0, 0.1) noise, [256, 256] ReLU.
 defaults:
   - override /env: halfcheetah
   - override /algo: ddpg
@@ -25,7 +22,7 @@ algo:
   ou_theta: 1.0                      # theta * dt = 1: the OU step forgets its past, i.e. Gaussian noise
   ou_sigma: 0.1                      # N(0, 0.1), Fujimoto et al.'s
 network:
-  hidden: [256, 256]
+  hidden: [256, 256]                 # for Fujimoto et al.'s 400-300: a cheaper update (docs/tuning.md)
   activation: relu
 metrics:
   target_return: 5396.9

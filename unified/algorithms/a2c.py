@@ -28,7 +28,7 @@ from torchrl.objectives.value import GAE, TD0Estimator
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs, sequence_values
 from unified.config import at_least, positive, unit_interval
 from unified.errors import UserError
-from unified.networks import build_network, is_recurrent
+from unified.networks import build_network
 from unified.networks.heads import make_actor, make_collect_policy
 
 REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"))
@@ -53,18 +53,12 @@ class A2CConfig(AlgoConfig):
 
 @ALGORITHMS.register("a2c", config=A2CConfig)
 class A2C(Algorithm):
-    config_class = A2CConfig
     # accepts every network kind (Algorithm's defaults); network=lstm only with replay=false, checked in __init__
-
-    @staticmethod
-    def on_policy() -> bool:
-        # True even with replay=true (a staticmethod cannot see the config): the replay variant asks
-        # for the experiment's buffer through replay_buffer_size() instead
-        return True
+    # on-policy (the default) even with replay=true: that variant asks for the experiment's buffer
+    # through replay_buffer_size(), which sees the config
 
     def __init__(self, cfg: A2CConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
-        self.recurrent = is_recurrent(network_cfg)
         if cfg.replay and self.recurrent:
             raise UserError("algo=a2c algo.replay=true samples single transitions, which an LSTM cannot use; use network=mlp|cnn or algo.replay=false")
         self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)

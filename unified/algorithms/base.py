@@ -34,8 +34,9 @@ from torchrl.modules import set_recurrent_mode
 from unified.config import at_least, positive, unit_interval
 from unified.errors import UserError
 from unified.networks import NETWORKS
-from unified.specs import is_discrete
+from unified.networks.base import is_recurrent
 from unified.registry import Registry
+from unified.specs import is_discrete
 
 ALGORITHMS: Registry[type] = Registry("algo")
 
@@ -50,7 +51,6 @@ class AlgoConfig:
 
 
 class Algorithm(ABC):
-    config_class: ClassVar[type]
     accepts_recurrent: ClassVar[bool] = True  # can learn with a recurrent network (Network.recurrent)
     accepts_image_input: ClassVar[bool] = True  # can use a network that needs images (Network.image_input)
     needs_demonstrations: ClassVar[bool] = False
@@ -64,9 +64,10 @@ class Algorithm(ABC):
         return None if self.demonstrations is None else self.demonstrations.average_episode_reward
 
     @staticmethod
-    @abstractmethod
     def on_policy() -> bool:
-        """True: learns from the batch just collected; False: from a replay buffer."""
+        """True (the default): learns from the batch just collected; off-policy algorithms return False
+        (then `learning_starts` random frames come first, and `buffer_size` sizes the experiment's buffer)."""
+        return True
 
     @staticmethod
     def supports_discrete() -> bool:
@@ -79,6 +80,7 @@ class Algorithm(ABC):
     def __init__(self, cfg, network_cfg, observation_shape, action_spec: TensorSpec, device: torch.device, *, fast: bool = True):
         self.cfg, self.network_cfg, self.device = cfg, network_cfg, device
         self.fast = fast  # the hand-written fast paths; False: TorchRL's own modules
+        self.recurrent = is_recurrent(network_cfg)  # the network keeps a state: learning runs on sequences
         self.observation_shape = tuple(observation_shape)
         self.action_spec = action_spec
         self.collect_policy: TensorDictModuleBase

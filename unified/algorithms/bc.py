@@ -23,8 +23,9 @@ from typing import Optional
 
 from tensordict import TensorDictBase
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, make_adam
-from unified.algorithms.imitation import BCLossKind, DemonstrationSampler, bc_steps, make_bc_loss, require_demonstrations
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, make_adam
+from unified.algorithms.imitation import (BCLossKind, DemonstrationSampler, SupervisedImitation, bc_steps, make_bc_loss,
+                                         require_demonstrations)
 from unified.config import positive
 from unified.networks.heads import make_actor
 
@@ -41,14 +42,7 @@ class BCConfig(AlgoConfig):
 
 
 @ALGORITHMS.register("bc", config=BCConfig)
-class BC(Algorithm):
-    config_class = BCConfig
-    accepts_recurrent = False  # minibatches of single transitions: no sequences for an LSTM
-    needs_demonstrations = True
-
-    @staticmethod
-    def on_policy() -> bool:
-        return True  # no replay buffer: it learns from the dataset, not from the collected batches
+class BC(SupervisedImitation):
 
     def __init__(self, cfg: BCConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)

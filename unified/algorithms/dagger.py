@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from enum import Enum
 from typing import Optional
 
 import torch
@@ -37,22 +36,22 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 
 from unified import checkpoint as ckpt
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, make_adam
-from unified.algorithms.imitation import (BCLossKind, DemonstrationSampler, bc_steps, epoch_steps, make_bc_loss,
+from unified.algorithms.base import ALGORITHMS, AlgoConfig, make_adam
+from unified.algorithms.imitation import (BCLossKind, DemonstrationSampler, SupervisedImitation, bc_steps, epoch_steps, make_bc_loss,
                                           require_demonstrations)
-from unified.config import positive, unit_interval
+from unified.config import Choice, positive, unit_interval
 from unified.errors import UserError
 from unified.networks.heads import make_actor
 from unified.safe_io import read_run_config
 from unified.specs import action_spec_label
 
 
-class BetaSchedule(str, Enum):
+class BetaSchedule(Choice):
     geometric = "geometric"  # beta ** n after the n-th learner update
     literal = "literal"  # Algorithm 6 as printed: beta <- beta ** n, compounding
 
 
-class Labels(str, Enum):
+class Labels(Choice):
     expert = "expert"  # the expert's action at every visited state (DAgger)
     executed = "executed"  # the action that was taken (Algorithm 6's (s_t, a_t) read literally)
 
@@ -151,14 +150,7 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device,
 
 
 @ALGORITHMS.register("dagger", config=DAggerConfig)
-class DAgger(Algorithm):
-    config_class = DAggerConfig
-    accepts_recurrent = False  # minibatches of single transitions: no sequences for an LSTM
-    needs_demonstrations = True
-
-    @staticmethod
-    def on_policy() -> bool:
-        return True  # its own aggregate, not the experiment's replay buffer
+class DAgger(SupervisedImitation):
 
     def __init__(self, cfg: DAggerConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)

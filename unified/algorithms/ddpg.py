@@ -28,7 +28,6 @@ from unified.algorithms.base import ALGORITHMS
 from unified.algorithms.fast_losses import FastDDPGLoss
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
 from unified.config import at_least, positive
-from unified.networks.critics import make_deterministic_actor, make_qvalue
 
 
 class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):
@@ -101,18 +100,13 @@ class DDPGConfig(ActorCriticConfig):
 
 @ALGORITHMS.register("ddpg", config=DDPGConfig)
 class DDPG(OffPolicyActorCritic):
-    config_class = DDPGConfig
-    LOSS_GROUPS = {"loss_actor": "actor", "loss_value": "critic"}
+    LOSS_GROUPS = {"loss_actor": "actor", "loss_value": "critic"}  # DDPGLoss's name for the critic's term
 
     def __init__(self, cfg: DDPGConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
-        self.actor = make_deterministic_actor(network_cfg, observation_shape, action_spec).to(device)
-        critic = make_qvalue(network_cfg, observation_shape, action_spec, cfg.critic_action_layer).to(device)
+        self.actor, critic = self._deterministic_actor(), self._critic()
         self.noise = EpisodicOUNoise(action_spec, eps_init=1.0, eps_end=1.0, theta=cfg.ou_theta, sigma=cfg.ou_sigma,
                                      dt=cfg.ou_dt, device=device, fast=fast)  # eps fixed at 1: no annealing
         self.collect_policy = TensorDictSequential(self.actor, self.noise)
         loss = (FastDDPGLoss if fast else DDPGLoss)(self.actor, critic, delay_actor=True, delay_value=True, loss_function=cfg.loss_function)
-        self._setup(loss, {
-            "actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
-            "critic": (loss.value_network_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay),
-        })
+        self._setup(loss, loss.value_network_params)

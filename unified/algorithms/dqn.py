@@ -12,7 +12,6 @@ but from a Q-network whose dropout stays active while acting, so its random erro
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
 
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
@@ -21,11 +20,11 @@ from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
 from unified.algorithms.fast_losses import soft_update
-from unified.config import at_least, positive, unit_interval
+from unified.config import Choice, at_least, positive, unit_interval
 from unified.networks import build_network
 
 
-class Exploration(str, Enum):
+class Exploration(Choice):
     egreedy = "egreedy"
     dropout = "dropout"
 
@@ -53,7 +52,6 @@ class DQNConfig(AlgoConfig):
 
 @ALGORITHMS.register("dqn", config=DQNConfig)
 class DQN(Algorithm):
-    config_class = DQNConfig
     accepts_recurrent = False  # sequence replay for LSTM Q-learning is not built
 
     @staticmethod

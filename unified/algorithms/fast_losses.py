@@ -12,6 +12,7 @@ order and the same gradients; `fast=false` builds the TorchRL class instead
 from __future__ import annotations
 
 from copy import deepcopy
+from typing import ClassVar
 
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -55,6 +56,9 @@ class BoundCopies:
     # keys), are rebuilt when the loss's tensors are replaced, and are left out of deep copies and
     # pickles (deepcopy refuses views).
 
+    # {copy: (template, the loss's parameter attribute it holds, detached)}: each loss declares its own
+    BINDINGS: ClassVar[dict[str, tuple[str, str, bool]]]
+
     def _keep_templates(self, **modules) -> None:
         self.__dict__["_templates"] = {name: deepcopy(module) for name, module in modules.items()}
         self.__dict__["_copies"] = self.__dict__["_bound_to"] = None
@@ -62,18 +66,20 @@ class BoundCopies:
     def __getstate__(self):
         return {**super().__getstate__(), "_copies": None, "_bound_to": None}
 
-    def _bound_copies(self, watched: list, groups) -> dict:
-        """`groups()` -> {name: (template name, parameters)}, called only to (re)bind; `watched`: the
-        parameter sets whose tensors, if replaced, make the copies stale."""
-        key = held_tensors(watched)
+    def _bound(self) -> dict:
+        """The copies of BINDINGS, (re)bound when the loss's parameter tensors were replaced."""
+        sources = {attr: getattr(self, attr) for _, attr, _ in self.BINDINGS.values()}
+        key = held_tensors(list(sources.values()))
         if self._copies is None or key != self._bound_to:
             def bind(template: str, params: TensorDictBase):
                 copy = deepcopy(self._templates[template])
                 params.to_module(copy)  # permanent: the copy now holds these very tensors
                 return copy
 
-            copies = {name: [bind(template, params[i]) for i in range(params.batch_size[0])] if params.batch_size else bind(template, params)
-                      for name, (template, params) in groups().items()}
+            copies = {}
+            for name, (template, attr, detached) in self.BINDINGS.items():
+                params = sources[attr].detach() if detached else sources[attr]
+                copies[name] = [bind(template, params[i]) for i in range(params.batch_size[0])] if params.batch_size else bind(template, params)
             self.__dict__["_copies"], self.__dict__["_bound_to"] = copies, key
         return self._copies
 
@@ -81,18 +87,15 @@ class BoundCopies:
 class FastDDPGLoss(BoundCopies, DDPGLoss):
     """DDPGLoss with forward on plain tensors (relies on its `*_network_params`, `value_estimator.gamma`, `loss_function`): TorchRL's swaps parameter sets and copies tensordicts per call."""
 
-    # the networks: online and target actor and critic, and the critic's parameters detached for the actor's loss
+    # online and target actor and critic, and the critic's parameters detached for the actor's loss
+    BINDINGS = {"actor": ("actor", "actor_network_params", False), "critic": ("critic", "value_network_params", False),
+                "target_actor": ("actor", "target_actor_network_params", False),
+                "target_critic": ("critic", "target_value_network_params", False),
+                "frozen_critic": ("critic", "value_network_params", True)}
 
     def __init__(self, actor_network, value_network, **kwargs):
         super().__init__(actor_network, value_network, **kwargs)
         self._keep_templates(actor=actor_network, critic=value_network)
-
-    def _bound(self) -> dict:
-        actor, target_actor = self.actor_network_params, self.target_actor_network_params
-        critic, target_critic = self.value_network_params, self.target_value_network_params
-        return self._bound_copies([actor, critic, target_actor, target_critic], lambda: {
-            "actor": ("actor", actor), "critic": ("critic", critic), "target_actor": ("actor", target_actor),
-            "target_critic": ("critic", target_critic), "frozen_critic": ("critic", critic.detach())})
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         nets = self._bound()
@@ -112,19 +115,15 @@ class FastDDPGLoss(BoundCopies, DDPGLoss):
 class FastTD3Loss(BoundCopies, TD3Loss):
     """TD3Loss with actor_loss / value_loss on plain tensors (relies on its `*_network_params`, `policy_noise`, `noise_clip`, `min_action`, `max_action`): TorchRL's vmaps the twin critics over tensordicts."""
 
-    # the networks: online and target actor, each critic's slice of the stacked online parameters,
-    # of the target buffers, and of the online parameters detached for the actor's loss
+    # online and target actor, each critic's slice of the stacked online parameters, of the target
+    # buffers, and of the online parameters detached for the actor's loss
+    BINDINGS = {"actor": ("actor", "actor_network_params", False), "target_actor": ("actor", "target_actor_network_params", False),
+                "critic": ("qvalue", "qvalue_network_params", False), "target_critic": ("qvalue", "target_qvalue_network_params", False),
+                "frozen_critic": ("qvalue", "qvalue_network_params", True)}
 
     def __init__(self, actor_network, qvalue_network, **kwargs):
         super().__init__(actor_network, qvalue_network, **kwargs)
         self._keep_templates(actor=actor_network, qvalue=qvalue_network)
-
-    def _bound(self) -> dict:
-        actor, target_actor = self.actor_network_params, self.target_actor_network_params
-        online, target = self.qvalue_network_params, self.target_qvalue_network_params
-        return self._bound_copies([actor, target_actor, online, target], lambda: {
-            "actor": ("actor", actor), "target_actor": ("actor", target_actor), "critic": ("qvalue", online),
-            "target_critic": ("qvalue", target), "frozen_critic": ("qvalue", online.detach())})
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """-Q1(s, a(s)), the critic's parameters detached (TD3Loss uses the first critic only)."""
@@ -155,20 +154,17 @@ class FastTD3Loss(BoundCopies, TD3Loss):
 class FastSACLoss(BoundCopies, SACLoss):
     """SACLoss (version 2) with forward on plain tensors (relies on its `_alpha`, `_alpha_loss`, `_version`, `*_network_params`): TorchRL's vmaps the twin critics and swaps parameters per call."""
 
-    # the networks: the actor (unified.networks.heads.Actor), each critic's slice of the stacked online
-    # parameters, of the target buffers, and of the online parameters detached for the actor's loss
+    # the actor (unified.networks.heads.Actor), each critic's slice of the stacked online parameters,
+    # of the target buffers, and of the online parameters detached for the actor's loss
+    BINDINGS = {"actor": ("actor", "actor_network_params", False), "critic": ("qvalue", "qvalue_network_params", False),
+                "target_critic": ("qvalue", "target_qvalue_network_params", False),
+                "frozen_critic": ("qvalue", "qvalue_network_params", True)}
 
     def __init__(self, actor_network, qvalue_network, **kwargs):
         super().__init__(actor_network, qvalue_network, **kwargs)
         if self._version != 2 or self.skip_done_states:
             raise ValueError("FastSACLoss computes SAC version 2 (no value network) without skip_done_states")
         self._keep_templates(actor=actor_network, qvalue=qvalue_network)
-
-    def _bound(self) -> dict:
-        online, target = self.qvalue_network_params, self.target_qvalue_network_params
-        return self._bound_copies([self.actor_network_params, online, target], lambda: {
-            "actor": ("actor", self.actor_network_params), "critic": ("qvalue", online),
-            "target_critic": ("qvalue", target), "frozen_critic": ("qvalue", online.detach())})
 
     def _sample(self, actor, observation: torch.Tensor):
         """A reparameterised action and its log-prob, as the actor's get_dist and compute_rsample_log_prob."""

@@ -70,7 +70,6 @@ class Discriminator(nn.Module):
 
 @ALGORITHMS.register("gail", config=GAILConfig)
 class GAIL(PPO):
-    config_class = GAILConfig
     # network=mlp only: the discriminator joins flat observations and actions
     accepts_recurrent = False
     accepts_image_input = False

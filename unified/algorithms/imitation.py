@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import warnings
-from enum import Enum
 from typing import Callable, Optional
 
 import torch
@@ -22,16 +21,25 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import BCLoss
 
-from unified.algorithms.base import clip_and_step
+from unified.algorithms.base import Algorithm, clip_and_step
+from unified.config import Choice
 from unified.datasets import Demonstrations, load_dataset
 from unified.errors import UserError
 from unified.specs import is_discrete
 
 
-class BCLossKind(str, Enum):
+class BCLossKind(Choice):
     auto = "auto"  # cross-entropy for discrete actions, nll for continuous ones
     nll = "nll"  # -log pi(a_demo | s) (continuous: TanhNormal likelihood)
     mse = "mse"  # continuous only: (deterministic action - a_demo)^2
+
+
+class SupervisedImitation(Algorithm):
+    """An imitation learner by supervised steps on labelled observations (BC, DAgger): it needs
+    demonstrations, and learns from single transitions, without the sequences a recurrent network needs."""
+
+    accepts_recurrent = False
+    needs_demonstrations = True
 
 
 def require_demonstrations(cfg, observation_shape, action_spec, name: str) -> Demonstrations:

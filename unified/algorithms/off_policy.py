@@ -10,7 +10,7 @@ subclass builds its TorchRL loss (fast_losses.py's with `fast=true`) and calls `
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Optional
 
 import torch
 from tensordict import TensorDictBase
@@ -19,6 +19,7 @@ from torchrl.objectives import LossModule, ValueEstimators
 from unified.algorithms.base import AlgoConfig, Algorithm
 from unified.algorithms.fast_losses import soft_update
 from unified.config import at_least, positive, unit_interval
+from unified.networks.critics import make_deterministic_actor, make_qvalue
 
 
 @dataclass
@@ -52,7 +53,8 @@ class OffPolicyActorCritic(Algorithm):
     # vector observations only (network=mlp): the critic joins the action inside its MLP
     accepts_recurrent: ClassVar[bool] = False
     accepts_image_input: ClassVar[bool] = False
-    LOSS_GROUPS: ClassVar[dict[str, str]]  # loss term -> optimiser name
+    # loss term -> optimiser name (TorchRL's TD3Loss and SACLoss name the critic's term loss_qvalue)
+    LOSS_GROUPS: ClassVar[dict[str, str]] = {"loss_actor": "actor", "loss_qvalue": "critic"}
 
     @staticmethod
     def on_policy() -> bool:
@@ -62,8 +64,20 @@ class OffPolicyActorCritic(Algorithm):
     def supports_discrete() -> bool:
         return False  # deterministic / reparameterised actions need a continuous action space
 
-    def _setup(self, loss: LossModule, groups: dict[str, tuple[list, float, float]]) -> None:
-        """`groups`: optimiser name -> (parameters, learning rate, weight decay)."""
+    def _critic(self):
+        """Q(s, a): the network config's MLP on the observation, the action joining at `critic_action_layer`."""
+        return make_qvalue(self.network_cfg, self.observation_shape, self.action_spec, self.cfg.critic_action_layer).to(self.device)
+
+    def _deterministic_actor(self):
+        """a(s) within the action bounds (DDPG's and TD3's)."""
+        return make_deterministic_actor(self.network_cfg, self.observation_shape, self.action_spec).to(self.device)
+
+    def _setup(self, loss: LossModule, critic_params, extra: Optional[dict[str, tuple[list, float, float]]] = None) -> None:
+        """Two optimisers, the actor's (algo.lr) and the critic's (critic_lr, critic_weight_decay: `critic_params`,
+        the loss's critic parameter set), and `extra` ones: optimiser name -> (parameters, learning rate, weight decay)."""
+        cfg = self.cfg
+        groups = {"actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
+                  "critic": (critic_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay), **(extra or {})}
         self.loss = loss.to(self.device)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=self.cfg.gamma)
         self.target_updater = soft_update(self.loss, self.cfg.tau, self.fast)

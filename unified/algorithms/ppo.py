@@ -18,7 +18,7 @@ from torchrl.objectives.value import GAE
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, sequence_values
 from unified.config import at_least, positive, unit_interval
-from unified.networks import build_network, is_recurrent
+from unified.networks import build_network
 from unified.networks.heads import make_actor, make_collect_policy, make_shared_actor_critic
 
 
@@ -43,15 +43,9 @@ class PPOConfig(AlgoConfig):
 
 @ALGORITHMS.register("ppo", config=PPOConfig)
 class PPO(Algorithm):
-    config_class = PPOConfig
-
-    @staticmethod
-    def on_policy() -> bool:
-        return True
 
     def __init__(self, cfg: PPOConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
-        self.recurrent = is_recurrent(network_cfg)
         if cfg.shared_network:
             self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device, fast=fast)
         else:

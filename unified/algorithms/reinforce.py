@@ -21,7 +21,7 @@ shorter chunks, each from its own stored state), not over the whole carry again.
 `baseline=true` subtracts a learned V(s) (trained towards G_t) from G_t: same expected gradient,
 lower variance (Williams 1992); `baseline=false` is the thesis's plain form (b(s) = 0). The
 baseline has its own Adam and gradient clip: its squared errors grow with the returns, and in a
-joint clip they would shrink the policy's step (measured: REINFORCE+LSTM on CartPole stalled).
+joint clip they would shrink the policy's step until learning stalls.
 `shared_network=true` trades that for speed: the baseline becomes a head on the policy's own
 trunk (one network to run and train instead of two), with one Adam and one clip for both losses.
 """
@@ -42,7 +42,7 @@ from torchrl.objectives.value.functional import reward2go
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs
 from unified.config import at_least, positive
 from unified.errors import UserError
-from unified.networks import build_network, is_recurrent
+from unified.networks import build_network
 from unified.networks.heads import make_actor, make_collect_policy, make_shared_actor_critic
 from unified.state import tensordict_from_items, tensordict_items
 
@@ -63,12 +63,8 @@ class ReinforceConfig(AlgoConfig):
     # past them are left out: an error of at most gamma^H of the tail; 0.99^460 < 1%). For
     # long episodes (Catch's last ~1500 steps): an update every batch instead of one per episode end.
     return_horizon: int = at_least(0, 0)
-    # learn only once at least this many steps (all envs together) are learnable; fewer wait for
-    # later batches. With return_horizon 0 the episodes end at scattered times, so without it an
-    # update may hold a few dozen steps, each update a full Adam step (measured on Driving: when
-    # the 8 envs' episodes fell out of step, updates went from one per 2400 frames to one per ~130,
-    # and the policy's entropy collapsed within 10k frames; with 2048 it did not, though the policy
-    # learned no better)
+    # learn only once at least this many steps (all envs together) are learnable; fewer wait for later batches.
+    # With return_horizon 0 episodes end at scattered times: an update of a few dozen steps is still a full Adam step
     min_learn_steps: int = at_least(0, 0)
     # gradient steps per update, each on its own share of the steps (one pass: each step is still
     # learned once, from advantages computed before the first); feed-forward networks only
@@ -79,8 +75,7 @@ class ReinforceConfig(AlgoConfig):
     entropy_coeff: float = at_least(0, 0.0)
     # entropy_anneal_frames > 0: after entropy_anneal_start frames the weight falls linearly from
     # entropy_coeff to entropy_coeff_final over this many frames, then stays there: exploration early,
-    # a sharp policy late (Catch windows of 27 need every stream to catch every ball; a constant 0.02
-    # kept the policy's entropy at ~0.7, and a weight of 0.01 early on let some seeds collapse)
+    # a sharp policy late (a perfect Catch window needs every stream to catch every ball)
     entropy_coeff_final: float = at_least(0, 0.0)
     entropy_anneal_start: int = at_least(0, 0)
     entropy_anneal_frames: int = at_least(0, 0)
@@ -118,15 +113,9 @@ class ZeroValue(nn.Module):
 
 @ALGORITHMS.register("reinforce", config=ReinforceConfig)
 class Reinforce(Algorithm):
-    config_class = ReinforceConfig
-
-    @staticmethod
-    def on_policy() -> bool:
-        return True
 
     def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
-        self.recurrent = is_recurrent(network_cfg)
         if cfg.minibatches > 1 and self.recurrent:
             raise UserError("algo.minibatches > 1 splits an update's steps, which an LSTM learns as sequences; use algo.minibatches=1 with network=lstm")
         if cfg.shared_network:

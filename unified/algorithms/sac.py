@@ -19,7 +19,6 @@ from unified.algorithms.base import ALGORITHMS
 from unified.algorithms.fast_losses import FastSACLoss
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
 from unified.config import at_least, positive, unit_interval
-from unified.networks.critics import make_qvalue
 from unified.networks.heads import make_actor
 from unified.specs import num_actions
 
@@ -38,21 +37,16 @@ class SACConfig(ActorCriticConfig):
 
 @ALGORITHMS.register("sac", config=SACConfig)
 class SAC(OffPolicyActorCritic):
-    config_class = SACConfig
     LOSS_GROUPS = {"loss_actor": "actor", "loss_qvalue": "critic", "loss_alpha": "alpha"}
 
     def __init__(self, cfg: SACConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
         self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
-        critic = make_qvalue(network_cfg, observation_shape, action_spec, cfg.critic_action_layer).to(device)
+        critic = self._critic()
         self.collect_policy = self.actor
         loss = (FastSACLoss if fast else SACLoss)(self.actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=action_spec,
                                                   target_entropy=-float(num_actions(action_spec)), loss_function=cfg.loss_function)
-        self._setup(loss, {
-            "actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
-            "critic": (loss.qvalue_network_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay),
-            "alpha": ([loss.log_alpha], cfg.alpha_lr, 0.0),
-        })
+        self._setup(loss, loss.qvalue_network_params, {"alpha": ([loss.log_alpha], cfg.alpha_lr, 0.0)})
 
     def update(self, batch, replay_buffer):
         logs = super().update(batch, replay_buffer)

@@ -20,7 +20,6 @@ from unified.algorithms.base import ALGORITHMS
 from unified.algorithms.fast_losses import FastTD3Loss
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
 from unified.config import at_least, positive, unit_interval
-from unified.networks.critics import make_deterministic_actor, make_qvalue
 
 
 @dataclass
@@ -38,22 +37,15 @@ class TD3Config(ActorCriticConfig):
 
 @ALGORITHMS.register("td3", config=TD3Config)
 class TD3(OffPolicyActorCritic):
-    config_class = TD3Config
-    LOSS_GROUPS = {"loss_actor": "actor", "loss_qvalue": "critic"}
-
     def __init__(self, cfg: TD3Config, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
-        self.actor = make_deterministic_actor(network_cfg, observation_shape, action_spec).to(device)
-        critic = make_qvalue(network_cfg, observation_shape, action_spec, cfg.critic_action_layer).to(device)
+        self.actor, critic = self._deterministic_actor(), self._critic()
         noise = AdditiveGaussianModule(action_spec, sigma_init=cfg.exploration_noise, sigma_end=cfg.exploration_noise,
                                        device=device)  # fixed sigma; projects the noisy action into the bounds
         self.collect_policy = TensorDictSequential(self.actor, noise)
         loss = (FastTD3Loss if fast else TD3Loss)(self.actor, critic, action_spec=action_spec, num_qvalue_nets=2,
                                                   policy_noise=cfg.policy_noise, noise_clip=cfg.noise_clip, loss_function=cfg.loss_function)
-        self._setup(loss, {
-            "actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
-            "critic": (loss.qvalue_network_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay),
-        })
+        self._setup(loss, loss.qvalue_network_params)
 
     @property
     def policy_delay(self) -> int:

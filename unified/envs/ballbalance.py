@@ -1,6 +1,6 @@
 """BallBalance: the thesis's Unity 3DBall (section 4.4) rebuilt in MuJoCo, N platforms per call.
 
-The Unity binary cannot be had here (TRAPS.md), so this is the same task on MuJoCo: a 5 x 5
+The Unity binary cannot be downloaded here, so this is the same task on MuJoCo: a 5 x 5
 platform tilted by two velocity-driven hinges, a free ball (radius 0.5, 1 kg) on top. Each step
 the agent sets the two tilt rates; the reward is +0.1 per step while the ball stays on the
 platform and -1 on the step it falls (which terminates the episode); 1000 steps at most, so the
@@ -49,7 +49,7 @@ MJCF = f"""
     <material name="grid" texture="grid" texrepeat="8 8"/>
   </asset>
   <worldbody>
-    <!-- no shadows or reflections: software GL (Mesa llvmpipe) renders ~5x faster without them -->
+    <!-- no shadows or reflections: software GL (Mesa llvmpipe) renders them slowly -->
     <light directional="true" pos="0 0 10" dir="0 0 -1" diffuse="0.7 0.7 0.7" castshadow="false"/>
     <camera name="side" pos="0 -9 5" xyaxes="1 0 0 0 0.486 0.874"/>
     <!-- visual only: an episode ends when the ball falls, so nothing needs to land anywhere -->
@@ -184,7 +184,7 @@ class BallBalanceEnv(EnvBase):
         action = tensordict.get("action").reshape(self.num_envs, 2).detach().cpu().numpy().astype(np.float64)
         rates = np.clip(action, -1.0, 1.0) * self.cfg.max_rate
         control = np.repeat(rates[:, None, :], self.cfg.frame_skip, axis=1)  # held for the whole decision
-        # skip_checks: the arrays are ours, float64, C-contiguous and of the right shapes (saves ~0.1 ms a call)
+        # skip_checks: the arrays are ours, float64, C-contiguous and of the right shapes, so rollout's checks are pure per-call cost
         self._runner.rollout(self._models, [self._data], self.state, control, nstep=self.cfg.frame_skip, state=self._out,
                              sensordata=self._sensordata, skip_checks=True)
         self.state[:] = self._out[:, -1]

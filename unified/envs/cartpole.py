@@ -1,9 +1,10 @@
 """CartPole as batched torch operations: N independent carts stepped in one call.
 
-Why not gymnasium's CartPole through TorchRL's GymEnv: that path costs ~28x the raw env's step
-time on 2 cores (TRAPS.md). Here the whole batch steps with a handful of tensor ops, on CPU or
-GPU. The dynamics are gymnasium's CartPole-v1 line for line (Euler integration, tau 0.02,
-thresholds 2.4 m and 12 degrees), checked against gymnasium in tests/test_envs_cartpole.py.
+Why not gymnasium's CartPole through TorchRL's GymEnv: that path pays TorchRL's per-step
+machinery (spec checks, TensorDicts) on every step, many times the raw env's own step time on 2
+cores. Here the whole batch steps with a handful of tensor ops, on CPU or GPU. The dynamics are
+gymnasium's CartPole-v1 line for line (Euler integration, tau 0.02, thresholds 2.4 m and 12
+degrees), checked against gymnasium in tests/test_envs_cartpole.py.
 
 `end_penalty` and `max_steps=200` give the thesis's protocol (section 4.2, `env=cartpole_seed`):
 +1 per step and -50 when an episode ends, so a perfect 1000-step window scores 5 * 150 = 750.
@@ -58,8 +59,7 @@ class CartPoleEnv(EnvBase):
         self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(num_envs,))
         self._state = torch.zeros(num_envs, 4, device=device)
         self._steps = torch.zeros(num_envs, dtype=torch.long, device=device)
-        # On the CPU the physics runs in numpy on views of the same memory: ~3x faster per step than
-        # the same ~30 torch ops at the small N training uses (per-op dispatch dominates there).
+        # on the CPU the physics runs in numpy on views of the same memory: at training's small N, torch's per-op dispatch dominates
         self._numpy = torch.device(device).type == "cpu"
         self.rng = torch.Generator(device=device)
 

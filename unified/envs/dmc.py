@@ -7,10 +7,9 @@ the target size, then the same TorchRL image transforms as the gym adapter's pix
 Why our own EnvBase over N dm_control envs rather than TorchRL's DMControlEnv per copy batched
 with SerialEnv/ParallelEnv: SerialEnv runs TorchRL's whole step machinery (spec checks,
 TensorDicts) once per copy, and ParallelEnv a process per copy (slower than one process on the
-2 cores here, TRAPS.md). Here one TensorDict is built per call for all copies and the per-copy
-work is dm_control's own step plus a numpy concatenation. Measured on cheetah-run, 16 copies,
-through a Collector with a random policy: 5.3k frames/s here, 1.5k with SerialEnv(DMControlEnv);
-scripts/bench_envs.py compares it with raw dm_control stepping.
+2 cores here). Here one TensorDict is built per call for all copies and the per-copy work is
+dm_control's own step plus a numpy concatenation; scripts/bench_envs.py compares it with raw
+dm_control stepping.
 """
 
 from __future__ import annotations
@@ -47,7 +46,7 @@ class DMCConfig(EnvConfig):
     grayscale: bool = True  # pixels: one luminance channel; false keeps 3 (RGB)
     camera: int = at_least(0, 0, high=1024)  # pixels: the camera id to render (quadruped's usual view is 2)
     action_repeat: int = positive(1, high=10_000)  # env steps per action, rewards summed (pixel agents often use 2-8)
-    render_shadows: bool = False  # pixels: keep shadows and reflections (~8x slower with software GL)
+    render_shadows: bool = False  # pixels: keep shadows and reflections (much slower frames with software GL)
 
 
 def load_task(domain: str, task: str):

@@ -4,7 +4,7 @@ The thesis's task: a car starts at one point of a street and must drive straight
 point; it is rewarded for the distance travelled towards the goal and for speed, and penalised
 for collision damage and for time on the sidewalk and in the opposite lane; observations are
 84x84 black-and-white images stacked over 3 steps; 4 discrete actions: accelerate, turn left,
-turn right, brake. CARLA cannot be installed here (TRAPS.md), so this is the same task on a
+turn right, brake. CARLA cannot be installed here, so this is the same task on a
 street built in pymunk:
 
 - the street runs along x from the start (x=0) to the goal line (x = street_length); y = 0 is
@@ -74,10 +74,7 @@ class DrivingConfig(EnvConfig):
     crash_impulse: float = at_least(0, 4.0)  # a collision impulse (m/s of speed lost) above this ends the episode
     progress_weight: float = at_least(0, 1.0)  # reward per metre advanced towards the goal
     speed_weight: float = at_least(0, 0.05)  # reward per m/s of speed, every step
-    # Penalty per unit of collision impulse (m/s of speed lost). At 1.0 a crash cost less than the
-    # metres driven before it, so a policy that only accelerated and crashed into the first parked
-    # car, episode after episode, scored ~1050 per 1000-step window (above any learned policy the
-    # thesis reports); at 10 a crash at speed costs more than the run-up earned.
+    # penalty per unit of collision impulse (m/s of speed lost): a crash at speed must cost more than the run-up earned
     collision_weight: float = at_least(0, 10.0)
     sidewalk_weight: float = at_least(0, 1.0)  # penalty per step with the whole car on a sidewalk
     opposite_weight: float = at_least(0, 0.5)  # penalty per step with the whole car in the opposite lane

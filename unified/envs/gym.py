@@ -1,16 +1,16 @@
 """Any gymnasium env id (`env=gym env.id=...`), several copies stepped in one call; state or pixels.
 
-TorchRL's default GymEnv path pays a large per-step cost (TRAPS.md: 28x raw on CartPole); one
-`gymnasium.make_vec(..., vectorization_mode="sync")` under `GymWrapper` amortises it over all
-copies without a process per env (processes are slower than one on 2 cores). TorchRL needs the
+TorchRL's default GymEnv path pays a large per-step cost (spec checks, TensorDicts) on every
+call; one `gymnasium.make_vec(..., vectorization_mode="sync")` under `GymWrapper` amortises it over
+all copies without a process per env (on 2 cores, processes are slower than one). TorchRL needs the
 SAME_STEP autoreset mode.
 
 Pixels (`env.pixels=true`): each copy renders with render_mode="rgb_array" (gymnasium's
 AddRenderObservation), and TorchRL transforms turn the batch of HxWx3 frames into "observation"
 uint8 [C, size, size]: ToTensorImage (channels first), GrayScale, then ResizeImage. MuJoCo envs
 render at the target size directly (their width/height arguments), so nothing is resized there,
-and without shadows or reflections unless `env.render_shadows=true`: with the software GL of
-these machines (Mesa llvmpipe) shadows cost ~8x (HalfCheetah 84x84: 47 ms a frame, 5.6 ms without).
+and without shadows or reflections unless `env.render_shadows=true`: the software GL of these
+machines (Mesa llvmpipe) draws shadows slowly, many times a frame's cost without them.
 """
 
 from __future__ import annotations
@@ -53,7 +53,7 @@ class GymConfig(EnvConfig):
     pixels: bool = False  # observe rendered frames (render_mode="rgb_array") instead of the state
     image_size: int = positive(84, high=8192)  # pixels: height and width of the observed image
     grayscale: bool = True  # pixels: one luminance channel; false keeps 3 (RGB)
-    render_shadows: bool = False  # pixels, MuJoCo envs: keep shadows and reflections (~8x slower frames)
+    render_shadows: bool = False  # pixels, MuJoCo envs: keep shadows and reflections (much slower frames with software GL)
 
 
 class ResizeImage(ObservationTransform):

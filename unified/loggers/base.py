@@ -17,7 +17,7 @@ class Logger:
         """Losses, frames/s, episode returns... once per collected batch."""
 
     def log_replay(self, frames: int, seconds: float, episode) -> None:
-        """logger.replay_every: one greedy episode (unified/replay.py's Episode) to draw; most loggers skip it."""
+        """logger.replay_every: one greedy episode (unified.replay.replayer's Episode) to draw; most loggers skip it."""
 
     def position(self) -> dict:
         return {}

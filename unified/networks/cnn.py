@@ -95,7 +95,6 @@ def cnn_body(cfg: NetworkConfig, obs_shape, out_features: int, dropout: float = 
 
 @NETWORKS.register("cnn", config=CNNConfig)
 class CNNNetwork(Network):
-    recurrent = False
     image_input = True
 
     @staticmethod

@@ -19,8 +19,7 @@ class MLPConfig(NetworkConfig):
 
 @NETWORKS.register("mlp", config=MLPConfig)
 class MLPNetwork(Network):
-    recurrent = False
-    image_input = False
+    """Vector observations, no state (the Network defaults)."""
 
     @staticmethod
     def build(cfg: MLPConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0,
