@@ -3,7 +3,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test test-fast bench clean
+.PHONY: setup run test test-fast bench wheel-check clean
 
 setup: $(STAMP)
 
@@ -25,6 +25,9 @@ test-fast: setup  ## everything but the learning tests
 
 bench: setup  ## thesis Table 5 protocol: our PPO and DQN on seed-protocol CartPole (5 seeds)
 	$(BIN)/python scripts/bench_cartpole.py
+
+wheel-check:  ## install anywhere: the wheel into a fresh venv, a tiny run, replay and report from a temp folder
+	bash scripts/check_wheel.sh
 
 clean:
 	rm -rf outputs multirun .pytest_cache

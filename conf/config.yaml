@@ -4,7 +4,7 @@ defaults:
   - config_schema          # the typed schema (unified/config.py): unknown keys and bad types fail early
   - env: cartpole_seed     # which environment (conf/env/)
   - algo: ppo              # which algorithm (conf/algo/)
-  - network: mlp           # which network family (conf/network/)
+  - network: auto          # which network family (conf/network/): auto = cnn for images, mlp for vectors
   - metrics: thesis        # the thesis's 1000-step reward windows (conf/metrics/)
   - logger: csv            # csv always; rerun adds a .rrd recording (conf/logger/)
   - experiment: null       # optional preset over all groups, e.g. experiment=cartpole_dqn (conf/experiment/)

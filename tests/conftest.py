@@ -33,8 +33,13 @@ def pytest_configure(config):
 
 
 def with_switches(overrides) -> list[str]:
-    """The overrides with the suite's switches (--fast) first, so that an override in a test wins."""
-    return [*SWITCHES, *overrides]
+    """The overrides with the suite's switches (--fast) after them, unless a test sets that key itself or
+    resumes a run (which keeps its own config)."""
+    overrides = list(overrides)
+    given = {o.split("=", 1)[0].lstrip("+~") for o in overrides}
+    if "resume" in given:
+        return overrides
+    return [*overrides, *(s for s in SWITCHES if s.split("=", 1)[0] not in given)]
 
 
 def compose_config(overrides: list[str]):

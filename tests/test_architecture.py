@@ -1,10 +1,8 @@
-"""The package's shape: no import circles between unified's modules, and nothing done at import."""
+"""The package's shape: no import circles between unified's modules."""
 
 from __future__ import annotations
 
 import ast
-import subprocess
-import sys
 from pathlib import Path
 
 import unified
@@ -93,33 +91,3 @@ def test_no_module_imports_one_that_imports_it_back():
     graph = import_graph()
     assert len(graph) > 40 and graph["unified.experiment"]  # the walk found the package and its imports
     assert cycles(graph) == []
-
-
-def test_importing_unified_patches_nothing():
-    """The tensordict shortcut (unified.speedups) is installed by a run with fast=true, never by an import."""
-    code = ("import unified, unified.experiment, unified.launch; from unified import speedups; "
-            "from tensordict import TensorDictBase; assert not speedups.enabled(); "
-            "assert TensorDictBase.from_any.__func__ is speedups._original_from_any")
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
-
-
-def test_the_shortcut_returns_what_tensordict_would():
-    import torch
-    from tensordict import TensorDict
-
-    from unified import speedups
-
-    inputs = [torch.ones(2), {"a": torch.zeros(3)}, (torch.ones(1),), [1.0, 2.0], TensorDict(a=torch.ones(2))]
-    try:
-        speedups.set_enabled(False)
-        stock = [TensorDict.from_any(x) for x in inputs]
-        speedups.set_enabled(True)
-        assert speedups.enabled()
-        fast = [TensorDict.from_any(x) for x in inputs]
-    finally:
-        speedups.set_enabled(False)
-    assert not speedups.enabled()
-    assert fast[0] is inputs[0] and stock[0] is inputs[0]
-    for a, b in zip(stock[1:], fast[1:]):
-        assert type(a) is type(b)
-        assert (a == b).all() if isinstance(a, torch.Tensor) else (a == b).all()

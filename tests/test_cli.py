@@ -69,9 +69,9 @@ def test_help_lists_the_groups_and_cfg_prints_the_config(tmp_path):
 
 
 BAD_INPUTS = [
-    (["env=nope"], "env/nope"),
-    (["algo=nope"], "algo/nope"),
-    (["network=nope"], "network/nope"),
+    (["env=nope"], "unknown env=nope; options: "),
+    (["algo=nope"], "unknown algo=nope; options: "),
+    (["network=nope"], "unknown network=nope; options: "),
     (["algo=dqn", "env=gym", "env.id=Pendulum-v1"], "needs discrete actions"),
     (["algo=dqn", "network=lstm"], "does not work with network=lstm"),
     (["train.frames=0"], "train.frames=0 must be positive"),
@@ -94,6 +94,39 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, expected):
     assert lines[0].startswith("unified-run: error:") and expected in lines[0]
     assert "Traceback" not in result.stderr
     assert not run_dirs(tmp_path)  # no run folder left behind
+
+
+CONF = Path(__file__).resolve().parent.parent / "conf"
+
+# an unknown option of each group the user picks from: the one line keeps Hydra's list of the options
+UNKNOWN_OPTIONS = [("algo", "ppoo"), ("env", "cartpol"), ("network", "transformer"), ("experiment", "cartpole"), ("logger", "wandb")]
+
+
+@pytest.mark.parametrize("group,name", UNKNOWN_OPTIONS, ids=[g for g, _ in UNKNOWN_OPTIONS])
+def test_an_unknown_option_lists_the_groups_options(tmp_path, group, name):
+    result = run_main(f"{group}={name}", "train.frames=256", cwd=tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    options = sorted(p.stem for p in (CONF / group).glob("*.yaml"))  # conf/GROUP/: no schema/* entries
+    assert lines == [f"unified-run: error: unknown {group}={name}; options: {', '.join(options)}"]
+    assert not run_dirs(tmp_path)
+
+
+def test_an_unknown_algo_names_the_options_in_the_issues_words(tmp_path):
+    result = run_main("algo=ppoo", cwd=tmp_path)
+    assert result.returncode == 2
+    assert result.stderr.strip() == ("unified-run: error: unknown algo=ppoo; "
+                                     "options: a2c, bc, dagger, ddpg, dqn, gail, ppo, reinforce, sac, td3")
+
+
+def test_an_unknown_option_in_a_sweep_is_one_line(tmp_path):
+    result = run_main("-m", "algo=ppoo,dqn", "env=cartpole", *TINY, cwd=tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "unknown algo=ppoo; options: a2c, bc," in lines[0], result.stderr
+    assert "Traceback" not in result.stderr
+    assert not list(tmp_path.iterdir())  # no sweep folder: no trial ran
 
 
 def test_checkpoint_of_another_algo_and_corrupt_checkpoint(tmp_path):

@@ -42,7 +42,7 @@ def test_every_registered_component_has_a_yaml():
 
 def test_defaults_are_the_thesis_cartpole_with_ppo():
     cfg = compose_config([])
-    assert (cfg.env.name, cfg.algo.name, cfg.network.name) == ("cartpole_seed", "ppo", "mlp")
+    assert (cfg.env.name, cfg.algo.name, cfg.network.name) == ("cartpole_seed", "ppo", "auto")
     assert cfg.env.max_steps == 200 and cfg.env.end_penalty == -50
 
 

@@ -73,6 +73,61 @@ def test_every_network_declares_its_capabilities():
     modules = {m.name for m in pkgutil.iter_modules(unified.networks.__path__)}
     assert {"base", "heads", "fast", "critics"} < modules
     assert all(f"unified.networks.{name}" in sys.modules for name in modules)
-    assert set(NETWORKS) == {"mlp", "cnn", "lstm"}
-    capabilities = {name: (NETWORKS[name].target.recurrent, NETWORKS[name].target.image_input) for name in NETWORKS}
-    assert capabilities == {"mlp": (False, False), "cnn": (False, True), "lstm": (True, False)}
+    assert set(NETWORKS) == {"auto", "mlp", "cnn", "lstm"}
+    capabilities = {name: (NETWORKS[name].target.recurrent, NETWORKS[name].target.image_input, NETWORKS[name].target.takes_images,
+                           NETWORKS[name].target.chooses) for name in NETWORKS}
+    assert capabilities == {"mlp": (False, False, False, False), "cnn": (False, True, False, False), "lstm": (True, False, True, False),
+                            "auto": (False, False, False, True)}
+    takes = {name: (NETWORKS[name].target.takes((3, 36, 36)), NETWORKS[name].target.takes((4,))) for name in NETWORKS}
+    assert takes == {"mlp": (False, True), "cnn": (True, False), "lstm": (True, True), "auto": (True, True)}
+
+
+def test_auto_schema_holds_every_field_of_the_networks_it_picks():
+    """So that any network.KEY=VALUE of the picked network composes with network=auto."""
+    import dataclasses
+
+    auto = NETWORKS["auto"].target
+    fields = {f.name for f in dataclasses.fields(NETWORKS["auto"].config)}
+    for shape in [(3, 36, 36), (4,)]:
+        chosen = NETWORKS[auto.choose(shape)]
+        assert chosen.target.takes(shape) and not chosen.target.chooses
+        assert {f.name for f in dataclasses.fields(chosen.config)} <= fields
+
+
+@pytest.mark.parametrize("overrides, shape, expected", [
+    ([], (3, 36, 36), {"name": "cnn", "hidden": [512], "activation": "relu", "encoder": "nature", "downsample": 1}),
+    ([], (4,), {"name": "mlp", "hidden": [64, 64], "activation": "tanh"}),
+    (["network.hidden=[32]", "network.encoder=nips"], (3, 36, 36),
+     {"name": "cnn", "hidden": [32], "activation": "relu", "encoder": "nips", "downsample": 1}),
+    (["network.hidden=[32]", "network.encoder=nips"], (4,), {"name": "mlp", "hidden": [32], "activation": "tanh"}),
+])
+def test_auto_resolves_to_the_concrete_network_with_its_own_defaults(overrides, shape, expected):
+    from omegaconf import OmegaConf
+
+    from unified.networks.base import resolve_network
+
+    cfg = compose_config(overrides)  # network=auto is the default
+    assert cfg.network.name == "auto"
+    resolved = resolve_network(cfg.network, shape)
+    assert OmegaConf.to_container(resolved) == expected
+    assert OmegaConf.get_type(resolved) is NETWORKS[expected["name"]].config
+    explicit = compose_config([f"network={expected['name']}"]).network
+    assert resolve_network(explicit, shape) is explicit  # a concrete choice is left as it is
+    # building from the auto config builds the chosen network
+    net = build_network(cfg.network, shape, 3, "y")
+    td = TensorDict({"observation": torch.zeros(2, *shape, dtype=torch.uint8 if len(shape) == 3 else torch.float32)}, [2])
+    assert net(td)["y"].shape == (2, 3)
+
+
+@pytest.mark.parametrize("network, env, message", [
+    ("mlp", ["env=catch", "env.size=36"],
+     "network=mlp cannot take env=catch's image observations [3, 36, 36]; use network=cnn|lstm or network=auto"),
+    ("cnn", ["env=cartpole"], "network=cnn cannot take env=cartpole's vector observations [4]; use network=mlp|lstm or network=auto"),
+])
+def test_a_network_that_cannot_take_the_observations_is_one_line_exit_2(tmp_path, network, env, message):
+    from conftest import run_main
+
+    result = run_main(f"network={network}", *env, "train.frames=64", "progress=none", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"unified-run: error: {message}"
+    assert not (tmp_path / "run").exists()

@@ -11,3 +11,14 @@ import torchrl  # noqa: E402,F401  (configures its logger at import: quieten it 
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines (storage and spec notices) are noise here
 
 __version__ = "0.1.0"
+
+__all__ = ["run", "load", "compose"]
+
+
+def __getattr__(name: str):
+    # unified.run / load / compose (unified/api.py), imported on first use so that `import unified` stays light
+    if name in __all__:
+        from unified import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'unified' has no attribute {name!r}")

@@ -177,10 +177,33 @@ def _quoted(key: str, value: str) -> str:
     return f"""'{key}="{value}"'"""
 
 
+# Hydra's report of a config group option it cannot find: "Could not find 'algo/ppoo'", a blank line,
+# "Available options in 'algo':", then one tab-indented option a line
+_MISSING_OPTION = re.compile(r"Could not find '(?P<missing>[^']+)'\s*Available options in '(?P<group>[^']+)':\n(?P<options>(?:\t[^\n]*(?:\n|$))*)")
+
+
+def _missing_option_error(err: BaseException) -> Optional[str]:
+    """`unknown GROUP=NAME; options: A, B, ...` for a group option Hydra cannot find (env=, algo=, network=,
+    experiment=, logger=, ...), Hydra's own list of options kept; None for other errors."""
+    match = _MISSING_OPTION.search(str(err))
+    if match is None:
+        return None
+    group, missing = match.group("group"), match.group("missing")
+    name = missing[len(group) + 1:] if missing.startswith(group + "/") else missing
+    # the typed schemas (unified.schemas, group schema/...) are no option a user picks
+    options = sorted({o.strip() for o in match.group("options").splitlines()
+                      if o.strip() and "/" not in o.strip() and not o.strip().startswith("schema")})
+    line = f"unknown {group}={name}"
+    return f"{line}; options: {', '.join(options)}" if options else f"{line}; the group has no options"
+
+
 def _one_line(err: BaseException) -> str:
     override = _override_error(err)
     if override is not None:
         return override
+    missing = _missing_option_error(err)
+    if missing is not None:
+        return missing
     text = str(err).strip().splitlines()
     line = text[0] if text else type(err).__name__
     if isinstance(err, (HydraException, OmegaConfBaseException)):

@@ -20,7 +20,16 @@ from typing import Any, Callable, Optional
 
 from omegaconf import MISSING
 
-CONF_DIR = str(Path(__file__).resolve().parent.parent / "conf")  # the repo's conf/ (editable install)
+
+def _conf_dir() -> str:
+    """The yaml tree Hydra composes from: the package's own conf/ (a wheel or `pip install .`, whose build
+    copies the repo's conf/ in: setup.py), else the repo's conf/ beside the package (an editable install)."""
+    package = Path(__file__).resolve().parent
+    packaged = package / "conf"
+    return str(packaged if (packaged / "config.yaml").is_file() else package.parent / "conf")
+
+
+CONF_DIR = _conf_dir()
 
 RANGE = "unified.range"  # the field-metadata key of a numeric field's Range
 MAX_INT = 2**53  # any integer field: above this it is a typo (and no longer exact as a float)

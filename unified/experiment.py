@@ -31,6 +31,7 @@ from unified.errors import Interrupted, UserError
 from unified.loggers import Loggers, open_loggers
 from unified.metrics import TrainingMetrics, Window
 from unified.networks import NETWORKS
+from unified.networks.base import resolve_network
 from unified.progress import Progress
 from unified.schedule import Every
 from unified.signals import StopSignals
@@ -62,7 +63,9 @@ class Experiment:
         env = make_env(cfg.env, cfg.env.num_envs, self.device, cfg.seed)
         self.obs_shape = observation_shape(env)
         action_spec = env.action_spec_unbatched
-        check_supported(algo_cls, cfg.algo.name, cfg.network.name, cfg.env.name, action_spec)
+        requested = cfg.network.name
+        cfg.network = resolve_network(cfg.network, self.obs_shape)  # network=auto: the network it picks (config.yaml names it)
+        check_supported(algo_cls, cfg.algo.name, cfg.network.name, cfg.env.name, action_spec, self.obs_shape, requested)
         self.algo: Algorithm = algo_cls(cfg.algo, cfg.network, self.obs_shape, action_spec.to(self.device), self.device, fast=cfg.fast)
         if self.algo.demonstrations is not None:  # IL: the dataset must fit this env (observation dtype included)
             self.algo.demonstrations.check(self.obs_shape, action_spec, env.observation_spec["observation"].dtype)

@@ -8,9 +8,9 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
 from unified import checkpoint as ckpt
-from unified import speedups
 from unified.errors import UserError
 from unified.experiment import Experiment
 from unified.progress import Progress
@@ -19,6 +19,44 @@ from unified.validation import check_run_dir, stop_on_full_disk, validate
 IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
 BUDGET_KEYS = ("train.frames", "train.seconds", "train.episodes")  # given beside resume=true, they extend the run
 FREE_ON_RESUME = ("resume", "progress")  # change nothing the run computes
+RUN_GROUPS = ("env", "algo", "network")  # mode=eval / record take these from the checkpoint's run unless the command line names them
+
+
+def checkpoint_run_config(cfg: DictConfig, overrides: Sequence[str]) -> tuple[DictConfig, list[str], str]:
+    """mode=eval / record with checkpoint.load inside a run folder (one with config.yaml): the groups
+    env, algo and network of that run's config.yaml, each unless the command line names its option
+    (env=cartpole: the command line's env); keys given inside a taken group (env.eval_num_envs=4) apply
+    on top of the run's. Returns the config, the groups the command line named, and the run's
+    "env=... algo=... network=..." ('' when nothing was taken from a run)."""
+    if cfg.mode not in ("eval", "record") or not cfg.checkpoint.load or cfg.resume:
+        return cfg, [], ""
+    from unified.replay.runs import load_run_config
+
+    path = Path(str(cfg.checkpoint.load)).expanduser()
+    source = path.parent.parent if (path / "meta.json").is_file() else path
+    if not (source / "config.yaml").is_file():  # a bare checkpoint folder: the command line's groups (checked against its meta)
+        return cfg, [], ""
+    keys = [_override_key(o) for o in overrides]
+    named = [g for g in RUN_GROUPS if g in keys or "experiment" in keys]  # experiment=PRESET names all three
+    if len(named) == len(RUN_GROUPS):
+        return cfg, named, ""
+    run_cfg = load_run_config(source)
+    trained = " ".join(f"{g}={run_cfg[g].name}" for g in RUN_GROUPS)
+    cfg = cfg.copy()
+    for group in RUN_GROUPS:
+        if group in named:
+            continue
+        node = run_cfg[group]
+        for key in keys:
+            if key.startswith(f"{group}."):
+                try:
+                    OmegaConf.update(node, key[len(group) + 1:], OmegaConf.select(cfg, key), merge=False)
+                except (OmegaConfBaseException, KeyError, TypeError, ValueError) as err:  # e.g. a key the run's env option lacks
+                    raise UserError(f"{key} does not fit checkpoint.load={cfg.checkpoint.load}'s {group}={node.name} "
+                                    f"({type(err).__name__}); drop it, or name the {group} too ({group}=NAME)") from None
+        cfg[group] = node
+    validate(cfg)
+    return cfg, named, trained
 
 
 def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictConfig:
@@ -83,8 +121,15 @@ def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[
         validate(cfg)
         if saved.exists() or (run_dir / "checkpoints").exists():
             raise UserError(f"{run_dir} already holds a run; pass resume=true to continue it, or choose another hydra.run.dir")
-    speedups.set_enabled(cfg.fast)
-    experiment = Experiment(cfg, run_dir)  # user mistakes in env/algo/network surface here, before any file
+    cfg, named, trained = checkpoint_run_config(cfg, overrides or [])
+    try:
+        experiment = Experiment(cfg, run_dir)  # user mistakes in env/algo/network surface here, before any file
+    except UserError as err:
+        if trained and named:  # part of the run's groups, part of the command line's
+            given = " ".join(f"{g}={cfg[g].name}" for g in named)
+            raise UserError(f"checkpoint.load={cfg.checkpoint.load} was trained with {trained}, which does not fit {given} "
+                            f"({str(err).split('; ')[0]}); drop {given} to {cfg.mode} it as trained") from None
+        raise
     if cfg.checkpoint.load and not cfg.resume:
         experiment.load_weights(cfg.checkpoint.load, full=False)  # start from (or evaluate) a trained policy
     run_dir.mkdir(parents=True, exist_ok=True)

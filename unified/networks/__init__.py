@@ -1,4 +1,4 @@
-"""Networks chosen by config (`network=mlp|cnn|lstm`), sized from the env's specs; importing this
+"""Networks chosen by config (`network=auto|mlp|cnn|lstm`), sized from the env's specs; importing this
 package imports every module in it, and those that register a kind (NETWORKS.register) add it."""
 
 import importlib

@@ -1,18 +1,22 @@
 """The network registry, the config fields every network kind shares, and the builders that dispatch on it.
 
 A network kind is a `Network` subclass with `build(cfg, obs_shape, out_features, out_key, ...)`
-returning a TensorDict module that reads "observation" and writes `out_key`, and two capability
-flags (`recurrent`, `image_input`) that algorithms accept or refuse (unified.algorithms.base).
-Shapes come from the env's specs at build time, never from yaml.
+returning a TensorDict module that reads "observation" and writes `out_key`, two capability
+flags (`recurrent`, `image_input`) that algorithms accept or refuse (unified.algorithms.base), and
+the observations it can take (`image_input`: images only; `takes_images`: images as well as vectors;
+neither: vectors only). A kind that `chooses` (network=auto) stands for a concrete one picked from
+the observations: `resolve_network` turns its config into the chosen network's, before anything
+is built (the run's config.yaml then names the real network). Shapes come from the env's specs at
+build time, never from yaml.
 """
 
 from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Optional
 
-from omegaconf import MISSING
+from omegaconf import MISSING, DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
@@ -36,12 +40,57 @@ class Network:
     """A network kind: its capabilities, and `build` (a staticmethod, as `build_network` calls it)."""
 
     recurrent: ClassVar[bool] = False  # keeps a state from step to step (algorithms must learn on sequences)
-    image_input: ClassVar[bool] = False  # needs image observations [C, H, W]
+    image_input: ClassVar[bool] = False  # needs image observations [C, H, W] (takes no vectors)
+    takes_images: ClassVar[bool] = False  # also takes image observations [C, H, W] besides vectors (e.g. through an encoder)
+    chooses: ClassVar[bool] = False  # stands for a concrete network picked from the observations (`choose`): network=auto
+
+    @classmethod
+    def takes(cls, obs_shape) -> bool:
+        """Whether this kind can read observations of `obs_shape` (one env's, no batch dims)."""
+        if cls.chooses:
+            return True
+        return (cls.image_input or cls.takes_images) if is_image_shape(obs_shape) else not cls.image_input
+
+    @classmethod
+    def choose(cls, obs_shape) -> Optional[str]:
+        """The registered network to use for observations of `obs_shape`; None: this one (a concrete kind)."""
+        return None
 
     @staticmethod
     def build(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation",
               dropout: float = 0.0, fast: bool = True) -> TensorDictModule:
         raise NotImplementedError
+
+
+def is_image_shape(obs_shape) -> bool:
+    """Image observations [C, H, W] (unified.envs.base.is_pixel_env's test, on one env's shape)."""
+    return len(tuple(obs_shape)) == 3
+
+
+def describe_observations(obs_shape) -> str:
+    return f"{'image' if is_image_shape(obs_shape) else 'vector'} observations {list(obs_shape)}"
+
+
+def resolve_network(cfg, obs_shape):
+    """`cfg` itself for a concrete network kind; for one that chooses (network=auto) the config of the
+    network it picks for `obs_shape`: that network's schema defaults, with each value of `cfg` the user
+    changed from the chooser's own defaults (network.hidden=[256], ...) that the chosen schema has."""
+    entry = NETWORKS[cfg.name]
+    chosen = entry.target.choose(tuple(obs_shape))
+    if chosen is None:
+        return cfg
+    target = NETWORKS[chosen]
+    resolved = OmegaConf.structured(target.config)
+    defaults = OmegaConf.structured(entry.config)
+    given = cfg if isinstance(cfg, DictConfig) else OmegaConf.structured(cfg)
+    for key in resolved:
+        if key == "name" or key not in given or key not in defaults:
+            continue
+        value = OmegaConf.to_container(given[key]) if OmegaConf.is_config(given[key]) else given[key]
+        default = OmegaConf.to_container(defaults[key]) if OmegaConf.is_config(defaults[key]) else defaults[key]
+        if value != default:
+            resolved[key] = value
+    return resolved
 
 
 def activation_class(name: str) -> type[nn.Module]:
@@ -53,6 +102,7 @@ def activation_class(name: str) -> type[nn.Module]:
 def build_network(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, dropout: float = 0.0, fast: bool = True):
     """A TensorDict module reading "observation" and writing `out_key` ([..., out_features]);
     `fast=False`: stock modules instead of unified.networks.fast's."""
+    cfg = resolve_network(cfg, obs_shape)  # network=auto: the network it picks for these observations
     return NETWORKS[cfg.name].target.build(cfg, tuple(obs_shape), out_features, out_key, dropout=dropout, fast=fast)
 
 
@@ -64,6 +114,7 @@ def build_trunk(cfg: NetworkConfig, obs_shape, fast: bool = True) -> TensorDictM
     """The network of `cfg` without its output layer, for heads to share (an actor's and a
     critic's): reads "observation" (and an LSTM's state), writes "trunk", [..., trunk.out_features]:
     the last hidden layer's activations, or for an LSTM without hidden layers after it its output."""
+    cfg = resolve_network(cfg, obs_shape)
     hidden = list(cfg.hidden)
     trunk_cfg = copy.deepcopy(cfg)
     trunk_cfg.hidden = hidden[:-1]

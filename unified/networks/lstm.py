@@ -34,7 +34,8 @@ class LSTMConfig(NetworkConfig):
 @NETWORKS.register("lstm", config=LSTMConfig)
 class LSTMNetwork(Network):
     recurrent = True
-    image_input = False  # takes vector observations, and images through a CNN encoder
+    image_input = False  # takes vector observations,
+    takes_images = True  # and images through a CNN encoder
 
     @staticmethod
     def build(cfg: LSTMConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0,
