@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from conftest import run_config
 from unified.metrics import BestWindow, ReturnTarget, RewardWindows, mean_step_ms
 
 
@@ -107,3 +110,29 @@ def test_finished_episode_returns_in_ending_order_with_open_episodes_carried():
     assert running.tolist() == [4.0, 8.0]
     assert episode_returns(rewards[:, :1], torch.zeros(2, 1, dtype=torch.bool), running) == []
     assert running.tolist() == [5.0, 13.0]
+
+
+def test_eta_comes_from_whichever_budget_binds_first():
+    from unified.progress import eta_seconds
+
+    # 1000 of 100k frames in 10 s: the frames alone would take 990 s more; a 60 s budget binds at 50 s left
+    assert eta_seconds(1000, 10.0, 5, {"frames": 100_000, "seconds": 60.0, "episodes": None}) == 50.0
+    assert eta_seconds(1000, 10.0, 5, {"frames": 100_000, "seconds": None, "episodes": None}) == 990.0
+    assert eta_seconds(1000, 10.0, 5, {"frames": 100_000, "seconds": None, "episodes": 10}) == 10.0  # 5 more episodes at 0.5/s
+    assert eta_seconds(1000, 70.0, 5, {"frames": 100_000, "seconds": 60.0, "episodes": None}) == 0.0
+    assert math.isnan(eta_seconds(0, 0.0, 0, {"frames": 100}))
+
+
+def test_short_runs_report_the_recent_episodes_return(tmp_path):
+    """No 1000-step window closes in 1024 frames of 16 envs, yet the summary and the log lines show returns."""
+    import io
+
+    from unified.progress import Progress
+
+    summary = run_config(["env=cartpole", "algo=ppo", "train.frames=1024", "eval.every=0", "progress=none"], tmp_path / "run")
+    assert summary["windows"] == 0 and summary["episodes"] > 0
+    assert summary["recent_episode_return"] is not None and summary["recent_episode_return"] > 0
+    stream = io.StringIO()
+    progress = Progress("log", 100_000, "ppo cartpole", stream=stream, budget={"frames": 100_000, "seconds": 60.0, "episodes": None})
+    progress.update(1000, 10.0, None, 21.5, 40)
+    assert "recent episode return 21.5" in stream.getvalue() and "ETA 50s" in stream.getvalue()

@@ -32,9 +32,9 @@ def test_run_without_a_folder_names_one_as_the_cli_does(tmp_path, monkeypatch):
     import unified
 
     monkeypatch.chdir(tmp_path)
-    summary = unified.run(["env=cartpole", "algo=ppo", "train.frames=256", "eval.every=0", "progress=none"])
+    summary = unified.run(["env=cartpole", "algo=ppo", "train.frames=512", "eval.every=0", "progress=none"])
     (folder,) = (tmp_path / "outputs").glob("*/*_cartpole_ppo")
-    assert summary["frames"] == 256 and (folder / "summary.json").is_file()
+    assert summary["frames"] == 512 and (folder / "summary.json").is_file()
 
 
 def test_unknown_attributes_are_still_errors():

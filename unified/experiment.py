@@ -203,7 +203,9 @@ class Experiment:
         self._collector = collector = self.make_collector()
         if resume:
             self._resume_rollout(collector)
-        progress = Progress(cfg.progress, cfg.train.frames, f"{cfg.algo.name} {cfg.env.name}")
+        t = cfg.train
+        progress = Progress(cfg.progress, t.frames, f"{cfg.algo.name} {cfg.env.name}",
+                            budget={"frames": t.frames, "seconds": t.seconds, "episodes": t.episodes})
         batches = iter(collector)
         self._last_save = self.clock()
         try:
@@ -217,7 +219,8 @@ class Experiment:
                     first_scalars = {}
                     self._account(batch, scalars, start, collected, time.perf_counter())
                     self._between_batches()
-                    progress.update(self.frames, self.seconds, self.metrics.best_train.last_reward)
+                    progress.update(self.frames, self.seconds, self.metrics.best_train.last_reward, self.metrics.recent_return,
+                                    self.metrics.episodes)
                 last = self.metrics.last_eval
                 if cfg.eval.every > 0 and (last is None or last.frames != self.frames):
                     self._log_eval()  # the final policy is always evaluated (once: the last batch may have been)

@@ -3,6 +3,7 @@ target and the evaluations, fed by the loop batch by batch and saved in every ch
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import asdict
 from typing import Optional
 
@@ -22,6 +23,7 @@ class TrainingMetrics:
         self.episodes, self.evaluations = 0, 0
         self.last_eval: Optional[Window] = None
         self.max_eval_return: Optional[float] = None
+        self.recent = deque(maxlen=target_episodes)  # the returns of the last episodes that ended (metrics.target_episodes)
 
     def add_batch(self, rewards: torch.Tensor, dones: torch.Tensor, step_seconds: np.ndarray, frames: int, seconds: float
                   ) -> tuple[list[float], list[Window]]:
@@ -29,6 +31,7 @@ class TrainingMetrics:
         seconds: the totals after this batch. Returns the episodes that ended and the windows that closed."""
         returns = episode_returns(rewards, dones, self.open_returns)
         self.episodes += len(returns)
+        self.recent.extend(returns)
         self.target.add_train(returns, frames, seconds)
         closed = self.windows.add(rewards.numpy(), step_seconds)
         for window in closed:
@@ -48,6 +51,11 @@ class TrainingMetrics:
         self.target.add_eval(window.episode_return, frames, seconds)
         return window
 
+    @property
+    def recent_return(self) -> Optional[float]:
+        """The mean return of the last metrics.target_episodes episodes that ended (fewer early on); None before any."""
+        return sum(self.recent) / len(self.recent) if self.recent else None
+
     def target_reached(self, stop_at: str, window_target: Optional[float]) -> bool:
         """train.stop_at_target (none | train | eval | both) or train.stop_at_window reached."""
         train, eval_ = self.target.train is not None, self.target.eval is not None
@@ -62,6 +70,7 @@ class TrainingMetrics:
             "frames": frames,
             "seconds": seconds,
             "episodes": self.episodes,
+            "recent_episode_return": self.recent_return,
             "windows": self.windows.closed,
             **self.best_train.summary(),
             "mean_step_ms": mean_step_ms(seconds, frames),
@@ -91,7 +100,7 @@ class TrainingMetrics:
         return {"train_windows": self.windows.state_dict(), "best_train": self.best_train.state_dict(),
                 "best_eval": self.best_eval.state_dict(), "episode_returns": self.open_returns.clone(),
                 "max_eval_return": self.max_eval_return, "target": self.target.state_dict(),
-                "episodes": self.episodes, "evaluations": self.evaluations,
+                "episodes": self.episodes, "evaluations": self.evaluations, "recent": list(self.recent),
                 "last_eval": None if self.last_eval is None else asdict(self.last_eval)}
 
     def load_state_dict(self, state: dict) -> None:
@@ -102,4 +111,6 @@ class TrainingMetrics:
         self.max_eval_return = state["max_eval_return"]
         self.target.load_state_dict(state["target"])
         self.episodes, self.evaluations = state["episodes"], state["evaluations"]
+        self.recent.clear()
+        self.recent.extend(state["recent"])
         self.last_eval = None if state["last_eval"] is None else Window(**state["last_eval"])
