@@ -62,3 +62,12 @@ def test_overrides_reach_the_schema_types():
     cfg = compose_config(["algo=dqn", "algo.exploration=dropout", "algo.target_network=false", "env.frame_stack=3"])
     assert cfg.algo.exploration.value == "dropout" and cfg.algo.target_network is False
     assert cfg.env.frame_stack == 3
+
+
+def test_gym_runs_are_named_by_their_gymnasium_id():
+    from unified.api import default_run_dir
+
+    overrides = ["env=gym", "env.id=Acrobot-v1"]
+    assert compose_config(overrides).env.name == "gym_Acrobot-v1"
+    assert default_run_dir(overrides).name.endswith("_gym_Acrobot-v1_ppo")  # the run folder, as unified-run names it
+    assert compose_config(["env=gym", "env.id=Acrobot-v1", "env.name=acro"]).env.name == "acro"  # a name given wins
