@@ -131,3 +131,12 @@ def test_a_network_that_cannot_take_the_observations_is_one_line_exit_2(tmp_path
     assert result.returncode == 2
     assert result.stderr.strip() == f"unified-run: error: {message}"
     assert not (tmp_path / "run").exists()
+
+
+def test_a_network_kind_without_build_is_refused_when_defined():
+    import pytest
+
+    from unified.networks.base import Network
+
+    with pytest.raises(TypeError, match="defines no build"):
+        type("Unbuildable", (Network,), {})

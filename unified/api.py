@@ -31,17 +31,9 @@ def compose(overrides: Sequence[str] = ()) -> DictConfig:
 
 def default_run_dir(overrides: Sequence[str] = ()) -> Path:
     """The run folder `unified-run OVERRIDES` would create (conf/config.yaml's hydra.run.dir), below the current folder."""
-    from hydra import compose as hydra_compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
+    from unified.schemas import compose_config
 
-    from unified.config import CONF_DIR
-    from unified.schemas import store_schemas
-
-    store_schemas()
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = hydra_compose("config", overrides=list(overrides), return_hydra_config=True)
-    return Path(OmegaConf.select(cfg, "hydra.run.dir"))
+    return Path(OmegaConf.select(compose_config(list(overrides), return_hydra_config=True), "hydra.run.dir"))
 
 
 def run(overrides: Sequence[str] = (), run_dir: Optional[str | Path] = None) -> dict:

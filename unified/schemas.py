@@ -25,12 +25,13 @@ def store_schemas() -> None:
     cs.store(group="schema/logger", name="logger", node=LoggerConfig)
 
 
-def compose_config(overrides: list[str]) -> DictConfig:
-    """The config `unified-run OVERRIDES` would run, composed in-process (tests, benchmarks)."""
+def compose_config(overrides: list[str], return_hydra_config: bool = False) -> DictConfig:
+    """The config `unified-run OVERRIDES` would run, composed in-process (tests, benchmarks); with
+    `return_hydra_config`, its `hydra` node too (the run folder's name, hydra.run.dir)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
     store_schemas()
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        return compose("config", overrides=overrides)
+        return compose("config", overrides=overrides, return_hydra_config=return_hydra_config)

@@ -3,7 +3,6 @@ target and the evaluations, fed by the loop batch by batch and saved in every ch
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import asdict
 from typing import Optional
 
@@ -23,7 +22,6 @@ class TrainingMetrics:
         self.episodes, self.evaluations = 0, 0
         self.last_eval: Optional[Window] = None
         self.max_eval_return: Optional[float] = None
-        self.recent = deque(maxlen=target_episodes)  # the returns of the last episodes that ended (metrics.target_episodes)
 
     def add_batch(self, rewards: torch.Tensor, dones: torch.Tensor, step_seconds: np.ndarray, frames: int, seconds: float
                   ) -> tuple[list[float], list[Window]]:
@@ -31,7 +29,6 @@ class TrainingMetrics:
         seconds: the totals after this batch. Returns the episodes that ended and the windows that closed."""
         returns = episode_returns(rewards, dones, self.open_returns)
         self.episodes += len(returns)
-        self.recent.extend(returns)
         self.target.add_train(returns, frames, seconds)
         closed = self.windows.add(rewards.numpy(), step_seconds)
         for window in closed:
@@ -54,7 +51,8 @@ class TrainingMetrics:
     @property
     def recent_return(self) -> Optional[float]:
         """The mean return of the last metrics.target_episodes episodes that ended (fewer early on); None before any."""
-        return sum(self.recent) / len(self.recent) if self.recent else None
+        recent = self.target.recent
+        return sum(recent) / len(recent) if recent else None
 
     def target_reached(self, stop_at: str, window_target: Optional[float]) -> bool:
         """train.stop_at_target (none | train | eval | both) or train.stop_at_window reached."""
@@ -100,7 +98,7 @@ class TrainingMetrics:
         return {"train_windows": self.windows.state_dict(), "best_train": self.best_train.state_dict(),
                 "best_eval": self.best_eval.state_dict(), "episode_returns": self.open_returns.clone(),
                 "max_eval_return": self.max_eval_return, "target": self.target.state_dict(),
-                "episodes": self.episodes, "evaluations": self.evaluations, "recent": list(self.recent),
+                "episodes": self.episodes, "evaluations": self.evaluations,
                 "last_eval": None if self.last_eval is None else asdict(self.last_eval)}
 
     def load_state_dict(self, state: dict) -> None:
@@ -111,6 +109,4 @@ class TrainingMetrics:
         self.max_eval_return = state["max_eval_return"]
         self.target.load_state_dict(state["target"])
         self.episodes, self.evaluations = state["episodes"], state["evaluations"]
-        self.recent.clear()
-        self.recent.extend(state["recent"])
         self.last_eval = None if state["last_eval"] is None else Window(**state["last_eval"])

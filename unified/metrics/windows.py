@@ -110,12 +110,10 @@ class ReturnTarget:
         self.eval: Optional[dict] = None
 
     def add_train(self, returns: list[float], frames: int, seconds: float) -> None:
-        if self.target is None:
-            return
-        for value in returns:
+        for value in returns:  # kept without a target too: the progress line and summary show its mean
             self.recent.append(value)
             full = len(self.recent) == self.recent.maxlen
-            if self.train is None and full and sum(self.recent) / len(self.recent) >= self.target:
+            if self.target is not None and self.train is None and full and sum(self.recent) / len(self.recent) >= self.target:
                 self.train = {"frames": frames, "seconds": seconds}
 
     def add_eval(self, episode_return: Optional[float], frames: int, seconds: float) -> None:

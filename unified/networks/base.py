@@ -56,10 +56,12 @@ class Network:
         """The registered network to use for observations of `obs_shape`; None: this one (a concrete kind)."""
         return None
 
-    @staticmethod
-    def build(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation",
-              dropout: float = 0.0, fast: bool = True) -> TensorDictModule:
-        raise NotImplementedError
+    # Each kind defines `build(cfg, obs_shape, out_features, out_key, in_key="observation", dropout=0.0,
+    # fast=True) -> TensorDictModule` as a staticmethod; a class without one is refused when it is defined.
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if not callable(getattr(cls, "build", None)):
+            raise TypeError(f"network kind {cls.__name__} defines no build(cfg, obs_shape, out_features, out_key, ...)")
 
 
 def is_image_shape(obs_shape) -> bool:
