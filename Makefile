@@ -3,7 +3,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test test-fast bench wheel-check clean
+.PHONY: setup run test test-ray test-fast bench wheel-check clean
 
 setup: $(STAMP)
 
@@ -19,6 +19,10 @@ run: setup  ## the main job: PPO on the thesis's CartPole, printing the thesis's
 
 test: setup  ## the whole suite (CI runs this), one worker per core
 	$(BIN)/pytest -n auto
+
+test-ray: setup  ## the Ray launcher's scale test, after installing the ray extra (torchrl imports ray at start-up once it is installed)
+	$(BIN)/pip install -q -e ".[ray]"
+	$(BIN)/pytest -m scale -k ray
 
 test-fast: setup  ## everything but the learning tests
 	$(BIN)/pytest -n auto -m "not learning"

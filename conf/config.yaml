@@ -6,8 +6,9 @@ defaults:
   - algo: ppo              # which algorithm (conf/algo/)
   - network: auto          # which network family (conf/network/): auto = cnn for images, mlp for vectors
   - metrics: thesis        # the thesis's 1000-step reward windows (conf/metrics/)
-  - logger: csv            # csv always; rerun adds a .rrd recording (conf/logger/)
+  - logger: csv            # csv always; add rerun, tensorboard, wandb, mlflow: logger=[csv,rerun,tensorboard] (docs/loggers.md)
   - experiment: null       # optional preset over all groups, e.g. experiment=cartpole_dqn (conf/experiment/)
+  - sweep: null            # optional sweep preset (with -m), e.g. sweep=cartpole_ppo (conf/sweep/, docs/sweeps.md)
   - override hydra/job_logging: stdout   # no log file in the run folder; our output goes to the terminal
   - _self_
 
@@ -17,7 +18,7 @@ hydra:
     run_folders:           # checks values and the run folder before Hydra creates it (a refused command leaves none)
       _target_: unified.cli.RunFolders
   run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${env.name}_${algo.name}
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}_${unified.run_name:}   # ENV_ALGO (mode=eval / record: the checkpoint's run's)
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S-%f}
     subdir: ${hydra.job.override_dirname}
@@ -25,7 +26,7 @@ hydra:
     chdir: false
     config:
       override_dirname:
-        exclude_keys: [hydra/launcher, hydra.launcher.n_jobs, progress]
+        exclude_keys: [hydra/launcher, hydra/sweeper, sweep, hydra.launcher.n_jobs, progress, objective, objective_direction, trial.aggregate]  # a sweep re-scored by another objective keeps its folders
   help:
     app_name: unified-run
     header: |

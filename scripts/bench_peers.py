@@ -10,11 +10,18 @@ The clocks count collection and learning only: setup and evaluations are outside
 SB3 runs with RL Zoo's tuned CartPole-v1 hyperparameters (hyperparams/ppo.yml, dqn.yml), ours
 with conf/experiment/cartpole_<algo>.yaml; single-threaded torch on the CPU for both.
 
+So that the comparison holds up: the seeds are 100.. (the presets were tuned on seeds 0-2); which
+side runs first alternates from seed to seed; a seed that never reaches the target counts as its
+whole run (the budget's frames and the run's time, the median then marked >=), never dropped; and
+the table names the env each side steps: SB3 gymnasium's CartPole-v1, ours by default the project's
+native CartPole (env=cartpole, the same dynamics batched in torch), with `--ours-env gym` gymnasium's
+CartPole-v1 through TorchRL's GymEnv.
+
 Needs the bench extra: `.venv/bin/pip install -e ".[bench]"` (stable-baselines3, not a runtime
 dependency).
 
-    .venv/bin/python scripts/bench_peers.py               # 5 seeds, ~5-8 minutes on 2 cores
-    .venv/bin/python scripts/bench_peers.py --seeds 2 --algos ppo
+    .venv/bin/python scripts/bench_peers.py               # seeds 100-104, ~5-8 minutes on 2 cores
+    .venv/bin/python scripts/bench_peers.py --seeds 2 --algos ppo --ours-env gym
 """
 
 from __future__ import annotations
@@ -37,7 +44,8 @@ from unified.launch import run_experiment  # noqa: E402
 
 TARGET, LAST = 475.0, 10
 EVAL_EVERY, EVAL_STEPS, EVAL_SEED = 2000, 1000, 1_000_003
-Reached = dict  # criterion ("train" | "eval") -> (frames, seconds), for those reached
+Reached = dict  # criterion ("train" | "eval") -> (frames, seconds), for those reached; "end" -> the whole run's (frames, seconds)
+ENVS = {"native": ("native CartPole (env=cartpole)", []), "gym": ("gymnasium CartPole-v1", ["env=gym", "env.id=CartPole-v1"])}
 
 # RL Zoo (rl-baselines3-zoo, hyperparams/*.yml), CartPole-v1
 ZOO = {
@@ -105,29 +113,38 @@ def run_sb3(algo: str, seed: int, budget: Optional[int]) -> Reached:
     callback = UntilSolved()
     model.learn(total_timesteps=budget or zoo["n_timesteps"], callback=callback)
     env.close()
-    return callback.reached
+    return {**callback.reached, "end": (model.num_timesteps, callback.clock())}
 
 
-def run_ours(algo: str, seed: int, budget: Optional[int]) -> Reached:
-    overrides = [f"experiment=cartpole_{algo}", f"seed={seed}", f"train.frames={budget or ZOO[algo]['n_timesteps']}",
+def run_ours(algo: str, seed: int, budget: Optional[int], env: str = "native") -> Reached:
+    overrides = [f"experiment=cartpole_{algo}", *ENVS[env][1], f"seed={seed}", f"train.frames={budget or ZOO[algo]['n_timesteps']}",
                  "train.stop_at_target=both", f"metrics.target_episodes={LAST}", f"metrics.target_return={TARGET}",
                  f"eval.every={EVAL_EVERY}", f"eval.steps={EVAL_STEPS}", "checkpoint.every=100000000", "progress=none"]
     with tempfile.TemporaryDirectory() as tmp:
-        target = run_experiment(compose_config(overrides), Path(tmp) / "run")["target_return"]
-    return {k: (target[k]["frames"], target[k]["seconds"]) for k in ("train", "eval") if target[k] is not None}
+        summary = run_experiment(compose_config(overrides), Path(tmp) / "run")
+    target = summary["target_return"]
+    return {**{k: (target[k]["frames"], target[k]["seconds"]) for k in ("train", "eval") if target[k] is not None},
+            "end": (summary["frames"], summary["seconds"])}
 
 
-def median(values: list[Optional[float]]) -> Optional[float]:
-    values = [v for v in values if v is not None]
-    return statistics.median(values) if values else None
+def censored_median(runs: list[Reached], criterion: str, index: int) -> tuple[float, bool]:
+    """The median over seeds of frames (index 0) or seconds (1) to the target, a seed that never reached it
+    counting as its whole run; and whether that median is such a censored value (shown as >=)."""
+    values = sorted((r[criterion][index], False) if criterion in r else (r["end"][index], True) for r in runs)
+    middle = statistics.median([v for v, _ in values])
+    return middle, any(censored and v >= middle for v, censored in values)
 
 
 def main(argv: Optional[list[str]] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--first-seed", type=int, default=100, help="seeds FIRST.. (the presets were tuned on 0-2)")
     parser.add_argument("--algos", nargs="+", default=["ppo", "dqn"], choices=["ppo", "dqn"])
     parser.add_argument("--frames", type=int, help="frame budget per run (default: RL Zoo's n_timesteps, 100k PPO / 50k DQN)")
+    parser.add_argument("--ours-env", choices=sorted(ENVS), default="native", help="the env our side steps (SB3: gymnasium's CartPole-v1)")
     args = parser.parse_args(argv)
+    if args.seeds < 1 or (args.frames is not None and args.frames < 1):
+        parser.error("--seeds and --frames must be positive")
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
@@ -135,29 +152,29 @@ def main(argv: Optional[list[str]] = None) -> None:
         sys.exit(2)
     torch.set_num_threads(1)
 
-    print(f"## CartPole-v1, time (s) / env steps (k) to 475: train = last {LAST} training episodes' mean, "
-          f"eval = greedy evaluation; medians over {args.seeds} seeds ('-': not reached within the budget)\n")
+    seeds = range(args.first_seed, args.first_seed + args.seeds)
+    print(f"## CartPole, time (s) / env steps (k) to 475: train = last {LAST} training episodes' mean, "
+          f"eval = greedy evaluation; medians over seeds {seeds.start}-{seeds.stop - 1} (a seed that never reaches it counts as "
+          f"its whole run: >=); SB3 steps gymnasium CartPole-v1, ours {ENVS[args.ours_env][0]}\n")
     print("| algorithm | criterion | SB3 + RL Zoo | ours | ours / SB3 (time) | seeds reached (SB3, ours) |")
     print("|---|---|---|---|---|---|")
     for algo in args.algos:
         results = {"sb3": [], "ours": []}
-        for seed in range(args.seeds):  # interleaved, so both see the same machine load
-            for name, run in (("sb3", run_sb3), ("ours", run_ours)):
-                reached = run(algo, seed, args.frames)
+        sides = {"sb3": lambda seed: run_sb3(algo, seed, args.frames), "ours": lambda seed: run_ours(algo, seed, args.frames, args.ours_env)}
+        for i, seed in enumerate(seeds):  # interleaved, so both see the same machine load; who goes first alternates
+            for name in (("sb3", "ours") if i % 2 == 0 else ("ours", "sb3")):
+                reached = sides[name](seed)
                 results[name].append(reached)
-                shown = ", ".join(f"{k} {s:.2f} s / {f} steps" for k, (f, s) in sorted(reached.items())) or "not reached"
+                shown = ", ".join(f"{k} {s:.2f} s / {f} steps" for k, (f, s) in sorted(reached.items()) if k != "end") or "not reached"
                 print(f"#   {algo} seed {seed} {name}: {shown}", file=sys.stderr, flush=True)
         for criterion in ("train", "eval"):
             cells, times = [], []
             for name in ("sb3", "ours"):
-                hits = [r[criterion] for r in results[name] if criterion in r]
-                t = median([s for _, s in hits])
-                f = median([fr / 1000 for fr, _ in hits])
+                (t, t_censored), (f, f_censored) = censored_median(results[name], criterion, 1), censored_median(results[name], criterion, 0)
                 times.append(t)
-                cells.append("-" if t is None else f"{t:.2f} s / {f:.1f}k")
-            ratio = "-" if None in times else f"{times[1] / times[0]:.2f}x"
+                cells.append(f"{'>=' if t_censored else ''}{t:.2f} s / {'>=' if f_censored else ''}{f / 1000:.1f}k")
             count = ", ".join(f"{sum(criterion in r for r in results[n])}/{args.seeds}" for n in ("sb3", "ours"))
-            print(f"| {algo} | {criterion} | {cells[0]} | {cells[1]} | {ratio} | {count} |", flush=True)
+            print(f"| {algo} | {criterion} | {cells[0]} | {cells[1]} | {times[1] / times[0]:.2f}x | {count} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -6,11 +6,16 @@ import importlib.util
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
-from unified.config import CONF_DIR as CONF
-from unified.schemas import compose_config as _compose_config
+
+# the schemas' cache (unified.schema_cache) of the suite's runs goes to a folder of its own, not the user's ~/.cache
+os.environ.setdefault("UNIFIED_CACHE_DIR", str(Path(tempfile.gettempdir()) / f"unified-test-cache-{os.getuid()}"))
+
+from unified.config import CONF_DIR as CONF  # noqa: E402
+from unified.schemas import compose_config as _compose_config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")

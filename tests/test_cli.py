@@ -99,7 +99,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, expected):
 CONF = Path(__file__).resolve().parent.parent / "conf"
 
 # an unknown option of each group the user picks from: the one line keeps Hydra's list of the options
-UNKNOWN_OPTIONS = [("algo", "ppoo"), ("env", "cartpol"), ("network", "transformer"), ("experiment", "cartpole"), ("logger", "wandb")]
+UNKNOWN_OPTIONS = [("algo", "ppoo"), ("env", "cartpol"), ("network", "transformer"), ("experiment", "cartpole"), ("logger", "visdom")]
 
 
 @pytest.mark.parametrize("group,name", UNKNOWN_OPTIONS, ids=[g for g, _ in UNKNOWN_OPTIONS])

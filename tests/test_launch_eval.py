@@ -7,6 +7,7 @@ import pytest
 
 from conftest import run_config, run_main
 from unified.replay.runs import load_run_config
+from unified.schemas import compose_config as _compose_config
 
 TRAIN = ["env=pendulum", "algo=ddpg", "env.num_envs=2", "train.frames=64", "algo.learning_starts=32", "algo.steps_per_batch=16",
          "eval.every=0", "eval.steps=8", "checkpoint.every=1000000", "metrics.window=16", "progress=none", "network.hidden=[16,16]"]
@@ -27,6 +28,16 @@ def test_eval_takes_env_algo_and_network_from_the_run(trained, tmp_path):
     assert "| pendulum | ddpg |" in result.stdout
     cfg = load_run_config(out)
     assert (cfg.env.name, cfg.env.id, cfg.algo.name, cfg.network.name, list(cfg.network.hidden)) == ("pendulum", "Pendulum-v1", "ddpg", "mlp", [16, 16])
+
+
+def test_the_eval_folder_is_named_by_the_run_it_evaluates(trained, tmp_path):
+    result = run_main("mode=eval", f"checkpoint.load={trained}", "eval.steps=8", "progress=none", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    (folder,) = [p.parent for p in (tmp_path / "outputs").rglob("config.yaml")]
+    assert folder.name.endswith("_pendulum_ddpg")  # not the default groups' cartpole_seed_ppo
+    # a group the command line names keeps its own name: env from the run, algo from the command line
+    cfg = _compose_config(["mode=eval", f"checkpoint.load={trained}", "algo=td3"], return_hydra_config=True)
+    assert str(cfg.hydra.run.dir).endswith("_pendulum_td3")
 
 
 def test_keys_inside_a_taken_group_apply_on_top_of_the_run(trained, tmp_path):

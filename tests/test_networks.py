@@ -100,6 +100,9 @@ def test_auto_schema_holds_every_field_of_the_networks_it_picks():
     (["network.hidden=[32]", "network.encoder=nips"], (3, 36, 36),
      {"name": "cnn", "hidden": [32], "activation": "relu", "encoder": "nips", "downsample": 1}),
     (["network.hidden=[32]", "network.encoder=nips"], (4,), {"name": "mlp", "hidden": [32], "activation": "tanh"}),
+    # a value equal to the other candidate's default is still the user's
+    (["network.hidden=[64,64]", "network.activation=tanh"], (3, 36, 36),
+     {"name": "cnn", "hidden": [64, 64], "activation": "tanh", "encoder": "nature", "downsample": 1}),
 ])
 def test_auto_resolves_to_the_concrete_network_with_its_own_defaults(overrides, shape, expected):
     from omegaconf import OmegaConf

@@ -21,7 +21,8 @@ from conftest import CONF, TINY, compose_config, run_cli, run_config, run_main
 from unified import checkpoint as ckpt
 from unified.config import MAX_SEED, RANGE, Config, Range
 from unified.errors import DiskFullError, NonFiniteError, UserError
-from unified.validation import _numeric, _type_hints, check_finite, check_run_dir, numeric_fields, validate
+from unified.nonfinite import check_finite
+from unified.validation import _numeric, _type_hints, check_run_dir, numeric_fields, validate
 
 # a run of a few 64-frame batches: 4 envs x 16 steps, a checkpoint after each
 SMALL = ["env=cartpole", "env.num_envs=4", "algo.steps_per_batch=16", "train.frames=256", "checkpoint.every=64",

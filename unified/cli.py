@@ -33,32 +33,49 @@ store_schemas()
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="config")
 def _task(cfg: DictConfig):
-    from unified.launch import run_experiment
-    from unified.metrics.thesis import format_table
+    from unified import sweeps
 
     hydra_cfg = HydraConfig.get()
     run_dir = Path(hydra_cfg.runtime.output_dir)
+    multirun = hydra_cfg.mode == RunMode.MULTIRUN
+    overrides = list(hydra_cfg.overrides.task)
     try:
-        summary = run_experiment(cfg, run_dir, overrides=list(hydra_cfg.overrides.task))
+        if multirun:  # a sweep's trial (unified.sweeps): its seeds, its row in sweep.csv, its objective
+            trial = sweeps.run_trial(cfg, run_dir, overrides, sweep_dir=Path(str(hydra_cfg.sweep.dir)), job=hydra_cfg.job.num,
+                                     launch_cwd=hydra_cfg.runtime.cwd)
+        else:
+            trial = sweeps.run_single(cfg, run_dir, overrides)
     except UserError as err:
-        multirun = hydra_cfg.mode == RunMode.MULTIRUN
         _remove_created(run_dir, Path(str(hydra_cfg.sweep.dir)) if multirun else None)  # no empty folder for a mistake
         if multirun:  # one line now; the other trials still run, and the sweep exits non-zero at the end
-            trial = " ".join(o for o in hydra_cfg.overrides.task if not o.startswith("hydra"))
-            print(f"unified-run: error: trial #{hydra_cfg.job.num} ({trial}): {err}", file=sys.stderr, flush=True)
+            given = " ".join(o for o in overrides if not o.startswith("hydra"))
+            print(f"unified-run: error: trial #{hydra_cfg.job.num} ({given}): {err}", file=sys.stderr, flush=True)
+            if _CREATED.get("sweep_dir") is not None and not TrialFailed.cleanup:  # the sweep's own process
+                import atexit
+
+                # every trial refused: not even sweep.csv stays (then _remove_empty_sweep removes the folder)
+                TrialFailed.cleanup, sweep_dir = True, _CREATED["sweep_dir"]
+                atexit.register(lambda: sweeps.forget_refused(sweep_dir) and _CREATED.get("sweep_dir") == sweep_dir
+                                and _remove_empty_sweep())
             raise TrialFailed(err.exit_code) from None
         _fail(str(err), err.exit_code)
     except Interrupted as err:  # SIGINT / SIGTERM during training: a checkpoint was written first
         print(f"unified-run: interrupted by {err}", file=sys.stderr)
         sys.exit(128 + err.signum)
+    from unified.metrics.thesis import format_table
+
     # mode=record returns the dataset's statistics table (thesis Tables 4, 7, 9); the others, the results table
-    print(summary["table"] if "table" in summary else format_table([summary]))
-    print(f"run folder: {run_dir}")
-    return summary
+    summaries = trial.summaries
+    print(summaries[0]["table"] if "table" in summaries[0] else format_table(summaries))
+    for line in trial.lines(cfg):
+        print(line)
+    return trial.returned()  # with an objective, a float (what Optuna's sweeper needs), else the summary
 
 
 class TrialFailed(Exception):
     """A sweep's trial stopped on a UserError, already reported in its line; the sweep exits with `exit_code`."""
+
+    cleanup = False  # whether this process removes a sweep of refused trials only when it exits
 
     def __init__(self, exit_code: int = 2):
         super().__init__(exit_code)
@@ -240,11 +257,44 @@ class _HeldJobErrorLine:
         return getattr(self._stream, name)
 
 
+HELP_FLAGS = ("--help", "-h")
+
+
+def _help_overrides(args: list[str]) -> Optional[list[str]]:
+    """The overrides of `unified-run [OVERRIDES] --help`; None when it is no such command (or holds other flags)."""
+    if not any(a in HELP_FLAGS for a in args):
+        return None
+    rest = [a for a in args if a not in HELP_FLAGS]
+    return None if any(a.startswith("-") for a in rest) else rest
+
+
+def _print_help(overrides: list[str]) -> None:
+    """The page of Hydra's app help (conf/config.yaml hydra.help: header, groups, composed config, footer), put
+    together here because Hydra's own copies the whole config repository once per group option (seconds);
+    `--hydra-help` is still Hydra's."""
+    from omegaconf import OmegaConf
+
+    from unified.schemas import compose_config
+
+    cfg = compose_config(overrides, return_hydra_config=True, registry_types=False)
+    help_cfg = cfg.hydra.help
+    conf = Path(CONF_DIR)
+    groups = sorted(d.name for d in conf.iterdir() if d.is_dir() and d.name != "hydra")
+    lines = [f"{g}: {', '.join(sorted(p.stem for p in (conf / g).glob('*.yaml')))}" for g in groups]
+    shown = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
+    print(f"{help_cfg.header.rstrip()}\n== Groups (pick one option each) ==\n" + "\n".join(lines)
+          + f"\n\n== Config ==\n{OmegaConf.to_yaml(shown).rstrip()}\n\n{help_cfg.footer.rstrip()}")
+
+
 def main() -> None:
     # Let Hydra's errors reach us (instead of its multi-line report), to answer in one line.
     os.environ["HYDRA_FULL_ERROR"] = "1"
     stderr = sys.stderr = _HeldJobErrorLine(sys.stderr)
     try:
+        help_overrides = _help_overrides(sys.argv[1:])
+        if help_overrides is not None:
+            _print_help(help_overrides)
+            return
         _task()
     except TrialFailed as err:  # a sweep's trial: its line is printed; the others ran to their end
         stderr.held = ""

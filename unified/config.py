@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Callable, ClassVar, Optional
 
 from omegaconf import MISSING
 
@@ -190,11 +190,94 @@ class MetricsConfig:
 
 
 @dataclass
+class TensorboardConfig:
+    engine: ClassVar[str] = "tensorboard"  # the module it needs: pip install 'unified[tensorboard]'
+    enabled: bool = False  # logger=tensorboard: event files in RUN/tensorboard/ (`tensorboard --logdir RUN/tensorboard`)
+
+
+class WandbMode(Choice):
+    offline = "offline"  # files only, in RUN/wandb/ (`wandb sync RUN/wandb/offline-run-*` uploads them later)
+    online = "online"  # streams to the W&B server (needs an account: `wandb login`)
+
+
+@dataclass
+class WandbConfig:
+    engine: ClassVar[str] = "wandb"  # pip install 'unified[wandb]'
+    enabled: bool = False  # logger=wandb: a W&B run in RUN/wandb/
+    mode: WandbMode = WandbMode.offline  # offline | online
+    project: str = "unified"  # the W&B project the run goes to
+    entity: Optional[str] = None  # the W&B user or team (None: the account's default)
+
+
+@dataclass
+class MLflowConfig:
+    engine: ClassVar[str] = "mlflow"  # pip install 'unified[mlflow]' (mlflow-skinny)
+    enabled: bool = False  # logger=mlflow: an MLflow run in a file store inside the run folder, RUN/mlruns/
+    experiment: str = "unified"  # the MLflow experiment the run goes into
+    # None: RUN/mlruns (`mlflow ui --backend-store-uri RUN/mlruns`); a server's URI instead (a resume cannot cut its points)
+    tracking_uri: Optional[str] = None
+
+
+@dataclass
 class LoggerConfig:
-    name: str = "csv"
+    """CSV always; each other logger has its own switch, set by its option's yaml (conf/logger/), so
+    several options at once (`logger=[csv,rerun,tensorboard]`) turn several loggers on."""
+
+    video_engine: ClassVar[str] = "imageio_ffmpeg"  # what logger.video_every needs: pip install 'unified[video]'
+    name: str = "csv"  # the option named last on the command line (the switches below decide what runs)
     rerun: bool = False  # write a Rerun recording (recording.rrd) of the learning curves
     spawn: bool = False  # also open a live Rerun viewer (never in tests or CI)
     replay_every: int = at_least(0, 0)  # frames between greedy replay episodes drawn into recording.rrd (needs rerun); 0: none
+    rerun_analytics: bool = False  # let the Rerun viewer (spawn=true) send Rerun its usage analytics; false: it runs with them off
+    # frames between videos of a greedy episode, RUN/videos/<frames>.mp4 (also sent to TensorBoard / W&B when on); 0: none
+    video_every: int = at_least(0, 0)
+    tensorboard: TensorboardConfig = field(default_factory=TensorboardConfig)
+    wandb: WandbConfig = field(default_factory=WandbConfig)
+    mlflow: MLflowConfig = field(default_factory=MLflowConfig)
+
+
+def missing_logger_engine(logger_cfg) -> Optional[str]:
+    """The one line saying what to install for the first logger `logger_cfg` turns on whose engine is
+    not installed (None: all are there). Looks for the modules without importing them."""
+    import dataclasses
+    import importlib.util
+
+    for f in dataclasses.fields(LoggerConfig):
+        engine = getattr(f.default_factory, "engine", None)
+        if engine and logger_cfg[f.name].enabled and importlib.util.find_spec(engine) is None:
+            return f"logger={f.name} needs {engine}: pip install 'unified[{f.name}]'"
+    if logger_cfg.video_every and importlib.util.find_spec(LoggerConfig.video_engine) is None:
+        return "logger.video_every needs imageio-ffmpeg: pip install 'unified[video]'"
+    return None
+
+
+MAX_WORKERS = 64  # collector.workers: more processes than this is a typo on any machine this runs on
+
+
+@dataclass
+class CollectorConfig:
+    # processes stepping the envs (env.num_envs split evenly among them; docs/performance.md); 1: this process only
+    workers: int = positive(1, high=MAX_WORKERS)
+
+
+class Direction(Choice):
+    maximize = "maximize"  # a higher objective is better (returns, rewards)
+    minimize = "minimize"  # a lower objective is better (time_to_max, steps_to_max)
+
+
+class Aggregate(Choice):
+    mean = "mean"
+    iqm = "iqm"  # interquartile mean: the middle 50% of the seeds' values (rliable's IQM)
+    median = "median"
+
+
+@dataclass
+class TrialConfig:
+    """One trial of a sweep (-m), unified.sweeps: its seeds and how their objectives make its value."""
+
+    # runs per trial, seeds seed, seed+1, ...; with more than one, each runs in TRIAL/seed_<seed>/
+    seeds: int = positive(1, high=1000)
+    aggregate: Aggregate = Aggregate.mean  # mean | iqm | median of the seeds' objectives: the trial's value
 
 
 @dataclass
@@ -204,6 +287,7 @@ class Config:
     network: Any = MISSING
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+    collector: CollectorConfig = field(default_factory=CollectorConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
@@ -215,3 +299,8 @@ class Config:
     progress: Progress = Progress.auto
     threads: int = positive(1, high=1024)  # torch CPU threads (1 is fastest for small networks on 2 cores)
     fast: bool = True  # hand-written fast paths (algorithms/fast_losses.py, networks/fast.py); false: TorchRL's own modules
+    # what a sweep's trial returns (to Optuna): a dotted key of summary.json, e.g. eval.max_episode_return,
+    # max_reward, time_to_max; a trial whose summary lacks it fails in one line. None: trials return their summary
+    objective: Optional[str] = None
+    objective_direction: Direction = Direction.maximize  # maximize | minimize the objective (hydra/sweeper=optuna)
+    trial: TrialConfig = field(default_factory=TrialConfig)

@@ -26,9 +26,10 @@ class NonFiniteError(UserError):
 class Interrupted(Exception):
     """SIGINT / SIGTERM stopped a training run after writing a checkpoint; the CLI exits 128 + signal."""
 
-    def __init__(self, signum: int, run_dir, frames: int):
+    def __init__(self, signum: int, run_dir, frames: int, how: str | None = None):
+        """how: what the user can do next (default: resume the run)."""
         import signal
 
         self.signum, self.run_dir, self.frames = signum, run_dir, frames
-        super().__init__(f"{signal.Signals(signum).name} at frame {frames}: checkpoint written; continue with "
-                         f"`unified-run resume=true hydra.run.dir={run_dir}`")
+        how = how or f"continue with `unified-run resume=true hydra.run.dir={run_dir}`"
+        super().__init__(f"{signal.Signals(signum).name} at frame {frames}: checkpoint written; {how}")

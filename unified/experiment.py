@@ -9,7 +9,9 @@ evaluation rollouts and checkpoint writes are outside it.
 
 from __future__ import annotations
 
+import functools
 import json
+import signal
 import sys
 import time
 from pathlib import Path
@@ -25,10 +27,11 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from unified import checkpoint as ckpt
 from unified.algorithms import ALGORITHMS, Algorithm
 from unified.algorithms.base import check_supported
+from unified.config import MAX_SEED
 from unified.envs import make_env
 from unified.envs.base import observation_shape, with_policy_transforms
 from unified.errors import Interrupted, UserError
-from unified.loggers import Loggers, open_loggers
+from unified.loggers import Loggers, open_loggers, video_schedule
 from unified.metrics import TrainingMetrics, Window
 from unified.networks import NETWORKS
 from unified.networks.base import resolve_network
@@ -37,9 +40,26 @@ from unified.schedule import Every
 from unified.signals import StopSignals
 from unified.specs import action_spec_label
 from unified.state import rng_states, seed_everything, set_rng_states
-from unified.validation import check_finite
+from unified.nonfinite import check_finite
 
 EVAL_SEED_OFFSET = 1_000_003  # the evaluation env's seed, away from the training envs'
+WORKER_SEED_OFFSET = 2_000_003  # collector.workers > 1: the first worker's seed (TorchRL chains the others' from it), away from both
+
+
+def _worker_env(env_cfg, num_envs: int, device: torch.device, seed: int, policy):
+    """One collector worker's envs, built in its own process (this factory pickles; the env need not)."""
+    return with_policy_transforms(make_env(env_cfg, num_envs, device, seed), policy)
+
+
+def _worker_init() -> None:
+    """In each collector worker: Ctrl-C reaches the whole process group; the main process handles it
+    (checkpoint, then shut the workers down), so a worker must not die of it mid-batch."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _single_process_keys(batch):
+    """The workers' batch with the keys one process's collector yields (no ("collector", "traj_ids"))."""
+    return batch.exclude("collector")
 
 
 def resolve_device(name: str) -> torch.device:
@@ -82,9 +102,13 @@ class Experiment:
         self.metrics = TrainingMetrics(self.num_envs, cfg.metrics.window, cfg.metrics.target_return, cfg.metrics.target_episodes)
         self.evals, self.checkpoints = Every(cfg.eval.every), Every(cfg.checkpoint.every)
         self.replays = Every(0)  # logger.replay_every: set when training starts (_log_replay)
+        self.videos = Every(0)  # logger.video_every: set when training starts (_log_video)
         self.loggers = Loggers([])
         self._replayer = None  # built at the first replay
+        self._video_replayer = None  # built at the first video
         self._collector: Optional[Collector] = None  # while training: its open rollout goes into checkpoints
+        self.workers = cfg.collector.workers
+        self._check_workers()
         self.stop_signals = StopSignals()  # SIGINT / SIGTERM: checkpoint and stop at the batch's end
         self.clock = time.monotonic  # wall clock of checkpoint.every_seconds (tests replace it)
         self.env_exact, self.env_inexact_reason = True, ""  # after a resume: was the envs' simulator state restored
@@ -119,7 +143,8 @@ class Experiment:
             "counters": {"frames": self.frames, "seconds": self.seconds, "next_eval": self.evals.next, "next_checkpoint": self.checkpoints.next},
             "metrics": self.metrics.state_dict(),
             "loggers": self.loggers.positions(),
-            "rollout": None if self._collector is None else ckpt.rollout_state(self._collector, self.env),
+            # with collector.workers > 1 the open rollout lives in the workers: not saved (such a run cannot resume)
+            "rollout": None if self._collector is None or self.workers > 1 else ckpt.rollout_state(self._collector, self.env),
             "rng": rng_states(),
         }
 
@@ -169,30 +194,65 @@ class Experiment:
         return (not self.metrics.target_reached(t.stop_at_target, getattr(t, "stop_at_window", None)) and self.frames < t.frames
                 and (t.seconds is None or self.seconds < t.seconds) and (t.episodes is None or self.metrics.episodes < t.episodes))
 
+    def _check_workers(self) -> None:
+        """collector.workers > 1 is refused (one line) where worker processes could not collect what one process would."""
+        k, cfg = self.workers, self.cfg
+        if k == 1:
+            return
+        if self.num_envs % k:
+            why = f"it must divide env.num_envs={self.num_envs} (each worker steps env.num_envs / collector.workers envs)"
+        elif self.device.type != "cpu":
+            why = f"the workers act on the CPU and this run has device={self.device.type}; use device=cpu"
+        elif not self.algo.collects_in_workers:
+            why = f"algo={cfg.algo.name} changes its collection policy in ways the workers do not receive (only weights and buffers are sent)"
+        else:
+            return
+        raise UserError(f"collector.workers={k} cannot be used here: {why}; or use collector.workers=1")
+
     def make_collector(self) -> Collector:
-        frames_per_batch = self.algo.frames_per_batch(self.num_envs)
+        frames_per_batch = self.algo.frames_per_batch(self.num_envs)  # with workers: the total, split evenly among them
         random_frames = max(0, self.algo.init_random_frames - self.frames)
-        return Collector(
-            self.env,
-            self.algo.collect_policy,
+        common = dict(
             frames_per_batch=frames_per_batch,
             total_frames=-1,
-            # whole batches of random actions (the collector rounds up anyway, with a warning)
+            # whole batches of random actions (the collector rounds up anyway, with a warning); with workers: counted over all
             init_random_frames=-(-random_frames // frames_per_batch) * frames_per_batch,
             device=self.device,
             auto_register_policy_transforms=False,  # with_policy_transforms added them already
             trust_policy=True,  # our policies write the action spec's shapes: skip the per-step check
-            track_traj_ids=False,  # nothing here reads trajectory ids; saves work on every step
         )
+        if self.workers == 1:
+            return Collector(self.env, self.algo.collect_policy, **common,
+                             track_traj_ids=False)  # nothing here reads trajectory ids; saves work on every step
+        k, policy, seed = self.workers, self.algo.collect_policy, (self.cfg.seed + WORKER_SEED_OFFSET) % MAX_SEED
+        collector = Collector(
+            [functools.partial(_worker_env, self.cfg.env, self.num_envs // k, self.device, (seed + i) % MAX_SEED, policy) for i in range(k)],
+            policy,
+            backend="process", num_collectors=k,
+            sync=True,  # every batch from the latest weights, as with one process
+            cat_results=0,  # [num_envs, T]: worker i's envs are rows i*n .. i*n+n-1, the same rows every batch
+            update_at_each_batch=True,  # the policy's weights and buffers (exploration state) go to the workers before each batch
+            postproc=_single_process_keys,
+            use_buffers=True,
+            num_threads=self.cfg.threads,  # this process's torch threads stay as `threads` set them
+            init_fn=_worker_init,
+            **common,
+        )
+        collector.set_seed(seed)  # worker i seeds torch, numpy and its envs from the i-th seed of TorchRL's seed chain
+        return collector
 
     def train(self, resume: bool = False, restart: bool = False) -> dict:
         """Trains to the budget. resume: continue from the run folder's newest checkpoint; restart: the
         folder holds a run stopped before its first checkpoint, whose logs are cut to start it over."""
         cfg = self.cfg
+        if resume and self.workers > 1:
+            raise UserError(f"collector.workers={self.workers} cannot resume exactly; the workers' open episodes and random states are not "
+                            f"checkpointed: start a new run from this one's policy with checkpoint.load={self.run_dir} in another hydra.run.dir")
         if resume:
             self.load_weights(str(self.run_dir), full=True)
         self.loggers = open_loggers(cfg.logger, self.run_dir, self._logger_positions if resume else ([] if restart else None))
         self.replays = Every(cfg.logger.replay_every if cfg.logger.rerun else 0, self.frames)
+        self.videos = video_schedule(cfg.logger, self.env, cfg.env.name, self.frames)  # refuses an env that draws no picture
 
         # learning before any interaction (IL's supervised stage), on the training clock: the first
         # batch is then collected by the trained policy; its scalars are logged with that batch
@@ -258,9 +318,14 @@ class Experiment:
         if self.replays.due(self.frames):
             self._log_replay()
             self.replays.advance(self.frames)
+        if self.videos.due(self.frames):
+            self._log_video()
+            self.videos.advance(self.frames)
         if self.stop_signals.received is not None:
             self.save()
-            raise Interrupted(self.stop_signals.received, self.run_dir, self.frames)
+            how = (f"start a new run from its policy with checkpoint.load={self.run_dir} (collector.workers={self.workers} cannot resume)"
+                   if self.workers > 1 else None)
+            raise Interrupted(self.stop_signals.received, self.run_dir, self.frames, how)
         if self._checkpoint_due() and self.budget_left():
             self.save()
         self.checkpoints.advance(self.frames)
@@ -274,19 +339,33 @@ class Experiment:
     def _log_eval(self) -> None:
         self.loggers.log_window("eval", self.evaluate())
 
+    def _greedy_episode(self, replayer):
+        """One greedy episode of `replayer` (unified.replay), from the same start state each time.
+        Outside the training clock, and the RNG states are put back, so a run with replays or videos
+        learns exactly as one without."""
+        rng = rng_states()
+        replayer.reseed()
+        episode = replayer.episode(max_steps=self.cfg.eval.steps)  # at most an evaluation's length
+        set_rng_states(rng)
+        return episode
+
     def _log_replay(self) -> None:
-        """logger.replay_every: one greedy episode (unified.replay), from the same start state each time,
-        handed to the loggers that draw replays. Outside the training clock, and the RNG states are put
-        back, so a run with replays learns exactly as one without."""
+        """logger.replay_every: one greedy episode handed to the loggers that draw replays."""
         from unified.replay import Replayer
 
         if self._replayer is None:
             self._replayer = Replayer.build(self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET)
-        rng = rng_states()
-        self._replayer.reseed()
-        episode = self._replayer.episode(max_steps=self.cfg.eval.steps)  # at most an evaluation's length
-        set_rng_states(rng)
-        self.loggers.log_replay(self.frames, self.seconds, episode)
+        self.loggers.log_replay(self.frames, self.seconds, self._greedy_episode(self._replayer))
+
+    def _log_video(self) -> None:
+        """logger.video_every: one greedy episode as a video (RUN/videos/<frames>.mp4, unified/loggers/video.py)
+        handed to the loggers that show videos."""
+        from unified.loggers.video import episode_video, video_replayer
+
+        if self._video_replayer is None:
+            self._video_replayer = video_replayer(self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET)
+        episode = self._greedy_episode(self._video_replayer)
+        self.loggers.log_video(self.frames, self.seconds, episode_video(episode, self.run_dir, self.frames))
 
     # ------------------------------------------------------------------ results
     def summary(self) -> dict:

@@ -14,12 +14,12 @@ from unified import checkpoint as ckpt
 from unified.errors import UserError
 from unified.experiment import Experiment
 from unified.progress import Progress
+from unified.schemas import RUN_GROUPS, checkpoint_run_folder, named_groups, with_registry_types
 from unified.validation import check_run_dir, stop_on_full_disk, validate
 
 IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
 BUDGET_KEYS = ("train.frames", "train.seconds", "train.episodes")  # given beside resume=true, they extend the run
-FREE_ON_RESUME = ("resume", "progress")  # change nothing the run computes
-RUN_GROUPS = ("env", "algo", "network")  # mode=eval / record take these from the checkpoint's run unless the command line names them
+FREE_ON_RESUME = ("resume", "progress", "objective", "objective_direction", "trial")  # change nothing the run computes
 
 
 def checkpoint_run_config(cfg: DictConfig, overrides: Sequence[str]) -> tuple[DictConfig, list[str], str]:
@@ -32,12 +32,11 @@ def checkpoint_run_config(cfg: DictConfig, overrides: Sequence[str]) -> tuple[Di
         return cfg, [], ""
     from unified.replay.runs import load_run_config
 
-    path = Path(str(cfg.checkpoint.load)).expanduser()
-    source = path.parent.parent if (path / "meta.json").is_file() else path
-    if not (source / "config.yaml").is_file():  # a bare checkpoint folder: the command line's groups (checked against its meta)
+    source = checkpoint_run_folder(cfg.checkpoint.load)
+    if source is None:  # a bare checkpoint folder: the command line's groups (checked against its meta)
         return cfg, [], ""
     keys = [_override_key(o) for o in overrides]
-    named = [g for g in RUN_GROUPS if g in keys or "experiment" in keys]  # experiment=PRESET names all three
+    named = named_groups(overrides)
     if len(named) == len(RUN_GROUPS):
         return cfg, named, ""
     run_cfg = load_run_config(source)
@@ -69,7 +68,7 @@ def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> D
     run_cfg = load_run_config(run_dir)
     given = {_override_key(o) for o in overrides}
     for key in sorted(given):
-        if key.startswith("hydra.") or key in FREE_ON_RESUME or key in BUDGET_KEYS:
+        if key.startswith("hydra.") or key.split(".", 1)[0] in FREE_ON_RESUME or key in BUDGET_KEYS:
             continue
         now, before = _config_at(cfg, key), _config_at(run_cfg, key)
         if now != before:
@@ -107,6 +106,7 @@ def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[
     `overrides` (the command line's key=value list)."""
     run_dir = Path(run_dir)
     check_run_dir(run_dir)  # never into / or a folder holding other files
+    cfg = with_registry_types(cfg)  # `unified-run` composed it from the schemas' cached description
     saved = run_dir / "config.yaml"
     restart = False
     if cfg.resume:

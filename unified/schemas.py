@@ -1,37 +1,127 @@
 """Hydra's view of the config: the schemas of `Config` and of every registered env, algorithm and
-network option, stored in its ConfigStore, and a compose that runs as `unified-run` would. Above the
-registries (it imports them all), so that the schema dataclasses in unified.config import none."""
+network option, stored in its ConfigStore, and a compose that runs as `unified-run` would.
+
+The options' schemas come from the registries, which import torch with their components. Composing
+needs only the dataclasses, so `component_schemas` takes them from unified.schema_cache's description
+when the registries are not imported yet: `unified-run --help` and a config mistake answer without
+torch, and a run types its config with the registries' own classes once it starts (`with_registry_types`)."""
 
 from __future__ import annotations
 
+import importlib
+import sys
+from pathlib import Path
+from typing import Optional
+
 from hydra.core.config_store import ConfigStore
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
-from unified.config import CONF_DIR, Config, LoggerConfig, MetricsConfig
+from unified import schema_cache
+from unified.config import CONF_DIR, Config, MetricsConfig
+
+# the config groups whose schema is the chosen option's dataclass: group -> (module, registry, the key naming the option)
+COMPONENTS = {"env": ("unified.envs", "ENVS", "adapter"), "algo": ("unified.algorithms", "ALGORITHMS", "name"),
+              "network": ("unified.networks", "NETWORKS", "name")}
+
+_schemas: dict[str, dict[str, type]] = {}  # component_schemas' answer for this process
 
 
-def store_schemas() -> None:
-    """Stores `Config` and every registered component's schema in Hydra's ConfigStore."""
-    from unified.algorithms import ALGORITHMS
-    from unified.envs import ENVS
-    from unified.networks import NETWORKS
+def registry_schemas() -> dict[str, dict[str, type]]:
+    """group -> option name -> config dataclass, from the registries (imports every component)."""
+    schemas = {}
+    for group, (module, registry_name, _) in COMPONENTS.items():
+        registry = getattr(importlib.import_module(module), registry_name)
+        schemas[group] = {entry.name: entry.config for entry in registry.entries()}
+    return schemas
 
+
+def component_schemas() -> dict[str, dict[str, type]]:
+    """group -> option name -> config dataclass: the registries' when they are imported already, else the cached
+    description of this source version (written from the registries the first time)."""
+    if not _schemas:
+        if all(module in sys.modules for module, _, _ in COMPONENTS.values()):
+            _schemas.update(registry_schemas())
+        else:
+            key = schema_cache.source_key()
+            cached = schema_cache.load(key)
+            if cached is None:
+                cached = registry_schemas()
+                schema_cache.save(key, cached)
+            _schemas.update(cached)
+    return _schemas
+
+
+def with_registry_types(cfg: DictConfig) -> DictConfig:
+    """`cfg` with its env / algo / network nodes typed by the registries' own config classes (a config
+    composed from the cached description has look-alike classes): done once a run starts and torch is in."""
+    registry = registry_schemas()
+    for group, (_, _, name_key) in COMPONENTS.items():
+        name = OmegaConf.select(cfg, f"{group}.{name_key}", default=None)
+        cls = registry[group].get(name) if isinstance(name, str) else None
+        if cls is not None and OmegaConf.get_type(cfg[group]) is not cls:
+            plain = OmegaConf.to_container(cfg[group], enum_to_str=True)  # values only (interpolations kept): a look-alike class does not merge
+            cfg[group] = OmegaConf.merge(OmegaConf.structured(cls), plain)
+    return cfg
+
+
+RUN_GROUPS = ("env", "algo", "network")  # mode=eval / record take these from the checkpoint's run unless the command line names them
+
+
+def checkpoint_run_folder(load) -> Optional[Path]:
+    """The run folder (one with config.yaml) of checkpoint.load: the folder itself, or the run of a checkpoint inside one."""
+    path = Path(str(load)).expanduser()
+    source = path.parent.parent if (path / "meta.json").is_file() else path
+    return source if (source / "config.yaml").is_file() else None
+
+
+def named_groups(overrides) -> list[str]:
+    """The RUN_GROUPS a command line names (experiment=PRESET names all three)."""
+    keys = {str(o).split("=", 1)[0].lstrip("+~") for o in overrides}
+    return [g for g in RUN_GROUPS if g in keys or "experiment" in keys]
+
+
+def run_name(*, _root_: DictConfig) -> str:
+    """conf/config.yaml's `${unified.run_name:}`: ENV_ALGO; for mode=eval / record of a run folder, the env and
+    algo it takes from that run (unified.launch.checkpoint_run_config) unless the command line names them."""
+    import yaml
+
+    names = {"env": _root_.env.name, "algo": _root_.algo.name}
+    source = checkpoint_run_folder(_root_.checkpoint.load) if _root_.mode in ("eval", "record") and _root_.checkpoint.load else None
+    if source is not None and not _root_.resume:
+        named = named_groups(OmegaConf.select(_root_, "hydra.overrides.task", default=[]))
+        try:
+            run = yaml.safe_load((source / "config.yaml").read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, yaml.YAMLError):
+            run = None  # the run itself refuses it, in its own line
+        for group in names:
+            name = run.get(group, {}).get("name") if isinstance(run, dict) and isinstance(run.get(group), dict) else None
+            if group not in named and isinstance(name, str):
+                names[group] = name
+    return f"{names['env']}_{names['algo']}"
+
+
+def store_schemas(schemas: dict[str, dict[str, type]] | None = None) -> None:
+    """Stores `Config` and every registered component's schema (`schemas`, else component_schemas()) in Hydra's ConfigStore
+    (and registers the resolver of the run folder's name)."""
+    if not OmegaConf.has_resolver("unified.run_name"):
+        OmegaConf.register_new_resolver("unified.run_name", run_name)
     cs = ConfigStore.instance()
     cs.store(name="config_schema", node=Config)
-    for registry in (ENVS, ALGORITHMS, NETWORKS):
-        for entry in registry.entries():
-            cs.store(group=f"schema/{registry.kind}", name=entry.name, node=entry.config)
+    for group, options in (schemas or component_schemas()).items():
+        for name, cls in options.items():
+            cs.store(group=f"schema/{group}", name=name, node=cls)
     cs.store(group="schema/metrics", name="thesis", node=MetricsConfig)
-    cs.store(group="schema/logger", name="logger", node=LoggerConfig)
 
 
-def compose_config(overrides: list[str], return_hydra_config: bool = False) -> DictConfig:
+def compose_config(overrides: list[str], return_hydra_config: bool = False, registry_types: bool = True) -> DictConfig:
     """The config `unified-run OVERRIDES` would run, composed in-process (tests, benchmarks); with
-    `return_hydra_config`, its `hydra` node too (the run folder's name, hydra.run.dir)."""
+    `return_hydra_config`, its `hydra` node too (the run folder's name, hydra.run.dir). `registry_types`:
+    typed by the registries' own classes (in-process callers run what they compose), else by whichever
+    component_schemas gives (no torch import for a config that is only shown)."""
     from hydra import compose, initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
 
-    store_schemas()
+    store_schemas(registry_schemas() if registry_types else None)
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         return compose("config", overrides=overrides, return_hydra_config=return_hydra_config)

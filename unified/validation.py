@@ -8,8 +8,6 @@
 - `validate`: those ranges, then the checks that span several fields (a target for
   train.stop_at_target, a policy for mode=eval, ...).
 - `check_run_dir`: a run writes only into a new or empty folder, or into its own earlier run.
-- `check_finite`: after each update, a nan or inf loss or parameter stops the run (NonFiniteError,
-  exit 3) before a checkpoint of the bad state is written.
 - `stop_on_full_disk`: a full disk (or quota) while the run writes anything is one line (DiskFullError)
   naming the file and how to continue, instead of a traceback.
 """
@@ -22,19 +20,16 @@ import functools
 import math
 import re
 import typing
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Optional, Union
 
-import torch
 from omegaconf import DictConfig, OmegaConf
 
-from unified.config import MAX_INT, RANGE, Config, Range
-from unified.errors import DiskFullError, NonFiniteError, UserError
+from unified.config import MAX_INT, RANGE, Config, Range, missing_logger_engine
+from unified.errors import DiskFullError, UserError
+from unified.schemas import COMPONENTS, component_schemas
 
-# The config groups whose schema is the chosen option's dataclass: (module, registry, the key naming the option)
-COMPONENTS = {"env": ("unified.envs", "ENVS", "adapter"), "algo": ("unified.algorithms", "ALGORITHMS", "name"),
-              "network": ("unified.networks", "NETWORKS", "name")}
 ANY_NUMBER = Range()
 
 
@@ -109,14 +104,11 @@ def _walk(schema: type, node: DictConfig, prefix: str) -> Iterator[NumericField]
 
 
 def _component_schema(group: str, node: DictConfig) -> Optional[type]:
-    """The config dataclass of the option chosen for env / algo / network (its registry's entry)."""
-    import importlib
-
-    module, registry_name, name_key = COMPONENTS[group]
-    registry = getattr(importlib.import_module(module), registry_name)
-    name = OmegaConf.select(node, f"{group}.{name_key}", default=None)
-    if isinstance(name, str) and name in registry:
-        return registry[name].config
+    """The config dataclass of the option chosen for env / algo / network (unified.schemas)."""
+    options = component_schemas()[group]
+    name = OmegaConf.select(node, f"{group}.{COMPONENTS[group][2]}", default=None)
+    if isinstance(name, str) and name in options:
+        return options[name]
     typed = OmegaConf.get_type(node[group]) if OmegaConf.is_config(node[group]) else None
     return typed if typed is not None and dataclasses.is_dataclass(typed) else None
 
@@ -160,6 +152,9 @@ def validate(cfg: DictConfig, run_dir: Optional[Path] = None) -> None:
     if replay_every > 0 and not cfg.logger.rerun:
         raise UserError(f"logger.replay_every={replay_every} needs logger=rerun (0: no replays); "
                         "pass logger=rerun logger.replay_every=FRAMES")
+    missing_engine = missing_logger_engine(cfg.logger)  # logger=wandb without wandb installed, ...
+    if missing_engine:
+        raise UserError(missing_engine)
     stop_at = cfg.train.stop_at_target
     if stop_at != "none" and cfg.metrics.target_return is None:
         raise UserError(f"train.stop_at_target={stop_at} needs a target: pass metrics.target_return=VALUE (e.g. 475 on CartPole-v1)")
@@ -212,38 +207,6 @@ def check_run_dir(run_dir: Path, key: str = "hydra.run.dir", is_ours=is_run_fold
         if entry.name not in IGNORED_IN_RUN_DIR and not entry.name.endswith(".log"):  # *.log: Hydra's job log
             raise UserError(f"{run_dir} already holds other files ({entry.name}, ...) and no unified {'sweep' if 'sweep' in key else 'run'}; "
                             f"pass a new or empty folder, e.g. {key}={Path(run_dir) / 'run'}")
-
-
-# ---------------------------------------------------------------------------------------------- training
-NON_FINITE_FIX = "lower algo.lr or clip gradients with algo.max_grad_norm, then start a new run (the last good checkpoint is kept)"
-
-
-def check_finite(scalars: Mapping[str, Any], modules: Mapping[str, torch.nn.Module], frames: int) -> None:
-    """Raises NonFiniteError when a parameter of `modules` or a logged scalar (a loss, a gradient norm)
-    became non-finite: called after each update, before anything of that state is logged or checkpointed.
-    A nan scalar alone is an update that learned nothing (A2C and REINFORCE log nan then); a nan loss
-    that was learned from leaves nan parameters, and the message then names that loss."""
-    values = {key: float(value) if isinstance(value, torch.Tensor) and value.numel() == 1 else value for key, value in scalars.items()}
-    bad = [key for key, value in values.items() if isinstance(value, float) and not math.isfinite(value)]
-    for key in bad:
-        if math.isinf(values[key]):
-            raise NonFiniteError(f"{key} became {values[key]} at frame {frames}; {NON_FINITE_FIX}")
-    params = {name: [p for p in module.parameters() if p.is_floating_point()] for name, module in modules.items()}
-    if _all_finite([p for ps in params.values() for p in ps]):
-        return
-    for name, ps in params.items():
-        problem = "nan" if any(bool(p.isnan().any()) for p in ps) else "inf" if any(bool(p.isinf().any()) for p in ps) else ""
-        if problem:
-            what = f"{bad[0]} became nan" if bad else f"a parameter of {name} became {problem}"
-            raise NonFiniteError(f"{what} at frame {frames}; {NON_FINITE_FIX}")
-
-
-@torch.no_grad()
-def _all_finite(params: list[torch.Tensor]) -> bool:
-    """The fast test: every tensor's 2-norm, all in one fused kernel (on CPU much cheaper than testing each
-    entry or taking the max-norm). A norm is also inf for finite entries above ~1e19, so False asks for
-    the entry-by-entry check, not an error."""
-    return not params or bool(torch.isfinite(torch.stack(torch._foreach_norm(params))).all())
 
 
 # ---------------------------------------------------------------------------------------------- full disk

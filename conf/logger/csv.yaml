@@ -1,5 +1,3 @@
-# metrics.csv, eval.csv and updates.csv in the run folder.
-defaults:
-  - /schema/logger/logger@_here_
-  - _self_
+# metrics.csv, eval.csv and updates.csv in the run folder (always written, whatever else is chosen).
+# Several loggers at once: logger=[csv,rerun,tensorboard]; each option turns its own logger on.
 name: csv

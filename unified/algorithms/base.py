@@ -54,6 +54,9 @@ class Algorithm(ABC):
     accepts_recurrent: ClassVar[bool] = True  # can learn with a recurrent network (Network.recurrent)
     accepts_image_input: ClassVar[bool] = True  # can use a network that needs images (Network.image_input)
     needs_demonstrations: ClassVar[bool] = False
+    # collector.workers > 1 sends the collection policy's weights and buffers to the workers: an algorithm whose
+    # collection changes in other ways (a plain attribute, as DAgger's beta) sets this False and is refused there
+    collects_in_workers: ClassVar[bool] = True
     # IL algorithms set this to their loaded dataset (unified.datasets.Demonstrations); the
     # experiment then checks it fits the env and logs returns against the demonstrator's
     demonstrations = None

@@ -151,6 +151,7 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device,
 
 @ALGORITHMS.register("dagger", config=DAggerConfig)
 class DAgger(SupervisedImitation):
+    collects_in_workers = False  # beta, the expert's share of the collection policy, is a plain attribute the workers never receive
 
     def __init__(self, cfg: DAggerConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)

@@ -1,15 +1,56 @@
-"""What a logger is handed by the loop: closed reward windows and per-batch scalars.
+"""What a logger is handed by the loop: closed reward windows, per-batch scalars, replays, videos.
 
 Loggers only read; `position()` says how far they wrote, so a resumed run can cut anything
 written after its last checkpoint and continue from there.
+
+Each logger is one file in unified/loggers/, registered in LOGGERS by name with its config (the
+sub-config of `logger` that holds its switch, None for those without one). A logger's module
+imports its engine (tensorboard, wandb, mlflow, rerun) only when the logger opens.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from unified.config import missing_logger_engine
+from unified.errors import UserError
 from unified.metrics import Window
+from unified.registry import Registry
+
+LOGGERS: Registry[type["Logger"]] = Registry("logger")
+
+# Metric names every engine gets (CleanRL / TorchRL style prefixes), x-axis = frames
+REWARD = {"train": "train/reward", "eval": "eval/reward"}  # a closed reward window (docs/metrics.md)
+EPISODE_RETURN = {"train": "train/window_episode_return", "eval": "eval/episode_return"}
+
+
+def scalar_name(key: str) -> str:
+    """A per-batch scalar's name: `train/fps`, `train/loss_objective`, `train/episode_return`, ..."""
+    return f"train/{key}"
+
+
+@dataclass
+class Video:
+    """logger.video_every: one greedy episode as RGB frames, [T, H, W, 3] uint8, and the mp4 written of it."""
+
+    frames: np.ndarray
+    fps: float
+    path: Path  # RUN/videos/<frames>.mp4 (written by the video logger, which runs before the others)
 
 
 class Logger:
+    @staticmethod
+    def wanted(logger_cfg) -> bool:
+        """Whether `logger_cfg` turns this logger on."""
+        return False
+
+    @classmethod
+    def open(cls, logger_cfg, run_dir: Path) -> "Logger":
+        return cls(run_dir)
+
     def log_window(self, stream: str, window: Window) -> None:
         """stream: "train" (the training reward stream) or "eval" (an evaluation rollout)."""
 
@@ -19,21 +60,37 @@ class Logger:
     def log_replay(self, frames: int, seconds: float, episode) -> None:
         """logger.replay_every: one greedy episode (unified.replay.replayer's Episode) to draw; most loggers skip it."""
 
+    def log_video(self, frames: int, seconds: float, video: Video) -> None:
+        """logger.video_every: one greedy episode as a video; loggers that show none skip it."""
+
     def position(self) -> dict:
         return {}
 
     def rewind(self, position: dict) -> None:
-        """Drops what was written after `position` (resume)."""
+        """Drops what was written after `position` (resume); an empty one: everything (a restart)."""
 
     def close(self) -> None:
         pass
 
 
-class Loggers(Logger):
-    """The run's loggers as one: each call goes to all of them, in order."""
+def check_engines(logger_cfg) -> None:
+    """UserError (one line) for the first logger asked for whose engine is not installed (unified.validation
+    checks the same before a run starts: the engines each needs are declared in unified.config)."""
+    problem = missing_logger_engine(logger_cfg)
+    if problem:
+        raise UserError(problem)
 
-    def __init__(self, loggers: list[Logger]):
-        self.loggers = list(loggers)
+
+# Checkpoints written before loggers were named kept their positions as a list: CSV's, then Rerun's.
+_UNNAMED_ORDER = ("csv", "rerun")
+
+
+class Loggers(Logger):
+    """The run's loggers as one: each call goes to all of them, in order (CSV first, then the video files)."""
+
+    def __init__(self, loggers: dict[str, Logger] | list[Logger]):
+        self.named = dict(loggers) if isinstance(loggers, dict) else {str(i): lg for i, lg in enumerate(loggers)}
+        self.loggers = list(self.named.values())
 
     def log_window(self, stream: str, window: Window) -> None:
         for logger in self.loggers:
@@ -47,13 +104,19 @@ class Loggers(Logger):
         for logger in self.loggers:
             logger.log_replay(frames, seconds, episode)
 
-    def positions(self) -> list[dict]:
-        return [logger.position() for logger in self.loggers]
+    def log_video(self, frames: int, seconds: float, video: Video) -> None:
+        for logger in self.loggers:
+            logger.log_video(frames, seconds, video)
 
-    def rewind_to(self, positions: list[dict]) -> None:
-        """Each logger to its position; one without (an empty list: a restarted run) to the start."""
-        for i, logger in enumerate(self.loggers):
-            logger.rewind(positions[i] if i < len(positions) else {})
+    def positions(self) -> dict[str, dict]:
+        return {name: logger.position() for name, logger in self.named.items()}
+
+    def rewind_to(self, positions: dict[str, dict] | list[dict]) -> None:
+        """Each logger to its position; one without (a logger added since, a restarted run: {} or []) to the start."""
+        if isinstance(positions, (list, tuple)):
+            positions = dict(zip(_UNNAMED_ORDER, positions))
+        for name, logger in self.named.items():
+            logger.rewind(positions.get(name, {}))
 
     def close(self) -> None:
         for logger in self.loggers:

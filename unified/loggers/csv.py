@@ -7,7 +7,7 @@ import csv
 import os
 from pathlib import Path
 
-from unified.loggers.base import Logger
+from unified.loggers.base import LOGGERS, Logger
 from unified.metrics import Window
 from unified.validation import disk_full_error, is_disk_full
 
@@ -117,7 +117,12 @@ class _CSVFile:
                 raise self._error(err) from None
 
 
+@LOGGERS.register("csv", None)
 class CSVLogger(Logger):
+    @staticmethod
+    def wanted(logger_cfg) -> bool:
+        return True  # always: the run's own record, read by unified-report and resume
+
     def __init__(self, run_dir: Path):
         run_dir = Path(run_dir)
         self.files = {stream: _CSVFile(run_dir / name, COLUMNS[stream]) for stream, name in FILES.items()}

@@ -8,16 +8,37 @@ with the same recording id, so the viewer merges the parts: `rerun RUN_DIR/*.rrd
 
 from __future__ import annotations
 
+import contextlib
+import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import rerun as rr
-import rerun.blueprint as rrb
-
-from unified.loggers.base import Logger
+from unified.config import LoggerConfig
+from unified.loggers.base import LOGGERS, Logger
 from unified.metrics import Window
 
+if TYPE_CHECKING:
+    import rerun.blueprint as rrb
 
-def curves_views() -> rrb.Container:
+
+@contextlib.contextmanager
+def analytics_off(allowed: bool):
+    """Rerun's viewer sends usage analytics unless it runs on CI (its own switch: the CI variable,
+    rerun-sdk 0.41 has no other one short of the user's `rerun analytics disable`); so the viewer
+    we spawn gets CI=1, unless the user allows them (logger.rerun_analytics=true)."""
+    if allowed or "CI" in os.environ:
+        yield
+        return
+    os.environ["CI"] = "1"
+    try:
+        yield
+    finally:
+        os.environ.pop("CI", None)
+
+
+def curves_views() -> "rrb.Container":
+    import rerun.blueprint as rrb
+
     return rrb.Vertical(
         rrb.TimeSeriesView(origin="/reward", name="Reward per 1000-step window"),
         rrb.TimeSeriesView(origin="/train", name="Losses and speed"),
@@ -25,13 +46,17 @@ def curves_views() -> rrb.Container:
     )
 
 
-def curves_blueprint() -> rrb.Blueprint:
+def curves_blueprint() -> "rrb.Blueprint":
+    import rerun.blueprint as rrb
+
     return rrb.Blueprint(curves_views(), rrb.TimePanel(timeline="train_time"), collapse_panels=True)
 
 
-def curves_and_replay_blueprint(layout) -> rrb.Blueprint:
+def curves_and_replay_blueprint(layout) -> "rrb.Blueprint":
     """logger.replay_every: the curves beside the latest replay (unified.replay); the time panel
     stays open to scrub (train_time / frames: the curves; step: play a replay)."""
+    import rerun.blueprint as rrb
+
     from unified.replay.drawing import replay_views
 
     return rrb.Blueprint(rrb.Horizontal(curves_views(), replay_views(layout), column_shares=[2, 3]),
@@ -39,8 +64,20 @@ def curves_and_replay_blueprint(layout) -> rrb.Blueprint:
                          rrb.SelectionPanel(state="collapsed"))
 
 
+@LOGGERS.register("rerun", None)
 class RerunLogger(Logger):
-    def __init__(self, run_dir: Path, run_name: str, spawn: bool = False):
+    @staticmethod
+    def wanted(logger_cfg: LoggerConfig) -> bool:
+        return bool(logger_cfg.rerun)  # a plain switch (logger.rerun), as before loggers had sub-configs
+
+    @classmethod
+    def open(cls, logger_cfg: LoggerConfig, run_dir: Path) -> "RerunLogger":
+        return cls(run_dir, Path(run_dir).name, spawn=logger_cfg.spawn, analytics=logger_cfg.rerun_analytics)
+
+    def __init__(self, run_dir: Path, run_name: str, spawn: bool = False, analytics: bool = False):
+        import rerun as rr
+
+        self.rr = rr
         run_dir = Path(run_dir)
         self.path, part = run_dir / "recording.rrd", 0
         while self.path.exists():  # never overwrite an earlier part (a resumed run)
@@ -49,7 +86,8 @@ class RerunLogger(Logger):
         # One RecordingStream per run: Hydra runs the jobs of a sweep in one process.
         self.rec = rr.RecordingStream("unified", recording_id=run_name)
         if spawn:  # opt-in live viewer (a local process) beside the file; never in tests or CI
-            self.rec.spawn(connect=False)
+            with analytics_off(analytics):
+                self.rec.spawn(connect=False)
             self.rec.set_sinks(rr.FileSink(self.path), rr.GrpcSink(), default_blueprint=curves_blueprint())
         else:
             self.rec.save(self.path, default_blueprint=curves_blueprint())
@@ -62,14 +100,14 @@ class RerunLogger(Logger):
 
     def log_window(self, stream: str, window: Window) -> None:
         self._at(window.frames, window.seconds)
-        self.rec.log(f"reward/{stream}", rr.Scalars(window.reward))
+        self.rec.log(f"reward/{stream}", self.rr.Scalars(window.reward))
         if window.episode_return is not None:
-            self.rec.log(f"episode_return/{stream}", rr.Scalars(window.episode_return))
+            self.rec.log(f"episode_return/{stream}", self.rr.Scalars(window.episode_return))
 
     def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
         self._at(frames, seconds)
         for key, value in scalars.items():
-            self.rec.log(f"train/{key}", rr.Scalars(float(value)))
+            self.rec.log(f"train/{key}", self.rr.Scalars(float(value)))
 
     def log_replay(self, frames: int, seconds: float, episode) -> None:
         """One replay episode (unified.replay.replayer) at this point of the curves (`frames`,

@@ -4,7 +4,8 @@ It is resolved before anything is built (unified.networks.base.resolve_network, 
 experiment right after the env exists): the run then holds, and its config.yaml names, the concrete
 network with that network's own defaults; a value given as network.KEY=VALUE that the chosen
 network's schema has is kept (network.hidden=[256]: the CNN's or the MLP's fully connected layers).
-Its schema holds the fields of both candidates, so that each such override composes.
+Its schema holds the fields of both candidates, each unset (None), so that each such override composes
+and any value given, even one equal to a candidate's default, is the user's.
 """
 
 from __future__ import annotations
@@ -19,12 +20,14 @@ from unified.networks import cnn, mlp  # noqa: F401  (registered before auto can
 
 @dataclass
 class AutoConfig(NetworkConfig):
-    """The candidates' fields (tests/test_networks.py checks it covers both); a value left at this
-    default becomes the chosen network's own default (e.g. the CNN's hidden=[512], activation=relu)."""
+    """The candidates' fields (tests/test_networks.py checks it covers both); one left unset (None)
+    takes the chosen network's own default (e.g. the CNN's hidden=[512], activation=relu)."""
 
     name: str = "auto"
-    encoder: str = "nature"  # images: as network=cnn's
-    downsample: int = positive(1, high=1024)  # images: as network=cnn's
+    hidden: Optional[list[int]] = positive(None, high=65536, example=[64, 64])  # as the chosen network's; None: its default
+    activation: Optional[str] = None  # as the chosen network's; None: its default
+    encoder: Optional[str] = None  # images: as network=cnn's; None: its default
+    downsample: Optional[int] = positive(None, high=1024, example=2)  # images: as network=cnn's; None: its default
 
 
 @NETWORKS.register("auto", config=AutoConfig)

@@ -75,23 +75,17 @@ def describe_observations(obs_shape) -> str:
 
 def resolve_network(cfg, obs_shape):
     """`cfg` itself for a concrete network kind; for one that chooses (network=auto) the config of the
-    network it picks for `obs_shape`: that network's schema defaults, with each value of `cfg` the user
-    changed from the chooser's own defaults (network.hidden=[256], ...) that the chosen schema has."""
+    network it picks for `obs_shape`: that network's schema defaults, with each value `cfg` sets (the
+    chooser's fields are None unless given: network.hidden=[256], ...) that the chosen schema has."""
     entry = NETWORKS[cfg.name]
     chosen = entry.target.choose(tuple(obs_shape))
     if chosen is None:
         return cfg
-    target = NETWORKS[chosen]
-    resolved = OmegaConf.structured(target.config)
-    defaults = OmegaConf.structured(entry.config)
+    resolved = OmegaConf.structured(NETWORKS[chosen].config)
     given = cfg if isinstance(cfg, DictConfig) else OmegaConf.structured(cfg)
     for key in resolved:
-        if key == "name" or key not in given or key not in defaults:
-            continue
-        value = OmegaConf.to_container(given[key]) if OmegaConf.is_config(given[key]) else given[key]
-        default = OmegaConf.to_container(defaults[key]) if OmegaConf.is_config(defaults[key]) else defaults[key]
-        if value != default:
-            resolved[key] = value
+        if key != "name" and key in given and given[key] is not None:
+            resolved[key] = OmegaConf.to_container(given[key]) if OmegaConf.is_config(given[key]) else given[key]
     return resolved
 
 

@@ -32,6 +32,8 @@ def main(argv: Optional[list[str]] = None) -> None:
         print(f"unified-report: missing or partial run: {line}", file=sys.stderr)
     for line in report.notes:
         print(f"unified-report: note: {line}", file=sys.stderr)
+    for line in report.failed_trials:
+        print(f"unified-report: failed trial: {line}", file=sys.stderr)
     print(f"report: {report.files['report.html']} ({len(report.runs)} runs)")
 
 

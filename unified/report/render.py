@@ -6,7 +6,7 @@ from __future__ import annotations
 import base64
 import csv
 import html
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from typing import Optional
@@ -16,6 +16,7 @@ import numpy as np
 from unified.errors import UserError
 from unified.report.plots import algo_colors, plot_aggregates, plot_curves, plot_profile
 from unified.report.runs import Run, group_runs, load_runs, pooled_differences
+from unified.report.trials import failed_trials
 from unified.report.statistics import AGGREGATES, TABLE_COLUMNS, Aggregates, aggregates, normalise, run_score, table_rows
 
 CSV_NAMES = {"max_reward": "max_reward", "steps_to_max": "steps_to_max_k", "time_to_max": "time_to_max_s", "mean_step_ms": "mean_step_ms"}
@@ -159,13 +160,20 @@ class Report:
     problems: list[str]
     notes: list[str]
     aggregates: Aggregates
+    failed_trials: list[str] = field(default_factory=list)  # sweep trials that did not finish (their sweep.csv rows)
 
 
 def build_report(dirs: list[Path], out: Path, rerun: bool = False, score: str = "max", reps: int = 2000, seed: int = 0) -> Report:
     """Reads the runs under `dirs` and writes the report into `out` (a new or empty folder)."""
     if reps < 1:
         raise UserError(f"--reps {reps}: the bootstrap needs at least 1 replication (2000 is usual)")
-    runs = load_runs([Path(d) for d in dirs])
+    try:
+        runs = load_runs([Path(d) for d in dirs])
+    except UserError as err:
+        failed = failed_trials([Path(d) for d in dirs]) if str(err).startswith("no run folders") else []
+        if failed:  # a sweep whose every trial failed before it ran
+            raise UserError(f"{err}; the sweeps there have {len(failed)} failed trials, e.g. {failed[0]}") from None
+        raise
     out = Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise UserError(f"report folder {out} already exists and is not empty; pass --out NEW_FOLDER or remove it")
@@ -203,9 +211,10 @@ def build_report(dirs: list[Path], out: Path, rerun: bool = False, score: str = 
         write_rerun(runs, files["report.rrd"])
     problems = problem_lines(runs)
     sections = _sections(runs, dirs, rows, table, agg, problems, notes, score, reps, seed)
+    sections["failed_trials"] = failed = failed_trials([Path(d) for d in dirs])
     files["report.md"].write_text(_markdown(sections, files))
     files["report.html"].write_text(_html(sections, files))
-    return Report(out=out, runs=runs, files=files, problems=problems, notes=notes, aggregates=agg)
+    return Report(out=out, runs=runs, files=files, problems=problems, notes=notes, aggregates=agg, failed_trials=failed)
 
 
 def _all_runs_table(runs: list[Run]) -> str:
@@ -247,6 +256,9 @@ def _markdown(s: dict, files: dict) -> str:
     parts += ["## Missing or partial runs", ""]
     parts += [f"- {p}" for p in s["problems"]] or ["None."]
     parts += [""]
+    if s.get("failed_trials"):
+        parts += ["## Failed sweep trials", "", "From each sweep's sweep.csv; a trial refused before it ran has no run folder.", ""]
+        parts += [f"- {t}" for t in s["failed_trials"]] + [""]
     if s["notes"]:
         parts += ["## Notes", ""] + [f"- {n}" for n in s["notes"]] + [""]
     if s["all_runs"]:
@@ -289,6 +301,9 @@ def _html(s: dict, files: dict) -> str:
         parts += ["<ul>"] + [f"<li class='problem'>{esc(p)}</li>" for p in s["problems"]] + ["</ul>"]
     else:
         parts += ["<p>None.</p>"]
+    if s.get("failed_trials"):
+        parts += ["<h2>Failed sweep trials</h2>", "<p>From each sweep's sweep.csv; a trial refused before it ran has no run folder.</p>",
+                  "<ul>"] + [f"<li class='problem'>{esc(t)}</li>" for t in s["failed_trials"]] + ["</ul>"]
     if s["notes"]:
         parts += ["<h2>Notes</h2><ul>"] + [f"<li>{esc(n)}</li>" for n in s["notes"]] + ["</ul>"]
     if s["all_runs"]:

@@ -1,0 +1,166 @@
+"""The schemas' cached description (unified.schema_cache): the same dataclasses as the registries', the same
+composed configs and error lines, never a stale or tampered description; and the commands that only compose
+(`--help`, `--cfg job`, config mistakes) answer without importing torch."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import subprocess
+import sys
+import typing
+from enum import Enum
+
+import pytest
+from omegaconf import OmegaConf
+
+from unified import schema_cache, schemas
+from unified.config import RANGE
+from unified.errors import UserError
+from unified.validation import validate
+
+
+@pytest.fixture(scope="module")
+def registry():
+    return schemas.registry_schemas()
+
+
+@pytest.fixture(scope="module")
+def rebuilt(registry):
+    return schema_cache.rebuild(json.loads(json.dumps(schema_cache.describe(registry))))
+
+
+def _hint(hint):
+    """A type hint as comparable data: an enum by its name and members."""
+    if isinstance(hint, type) and issubclass(hint, Enum):
+        return ("enum", hint.__name__, [(m.name, m.value) for m in hint])
+    args = typing.get_args(hint)
+    return (typing.get_origin(hint), tuple(_hint(a) for a in args)) if args else hint
+
+
+def _default(f: dataclasses.Field):
+    if f.default_factory is not dataclasses.MISSING:
+        return ("factory", f.default_factory())
+    return ("value", f.default.name if isinstance(f.default, Enum) else f.default)
+
+
+def test_every_registered_schema_is_rebuilt_field_for_field(registry, rebuilt):
+    assert {g: sorted(o) for g, o in rebuilt.items()} == {g: sorted(o) for g, o in registry.items()}
+    for group, options in registry.items():
+        for name, cls in options.items():
+            copy = rebuilt[group][name]
+            assert copy.__name__ == cls.__name__
+            hints, copy_hints = typing.get_type_hints(cls), typing.get_type_hints(copy)
+            fields, copy_fields = dataclasses.fields(cls), dataclasses.fields(copy)
+            assert [f.name for f in copy_fields] == [f.name for f in fields]
+            for f, c in zip(fields, copy_fields):
+                assert _hint(copy_hints[c.name]) == _hint(hints[f.name]), (group, name, f.name)
+                assert _default(c) == _default(f), (group, name, f.name)
+                assert c.metadata.get(RANGE) == f.metadata.get(RANGE), (group, name, f.name)
+
+
+def _compose(overrides, options):
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    schemas.store_schemas(options)
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=schemas.CONF_DIR, version_base="1.3"):
+        return compose("config", overrides=overrides)
+
+
+OVERRIDES = [[f"{group}={name}"] for group in ("env", "algo", "network") for name in sorted(schemas.registry_schemas()[group])] + [
+    ["experiment=thesis_catch_reinforce_lstm_tuned"], ["experiment=halfcheetah_sac"], ["env=gym", "env.id=Pendulum-v1", "algo=td3"]]
+
+
+@pytest.mark.parametrize("overrides", OVERRIDES, ids=" ".join)
+def test_a_config_composes_the_same_from_the_description(overrides, registry, rebuilt):
+    try:
+        assert OmegaConf.to_yaml(_compose(overrides, rebuilt)) == OmegaConf.to_yaml(_compose(overrides, registry))
+    finally:
+        schemas.store_schemas(registry)
+
+
+@pytest.mark.parametrize("bad", [["algo.lr=-1"], ["algo=dqn", "algo.eps_start=2"], ["env.num_envs=0"], ["network.hidden=[64,-1]"]])
+def test_a_bad_value_gets_the_same_line_from_the_description(bad, registry, rebuilt, monkeypatch):
+    lines = []
+    for options in (registry, rebuilt):
+        monkeypatch.setattr(schemas, "_schemas", dict(options))
+        with pytest.raises(UserError) as err:
+            validate(_compose(bad, options))
+        lines.append(str(err.value))
+    schemas.store_schemas(registry)
+    assert lines[0] == lines[1]
+
+
+def test_the_cache_key_follows_the_source(tmp_path, monkeypatch):
+    package = tmp_path / "unified"
+    shutil.copytree(schema_cache.PACKAGE, package, ignore=shutil.ignore_patterns("__pycache__", "conf"))
+    monkeypatch.setattr(schema_cache, "PACKAGE", package)
+    key = schema_cache.source_key()
+    assert schema_cache.source_key() == key
+    algo = package / "algorithms" / "ppo.py"
+    algo.write_text(algo.read_text() + "\n# an edit\n")
+    assert schema_cache.source_key() != key  # an edited component: a new description is written, the old one never read
+    (package / "algorithms" / "new_algo.py").write_text("")
+    assert len({key, schema_cache.source_key()}) == 2
+
+
+def test_a_tampered_or_foreign_cache_file_is_never_used(tmp_path, monkeypatch, registry):
+    monkeypatch.setenv("UNIFIED_CACHE_DIR", str(tmp_path))
+    key = schema_cache.source_key()
+    schema_cache.save(key, registry)
+    path = schema_cache.cache_path(key)
+    assert schema_cache.load(key) is not None
+    data = json.loads(path.read_text())
+    for tampered in ({**data, "key": "another"}, {"key": key, "schemas": {"algo": {"ppo": {"class": "X", "fields": [
+            {"name": "lr", "type": {"callable": "os.system"}, "default": {"value": 1}, "range": None}]}}}}, "not json"):
+        path.write_text(tampered if isinstance(tampered, str) else json.dumps(tampered))
+        assert schema_cache.load(key) is None
+    path.write_bytes(b"\xff\xfe")
+    assert schema_cache.load(key) is None
+
+
+def test_a_schema_the_description_cannot_hold_is_not_cached(tmp_path, monkeypatch):
+    monkeypatch.setenv("UNIFIED_CACHE_DIR", str(tmp_path))
+
+    @dataclasses.dataclass
+    class Odd:
+        pair: tuple[int, str] = (1, "a")
+
+    schema_cache.save("k", {"algo": {"odd": Odd}})
+    assert not list(tmp_path.iterdir())
+
+
+PROBE = """
+import sys
+from unified import cli
+sys.argv = ["unified-run", *sys.argv[1:]]
+try:
+    cli.main()
+except SystemExit:
+    pass
+print("HEAVY:", ",".join(m for m in ("torch", "torchrl", "tensordict") if m in sys.modules), file=sys.stderr)
+"""
+
+
+def _probe(*args, cwd, env):
+    result = subprocess.run([sys.executable, "-c", PROBE, *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=300)
+    heavy = result.stderr.rsplit("HEAVY:", 1)[1].strip()
+    return result, heavy
+
+
+def test_help_cfg_and_config_mistakes_answer_without_torch(tmp_path):
+    env = {**os.environ, "UNIFIED_CACHE_DIR": str(tmp_path / "cache")}
+    first, heavy = _probe("--help", cwd=tmp_path, env=env)  # the first call after an install or an edit writes the cache
+    assert "algo: a2c" in first.stdout and heavy and list((tmp_path / "cache").glob("schemas-*.json"))
+    cases = [(["--help"], "== Config =="), (["env=catch", "algo=dqn", "--help"], "name: catch"), (["algo=dqn", "--cfg", "job"], "target_network"),
+             (["algo=ppoo"], "unknown algo=ppoo; options: a2c"), (["train.frames=-1"], "train.frames=-1 must be positive"),
+             (["algo.lr=abc"], "algo.lr=abc"), (["algo=dqn", "algo.exploration=nope"], "exploration"), (["nokey=1"], "nokey")]
+    for args, expected in cases:
+        result, heavy = _probe(*args, cwd=tmp_path, env=env)
+        assert expected in result.stdout + result.stderr, (args, result.stderr)
+        assert heavy == "", (args, heavy)
+    assert not list(tmp_path.glob("outputs"))  # nothing ran
