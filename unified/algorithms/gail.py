@@ -35,7 +35,7 @@ from unified.algorithms.imitation import (BCLossKind, DemonstrationSampler, bc_s
                                           require_demonstrations)
 from unified.algorithms.ppo import PPO, PPOConfig
 from unified.config import at_least, positive
-from unified.networks.base import activation_class
+from unified.networks.base import activation_class, resolve_network
 from unified.specs import is_discrete, num_actions
 
 
@@ -81,6 +81,7 @@ class GAIL(PPO):
         self.sampler = DemonstrationSampler(*self.demonstrations.pairs(device), action_spec, device)
         self.discrete = is_discrete(action_spec)
         self.n_actions = num_actions(action_spec)
+        network_cfg = resolve_network(network_cfg, observation_shape)  # network=auto: the network it picks
         hidden = list(cfg.disc_hidden) if cfg.disc_hidden else list(network_cfg.hidden)
         self.discriminator = Discriminator(math.prod(observation_shape), self.n_actions, hidden,
                                            activation_class(network_cfg.activation)).to(device)

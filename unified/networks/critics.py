@@ -19,7 +19,7 @@ from torchrl.data import TensorSpec
 from torchrl.modules import MLP, TanhModule, ValueOperator
 
 from unified.errors import UserError
-from unified.networks.base import NetworkConfig, activation_class
+from unified.networks.base import NetworkConfig, activation_class, resolve_network
 
 FINAL_INIT = 3e-3  # output-layer weights and biases start in U(-FINAL_INIT, FINAL_INIT)
 
@@ -64,6 +64,7 @@ class QCritic(nn.Module):
 
 def make_qvalue(network_cfg: NetworkConfig, obs_shape, action_spec: TensorSpec, action_layer: int = 1) -> ValueOperator:
     """Q(s, a) as TorchRL's losses expect it: reads "observation" and "action", writes "state_action_value"."""
+    network_cfg = resolve_network(network_cfg, obs_shape)  # network=auto: the network it picks (its layers and activation)
     critic = QCritic(_flat_size(obs_shape), int(action_spec.shape[-1]), list(network_cfg.hidden),
                      activation_class(network_cfg.activation), action_layer)
     return ValueOperator(critic, in_keys=["observation", "action"], out_keys=["state_action_value"])
@@ -71,6 +72,7 @@ def make_qvalue(network_cfg: NetworkConfig, obs_shape, action_spec: TensorSpec, 
 
 def make_deterministic_actor(network_cfg: NetworkConfig, obs_shape, action_spec: TensorSpec) -> TensorDictSequential:
     """a(s) = low + (high - low) * (tanh(f(s)) + 1) / 2: always inside the action spec's bounds."""
+    network_cfg = resolve_network(network_cfg, obs_shape)
     mlp = MLP(in_features=_flat_size(obs_shape), out_features=int(action_spec.shape[-1]), num_cells=list(network_cfg.hidden),
               activation_class=activation_class(network_cfg.activation))
     init_final_layer(mlp[-1])
