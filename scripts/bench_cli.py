@@ -1,6 +1,6 @@
-"""How fast `unified-run` answers when it runs nothing: `--help`, `--cfg job` and config mistakes, against
-`python -c "import torchrl"` timed in the same run (what any command paid before composition stopped
-importing torch).
+"""How fast `unified-run` starts: `--help`, `--cfg job` and config mistakes (which run nothing) against
+`python -c "import torchrl"` (what any command paid before composition stopped importing torch), and a
+whole 512-frame CartPole run against `python -c "import torch"`, each baseline timed in the same run.
 
 Each command is a fresh process (the installed `unified-run` beside this interpreter), timed wall-clock;
 the commands are interleaved, --repeats rounds, and each row is the median of its rounds and its ratio to
@@ -22,15 +22,18 @@ import time
 from pathlib import Path
 
 UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")
-BASELINE = ("python -c 'import torchrl'", [sys.executable, "-c", "import torchrl"])
+TORCHRL, TORCH = "python -c 'import torchrl'", "python -c 'import torch'"
+BASELINES = {TORCHRL: [sys.executable, "-c", "import torchrl"], TORCH: [sys.executable, "-c", "import torch"]}
+RUN_512 = ["env=cartpole", "train.frames=512", "eval.every=0", "progress=none"]
+# (row, command, baseline, target ratio): the answers below 0.3x of `import torchrl`, a short run below 3x `import torch`
 COMMANDS = [
-    ("unified-run --help", [UNIFIED_RUN, "--help"]),
-    ("unified-run algo=ppoo", [UNIFIED_RUN, "algo=ppoo"]),
-    ("unified-run train.frames=-1", [UNIFIED_RUN, "train.frames=-1"]),
-    ("unified-run algo.lr=abc", [UNIFIED_RUN, "algo.lr=abc"]),
-    ("unified-run algo=dqn --cfg job", [UNIFIED_RUN, "algo=dqn", "--cfg", "job"]),
+    ("unified-run --help", [UNIFIED_RUN, "--help"], TORCHRL, 0.3),
+    ("unified-run algo=ppoo", [UNIFIED_RUN, "algo=ppoo"], TORCHRL, 0.3),
+    ("unified-run train.frames=-1", [UNIFIED_RUN, "train.frames=-1"], TORCHRL, 0.3),
+    ("unified-run algo.lr=abc", [UNIFIED_RUN, "algo.lr=abc"], TORCHRL, 0.3),
+    ("unified-run algo=dqn --cfg job", [UNIFIED_RUN, "algo=dqn", "--cfg", "job"], TORCHRL, 0.3),
+    ("unified-run " + " ".join(RUN_512), [UNIFIED_RUN, *RUN_512], TORCH, 3.0),
 ]
-TARGET = 0.3  # issue 15: each answer below 0.3x of `import torchrl`
 
 
 def timed(argv: list[str], cwd: Path) -> float:
@@ -46,24 +49,27 @@ def main() -> None:
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error("--repeats must be at least 1")
-    with tempfile.TemporaryDirectory() as folder:  # a config mistake writes nothing; a folder of its own all the same
+    with tempfile.TemporaryDirectory() as folder:  # the run's folders go there
         cwd = Path(folder)
         timed([UNIFIED_RUN, "--help"], cwd)  # writes the schemas' cache for this source version
-        times: dict[str, list[float]] = {name: [] for name, _ in [BASELINE, *COMMANDS]}
+        times: dict[str, list[float]] = {name: [] for name in [*BASELINES, *(row for row, *_ in COMMANDS)]}
         for _ in range(args.repeats):
-            for name, argv in [BASELINE, *COMMANDS]:
+            for name, argv in [*BASELINES.items(), *((row, argv) for row, argv, *_ in COMMANDS)]:
                 times[name].append(timed(argv, cwd))
-    base = statistics.median(times[BASELINE[0]])
-    rows = [(name, statistics.median(times[name])) for name, _ in [BASELINE, *COMMANDS]]
+    medians = {name: statistics.median(values) for name, values in times.items()}
     if args.markdown:
-        print(f"| command | median s ({args.repeats} rounds) | vs `import torchrl` | target |")
+        print(f"| command | median s ({args.repeats} rounds) | ratio | target |")
         print("|---|---|---|---|")
-        for name, median in rows:
-            target = "baseline" if name == BASELINE[0] else ("met" if median / base < TARGET else "missed") + f" (< {TARGET}x)"
-            print(f"| `{name}` | {median:.2f} | {median / base:.2f}x | {target} |")
+        for name in BASELINES:
+            print(f"| `{name}` | {medians[name]:.2f} | 1.00x | baseline |")
+        for row, _, base, target in COMMANDS:
+            ratio = medians[row] / medians[base]
+            print(f"| `{row}` | {medians[row]:.2f} | {ratio:.2f}x `{base.split()[-1][:-1]}` | {'met' if ratio < target else 'missed'} (< {target}x) |")
     else:
-        for name, median in rows:
-            print(f"{name:36s} {median:6.2f} s  {median / base:5.2f}x")
+        for name in BASELINES:
+            print(f"{name:60s} {medians[name]:6.2f} s")
+        for row, _, base, target in COMMANDS:
+            print(f"{row:60s} {medians[row]:6.2f} s  {medians[row] / medians[base]:5.2f}x of {base.split()[-1][:-1]} (target < {target}x)")
 
 
 if __name__ == "__main__":
