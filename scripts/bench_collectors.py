@@ -27,9 +27,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Optional
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # scripts/timing.py
+
+from timing import interleaved, ratio  # noqa: E402
 
 # name: (what it is, the overrides of its config); env.num_envs must be a multiple of every K measured
 CASES = {
@@ -42,22 +45,6 @@ CASES = {
     "halfcheetah_sac": ("gymnasium HalfCheetah-v5 (MuJoCo), SAC preset as it trains: 4 envs x 1 step",
                         ["experiment=halfcheetah_sac", "algo.learning_starts=0"]),
 }
-
-
-def interleaved(slice_of: Callable, members: list, repeats: int) -> list[list[float]]:
-    """`slice_of(member)` for each member, `repeats` rounds, the order reversed every other round; the
-    slices of each member, round by round."""
-    slices = [[0.0] * repeats for _ in members]
-    for round_ in range(repeats):
-        order = range(len(members)) if round_ % 2 == 0 else reversed(range(len(members)))
-        for i in order:
-            slices[i][round_] = slice_of(members[i])
-    return slices
-
-
-def ratio(slices: list[float], base: list[float]) -> float:
-    """The median over rounds of slice / the baseline's slice of the same round."""
-    return statistics.median(a / b for a, b in zip(slices, base))
 
 
 def bench_case(overrides: list[str], workers: list[int], repeats: int, frames: int, threads: int) -> tuple[dict, int, int]:

@@ -59,9 +59,11 @@ from typing import Callable, Optional
 from unittest import mock
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # scripts/timing.py
 
 import torch  # noqa: E402
 from torchrl.objectives import DDPGLoss, SACLoss, TD3Loss  # noqa: E402
+from timing import interleaved, ratio  # noqa: E402
 
 REFERENCE = {"ddpg": DDPGLoss, "sac": SACLoss, "td3": TD3Loss}  # the TorchRL loss each of ours rewrites
 
@@ -311,23 +313,6 @@ def print_soft_update_table(preset: str, soft: tuple[float, float, float, int], 
     print(f"\n### {preset}: the soft target update alone, ms per step(), median of {repeats} slices of {calls} steps\n")
     print("| parameter pairs | fast=true: ForeachSoftUpdate (ms) | fast=false: SoftUpdate (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
           f"| {pairs} | {a:.3f} | {b:.3f} | {r:.2f}x |", flush=True)
-
-
-def interleaved(slice_of: Callable, members: list, repeats: int) -> list[list[float]]:
-    """`slice_of(member)` for each member, `repeats` rounds, the order reversed every other round (a
-    drift of the machine's load then biases no member); the slices of each member, round by round."""
-    slices = [[0.0] * repeats for _ in members]
-    for round_ in range(repeats):
-        order = range(len(members)) if round_ % 2 == 0 else reversed(range(len(members)))
-        for i in order:
-            slices[i][round_] = slice_of(members[i])
-    return slices
-
-
-def ratio(slices: list[float], base: list[float]) -> float:
-    """The median over rounds of slice / the baseline's slice of the same round: steadier than a
-    ratio of medians when other work on the machine comes and goes."""
-    return statistics.median(a / b for a, b in zip(slices, base))
 
 
 def interleaved_medians(calls_of: list, repeats: int, calls: int) -> tuple[list[float], list[list[float]]]:

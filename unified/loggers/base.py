@@ -10,6 +10,7 @@ imports its engine (tensorboard, wandb, mlflow, rerun) only when the logger open
 
 from __future__ import annotations
 
+import abc
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,6 +84,23 @@ def check_engines(logger_cfg) -> None:
 
 # Checkpoints written before loggers were named kept their positions as a list: CSV's, then Rerun's.
 _UNNAMED_ORDER = ("csv", "rerun")
+
+
+class MetricsAtStep(Logger, abc.ABC):
+    """A logger whose engine takes a dict of named metrics at a step (frames): W&B and MLflow."""
+
+    @abc.abstractmethod
+    def _log(self, metrics: dict[str, float], step: int) -> None:
+        """Writes `metrics` at `step` (frames)."""
+
+    def log_window(self, stream: str, window: Window) -> None:
+        metrics = {REWARD[stream]: window.reward}
+        if window.episode_return is not None:
+            metrics[EPISODE_RETURN[stream]] = window.episode_return
+        self._log(metrics, window.frames)
+
+    def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
+        self._log({scalar_name(key): float(value) for key, value in scalars.items()}, frames)
 
 
 class Loggers(Logger):

@@ -19,8 +19,7 @@ from typing import Optional
 from torchrl.record.loggers.mlflow import MLFlowLogger as TorchRLMLFlowLogger
 
 from unified.config import LoggerConfig, MLflowConfig
-from unified.loggers.base import EPISODE_RETURN, LOGGERS, REWARD, Logger, Video, scalar_name
-from unified.metrics import Window
+from unified.loggers.base import LOGGERS, MetricsAtStep, Video
 
 FOLDER = "mlruns"
 
@@ -45,7 +44,7 @@ class _ResumingMLFlowLogger(TorchRLMLFlowLogger):
 
 
 @LOGGERS.register("mlflow", MLflowConfig)
-class MLflowLogger(Logger):
+class MLflowLogger(MetricsAtStep):
     @staticmethod
     def wanted(logger_cfg: LoggerConfig) -> bool:
         return bool(logger_cfg.mlflow.enabled)
@@ -72,15 +71,6 @@ class MLflowLogger(Logger):
     def _log(self, metrics: dict, step: int) -> None:
         self._run().log_metrics(metrics, step=step)
         self.step = max(self.step, step)
-
-    def log_window(self, stream: str, window: Window) -> None:
-        metrics = {REWARD[stream]: window.reward}
-        if window.episode_return is not None:
-            metrics[EPISODE_RETURN[stream]] = window.episode_return
-        self._log(metrics, window.frames)
-
-    def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
-        self._log({scalar_name(key): float(value) for key, value in scalars.items()}, frames)
 
     def log_video(self, frames: int, seconds: float, video: Video) -> None:
         import mlflow

@@ -16,12 +16,11 @@ import shutil
 from pathlib import Path
 
 from unified.config import LoggerConfig, WandbConfig
-from unified.loggers.base import EPISODE_RETURN, LOGGERS, REWARD, Logger, Video, scalar_name
-from unified.metrics import Window
+from unified.loggers.base import LOGGERS, MetricsAtStep, Video
 
 
 @LOGGERS.register("wandb", WandbConfig)
-class WandbLogger(Logger):
+class WandbLogger(MetricsAtStep):
     @staticmethod
     def wanted(logger_cfg: LoggerConfig) -> bool:
         return bool(logger_cfg.wandb.enabled)
@@ -53,15 +52,6 @@ class WandbLogger(Logger):
         # W&B's own step is the frame count: the x-axis, and what lets an online resume drop repeated steps
         self._run().log_metrics(metrics, step=step, override_global_step=True)
         self.step = max(self.step, step)
-
-    def log_window(self, stream: str, window: Window) -> None:
-        metrics = {REWARD[stream]: window.reward}
-        if window.episode_return is not None:
-            metrics[EPISODE_RETURN[stream]] = window.episode_return
-        self._log(metrics, window.frames)
-
-    def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
-        self._log({scalar_name(key): float(value) for key, value in scalars.items()}, frames)
 
     def log_video(self, frames: int, seconds: float, video: Video) -> None:
         import wandb
