@@ -13,5 +13,5 @@ def test_bench_cli_prints_every_row_with_its_ratio():
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
     rows = [line for line in result.stdout.splitlines() if line.startswith("| `")]
-    assert len(rows) == 8 and sum("baseline" in r for r in rows) == 2
+    assert len(rows) == 9 and sum("baseline" in r for r in rows) == 2
     assert all(("met" in r or "missed" in r) for r in rows if "baseline" not in r)

@@ -39,6 +39,10 @@ def _task(cfg: DictConfig):
     run_dir = Path(hydra_cfg.runtime.output_dir)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     overrides = list(hydra_cfg.overrides.task)
+    if cfg.fast:  # a shortcut over a library internal, applied here by the entry point (unified/tensordict_shortcuts.py)
+        from unified.tensordict_shortcuts import return_tensors_at_once
+
+        return_tensors_at_once()
     try:
         if multirun:  # a sweep's trial (unified.sweeps): its seeds, its row in sweep.csv, its objective
             trial = sweeps.run_trial(cfg, run_dir, overrides, sweep_dir=Path(str(hydra_cfg.sweep.dir)), job=hydra_cfg.job.num,
