@@ -139,6 +139,7 @@ def test_config_composes_with_thesis_frame_stack():
     assert env.reset()["observation"].shape == (2, 3, 80, 80)
 
 
+@pytest.mark.cuda
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
 def test_runs_on_cuda():
     env = CatchEnv(8, device="cuda")

@@ -185,6 +185,7 @@ def test_config_composes_and_stacks_three_frames():
     assert env.reset()["observation"].shape == (2, 3, 84, 84)
 
 
+@pytest.mark.cuda
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
 def test_runs_on_cuda():
     env = DrivingEnv(4, device="cuda")
