@@ -97,6 +97,27 @@ def run_main(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(["unified-run", *args], code, out.getvalue(), err.getvalue())
 
 
+# `unified-run ARGS` in a fresh interpreter that then names which of the modules given first it imported
+_IMPORTS_PROBE = """
+import sys
+from unified import cli
+watched, sys.argv = sys.argv[1].split(","), ["unified-run", *sys.argv[2:]]
+try:
+    cli.main()
+except SystemExit:
+    pass
+print("IMPORTED:", ",".join(m for m in watched if m in sys.modules), file=sys.stderr)
+"""
+
+
+def run_cli_imports(*args: str, cwd: Path, watched: tuple[str, ...], env: dict | None = None) -> tuple[subprocess.CompletedProcess, set[str]]:
+    """`unified-run ARGS` as a new process would run it, and which of the `watched` modules it imported."""
+    result = subprocess.run([sys.executable, "-c", _IMPORTS_PROBE, ",".join(watched), *args], cwd=cwd, capture_output=True,
+                            text=True, timeout=300, env=env)
+    imported = result.stderr.rsplit("IMPORTED:", 1)[1].strip() if "IMPORTED:" in result.stderr else "?"
+    return result, set(filter(None, imported.split(",")))
+
+
 def step_envs(env, *actions: int):
     """One step of every env of a native batched env with these actions: (reward, terminated,
     truncated, observation) of the step, each without the trailing singleton dim."""

@@ -8,14 +8,13 @@ import dataclasses
 import json
 import os
 import shutil
-import subprocess
-import sys
 import typing
 from enum import Enum
 
 import pytest
 from omegaconf import OmegaConf
 
+from conftest import run_cli_imports
 from unified import schema_cache, schemas
 from unified.config import RANGE
 from unified.errors import UserError
@@ -134,33 +133,18 @@ def test_a_schema_the_description_cannot_hold_is_not_cached(tmp_path, monkeypatc
     assert not list(tmp_path.iterdir())
 
 
-PROBE = """
-import sys
-from unified import cli
-sys.argv = ["unified-run", *sys.argv[1:]]
-try:
-    cli.main()
-except SystemExit:
-    pass
-print("HEAVY:", ",".join(m for m in ("torch", "torchrl", "tensordict") if m in sys.modules), file=sys.stderr)
-"""
-
-
-def _probe(*args, cwd, env):
-    result = subprocess.run([sys.executable, "-c", PROBE, *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=300)
-    heavy = result.stderr.rsplit("HEAVY:", 1)[1].strip()
-    return result, heavy
+HEAVY = ("torch", "torchrl", "tensordict")
 
 
 def test_help_cfg_and_config_mistakes_answer_without_torch(tmp_path):
     env = {**os.environ, "UNIFIED_CACHE_DIR": str(tmp_path / "cache")}
-    first, heavy = _probe("--help", cwd=tmp_path, env=env)  # the first call after an install or an edit writes the cache
+    first, heavy = run_cli_imports("--help", cwd=tmp_path, watched=HEAVY, env=env)  # the first call after an install or an edit writes the cache
     assert "algo: a2c" in first.stdout and heavy and list((tmp_path / "cache").glob("schemas-*.json"))
     cases = [(["--help"], "== Config =="), (["env=catch", "algo=dqn", "--help"], "name: catch"), (["algo=dqn", "--cfg", "job"], "target_network"),
              (["algo=ppoo"], "unknown algo=ppoo; options: a2c"), (["train.frames=-1"], "train.frames=-1 must be positive"),
              (["algo.lr=abc"], "algo.lr=abc"), (["algo=dqn", "algo.exploration=nope"], "exploration"), (["nokey=1"], "nokey")]
     for args, expected in cases:
-        result, heavy = _probe(*args, cwd=tmp_path, env=env)
+        result, heavy = run_cli_imports(*args, cwd=tmp_path, watched=HEAVY, env=env)
         assert expected in result.stdout + result.stderr, (args, result.stderr)
-        assert heavy == "", (args, heavy)
+        assert not heavy, (args, heavy)
     assert not list(tmp_path.glob("outputs"))  # nothing ran

@@ -3,14 +3,11 @@ through `unified-run` with fast=true then never imports pandas (fast=false: tens
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import pytest
 import torch
 from tensordict import TensorDict
 
+from conftest import run_cli_imports
 from unified import tensordict_shortcuts
 
 
@@ -33,22 +30,9 @@ def test_from_any_gives_what_tensordicts_own_gives(shortcut):
     assert set(with_shortcut.keys(True, True)) == set(stock.keys(True, True))
 
 
-PROBE = """
-import sys
-from unified import cli
-sys.argv = ["unified-run", *sys.argv[1:]]
-try:
-    cli.main()
-except SystemExit:
-    pass
-print("PANDAS:", "pandas" in sys.modules, file=sys.stderr)
-"""
-
-
 @pytest.mark.parametrize("fast", ["true", "false"])
 def test_a_run_imports_pandas_only_on_tensordicts_own_path(tmp_path, fast):
     args = ["env=cartpole", "env.num_envs=2", "algo.steps_per_batch=16", "train.frames=32", "eval.every=0", "progress=none", f"fast={fast}"]
-    result = subprocess.run([sys.executable, "-c", PROBE, *args], cwd=tmp_path, capture_output=True, text=True, timeout=300,
-                            env={**os.environ})
+    result, imported = run_cli_imports(*args, cwd=tmp_path, watched=("pandas",))
     assert "| cartpole | ppo |" in result.stdout, result.stderr
-    assert result.stderr.rsplit("PANDAS:", 1)[1].strip() == ("False" if fast == "true" else "True")
+    assert imported == (set() if fast == "true" else {"pandas"})
