@@ -14,7 +14,7 @@ from unified import checkpoint as ckpt
 from unified.errors import UserError
 from unified.experiment import Experiment
 from unified.progress import Progress
-from unified.schemas import RUN_GROUPS, checkpoint_run_folder, named_groups, with_registry_types
+from unified.schemas import RUN_GROUPS, checkpoint_run_folder, named_groups, override_key, with_registry_types
 from unified.validation import check_run_dir, stop_on_full_disk, validate
 
 IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
@@ -35,7 +35,7 @@ def checkpoint_run_config(cfg: DictConfig, overrides: Sequence[str]) -> tuple[Di
     source = checkpoint_run_folder(cfg.checkpoint.load)
     if source is None:  # a bare checkpoint folder: the command line's groups (checked against its meta)
         return cfg, [], ""
-    keys = [_override_key(o) for o in overrides]
+    keys = [override_key(o) for o in overrides]
     named = named_groups(overrides)
     if len(named) == len(RUN_GROUPS):
         return cfg, named, ""
@@ -66,7 +66,7 @@ def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> D
     if not (run_dir / "config.yaml").is_file():
         raise UserError(f"resume=true: {run_dir} holds no run (no config.yaml); pass hydra.run.dir=RUN_DIR of the run to continue")
     run_cfg = load_run_config(run_dir)
-    given = {_override_key(o) for o in overrides}
+    given = {override_key(o) for o in overrides}
     for key in sorted(given):
         if key.startswith("hydra.") or key.split(".", 1)[0] in FREE_ON_RESUME or key in BUDGET_KEYS:
             continue
@@ -79,10 +79,6 @@ def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> D
             OmegaConf.update(run_cfg, key, OmegaConf.select(cfg, key))
     run_cfg.resume = True
     return run_cfg
-
-
-def _override_key(override: str) -> str:
-    return override.split("=", 1)[0].lstrip("+~")
 
 
 def _config_at(cfg: DictConfig, key: str):

@@ -74,9 +74,14 @@ def checkpoint_run_folder(load) -> Optional[Path]:
     return source if (source / "config.yaml").is_file() else None
 
 
+def override_key(override: str) -> str:
+    """The key a command-line override sets: `+algo.lr=1` -> algo.lr, `env=catch` -> env."""
+    return str(override).split("=", 1)[0].lstrip("+~")
+
+
 def named_groups(overrides) -> list[str]:
     """The RUN_GROUPS a command line names (experiment=PRESET names all three)."""
-    keys = {str(o).split("=", 1)[0].lstrip("+~") for o in overrides}
+    keys = {override_key(o) for o in overrides}
     return [g for g in RUN_GROUPS if g in keys or "experiment" in keys]
 
 

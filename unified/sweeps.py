@@ -39,6 +39,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from unified.config import MAX_SEED
 from unified.errors import Interrupted, UserError
+from unified.schemas import override_key
 
 SWEEP_CSV = "sweep.csv"
 COLUMNS = ("job", "folder", "overrides", "status", "objective", "values", "seeds", "error", "updated")
@@ -212,7 +213,7 @@ def _run_seed(cfg: DictConfig, seed: int, run_dir: Path, overrides: list[str], t
 
     seeded = cfg.copy()
     seeded.seed = seed
-    seed_overrides = [o for o in overrides if _key(o) != "seed" and not _key(o).startswith(RESCORED)] + [f"seed={seed}"]
+    seed_overrides = [o for o in overrides if override_key(o) != "seed" and not override_key(o).startswith(RESCORED)] + [f"seed={seed}"]
     summary_path = run_dir / "summary.json"
     if summary_path.is_file():
         _check_same_run(seeded, run_dir)
@@ -269,10 +270,6 @@ def _plain(cfg: DictConfig) -> dict:
 
     walk(data, "")
     return flat
-
-
-def _key(override: str) -> str:
-    return override.split("=", 1)[0].lstrip("+~")
 
 
 def _relative(path: Path, top: Path) -> str:
