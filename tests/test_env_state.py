@@ -15,7 +15,7 @@ from torchrl.envs import Compose, InitTracker, TensorDictPrimer, TransformedEnv
 
 from conftest import compose_config
 from unified.envs import make_env
-from unified.envs.base import decode, encode, env_state, env_state_exact, load_env_state
+from unified.envs.base import decode, encode, env_state, env_state_exact, innermost_env, load_env_state
 
 CPU = torch.device("cpu")
 PIXELS = "needs headless EGL rendering"
@@ -188,7 +188,7 @@ def test_plain_data_roundtrip():
 def test_unsaveable_simulator_is_reported():
     """An attribute of unknown type in a gymnasium env: env_state says it is not exact, and why."""
     env = build(["env=gym"], 0)
-    env.base_env._env.envs[0].unwrapped.world = object()  # as a Box2D env keeps its b2World
+    innermost_env(env)._env.envs[0].unwrapped.world = object()  # as a Box2D env keeps its b2World
     state = roundtrip(env_state(env))
     exact, reason = env_state_exact(state)
     assert not exact and "world" in reason and "object" in reason

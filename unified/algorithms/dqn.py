@@ -19,7 +19,7 @@ from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
-from unified.algorithms.fast_losses import soft_update
+from unified.algorithms.fast_losses import FastDQNLoss, soft_update
 from unified.config import Choice, at_least, positive, unit_interval
 from unified.networks import build_network
 
@@ -73,7 +73,7 @@ class DQN(Algorithm):
         else:
             self.egreedy = None
             self.collect_policy = self.qnet  # greedy; dropout active in train mode explores
-        self.loss = DQNLoss(self.qnet, action_space=action_spec, delay_value=cfg.target_network,
+        self.loss = (FastDQNLoss if fast else DQNLoss)(self.qnet, action_space=action_spec, delay_value=cfg.target_network,
                             double_dqn=cfg.double_dqn and cfg.target_network, loss_function=cfg.loss_function)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
         self.target_updater = None

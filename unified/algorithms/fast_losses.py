@@ -4,8 +4,8 @@ Each is the TorchRL class itself (its parameters, targets, TD(0) settings and ch
 with its hot method written on plain tensors: the same losses, the same random draws in the same
 order and the same gradients; `fast=false` builds the TorchRL class instead
 (tests/test_algos_offpolicy.py compares the two, scripts/bench_updates.py times them):
-  - `FastDDPGLoss`, `FastTD3Loss`, `FastSACLoss`: forward (TD3: `actor_loss`, `value_loss`) on
-    `BoundCopies` of the loss's networks, with the TD helpers below;
+  - `FastDQNLoss`, `FastDDPGLoss`, `FastTD3Loss`, `FastSACLoss`: forward (TD3: `actor_loss`,
+    `value_loss`) on `BoundCopies` of the loss's networks, with the TD helpers below;
   - `ForeachSoftUpdate`: SoftUpdate's step as one fused lerp over all parameter pairs.
 """
 
@@ -16,7 +16,7 @@ from typing import ClassVar
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.objectives import DDPGLoss, LossModule, SACLoss, SoftUpdate, TD3Loss
+from torchrl.objectives import DDPGLoss, DQNLoss, LossModule, SACLoss, SoftUpdate, TD3Loss
 from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
@@ -82,6 +82,34 @@ class BoundCopies:
                 copies[name] = [bind(template, params[i]) for i in range(params.batch_size[0])] if params.batch_size else bind(template, params)
             self.__dict__["_copies"], self.__dict__["_bound_to"] = copies, key
         return self._copies
+
+
+class FastDQNLoss(BoundCopies, DQNLoss):
+    """DQNLoss with forward on plain tensors, for a categorical action (relies on its `*_network_params`, `double_dqn`, `value_estimator.gamma`, `loss_function`): TorchRL's swaps parameter sets and copies tensordicts per call.
+
+    It writes no "td_error" priorities into the sample (unified's replay buffers sample uniformly)."""
+
+    BINDINGS = {"q": ("q", "value_network_params", False), "target_q": ("q", "target_value_network_params", False)}
+
+    def __init__(self, value_network, **kwargs):
+        super().__init__(value_network, **kwargs)
+        self._keep_templates(q=value_network)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        nets = {name: actor.module[0].module for name, actor in self._bound().items()}  # QValueActor -> its Q-network
+        q = nets["q"](tensordict["observation"])
+        action = tensordict["action"]
+        predicted = q.gather(-1, action if action.ndim == q.ndim else action.unsqueeze(-1)).squeeze(-1)
+        nxt = tensordict["next"]
+        with torch.no_grad():  # TD(0) target, in DQNLoss's order of network calls (dropout draws alike)
+            next_observation = nxt["observation"]
+            if self.double_dqn:
+                next_action = nets["q"](next_observation).argmax(-1, keepdim=True)
+                next_value = nets["target_q"](next_observation).gather(-1, next_action)
+            else:
+                next_value = nets["target_q"](next_observation).max(-1, keepdim=True).values
+            target = td0_target(nxt, self.value_estimator.gamma, next_value).squeeze(-1)
+        return TensorDict({"loss": distance_loss(predicted, target, self.loss_function).mean()}, batch_size=[])
 
 
 class FastDDPGLoss(BoundCopies, DDPGLoss):

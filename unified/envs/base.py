@@ -400,9 +400,9 @@ def is_stateless(value) -> bool:
 # the model's element properties; meshes, textures and compiled sparsity never change
 MUJOCO_MODEL_PREFIXES = ("body_", "geom_", "site_", "cam_", "light_", "mat_", "jnt_", "dof_", "actuator_", "tendon_",
                          "eq_", "sensor_", "hfield_data", "qpos0", "qpos_spring")
-# MjData arrays left out: those of the current contacts, constraints and their islands (mj_forward
-# remakes them on loading, sized to match), and plugin_data (pointers)
-MUJOCO_DATA_UNSAVED = ("efc_", "iefc_", "efm_", "island_", "map_", "dof_island", "tree_island", "plugin_data")
+# MjData arrays left out: those of the current contacts, constraints and their islands (iacc, ifrc:
+# per island dof; mj_forward remakes them on loading, sized to match), and plugin_data (pointers)
+MUJOCO_DATA_UNSAVED = ("efc_", "iefc_", "efm_", "island_", "map_", "dof_island", "tree_island", "iacc", "ifrc", "plugin_data")
 
 
 def mujoco_state(model, data) -> dict:

@@ -28,9 +28,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from gymnasium.wrappers import AddRenderObservation
-from tensordict import TensorDictBase
-from torchrl.data import Bounded, TensorSpec
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
 from torchrl.envs import Compose, DoubleToFloat, EnvBase, GrayScale, GymWrapper, ObservationTransform, ToTensorImage, TransformedEnv
+from torchrl.envs.libs.gym import _gym_to_torchrl_spec_transform
 from torchrl.envs.transforms.transforms import _apply_to_composite
 from torchrl.envs.transforms.utils import _set_missing_tolerance
 
@@ -140,9 +141,78 @@ def _renders_at_size(env_id: str) -> bool:
     return isinstance(entry_point, str) and entry_point.startswith(SIZED_RENDERERS)
 
 
+class VectorGymEnv(EnvBase):
+    """A gymnasium sync vector env (SAME_STEP autoreset) with a Box observation and a Box or Discrete
+    action, as a TorchRL env whose step costs little more than the vector env's own. Written by hand:
+    TorchRL's GymWrapper reads every info key into a TensorDict and swaps autoreset observations
+    through VecGymEnvTransform on each step, several times the simulator's cost for a few copies.
+
+    Its data are GymWrapper's: "observation" (float64 observed as float32), "action" (an index for
+    Discrete), "reward", "done", "terminated", "truncated" (info keys are not read). A step that ends a
+    copy's episode returns that episode's last observation, and the vector env's first observation of
+    the next episode waits for the partial reset that follows (the collector's, in the same call)."""
+
+    def __init__(self, vec: gymnasium.vector.VectorEnv, device: torch.device):
+        super().__init__(device=device, batch_size=torch.Size([vec.num_envs]))
+        self._env = vec  # the name GymWrapper gives it: the state and scene handlers below read both
+        n = vec.num_envs
+        obs = _gym_to_torchrl_spec_transform(vec.single_observation_space, device=device, categorical_action_encoding=True)
+        if obs.dtype == torch.float64:
+            obs = obs.to(torch.float32)  # networks are float32
+        action = _gym_to_torchrl_spec_transform(vec.single_action_space, device=device, categorical_action_encoding=True)
+        self.observation_spec = Composite(observation=obs.expand(n, *obs.shape), shape=(n,), device=device)
+        self.action_spec = action.expand(n, *action.shape)
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=device)
+        flag = Categorical(2, shape=(n, 1), dtype=torch.bool, device=device)
+        self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(n,), device=device)
+        self._obs_dtype = obs.dtype
+        self._pending: Optional[np.ndarray] = None  # the step's observations, episodes begun inside it included
+
+    def _tensor(self, array: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
+        return torch.from_numpy(np.asarray(array)).to(device=self.device, dtype=dtype)  # the vector env hands out copies
+
+    def _out(self, values: dict) -> TensorDictBase:
+        return TensorDict._new_unsafe(values, batch_size=self.batch_size, device=self.device)  # the specs' shapes and dtypes
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action").cpu().numpy()
+        obs, reward, terminated, truncated, info = self._env.step(action)
+        done = terminated | truncated
+        if done.any():
+            self._pending = obs
+            obs = obs.copy()
+            final = info["final_obs"]
+            for i in np.flatnonzero(done):
+                obs[i] = final[i]
+        n = self.batch_size[0]
+        return self._out({"observation": self._tensor(obs, self._obs_dtype), "reward": self._tensor(reward, torch.float32).view(n, 1),
+                          "done": self._tensor(done, torch.bool).view(n, 1), "terminated": self._tensor(terminated, torch.bool).view(n, 1),
+                          "truncated": self._tensor(truncated, torch.bool).view(n, 1)})
+
+    def _reset(self, tensordict: Optional[TensorDictBase] = None, **kwargs) -> TensorDictBase:
+        partial = tensordict is not None and "_reset" in tensordict.keys() and self._pending is not None
+        obs, self._pending = (self._pending, None) if partial else (self._env.reset(**kwargs)[0], None)
+        zeros = torch.zeros(self.batch_size[0], 1, dtype=torch.bool, device=self.device)
+        return self._out({"observation": self._tensor(obs, self._obs_dtype), "done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()})
+
+    def _set_seed(self, seed: Optional[int]) -> None:
+        self._pending = None
+        self._env.reset(seed=seed)  # as GymWrapper: the vector env seeds its copies at a reset
+
+
+def lean_vector_env(vec: gymnasium.vector.VectorEnv) -> bool:
+    """Whether `VectorGymEnv` takes this vector env (else GymWrapper does)."""
+    spaces = gymnasium.spaces
+    return (isinstance(vec, gymnasium.vector.SyncVectorEnv) and vec.autoreset_mode == gymnasium.vector.AutoresetMode.SAME_STEP
+            and type(vec.single_observation_space) is spaces.Box and type(vec.single_action_space) in (spaces.Box, spaces.Discrete))
+
+
 def wrap_vector_env(vec: gymnasium.vector.VectorEnv, device: torch.device) -> EnvBase:
     """TorchRL's GymWrapper over a vector env, with a float32 "observation" (networks are float32;
-    MuJoCo envs such as HalfCheetah-v5 observe float64)."""
+    MuJoCo envs such as HalfCheetah-v5 observe float64). Box observations, Box or Discrete actions:
+    unified's lean `VectorGymEnv` instead, with the same data."""
+    if lean_vector_env(vec):
+        return VectorGymEnv(vec, device)
     env = GymWrapper(vec, categorical_action_encoding=True, device=device)  # a TransformedEnv already
     if env.observation_spec["observation"].dtype == torch.float64:
         env = TransformedEnv(env, DoubleToFloat(in_keys=["observation"]), auto_unwrap=True)
@@ -260,6 +330,7 @@ def _env_id(env: gymnasium.Env) -> str:
 
 
 register_state_handler(GymWrapper, _gym_wrapper_state, _load_gym_wrapper_state)
+register_state_handler(VectorGymEnv, _gym_wrapper_state, _load_gym_wrapper_state)
 
 
 def _gym_wrapper_scene(env: GymWrapper) -> Optional[SceneSpec]:
@@ -277,3 +348,4 @@ def _gym_wrapper_scene(env: GymWrapper) -> Optional[SceneSpec]:
 
 
 register_scene_handler(GymWrapper, _gym_wrapper_scene)
+register_scene_handler(VectorGymEnv, _gym_wrapper_scene)
