@@ -17,11 +17,11 @@ import torch
 from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 from torchrl.modules import LSTMModule
-from torchrl.objectives import DDPGLoss, SACLoss, SoftUpdate, TD3Loss
+from torchrl.objectives import DDPGLoss, DQNLoss, SACLoss, SoftUpdate, TD3Loss
 
 from conftest import TINY, compose_config, run_config
 from unified.algorithms import ALGORITHMS
-from unified.algorithms.fast_losses import FastDDPGLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
+from unified.algorithms.fast_losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
 from unified.envs import make_env
 from unified.envs.base import with_policy_transforms
 from unified.networks.fast import CategoricalSampler, FramePool, StepLSTMModule
@@ -48,6 +48,12 @@ CASES = {
     "FramePool+ForeachSoftUpdate(dqn)": ("dqn", [*CATCH, "algo.learning_starts=32", "algo.tau=0.05"],
                                          lambda a: has(a.qnet, FramePool) and type(a.target_updater) is ForeachSoftUpdate,
                                          lambda a: has(a.qnet, nn.AvgPool2d) and type(a.target_updater) is SoftUpdate),
+    "FastDQNLoss": ("dqn", [*CARTPOLE, "algo.learning_starts=16", "algo.batch_size=16", "algo.updates_per_batch=3",
+                            "algo.target_update_interval=2"],
+                    lambda a: type(a.loss) is FastDQNLoss, lambda a: type(a.loss) is DQNLoss),
+    "FastDQNLoss(double, dropout)": ("dqn", [*CARTPOLE, "algo.learning_starts=16", "algo.batch_size=16", "algo.updates_per_batch=3",
+                                             "algo.double_dqn=true", "algo.exploration=dropout", "algo.loss_function=smooth_l1", "algo.tau=0.1"],
+                                     lambda a: type(a.loss) is FastDQNLoss, lambda a: type(a.loss) is DQNLoss),
     "FastDDPGLoss+OU": ("ddpg", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastDDPGLoss and a.noise.fast,
                         lambda a: type(a.loss) is DDPGLoss and not a.noise.fast and type(a.target_updater) is SoftUpdate),
     "FastTD3Loss": ("td3", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastTD3Loss, lambda a: type(a.loss) is TD3Loss),
