@@ -290,6 +290,18 @@ def _print_help(overrides: list[str]) -> None:
           + f"\n\n== Config ==\n{OmegaConf.to_yaml(shown).rstrip()}\n\n{help_cfg.footer.rstrip()}")
 
 
+def _skip_mode_composition(argv: list[str]) -> None:
+    """Hydra 1.3 composes the whole config once only to read `hydra.mode` (Hydra.get_mode, relies on
+    that private method), then again to run. Unless the command line or a file of conf/ sets hydra.mode,
+    the answer is None and -m alone decides, as Hydra then does: that first composition is skipped."""
+    from hydra._internal.hydra import Hydra
+
+    sets_mode = re.compile(r"^\s*mode:\s*(RUN|MULTIRUN)\b", re.MULTILINE)
+    if any("hydra.mode" in arg for arg in argv) or any(sets_mode.search(p.read_text()) for p in Path(CONF_DIR).rglob("*.yaml")):
+        return
+    Hydra.get_mode = lambda self, config_name, overrides: None
+
+
 def main() -> None:
     # Let Hydra's errors reach us (instead of its multi-line report), to answer in one line.
     os.environ["HYDRA_FULL_ERROR"] = "1"
@@ -299,6 +311,7 @@ def main() -> None:
         if help_overrides is not None:
             _print_help(help_overrides)
             return
+        _skip_mode_composition(sys.argv[1:])
         _task()
     except TrialFailed as err:  # a sweep's trial: its line is printed; the others ran to their end
         stderr.held = ""

@@ -19,7 +19,7 @@ from typing import Optional
 
 import numpy as np
 import torch
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
 from torchrl.data import TensorDictReplayBuffer
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -112,6 +112,8 @@ class Experiment:
         self.stop_signals = StopSignals()  # SIGINT / SIGTERM: checkpoint and stop at the batch's end
         self.clock = time.monotonic  # wall clock of checkpoint.every_seconds (tests replace it)
         self.env_exact, self.env_inexact_reason = True, ""  # after a resume: was the envs' simulator state restored
+        # while training: train.* and checkpoint.every_seconds as plain values (read after every batch; a DictConfig read is slow)
+        self._budget, self._checkpoint_seconds = None, cfg.checkpoint.every_seconds
 
     # ------------------------------------------------------------------ identity / checkpoints
     def meta(self) -> dict:
@@ -190,7 +192,7 @@ class Experiment:
 
     # ------------------------------------------------------------------ the loop
     def budget_left(self) -> bool:
-        t = self.cfg.train
+        t = self._budget if self._budget is not None else self.cfg.train
         return (not self.metrics.target_reached(t.stop_at_target, getattr(t, "stop_at_window", None)) and self.frames < t.frames
                 and (t.seconds is None or self.seconds < t.seconds) and (t.episodes is None or self.metrics.episodes < t.episodes))
 
@@ -264,6 +266,7 @@ class Experiment:
         if resume:
             self._resume_rollout(collector)
         t = cfg.train
+        self._budget, self._checkpoint_seconds = OmegaConf.to_object(cfg.train), cfg.checkpoint.every_seconds
         progress = Progress(cfg.progress, t.frames, f"{cfg.algo.name} {cfg.env.name}",
                             budget={"frames": t.frames, "seconds": t.seconds, "episodes": t.episodes})
         batches = iter(collector)
@@ -275,7 +278,8 @@ class Experiment:
                     batch = next(batches)  # [num_envs, T]
                     collected = time.perf_counter()
                     scalars = {**first_scalars, **self.algo.update(batch, self.replay_buffer)}
-                    check_finite(scalars, self.algo.modules(), self.frames + batch.numel())  # nan / inf: stop before logging or saving it
+                    if scalars:  # nan / inf: stop before logging or saving it (no scalars: nothing was learned)
+                        check_finite(scalars, self.algo.modules(), self.frames + batch.numel())
                     first_scalars = {}
                     self._account(batch, scalars, start, collected, time.perf_counter())
                     self._between_batches()
@@ -333,7 +337,7 @@ class Experiment:
     def _checkpoint_due(self) -> bool:
         """Every checkpoint.every frames, and every checkpoint.every_seconds of wall clock (so a kill loses
         at most that); checkpoints are written between batches, where a resumed run can continue exactly."""
-        every_seconds = self.cfg.checkpoint.every_seconds
+        every_seconds = self._checkpoint_seconds
         return self.checkpoints.due(self.frames) or (every_seconds is not None and self.clock() - self._last_save >= every_seconds)
 
     def _log_eval(self) -> None:
