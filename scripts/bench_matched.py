@@ -262,7 +262,7 @@ def main(argv: Optional[list[str]] = None) -> None:
 
         interleaved(one, sides, args.pairs)
         measured = {s: [rates(t, case) for t in runs[s]] for s in sides}
-        for phase in ("random", "collect", "update", "loop"):
+        for phase in case.get("only", ("random", "collect", "update", "loop")):
             if phase not in measured["unified"][0]:
                 continue
             ours = [r[phase] for r in measured["unified"]]

@@ -41,6 +41,12 @@ CASES: dict[str, dict] = {
         policy_delay=2, target_noise=0.2, noise_clip=0.5, exploration_noise=0.1, frames=1000),
 }
 
+# collection with a policy at N = 1 and 16 copies: the PPO CartPole policy, one gradient step per batch
+# (updates are not what these measure; `only` names the phases shown)
+for _n, _steps in ((1, 256), (16, 32)):
+    CASES[f"collect_cartpole_n{_n}"] = dict(CASES["ppo_cartpole"], n_envs=_n, n_steps=_steps, epochs=1, minibatch_size=_n * _steps,
+                                           frames=_n * _steps * 16, only=["collect"])
+
 
 def quick(case: dict) -> dict:
     """A smoke-test size of a case: the same settings, a few batches' frames."""

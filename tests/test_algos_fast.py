@@ -24,7 +24,7 @@ from unified.algorithms import ALGORITHMS
 from unified.algorithms.fast_losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
 from unified.envs import make_env
 from unified.envs.base import with_policy_transforms
-from unified.networks.fast import CategoricalSampler, FramePool, StepLSTMModule
+from unified.networks.fast import CategoricalSampler, FramePool, StepLSTMModule, TanhNormalSampler
 
 CPU = torch.device("cpu")
 CARTPOLE = ["env=cartpole", "env.num_envs=4"]
@@ -41,6 +41,8 @@ def has(module: nn.Module, cls: type) -> bool:
 CASES = {
     "CategoricalSampler": ("ppo", CARTPOLE, lambda a: isinstance(getattr(a.collect_policy, "module", None), CategoricalSampler),
                            lambda a: a.collect_policy is a.actor),
+    "TanhNormalSampler": ("ppo", [*PENDULUM, "algo.steps_per_batch=16"], lambda a: isinstance(a.collect_policy, TanhNormalSampler),
+                          lambda a: a.collect_policy is a.actor),
     "StepLSTMModule": ("ppo", [*CARTPOLE, "network=lstm", "network.hidden_size=16", "network.hidden=[16]", "algo.epochs=2",
                               "algo.steps_per_batch=16"],
                        lambda a: has(a.actor, StepLSTMModule) and has(a.critic, StepLSTMModule),
@@ -57,7 +59,9 @@ CASES = {
     "FastDDPGLoss+OU": ("ddpg", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastDDPGLoss and a.noise.fast,
                         lambda a: type(a.loss) is DDPGLoss and not a.noise.fast and type(a.target_updater) is SoftUpdate),
     "FastTD3Loss": ("td3", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastTD3Loss, lambda a: type(a.loss) is TD3Loss),
-    "FastSACLoss": ("sac", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastSACLoss, lambda a: type(a.loss) is SACLoss),
+    "FastSACLoss+TanhNormalSampler": ("sac", [*PENDULUM, *OFF_POLICY],
+                                      lambda a: type(a.loss) is FastSACLoss and isinstance(a.collect_policy, TanhNormalSampler),
+                                      lambda a: type(a.loss) is SACLoss and a.collect_policy is a.actor),
 }
 
 

@@ -19,7 +19,7 @@ from unified.algorithms.base import ALGORITHMS
 from unified.algorithms.fast_losses import FastSACLoss
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
 from unified.config import at_least, positive, unit_interval
-from unified.networks.heads import make_actor
+from unified.networks.heads import make_actor, make_collect_policy
 from unified.specs import num_actions
 
 
@@ -43,7 +43,7 @@ class SAC(OffPolicyActorCritic):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
         self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
         critic = self._critic()
-        self.collect_policy = self.actor
+        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec, fast=fast)  # acts; the loss trains self.actor
         loss = (FastSACLoss if fast else SACLoss)(self.actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=action_spec,
                                                   target_entropy=-float(num_actions(action_spec)), loss_function=cfg.loss_function)
         self._setup(loss, loss.qvalue_network_params, {"alpha": ([loss.log_alpha], cfg.alpha_lr, 0.0)})

@@ -175,7 +175,7 @@ class VectorGymEnv(EnvBase):
         return TensorDict._new_unsafe(values, batch_size=self.batch_size, device=self.device)  # the specs' shapes and dtypes
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get("action").cpu().numpy()
+        action = tensordict.get("action").detach().cpu().numpy()
         obs, reward, terminated, truncated, info = self._env.step(action)
         done = terminated | truncated
         if done.any():

@@ -4,16 +4,24 @@ Each computes what the module it replaces computes, from the same parameters and
 draws; `fast=false` builds the stock one instead (tests/test_networks.py compares the two):
   - `StepLSTMModule` for TorchRL's `LSTMModule` (the one-step path of collection and evaluation);
   - `CategoricalSampler` for acting with a `ProbabilisticActor` over a Categorical;
+  - `TanhNormalSampler` for the exploring draw of a `ProbabilisticActor` over a TanhNormal;
   - `FramePool` for `nn.AvgPool2d` on frames (the CNN encoders' `downsample`).
 """
 
 from __future__ import annotations
 
+import math
+
 import torch
+import torch.nn.functional as F
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import LSTMModule
+from torchrl.modules.distributions.continuous import safetanh_noeps
+
+LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
 
 class StepLSTMModule(LSTMModule):
@@ -62,6 +70,54 @@ class CategoricalSampler(nn.Module):
             action = torch.multinomial(torch.softmax(logits.reshape(flat.shape), -1), 1, True)
         log_prob = flat.gather(-1, action).reshape(log_probs.shape[:-1])
         return logits, action.reshape(log_probs.shape[:-1]), log_prob
+
+
+class TanhNormalSampler(TensorDictModuleBase):
+    """A TanhNormal ProbabilisticActor's exploring draw (ExplorationType.RANDOM) on plain tensors (relies
+    on TanhNormal.rsample_and_log_prob's order of operations, SafeTanhTransform's `safetanh_noeps`, and the
+    actor's parts: its network writing "actor_params", then a NormalParamExtractor): TorchRL builds the
+    distribution and its transforms on every call. Under any other exploration type the actor itself acts.
+
+    It writes the keys the actor writes, from the same parameters (`actor`'s own modules) and the same
+    standard-normal draw: pre = loc + eps * scale, action = tanh(pre) (then scaled into the action bounds
+    when they are not [-1, 1]), log-prob = the Normal's at pre minus the transforms' log-Jacobians."""
+
+    def __init__(self, actor, low: torch.Tensor, high: torch.Tensor):
+        super().__init__()
+        self.actor = actor
+        self.in_keys, self.out_keys = list(actor.in_keys), list(actor.out_keys)
+        params = actor.params_net.module
+        self._parts = (params[0].module, params[1].module)  # a tuple: the actor's modules, not registered twice
+        self.register_buffer("action_mid", (high + low) / 2)
+        self.register_buffer("action_half_range", (high - low) / 2)
+        self.affine = bool((low != -1).any() or (high != 1).any())
+
+    @staticmethod
+    def takes(actor) -> bool:
+        """Whether `actor` is made of the parts this writes out (a network to "actor_params", then loc and scale)."""
+        params = getattr(actor, "params_net", None)
+        return (getattr(actor, "discrete", True) is False and len(getattr(params, "module", ())) == 2
+                and list(params.module[0].out_keys) == ["actor_params"] and list(actor.out_keys) == ["actor_params", "loc", "scale", "action", "action_log_prob"])
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if (exploration_type() or self.actor.default_interaction_type) is not ExplorationType.RANDOM:
+            return self.actor(tensordict)
+        net, split = self._parts
+        params = net(tensordict.get(self.in_keys[0]))
+        loc, scale = split(params)
+        eps = torch.empty(loc.shape, dtype=loc.dtype, device=loc.device).normal_()  # Normal.rsample's draw
+        pre = loc + eps * scale
+        squashed = safetanh_noeps(pre)
+        log_jacobian = 2.0 * (math.log(2.0) - pre - F.softplus(-2.0 * pre))  # TanhTransform's
+        if self.affine:
+            half = self.action_half_range
+            action, log_jacobian = self.action_mid + half * squashed, log_jacobian + half.abs().log().expand_as(pre)
+        else:
+            action = squashed
+        log_prob = (-((pre - loc) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI).sum(-1) - log_jacobian.sum(-1)
+        for key, value in zip(self.out_keys, (params, loc, scale, action, log_prob)):
+            tensordict.set(key, value)
+        return tensordict
 
 
 class FramePool(nn.Module):

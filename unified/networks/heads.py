@@ -19,7 +19,7 @@ from torch.distributions import Categorical as CategoricalDist
 from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal
 
 from unified.networks.base import build_network, build_trunk, is_recurrent
-from unified.networks.fast import CategoricalSampler
+from unified.networks.fast import CategoricalSampler, TanhNormalSampler
 from unified.specs import is_discrete, num_actions
 
 
@@ -113,9 +113,13 @@ def _plain_module(module: TensorDictModule) -> nn.Module:
 
 
 def make_collect_policy(actor: Actor, network_cfg, action_spec, fast: bool = True) -> TensorDictModuleBase:
-    """The module that acts: `actor` itself, or with `fast` for a discrete, non-recurrent one the
-    CategoricalSampler over the same logits network (shared parameters: training it trains both)."""
-    if not fast or not is_discrete(action_spec) or is_recurrent(network_cfg):
+    """The module that acts: `actor` itself, or with `fast` for a non-recurrent one the CategoricalSampler
+    over the same logits network (discrete), or the TanhNormalSampler over the actor's own parts
+    (continuous, a network of its own): shared parameters, so training the actor trains both."""
+    if not fast or is_recurrent(network_cfg):
         return actor
+    if not is_discrete(action_spec):
+        space = action_spec.space
+        return TanhNormalSampler(actor, space.low, space.high) if TanhNormalSampler.takes(actor) else actor
     net = actor.params_net  # writes "logits": one network, or a trunk and a head
     return TensorDictModule(CategoricalSampler(_plain_module(net)), in_keys=list(net.in_keys), out_keys=["logits", "action", "action_log_prob"])
