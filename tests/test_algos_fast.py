@@ -24,7 +24,7 @@ from unified.algorithms import ALGORITHMS
 from unified.algorithms.fast_losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
 from unified.envs import make_env
 from unified.envs.base import with_policy_transforms
-from unified.networks.fast import CategoricalSampler, FramePool, StepLSTMModule, TanhNormalSampler
+from unified.networks.fast import CategoricalSampler, EGreedyQPolicy, FramePool, StepLSTMModule, TanhNormalSampler
 
 CPU = torch.device("cpu")
 CARTPOLE = ["env=cartpole", "env.num_envs=4"]
@@ -50,9 +50,10 @@ CASES = {
     "FramePool+ForeachSoftUpdate(dqn)": ("dqn", [*CATCH, "algo.learning_starts=32", "algo.tau=0.05"],
                                          lambda a: has(a.qnet, FramePool) and type(a.target_updater) is ForeachSoftUpdate,
                                          lambda a: has(a.qnet, nn.AvgPool2d) and type(a.target_updater) is SoftUpdate),
-    "FastDQNLoss": ("dqn", [*CARTPOLE, "algo.learning_starts=16", "algo.batch_size=16", "algo.updates_per_batch=3",
-                            "algo.target_update_interval=2"],
-                    lambda a: type(a.loss) is FastDQNLoss, lambda a: type(a.loss) is DQNLoss),
+    "FastDQNLoss+EGreedyQPolicy": ("dqn", [*CARTPOLE, "algo.learning_starts=16", "algo.batch_size=16", "algo.updates_per_batch=3",
+                                           "algo.target_update_interval=2", "algo.eps_frames=64"],
+                                   lambda a: type(a.loss) is FastDQNLoss and isinstance(a.collect_policy, EGreedyQPolicy),
+                                   lambda a: type(a.loss) is DQNLoss and not isinstance(a.collect_policy, EGreedyQPolicy)),
     "FastDQNLoss(double, dropout)": ("dqn", [*CARTPOLE, "algo.learning_starts=16", "algo.batch_size=16", "algo.updates_per_batch=3",
                                              "algo.double_dqn=true", "algo.exploration=dropout", "algo.loss_function=smooth_l1", "algo.tau=0.1"],
                                      lambda a: type(a.loss) is FastDQNLoss, lambda a: type(a.loss) is DQNLoss),

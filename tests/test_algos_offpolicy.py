@@ -37,12 +37,15 @@ def stock_twin(agent, algo: str, *overrides: str):
 
 
 # ---------------------------------------------------------------------------------- learning
-# Budgets are ~2x the frames seeds 0-2 needed while tuning (DDPG 6-7k, TD3 9-10k, SAC 6k frames).
+# Budgets are ~2x the frames seeds 0-2 needed while tuning (DDPG 6-7k, TD3 9-10k, SAC 6k frames). Each evaluation
+# is 5 whole episodes (200 steps each), the target on their mean return: 5 envs side by side, not one env for
+# 1000 steps, which costs 5x the policy calls (seeds 0-2 then stop at DDPG 7k, TD3 13k, SAC 7-8k frames).
 @pytest.mark.learning
 @pytest.mark.parametrize("algo, frames", [("ddpg", 15_000), ("td3", 20_000), ("sac", 15_000)])
 def test_reaches_minus_300_on_pendulum_v1(tmp_path, algo, frames):
-    summary = run_config([f"experiment=pendulum_{algo}", f"train.frames={frames}", "eval.every=1000", "eval.steps=1000",
-                          "train.stop_at_target=eval", "checkpoint.every=1000000", "progress=none", "seed=0"], tmp_path / "run")
+    summary = run_config([f"experiment=pendulum_{algo}", f"train.frames={frames}", "eval.every=1000", "eval.steps=200",
+                          "env.eval_num_envs=5", "train.stop_at_target=eval", "checkpoint.every=1000000", "progress=none",
+                          "seed=0"], tmp_path / "run")
     assert summary["eval"]["max_episode_return"] >= -300, summary["eval"]
     assert summary["target_return"]["eval"] is not None and summary["frames"] < frames  # stopped by the target
 

@@ -24,8 +24,10 @@ from conftest import TINY, UNIFIED_RUN, compose_config, run_config
 from unified.datasets import DatasetWriter, describe_action_spec, describe_observation, load_dataset, statistics
 from unified.errors import UserError
 
-EXPERT = ["experiment=cartpole_ppo", "train.stop_at_target=eval", "train.frames=30000", "eval.every=2048",
-          "checkpoint.every=1000000", "progress=none", "seed=0"]
+# its evaluations: 2 envs side by side for 500 steps (2 whole episodes when the pole stays up), not 1 env for 1000
+# steps (twice the policy calls); the expert stops at the same frames (14336), its training rows (losses) the same
+EXPERT = ["experiment=cartpole_ppo", "train.stop_at_target=eval", "train.frames=30000", "eval.every=2048", "eval.steps=500",
+          "env.eval_num_envs=2", "checkpoint.every=1000000", "progress=none", "seed=0"]
 RECORD_FRAMES = 8000  # 8 envs x 1000 steps: ~16 complete CartPole-v1 episodes
 IL_ENV = ["env=cartpole", "env.num_envs=8", "metrics.target_return=475", "progress=none"]
 

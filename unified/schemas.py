@@ -105,17 +105,25 @@ def run_name(*, _root_: DictConfig) -> str:
     return f"{names['env']}_{names['algo']}"
 
 
+_STORED: list = [None]  # the (group, name, class) of every schema store_schemas last put in the ConfigStore
+
+
 def store_schemas(schemas: dict[str, dict[str, type]] | None = None) -> None:
     """Stores `Config` and every registered component's schema (`schemas`, else component_schemas()) in Hydra's ConfigStore
-    (and registers the resolver of the run folder's name)."""
+    (and registers the resolver of the run folder's name); nothing when those very classes are stored already
+    (storing turns each into a config, a quarter of an in-process composition's time)."""
     if not OmegaConf.has_resolver("unified.run_name"):
         OmegaConf.register_new_resolver("unified.run_name", run_name)
+    schemas = schemas or component_schemas()
+    stored = tuple((group, name, cls) for group, options in schemas.items() for name, cls in options.items())
+    if stored == _STORED[0]:
+        return
     cs = ConfigStore.instance()
     cs.store(name="config_schema", node=Config)
-    for group, options in (schemas or component_schemas()).items():
-        for name, cls in options.items():
-            cs.store(group=f"schema/{group}", name=name, node=cls)
+    for group, name, cls in stored:
+        cs.store(group=f"schema/{group}", name=name, node=cls)
     cs.store(group="schema/metrics", name="thesis", node=MetricsConfig)
+    _STORED[0] = stored
 
 
 def compose_config(overrides: list[str], return_hydra_config: bool = False, registry_types: bool = True) -> DictConfig:

@@ -22,6 +22,7 @@ from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_
 from unified.algorithms.fast_losses import FastDQNLoss, soft_update
 from unified.config import Choice, at_least, positive, unit_interval
 from unified.networks import build_network
+from unified.networks.fast import EGreedyQPolicy
 
 
 class Exploration(Choice):
@@ -69,7 +70,7 @@ class DQN(Algorithm):
         self.qnet = QValueActor(net, in_keys=["observation"], spec=action_spec).to(device)
         if cfg.exploration == Exploration.egreedy:
             self.egreedy = EGreedyModule(action_spec, eps_init=cfg.eps_start, eps_end=cfg.eps_end, annealing_num_steps=cfg.eps_frames).to(device)
-            self.collect_policy = TensorDictSequential(self.qnet, self.egreedy)
+            self.collect_policy = EGreedyQPolicy(self.qnet, self.egreedy) if fast else TensorDictSequential(self.qnet, self.egreedy)
         else:
             self.egreedy = None
             self.collect_policy = self.qnet  # greedy; dropout active in train mode explores

@@ -5,6 +5,7 @@ draws; `fast=false` builds the stock one instead (tests/test_networks.py compare
   - `StepLSTMModule` for TorchRL's `LSTMModule` (the one-step path of collection and evaluation);
   - `CategoricalSampler` for acting with a `ProbabilisticActor` over a Categorical;
   - `TanhNormalSampler` for the exploring draw of a `ProbabilisticActor` over a TanhNormal;
+  - `EGreedyQPolicy` for DQN's acting, a `QValueActor` followed by an `EGreedyModule`;
   - `FramePool` for `nn.AvgPool2d` on frames (the CNN encoders' `downsample`).
 """
 
@@ -17,6 +18,7 @@ import torch.nn.functional as F
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
+from torchrl.data import Composite
 from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import LSTMModule
 from torchrl.modules.distributions.continuous import safetanh_noeps
@@ -116,6 +118,35 @@ class TanhNormalSampler(TensorDictModuleBase):
             action = squashed
         log_prob = (-((pre - loc) ** 2) / (2 * scale**2) - scale.log() - LOG_SQRT_2PI).sum(-1) - log_jacobian.sum(-1)
         for key, value in zip(self.out_keys, (params, loc, scale, action, log_prob)):
+            tensordict.set(key, value)
+        return tensordict
+
+
+class EGreedyQPolicy(TensorDictModuleBase):
+    """A QValueActor (categorical actions) then an EGreedyModule, on plain tensors (relies on QValueModule's
+    argmax and EGreedyModule's draws in its order: torch.rand over the batch, then its spec's rand, and
+    its `eps`): the stock pair runs two TensorDict modules and expands the spec on every call."""
+
+    def __init__(self, qnet, egreedy):
+        super().__init__()
+        self.qnet, self.egreedy = qnet, egreedy
+        self.in_keys, self.out_keys = list(qnet.in_keys), ["action", "action_value", "chosen_action_value"]
+        self._net = (qnet.module[0].module,)  # a tuple: the Q-network is qnet's, not registered twice
+        self._specs: dict = {}  # the action spec expanded to each batch shape seen
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        values = self._net[0](tensordict.get(self.in_keys[0]))
+        action = values.argmax(-1)
+        chosen = values.gather(-1, action.unsqueeze(-1))
+        if exploration_type() in (ExplorationType.RANDOM, None):  # EGreedyModule explores there
+            explore = torch.rand(tensordict.shape, device=self.egreedy.eps.device) < self.egreedy.eps
+            spec = self._specs.get(action.shape)
+            if spec is None:
+                spec = self.egreedy.spec
+                spec = spec[self.egreedy.action_key] if isinstance(spec, Composite) else spec
+                spec = self._specs[action.shape] = spec if spec.shape == action.shape else spec.expand(action.shape)
+            action = torch.where(explore, spec.rand(), action)
+        for key, value in zip(self.out_keys, (action, values, chosen)):
             tensordict.set(key, value)
         return tensordict
 
