@@ -31,6 +31,7 @@ Needs the bench extra: `.venv/bin/pip install -e ".[bench]"` (stable-baselines3)
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import statistics
 import sys
 import tempfile
@@ -236,13 +237,10 @@ def main(argv: Optional[list[str]] = None) -> None:
     args = parser.parse_args(argv)
     if args.pairs < 1:
         parser.error("--pairs must be positive")
-    if "SB3" in args.sides:
-        try:
-            import stable_baselines3  # noqa: F401
-        except ImportError:
-            print("bench_matched: stable-baselines3 is not installed; run `.venv/bin/pip install -e \".[bench]\"` (or --sides unified CleanRL)",
-                  file=sys.stderr)
-            sys.exit(2)
+    if "SB3" in args.sides and importlib.util.find_spec("stable_baselines3") is None:
+        print("bench_matched: stable-baselines3 is not installed; run `.venv/bin/pip install -e \".[bench]\"` (or --sides unified CleanRL)",
+              file=sys.stderr)
+        sys.exit(2)
     torch.set_num_threads(1)
 
     print("| case | phase | unified frames/s | " + " | ".join(f"vs {s}" for s in args.sides if s != "unified") + " |")
