@@ -112,8 +112,8 @@ class Experiment:
         self.stop_signals = StopSignals()  # SIGINT / SIGTERM: checkpoint and stop at the batch's end
         self.clock = time.monotonic  # wall clock of checkpoint.every_seconds (tests replace it)
         self.env_exact, self.env_inexact_reason = True, ""  # after a resume: was the envs' simulator state restored
-        # while training: train.* and checkpoint.every_seconds as plain values (read after every batch; a DictConfig read is slow)
-        self._budget, self._checkpoint_seconds = None, cfg.checkpoint.every_seconds
+        # train.* and checkpoint.every_seconds as plain values: read after every batch, where a DictConfig read is slow
+        self._budget, self._checkpoint_seconds = OmegaConf.to_object(cfg.train), cfg.checkpoint.every_seconds
 
     # ------------------------------------------------------------------ identity / checkpoints
     def meta(self) -> dict:
@@ -192,7 +192,7 @@ class Experiment:
 
     # ------------------------------------------------------------------ the loop
     def budget_left(self) -> bool:
-        t = self._budget if self._budget is not None else self.cfg.train
+        t = self._budget
         return (not self.metrics.target_reached(t.stop_at_target, getattr(t, "stop_at_window", None)) and self.frames < t.frames
                 and (t.seconds is None or self.seconds < t.seconds) and (t.episodes is None or self.metrics.episodes < t.episodes))
 
@@ -266,7 +266,6 @@ class Experiment:
         if resume:
             self._resume_rollout(collector)
         t = cfg.train
-        self._budget, self._checkpoint_seconds = OmegaConf.to_object(cfg.train), cfg.checkpoint.every_seconds
         progress = Progress(cfg.progress, t.frames, f"{cfg.algo.name} {cfg.env.name}",
                             budget={"frames": t.frames, "seconds": t.seconds, "episodes": t.episodes})
         batches = iter(collector)
