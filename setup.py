@@ -1,7 +1,7 @@
 """Ships the repo's top-level conf/ inside the package as unified/conf (everything else is in pyproject.toml).
 
 conf/ stays the one source of truth in the repo; a wheel (and so `pip install .`) gets a copy of it at
-unified/conf, where unified.config.CONF_DIR looks first. An editable install copies nothing: CONF_DIR
+unified/conf, where unified.config.settings.CONF_DIR looks first. An editable install copies nothing: CONF_DIR
 falls back to the repo's conf/ beside the package. MANIFEST.in puts conf/ in the sdist, so a wheel
 built from the sdist (`python -m build`) gets it too.
 """

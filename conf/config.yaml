@@ -1,7 +1,7 @@
 # unified-run: the composed experiment. Pick one option per group on the command line,
 # e.g. `unified-run env=catch algo=dqn network=cnn seed=1 train.frames=200000`.
 defaults:
-  - config_schema          # the typed schema (unified/config.py): unknown keys and bad types fail early
+  - config_schema          # the typed schema (unified/config/settings.py): unknown keys and bad types fail early
   - env: cartpole_seed     # which environment (conf/env/)
   - algo: ppo              # which algorithm (conf/algo/)
   - network: auto          # which network family (conf/network/): auto = cnn for images, mlp for vectors

@@ -26,12 +26,12 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 
 import torch  # noqa: E402
-
 from bench_envs import collector_rate, raw_gym_rate  # noqa: E402
-from unified.schemas import compose_config  # noqa: E402
+
+from unified.config.schemas import compose_config  # noqa: E402
 from unified.envs import ENVS  # noqa: E402
 from unified.envs.gym import GymConfig  # noqa: E402
-from unified.launch import run_experiment  # noqa: E402
+from unified.loop.launch import run_experiment  # noqa: E402
 from unified.metrics.thesis import RESULTS_CSV, result_rows  # noqa: E402
 
 CPU = torch.device("cpu")

@@ -1,11 +1,11 @@
 """How fast `unified-run` starts: `--help`, `--cfg job` and config mistakes (which run nothing) against
 `python -c "import torchrl"` (what any command paid before composition stopped importing torch), and a
 whole 512-frame CartPole run against `python -c "import torch"` (with fast=false too: tensordict's own
-from_any, which imports pandas, instead of unified.tensordict_shortcuts), each baseline timed in the same run.
+from_any, which imports pandas, instead of unified.fast.shortcuts), each baseline timed in the same run.
 
 Each command is a fresh process (the installed `unified-run` beside this interpreter), timed wall-clock;
 the commands are interleaved, --repeats rounds, and each row is the median of its rounds and its ratio to
-the median of `import torchrl`. One untimed `--help` first writes the schemas' cache (unified.schema_cache)
+the median of `import torchrl`. One untimed `--help` first writes the schemas' cache (unified.config.schema_cache)
 for this source version, as the first command after an install or an edit does.
 
     .venv/bin/python scripts/bench_cli.py               # 7 rounds, about a minute on 2 cores
@@ -34,7 +34,7 @@ COMMANDS = [
     ("unified-run algo.lr=abc", [UNIFIED_RUN, "algo.lr=abc"], TORCHRL, 0.3),
     ("unified-run algo=dqn --cfg job", [UNIFIED_RUN, "algo=dqn", "--cfg", "job"], TORCHRL, 0.3),
     ("unified-run " + " ".join(RUN_512), [UNIFIED_RUN, *RUN_512], TORCH, 3.0),
-    # tensordict's own paths (no unified.tensordict_shortcuts), and TorchRL's modules
+    # tensordict's own paths (no unified.fast.shortcuts), and TorchRL's modules
     ("unified-run " + " ".join(RUN_512) + " fast=false", [UNIFIED_RUN, *RUN_512, "fast=false"], TORCH, 3.0),
 ]
 

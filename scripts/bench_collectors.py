@@ -49,8 +49,8 @@ CASES = {
 
 def bench_case(overrides: list[str], workers: list[int], repeats: int, frames: int, threads: int) -> tuple[dict, int, int]:
     """{K: frames/s slices} of one case; and its env.num_envs and frames per batch."""
-    from unified.experiment import Experiment
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
+    from unified.loop.experiment import Experiment
 
     with tempfile.TemporaryDirectory() as tmp:
         collectors = {}

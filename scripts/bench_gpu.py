@@ -23,11 +23,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # scripts/bench_updates.py
 
 import torch  # noqa: E402
-
 from bench_updates import fill_buffer, time_slice, update_of  # noqa: E402
-from unified.experiment import Experiment  # noqa: E402
-from unified.launch import run_experiment  # noqa: E402
-from unified.schemas import compose_config  # noqa: E402
+
+from unified.config.schemas import compose_config  # noqa: E402
+from unified.loop.experiment import Experiment  # noqa: E402
+from unified.loop.launch import run_experiment  # noqa: E402
 
 CATCH = ["experiment=thesis_catch_ppo_tuned", "env.num_envs=1024", "algo.steps_per_batch=16", "eval.every=0", "checkpoint.every=1000000000", "progress=none"]
 SAC = ["experiment=halfcheetah_sac", "progress=none"]

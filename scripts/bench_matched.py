@@ -44,7 +44,6 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
-
 from matched_cases import CASES, PHASES, quick  # noqa: E402
 from timing import interleaved, ratio  # noqa: E402
 
@@ -84,8 +83,8 @@ def ours_overrides(case: dict, seed: int) -> list[str]:
 
 
 def run_ours(case: dict, seed: int) -> dict:
-    from unified.experiment import Experiment
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
+    from unified.loop.experiment import Experiment
 
     class Timed(Experiment):
         """Experiment whose `_account` also adds up each batch's collection and learning times."""

@@ -39,8 +39,8 @@ sys.path.insert(0, str(ROOT))
 
 import torch  # noqa: E402
 
-from unified.schemas import compose_config  # noqa: E402
-from unified.launch import run_experiment  # noqa: E402
+from unified.config.schemas import compose_config  # noqa: E402
+from unified.loop.launch import run_experiment  # noqa: E402
 
 TARGET, LAST = 475.0, 10
 EVAL_EVERY, EVAL_STEPS, EVAL_SEED = 2000, 1000, 1_000_003

@@ -106,7 +106,7 @@ def fail(message: str):
 
 def expert_run_dir(path: Path) -> Path:
     """The run folder of `path`: a trained run folder or one of its checkpoints/ckpt_* folders."""
-    from unified import checkpoint as ckpt
+    from unified.loop import checkpoint as ckpt
 
     path = Path(path).expanduser()
     try:
@@ -121,8 +121,8 @@ def expert_run_dir(path: Path) -> Path:
 
 def train_expert(table: str, out: Path) -> Path:
     """Our own demonstrator for `table`, trained from its tuned RL preset into <out>/expert (reused when finished)."""
-    from unified.schemas import compose_config
-    from unified.launch import run_experiment
+    from unified.config.schemas import compose_config
+    from unified.loop.launch import run_experiment
 
     preset, overrides = EXPERTS[table]
     run_dir = out / "expert"
@@ -144,9 +144,9 @@ def record_dataset(checkpoint: Path, expert: Path, env: str, out: Path, frames: 
     same checkpoint and size there is reused."""
     from omegaconf import OmegaConf
 
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
     from unified.datasets import find_dataset
-    from unified.launch import run_experiment
+    from unified.loop.launch import run_experiment
 
     saved = OmegaConf.load(expert / "config.yaml")
     if saved.env.name != env:
@@ -208,8 +208,8 @@ def run_one(preset: str, seed: int, budget: list[str], run_dir: Path, extra: lis
     """Trains one seed of `preset` in `run_dir` (or reuses the finished run there); (summary, reused)."""
     from omegaconf import OmegaConf
 
-    from unified.schemas import compose_config
-    from unified.launch import run_experiment
+    from unified.config.schemas import compose_config
+    from unified.loop.launch import run_experiment
     from unified.report import read_summary
 
     overrides = [f"experiment={preset}", f"seed={seed}", f"eval.every={eval_every}", "checkpoint.every=1000000000000", "progress=none",
@@ -405,7 +405,7 @@ def main(argv: Optional[list[str]] = None) -> dict:
     parser.add_argument("--record-frames", type=int, default=THESIS_INTERACTIONS,
                         help=f"interactions recorded from the expert (default {THESIS_INTERACTIONS}, the thesis's datasets)")
     args = parser.parse_args(argv)
-    from unified.errors import UserError
+    from unified.common.errors import UserError
 
     try:
         return run_bench(parser, args)

@@ -30,7 +30,7 @@ and `fast=false`, and its ratios are against those (two compiled updates in one 
 dynamo's caches of the code both run and slow each other down). After the table, the soft target
 update alone: `ForeachSoftUpdate.step()` against TorchRL's `SoftUpdate.step()` over the same loss.
 
-Then the acting paths of unified.networks.fast, each against the stock module the same network
+Then the acting paths of unified.fast.acting, each against the stock module the same network
 builds with fast=false (the same weights, outputs checked equal; interleaved, medians): the Catch
 presets' CNN (nips convs on frames pooled 2x2) on 128 uint8 frames with `FramePool` and with
 `nn.AvgPool2d`; one collection step of the Catch REINFORCE+LSTM policy (4 envs) with
@@ -62,8 +62,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # scripts/timing.py
 
 import torch  # noqa: E402
-from torchrl.objectives import DDPGLoss, SACLoss, TD3Loss  # noqa: E402
 from timing import interleaved, ratio  # noqa: E402
+from torchrl.objectives import DDPGLoss, SACLoss, TD3Loss  # noqa: E402
 
 REFERENCE = {"ddpg": DDPGLoss, "sac": SACLoss, "td3": TD3Loss}  # the TorchRL loss each of ours rewrites
 
@@ -189,8 +189,8 @@ def bench_updates(args, batch_size: int) -> tuple[list[Variant], tuple]:
     of fast=true and fast=false, its ratios against those: two compiled updates in one process share
     dynamo's caches of the code both run (the update loop, Adam's step, tensordict's methods), and
     their guards and recompilations slow each other (TD3 here: 9x slower than either alone)."""
-    from unified.experiment import Experiment
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
+    from unified.loop.experiment import Experiment
 
     base = [f"experiment={args.preset}", f"algo.batch_size={batch_size}", "progress=none", f"threads={args.threads}"]
     if args.device:
@@ -290,7 +290,7 @@ def bench_updates(args, batch_size: int) -> tuple[list[Variant], tuple]:
 
 def bench_soft_update(loss, tau: float, repeats: int, calls: int) -> tuple[float, float, float, int]:
     """ms per step() of ForeachSoftUpdate and of TorchRL's SoftUpdate over the same loss's parameters (interleaved, medians)."""
-    from unified.algorithms.fast_losses import soft_update
+    from unified.fast.losses import soft_update
 
     ours, theirs = soft_update(loss, tau, True), soft_update(loss, tau, False)
     (a, b), (sa, sb) = interleaved_medians([ours.step, theirs.step], repeats, calls)
@@ -328,10 +328,10 @@ def interleaved_medians(calls_of: list, repeats: int, calls: int) -> tuple[list[
 
 
 def bench_encoder(repeats: int, calls: int = 50) -> None:
+    from unified.config.schemas import compose_config
+    from unified.fast.acting import FramePool
     from unified.networks import build_network
     from unified.networks.cnn import ConvEncoder
-    from unified.networks.fast import FramePool
-    from unified.schemas import compose_config
 
     cfg = compose_config(["experiment=thesis_catch_dqn_tuned"]).network
     ours = build_network(cfg, (1, 80, 80), 3, "action_value").module
@@ -354,8 +354,8 @@ def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
     from torchrl.modules import LSTMModule
 
     from unified.algorithms import ALGORITHMS
-    from unified.networks.fast import StepLSTMModule
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
+    from unified.fast.acting import StepLSTMModule
 
     cfg = compose_config(["experiment=thesis_catch_reinforce_lstm_tuned"])
     algo_cls, cpu = ALGORITHMS["reinforce"].target, torch.device("cpu")
@@ -379,8 +379,8 @@ def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
 
 def bench_collection(repeats: int, batches: int = 5, preset: str = "cartpole_ppo") -> None:
     """Collector frames/s of a preset with its fast=true policy (CategoricalSampler) and its fast=false one."""
-    from unified.experiment import Experiment
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
+    from unified.loop.experiment import Experiment
 
     with tempfile.TemporaryDirectory() as tmp:
         collectors = {}
@@ -432,7 +432,7 @@ def main(argv: Optional[list[str]] = None) -> None:
         args.compile = not args.quick
     torch.set_num_threads(args.threads)
 
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
 
     name = compose_config([f"experiment={args.preset}"]).algo.name
     if name not in REFERENCE:

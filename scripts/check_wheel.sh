@@ -58,7 +58,7 @@ export MPLBACKEND=Agg
 import sys
 from pathlib import Path
 import unified
-from unified.config import CONF_DIR
+from unified.config.settings import CONF_DIR
 package = Path(unified.__file__).resolve().parent
 assert Path(sys.argv[1]).resolve() not in package.parents, f"unified came from the repo: {package}"
 assert Path(CONF_DIR) == package / "conf" and (Path(CONF_DIR) / "config.yaml").is_file(), CONF_DIR

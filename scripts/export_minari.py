@@ -14,8 +14,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from unified.common.errors import UserError  # noqa: E402
 from unified.datasets import export_minari  # noqa: E402
-from unified.errors import UserError  # noqa: E402
 
 
 def main(argv=None) -> None:

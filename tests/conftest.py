@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-# the schemas' cache (unified.schema_cache) of the suite's runs goes to a folder of its own, not the user's ~/.cache
+# the schemas' cache (unified.config.schema_cache) of the suite's runs goes to a folder of its own, not the user's ~/.cache
 os.environ.setdefault("UNIFIED_CACHE_DIR", str(Path(tempfile.gettempdir()) / f"unified-test-cache-{os.getuid()}"))
 
-from unified.config import CONF_DIR as CONF  # noqa: E402
-from unified.schemas import compose_config as _compose_config  # noqa: E402
+from unified.config.schemas import compose_config as _compose_config  # noqa: E402
+from unified.config.settings import CONF_DIR as CONF  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")
@@ -48,7 +48,7 @@ def with_switches(overrides) -> list[str]:
 
 
 def compose_config(overrides: list[str]):
-    """The config `unified-run OVERRIDES` would run (unified.schemas.compose_config), with the suite's switches."""
+    """The config `unified-run OVERRIDES` would run (unified.config.schemas.compose_config), with the suite's switches."""
     return _compose_config(with_switches(overrides))
 
 
@@ -63,7 +63,7 @@ def load_script(name: str):
 
 def run_config(overrides: list[str], run_dir: Path) -> dict:
     """Composes and runs an experiment in-process (no CLI); returns its summary."""
-    from unified.launch import run_experiment
+    from unified.loop.launch import run_experiment
 
     return run_experiment(compose_config(overrides), run_dir, overrides=with_switches(overrides))
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import pytest
 import torch
+from conftest import compose_config
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from conftest import compose_config
 from unified.algorithms import ALGORITHMS
 from unified.envs import make_env
 
@@ -57,7 +57,7 @@ def test_without_a_target_network_the_loss_bootstraps_from_the_online_net():
 def test_soft_target_update_follows_the_polyak_rule(fast):
     from torchrl.objectives import SoftUpdate
 
-    from unified.algorithms.fast_losses import ForeachSoftUpdate
+    from unified.fast.losses import ForeachSoftUpdate
 
     tau = 0.1
     agent, buffer, batch = one_step_agent(f"algo.tau={tau}", fast=fast)

@@ -1,5 +1,5 @@
 """fast=true against fast=false, end to end: a few batches of learning with each hand-written fast path
-(unified.networks.fast, unified.algorithms.fast_losses) and with the TorchRL modules fast=false
+(unified.fast.acting, unified.fast.losses) and with the TorchRL modules fast=false
 builds instead end, from the same seed, with the same parameters (to float tolerance).
 
 The loops below collect as the experiment's collector does (ExplorationType.RANDOM) and learn with
@@ -14,17 +14,17 @@ from __future__ import annotations
 
 import pytest
 import torch
+from conftest import TINY, compose_config, run_config
 from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 from torchrl.modules import LSTMModule
 from torchrl.objectives import DDPGLoss, DQNLoss, SACLoss, SoftUpdate, TD3Loss
 
-from conftest import TINY, compose_config, run_config
 from unified.algorithms import ALGORITHMS
-from unified.algorithms.fast_losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
 from unified.envs import make_env
 from unified.envs.base import with_policy_transforms
-from unified.networks.fast import CategoricalSampler, EGreedyQPolicy, FramePool, StepLSTMModule, TanhNormalSampler
+from unified.fast.acting import CategoricalSampler, EGreedyQPolicy, FramePool, StepLSTMModule, TanhNormalSampler
+from unified.fast.losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
 
 CPU = torch.device("cpu")
 CARTPOLE = ["env=cartpole", "env.num_envs=4"]
@@ -106,8 +106,8 @@ def test_training_with_the_fast_path_ends_with_the_stock_paths_parameters(piece)
 def test_the_experiment_builds_what_fast_asks_for_and_sac_runs_agree(tmp_path):
     """cfg.fast reaches the algorithm the experiment builds; SAC's fast loss and soft update, through
     the experiment's own collector and replay buffer, end with TorchRL's parameters."""
-    from unified import checkpoint as ckpt
-    from unified.experiment import Experiment
+    from unified.loop import checkpoint as ckpt
+    from unified.loop.experiment import Experiment
 
     overrides = ["experiment=pendulum_sac", "algo.learning_starts=64", "algo.batch_size=32", *TINY, "train.frames=256"]
     for fast in (True, False):

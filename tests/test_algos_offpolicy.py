@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import pytest
 import torch
+from conftest import TINY, compose_config, run_config
 from tensordict import TensorDict
 
-from conftest import TINY, compose_config, run_config
 from unified.algorithms import ALGORITHMS
 from unified.envs import make_env
 from unified.envs.base import with_policy_transforms
@@ -57,7 +57,7 @@ def test_targets_follow_the_soft_update_rule(algo, fast):
     """With ForeachSoftUpdate (fast) and TorchRL's SoftUpdate alike."""
     from torchrl.objectives import SoftUpdate
 
-    from unified.algorithms.fast_losses import ForeachSoftUpdate
+    from unified.fast.losses import ForeachSoftUpdate
 
     tau = 0.1
     agent, env = build(algo, f"algo.tau={tau}", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32", fast=fast)
@@ -180,7 +180,7 @@ def test_fast_ddpg_loss_matches_torchrl_ddpg_loss():
     the critic moved (soft update, optimiser step) and after a checkpoint load into a fresh agent."""
     from torchrl.objectives import DDPGLoss
 
-    from unified.algorithms.fast_losses import FastDDPGLoss
+    from unified.fast.losses import FastDDPGLoss
 
     overrides = ("algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32")
     torch.manual_seed(0)
@@ -225,7 +225,7 @@ def test_fast_sac_loss_matches_torchrl_sac_loss():
 
     from torchrl.objectives import SACLoss
 
-    from unified.algorithms.fast_losses import FastSACLoss
+    from unified.fast.losses import FastSACLoss
 
     overrides = ("algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.alpha_lr=0.1")
     torch.manual_seed(0)
@@ -272,7 +272,7 @@ def test_fast_td3_loss_matches_torchrl_td3_loss():
 
     from torchrl.objectives import TD3Loss
 
-    from unified.algorithms.fast_losses import FastTD3Loss
+    from unified.fast.losses import FastTD3Loss
 
     overrides = ("algo.learning_starts=0", "algo.tau=0.5", "algo.batch_size=32", "algo.policy_delay=1")
     torch.manual_seed(0)
@@ -316,7 +316,7 @@ def test_foreach_soft_update_steps_as_torchrl_soft_update():
     """ForeachSoftUpdate (fast=true) moves every target as SoftUpdate (fast=false): target <- (1 - tau) target + tau online."""
     from torchrl.objectives import SoftUpdate
 
-    from unified.algorithms.fast_losses import ForeachSoftUpdate
+    from unified.fast.losses import ForeachSoftUpdate
 
     overrides = ("algo.learning_starts=0", "algo.tau=0.3")
     torch.manual_seed(0)
@@ -338,8 +338,8 @@ def test_foreach_soft_update_steps_as_torchrl_soft_update():
 # ---------------------------------------------------------------------------------- checkpoints
 @pytest.mark.parametrize("algo", ALGOS)
 def test_resume_restores_online_and_target_networks(tmp_path, algo):
-    from unified import checkpoint as ckpt
-    from unified.experiment import Experiment
+    from unified.loop import checkpoint as ckpt
+    from unified.loop.experiment import Experiment
 
     overrides = [f"experiment=pendulum_{algo}", *TINY, "algo.learning_starts=128", "algo.updates_per_batch=2"]
     run_config(overrides, tmp_path / "run")

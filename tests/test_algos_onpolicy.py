@@ -7,13 +7,13 @@ import math
 
 import pytest
 import torch
+from conftest import TINY, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import Categorical
 
-from conftest import TINY, compose_config, run_config
 from unified.algorithms.reinforce import Reinforce, monte_carlo_returns
-from unified.errors import UserError
-from unified.validation import validate
+from unified.common.errors import UserError
+from unified.config.validation import validate
 
 STOP_AT_475 = ["train.stop_at_target=eval", "checkpoint.every=1000000", "progress=none", "seed=0"]
 
@@ -197,7 +197,7 @@ def test_categorical_sampler_acts_as_the_probabilistic_actor(shared):
     same seed, the same log-probs, and the greedy action under ExplorationType.DETERMINISTIC."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from unified.networks.fast import CategoricalSampler
+    from unified.fast.acting import CategoricalSampler
     from unified.networks.heads import make_actor, make_collect_policy, make_shared_actor_critic
 
     cfg = compose_config(["algo=ppo"])

@@ -89,5 +89,5 @@ def test_the_walk_sees_imports_inside_functions_and_relative_ones(tmp_path):
 
 def test_no_module_imports_one_that_imports_it_back():
     graph = import_graph()
-    assert len(graph) > 40 and graph["unified.experiment"]  # the walk found the package and its imports
+    assert len(graph) > 40 and graph["unified.loop.experiment"]  # the walk found the package and its imports
     assert cycles(graph) == []

@@ -8,9 +8,8 @@ import json
 from pathlib import Path
 
 import pytest
-from omegaconf import OmegaConf
-
 from conftest import TINY, load_script, run_config
+from omegaconf import OmegaConf
 
 RECORD_FRAMES = 4000  # 2 envs: two 1000-step windows per stream, so the dataset has an average window
 

@@ -6,12 +6,12 @@ import pickle
 
 import pytest
 import torch
+from conftest import TINY, compose_config, run_config
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from conftest import TINY, compose_config, run_config
-from unified import checkpoint as ckpt
-from unified.errors import UserError
-from unified.experiment import Experiment
+from unified.common.errors import UserError
+from unified.loop import checkpoint as ckpt
+from unified.loop.experiment import Experiment
 
 
 def actions(experiment: Experiment, observations: torch.Tensor) -> torch.Tensor:

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from conftest import TINY, UNIFIED_RUN, run_cli, run_main
 
 

@@ -10,10 +10,10 @@ import csv
 
 import pytest
 import torch
-
 from conftest import TINY, compose_config, load_script, run_config, run_main
-from unified.errors import UserError
-from unified.experiment import Experiment
+
+from unified.common.errors import UserError
+from unified.loop.experiment import Experiment
 
 # 4 envs x 8 steps: 32-frame batches, 2 envs per worker
 DQN = ["algo=dqn", "env=cartpole", "env.num_envs=4", "algo.steps_per_batch=8", "algo.learning_starts=64", "algo.eps_start=0",

@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import CONF, compose_config
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ValidationError
 
-from conftest import CONF, compose_config
 from unified.algorithms import ALGORITHMS
 from unified.envs import ENVS
 from unified.networks import NETWORKS

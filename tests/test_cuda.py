@@ -8,7 +8,6 @@ import json
 
 import pytest
 import torch
-
 from conftest import TINY, run_config
 
 pytestmark = [pytest.mark.cuda,

@@ -7,8 +7,8 @@ import csv
 import json
 
 import pytest
-
 from conftest import TINY, run_config
+
 from unified.algorithms import ALGORITHMS
 from unified.algorithms.base import accepted_networks
 from unified.networks import NETWORKS

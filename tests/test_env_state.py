@@ -9,11 +9,11 @@ import io
 
 import pytest
 import torch
+from conftest import compose_config
 from tensordict import TensorDictBase
 from torchrl.data import Unbounded
 from torchrl.envs import Compose, InitTracker, TensorDictPrimer, TransformedEnv
 
-from conftest import compose_config
 from unified.envs import make_env
 from unified.envs.base import decode, encode, env_state, env_state_exact, innermost_env, load_env_state
 

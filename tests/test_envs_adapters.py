@@ -7,16 +7,16 @@ import importlib.util
 
 import pytest
 import torch
+from conftest import TINY, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.envs.utils import check_env_specs
 
-from conftest import TINY, compose_config, run_config
+from unified.common.errors import UserError
 from unified.envs import ENVS, make_env
 from unified.envs.dmc import DMCConfig
 from unified.envs.gym import GymConfig, ResizeImage
 from unified.envs.robotics import RoboticsConfig
-from unified.errors import UserError
 
 CPU = torch.device("cpu")
 

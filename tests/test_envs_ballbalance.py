@@ -7,13 +7,13 @@ import mujoco
 import numpy as np
 import pytest
 import torch
+from conftest import compose_config, run_config
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from conftest import compose_config, run_config
 from unified.envs import make_env
 from unified.envs.ballbalance import BALL_RADIUS, PLATFORM_HALF, STATE_SPEC, BallBalanceConfig, BallBalanceEnv
-from unified.experiment import EVAL_SEED_OFFSET
+from unified.loop.experiment import EVAL_SEED_OFFSET
 
 CENTRED = dict(init_tilt=0.0, init_offset=0.0, init_speed=0.0)  # level platform, ball at rest in the middle
 

@@ -7,14 +7,14 @@ import csv
 
 import pytest
 import torch
+from conftest import TINY, compose_config, run_config
+from conftest import step_envs as step  # one step of every env
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from conftest import TINY, compose_config, run_config
-from conftest import step_envs as step  # one step of every env
+from unified.common.errors import UserError
 from unified.envs import make_env
 from unified.envs.catch import CatchEnv
-from unified.errors import UserError
 from unified.networks.cnn import CNNNetwork as CNN
 
 SMALL = dict(size=20, ball_size=2, ball_speed=2, bar_height=6, bar_width=2, bar_speed=2, end_score=3)
@@ -255,7 +255,7 @@ def test_frame_pool_is_average_pooling():
     [0, 1] as the convs see them, float inputs as they are, sizes that do not divide by k cut."""
     from torch import nn
 
-    from unified.networks.fast import FramePool
+    from unified.fast.acting import FramePool
 
     torch.manual_seed(0)
     for k, shape in ((2, (5, 3, 80, 80)), (3, (2, 7, 1, 83, 85)), (2, (4, 2, 41, 40))):

@@ -7,14 +7,14 @@ import math
 
 import pytest
 import torch
+from conftest import TINY, compose_config, run_config
+from conftest import step_envs as step  # one step of every env
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
-from conftest import TINY, compose_config, run_config
-from conftest import step_envs as step  # one step of every env
+from unified.common.errors import UserError
 from unified.envs import make_env
-from unified.envs.driving import GREY, CAR, DrivingConfig, DrivingEnv
-from unified.errors import UserError
+from unified.envs.driving import CAR, GREY, DrivingConfig, DrivingEnv
 
 ACCELERATE, LEFT, RIGHT, BRAKE = range(4)
 

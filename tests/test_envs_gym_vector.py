@@ -8,10 +8,10 @@ import torch
 from torchrl.envs import GymWrapper
 from torchrl.envs.utils import check_env_specs
 
-from unified.envs import make_env
+from unified.config.schemas import compose_config
 from unified.envs import gym as gym_env
+from unified.envs import make_env
 from unified.envs.base import innermost_env
-from unified.schemas import compose_config
 
 CPU = torch.device("cpu")
 KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"), ("next", "truncated")]

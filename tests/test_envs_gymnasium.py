@@ -15,8 +15,8 @@ from gymnasium.utils.env_checker import check_env
 from torchrl.data import Bounded
 
 import unified.envs  # noqa: F401  (registers the gymnasium ids)
+from unified.common.errors import UserError
 from unified.envs.gymnasium_api import GYMNASIUM_IDS, adapter_available, spec_to_space
-from unified.errors import UserError
 
 NATIVE = {"unified/Catch-v0": ((1, 80, 80), 3), "unified/Driving-v0": ((1, 84, 84), 4), "unified/CartPole-v0": ((4,), 2)}
 

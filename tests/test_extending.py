@@ -13,10 +13,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
 import unified
-from conftest import ROOT
-from unified.config import CONF_DIR
+from unified.config.settings import CONF_DIR
 
 DOC = ROOT / "docs" / "extending.md"
 BLOCK = re.compile(r"^`([\w/.]+\.(?:py|yaml))`:\n\n```(?:python|yaml)\n(.*?)^```", re.MULTILINE | re.DOTALL)
@@ -37,7 +37,7 @@ assert "`pg`" in support_table() and "linear" in support_table()
 import torch
 from torchrl.envs.utils import check_env_specs
 from unified.envs import make_env
-from unified.schemas import compose_config
+from unified.config.schemas import compose_config
 check_env_specs(make_env(compose_config(["env=corridor", "algo=pg", "network=linear"]).env, 3, torch.device("cpu"), 0))
 from unified import cli
 sys.argv = ["unified-run", *sys.argv[1:]]

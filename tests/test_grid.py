@@ -12,17 +12,17 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from conftest import compose_config, run_config
+
 from unified.algorithms import ALGORITHMS
 from unified.algorithms.base import accepted_networks, check_supported
-from unified.config import CONF_DIR
+from unified.common.errors import UserError
+from unified.common.specs import is_discrete
+from unified.config.run_folder import load_run_config
+from unified.config.settings import CONF_DIR
 from unified.envs import make_env
 from unified.envs.base import observation_shape
-from unified.errors import UserError
 from unified.networks import NETWORKS
-from unified.replay.runs import load_run_config
-from unified.specs import is_discrete
 
 ENV_OPTIONS = sorted(p.stem for p in (Path(CONF_DIR) / "env").glob("*.yaml"))
 ALGOS = list(ALGORITHMS)

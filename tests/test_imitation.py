@@ -17,12 +17,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
+from conftest import TINY, UNIFIED_RUN, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical
 
-from conftest import TINY, UNIFIED_RUN, compose_config, run_config
+from unified.common.errors import UserError
 from unified.datasets import DatasetWriter, describe_action_spec, describe_observation, load_dataset, statistics
-from unified.errors import UserError
 
 # its evaluations: 2 envs side by side for 500 steps (2 whole episodes when the pole stays up), not 1 env for 1000
 # steps (twice the policy calls); the expert stops at the same frames (14336), its training rows (losses) the same
@@ -84,7 +84,7 @@ def test_recording_holds_the_experts_greedy_rollout(demo):
     same = (obs[:, 1:] == nxt[:, :-1]).all(-1)
     assert same[~done[:, :-1]].all() and not same[done[:, :-1]].any()
     # the actions are the expert's greedy ones on the recorded states
-    from unified.experiment import Experiment
+    from unified.loop.experiment import Experiment
 
     cfg = compose_config(["experiment=cartpole_ppo"])
     expert = Experiment(cfg, demo.root / "unused")
@@ -316,7 +316,7 @@ def test_the_supervised_stage_runs_before_the_first_interaction_on_the_training_
 
     import unified.algorithms.dagger as dagger
     import unified.algorithms.gail as gail
-    from unified.networks.fast import CategoricalSampler
+    from unified.fast.acting import CategoricalSampler
     from unified.networks.heads import Actor
 
     events, spent = [], []

@@ -12,7 +12,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from unified.config import CONF_DIR
+
+from unified.config.settings import CONF_DIR
 
 ROOT = Path(__file__).resolve().parent.parent
 BUILD_INPUTS = ["pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "conf", "unified"]  # what a build reads
@@ -60,7 +61,7 @@ def test_an_unpacked_wheel_reads_its_own_conf(wheel, tmp_path):
     """Installed (here: unpacked) the package's conf/ is the one used, with no repo beside it."""
     zipfile.ZipFile(wheel).extractall(tmp_path)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    code = "import unified, unified.config as c; print(unified.__file__); print(c.CONF_DIR)"
+    code = "import unified, unified.config.settings as c; print(unified.__file__); print(c.CONF_DIR)"
     shown = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
     assert shown.returncode == 0, shown.stderr[-3000:]
     module, conf = shown.stdout.strip().splitlines()[-2:]

@@ -4,10 +4,10 @@ unless the command line names them; a named one that does not fit the checkpoint
 from __future__ import annotations
 
 import pytest
-
 from conftest import run_config, run_main
-from unified.replay.runs import load_run_config
-from unified.schemas import compose_config as _compose_config
+
+from unified.config.run_folder import load_run_config
+from unified.config.schemas import compose_config as _compose_config
 
 TRAIN = ["env=pendulum", "algo=ddpg", "env.num_envs=2", "train.frames=64", "algo.learning_starts=32", "algo.steps_per_batch=16",
          "eval.every=0", "eval.steps=8", "checkpoint.every=1000000", "metrics.window=16", "progress=none", "network.hidden=[16,16]"]

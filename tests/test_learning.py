@@ -10,7 +10,6 @@ which made twice the policy calls).
 from __future__ import annotations
 
 import pytest
-
 from conftest import run_config
 
 pytestmark = pytest.mark.learning

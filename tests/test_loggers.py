@@ -14,9 +14,8 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from rerun.chunk import RrdReader
-
 from conftest import ROOT, TINY, run_config, run_main
+from rerun.chunk import RrdReader
 
 
 def test_rerun_recording_holds_the_learning_curves_on_both_timelines(tmp_path):
@@ -210,7 +209,7 @@ def test_a_missing_engine_is_one_line_before_any_work(tmp_path, monkeypatch, eng
 
 
 def test_composing_and_validating_imports_no_logger_engine():
-    code = ("import sys\nfrom unified.schemas import compose_config\nfrom unified.validation import validate\n"
+    code = ("import sys\nfrom unified.config.schemas import compose_config\nfrom unified.config.validation import validate\n"
             "cfg = compose_config(['logger=[csv,rerun,tensorboard,wandb,mlflow]', 'logger.video_every=64', 'env=catch'])\n"
             "validate(cfg)\nprint(sorted(m for m in ('tensorboard', 'wandb', 'mlflow', 'rerun', 'imageio_ffmpeg') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
@@ -220,9 +219,9 @@ def test_composing_and_validating_imports_no_logger_engine():
 
 def test_a_restart_before_the_first_checkpoint_drops_what_the_engines_wrote(tmp_path):
     need("tensorboard", "mlflow")
+    from unified.config.schemas import compose_config
     from unified.loggers import open_loggers
     from unified.metrics import Window
-    from unified.schemas import compose_config
 
     cfg = compose_config(["logger=[tensorboard,mlflow]"])
     loggers = open_loggers(cfg.logger, tmp_path)
@@ -251,7 +250,7 @@ def test_the_spawned_rerun_viewer_runs_with_analytics_off_unless_allowed(tmp_pat
 
 
 def test_rerun_analytics_are_off_by_default_and_the_user_can_turn_them_on():
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
 
     assert compose_config(["logger=rerun", "logger.spawn=true"]).logger.rerun_analytics is False
     assert compose_config(["logger=rerun", "logger.rerun_analytics=true"]).logger.rerun_analytics is True
@@ -259,6 +258,7 @@ def test_rerun_analytics_are_off_by_default_and_the_user_can_turn_them_on():
 
 def test_each_logger_option_turns_on_its_own_logger_and_a_list_turns_on_each():
     from conftest import compose_config
+
     from unified.loggers import LOGGERS, wanted
 
     options = sorted(p.stem for p in (ROOT / "conf" / "logger").glob("*.yaml"))

@@ -8,9 +8,9 @@ import csv
 
 import numpy as np
 import pytest
-
 from conftest import TINY, run_config
-from unified.errors import UserError
+
+from unified.common.errors import UserError
 
 imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="imageio-ffmpeg is not installed: pip install 'unified[video]' (the test extra has it)")
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from conftest import run_config
+
 from unified.metrics import BestWindow, ReturnTarget, RewardWindows, mean_step_ms
 
 
@@ -113,7 +113,7 @@ def test_finished_episode_returns_in_ending_order_with_open_episodes_carried():
 
 
 def test_eta_comes_from_whichever_budget_binds_first():
-    from unified.progress import eta_seconds
+    from unified.loop.progress import eta_seconds
 
     # 1000 of 100k frames in 10 s: the frames alone would take 990 s more; a 60 s budget binds at 50 s left
     assert eta_seconds(1000, 10.0, 5, {"frames": 100_000, "seconds": 60.0, "episodes": None}) == 50.0
@@ -127,7 +127,7 @@ def test_short_runs_report_the_recent_episodes_return(tmp_path):
     """No 1000-step window closes in 1024 frames of 16 envs, yet the summary and the log lines show returns."""
     import io
 
-    from unified.progress import Progress
+    from unified.loop.progress import Progress
 
     summary = run_config(["env=cartpole", "algo=ppo", "train.frames=1024", "eval.every=0", "progress=none"], tmp_path / "run")
     assert summary["windows"] == 0 and summary["episodes"] > 0

@@ -1,17 +1,17 @@
-"""Networks: the registry's capabilities, discovery, and the fast paths (unified.networks.fast,
+"""Networks: the registry's capabilities, discovery, and the fast paths (unified.fast.acting,
 built with fast=true) checked against the stock modules that fast=false builds instead."""
 
 from __future__ import annotations
 
 import pytest
 import torch
+from conftest import compose_config
 from tensordict import TensorDict
 from torch import nn
 from torchrl.modules import LSTMModule
 
-from conftest import compose_config
+from unified.fast.acting import FramePool, StepLSTMModule
 from unified.networks import NETWORKS, build_network
-from unified.networks.fast import FramePool, StepLSTMModule
 
 
 def lstm_modules(net) -> list:

@@ -12,10 +12,10 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
+from conftest import TINY, run_config
 from rerun.chunk import RrdReader
 
-from conftest import TINY, run_config
-from unified.errors import UserError
+from unified.common.errors import UserError
 from unified.replay.cli import main, replay
 
 BIN = Path(sys.executable).parent

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from conftest import UNIFIED_RUN, run_cli, run_config
-from unified import checkpoint as ckpt
+
 from unified.algorithms import ALGORITHMS
-from unified.experiment import Experiment
+from unified.loop import checkpoint as ckpt
+from unified.loop.experiment import Experiment
 
 # 16 batches of 64 frames; a checkpoint every 4 batches, an evaluation every 3
 BASE = ["train.frames=1024", "env.num_envs=4", "algo.steps_per_batch=16", "checkpoint.every=256", "checkpoint.every_seconds=null", "eval.every=192",
@@ -194,7 +194,7 @@ def test_resume_alone_takes_the_runs_config_and_budget_keys_extend_it(tmp_path):
     run_config(overrides, tmp_path / "run")
     summary = run_config(["resume=true", "train.frames=2048"], tmp_path / "run")
     assert summary["frames"] == 2048 and summary["algo"] == "dqn"
-    from unified.replay import load_run_config
+    from unified.config.run_folder import load_run_config
 
     assert load_run_config(tmp_path / "run").train.frames == 2048  # a second resume=true alone keeps the new budget
     again = run_config(["resume=true"], tmp_path / "run")
@@ -202,7 +202,7 @@ def test_resume_alone_takes_the_runs_config_and_budget_keys_extend_it(tmp_path):
 
 
 def test_resume_refuses_a_key_that_would_change_the_run(tmp_path):
-    from unified.errors import UserError
+    from unified.common.errors import UserError
 
     overrides = [*BASE, "env=cartpole"]
     run_config(overrides, tmp_path / "run")
@@ -273,7 +273,7 @@ def test_sigterm_writes_a_checkpoint_and_names_the_run_folder(tmp_path):
 def test_ctrl_c_ends_the_batch_writes_a_checkpoint_and_the_run_resumes_exactly(tmp_path, monkeypatch, uninterrupted):
     """SIGINT in the middle of a batch: the run finishes that batch, checkpoints, and stops; resumed, it
     writes what the uninterrupted run writes."""
-    from unified.errors import Interrupted
+    from unified.common.errors import Interrupted
 
     overrides = [*BASE, *MAIN["ppo"]]
     cls, update, calls = ALGORITHMS["ppo"].target, ALGORITHMS["ppo"].target.update, [0]

@@ -32,13 +32,13 @@ from types import SimpleNamespace
 import pytest
 import torch
 import yaml
+from conftest import ROOT, TINY, UNIFIED_RUN, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-from conftest import ROOT, TINY, UNIFIED_RUN, compose_config, run_config
-from unified import checkpoint as ckpt
-from unified.errors import UserError
-from unified.safe_io import read_run_config
+from unified.common.errors import UserError
+from unified.common.safe_io import read_run_config
+from unified.loop import checkpoint as ckpt
 
 BIN = Path(sys.executable).parent
 UNIFIED_REPLAY, UNIFIED_REPORT = str(BIN / "unified-replay"), str(BIN / "unified-report")
@@ -111,7 +111,7 @@ def runs(tmp_path_factory):
     run_config(record, root / "record")
     specs = {}
     for name, overrides in (("dqn", DQN), ("sac", SAC)):
-        from unified.experiment import Experiment
+        from unified.loop.experiment import Experiment
 
         e = Experiment(compose_config(overrides), root / "unused")
         specs[name] = (e.obs_shape, e.algo.action_spec)
@@ -201,7 +201,7 @@ def test_a_payload_in_any_checkpoint_file_never_runs(runs, tmp_path, kind):
 
 
 def op_bc(dataset: Path, scratch: Path):
-    from unified.experiment import Experiment
+    from unified.loop.experiment import Experiment
 
     Experiment(compose_config(["env=cartpole", "algo=bc", f"algo.dataset={dataset}", *TINY]), scratch / "bc")
 
@@ -318,7 +318,7 @@ def test_a_buffer_restores_exactly(tmp_path, written):
 
 def test_an_experiment_buffer_round_trips_through_its_checkpoint(runs, tmp_path):
     """The DQN run's own buffer: written once, read into a fresh experiment, written again: the same bytes."""
-    from unified.experiment import Experiment
+    from unified.loop.experiment import Experiment
 
     e = Experiment(compose_config(DQN), tmp_path / "again")
     e.load_weights(str(runs.dqn), full=True)
@@ -331,7 +331,7 @@ def test_an_experiment_buffer_round_trips_through_its_checkpoint(runs, tmp_path)
 
 def test_a2c_replay_buffer_is_in_the_checkpoint(tmp_path):
     """algo.replay=true: the experiment keeps A2C's buffer (wrapped around: 512 frames into 300); it is saved and restored exactly."""
-    from unified.experiment import Experiment
+    from unified.loop.experiment import Experiment
 
     overrides = ["env=cartpole", "algo=a2c", "algo.replay=true", "algo.buffer_size=300", "algo.learning_starts=64", *TINY]
     run_config(overrides, tmp_path / "run")

@@ -1,4 +1,4 @@
-"""The schemas' cached description (unified.schema_cache): the same dataclasses as the registries', the same
+"""The schemas' cached description (unified.config.schema_cache): the same dataclasses as the registries', the same
 composed configs and error lines, never a stale or tampered description; and the commands that only compose
 (`--help`, `--cfg job`, config mistakes) answer without importing torch."""
 
@@ -12,13 +12,13 @@ import typing
 from enum import Enum
 
 import pytest
+from conftest import run_cli_imports
 from omegaconf import OmegaConf
 
-from conftest import run_cli_imports
-from unified import schema_cache, schemas
-from unified.config import RANGE
-from unified.errors import UserError
-from unified.validation import validate
+from unified.common.errors import UserError
+from unified.config import schema_cache, schemas
+from unified.config.settings import RANGE
+from unified.config.validation import validate
 
 
 @pytest.fixture(scope="module")

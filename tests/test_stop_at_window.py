@@ -1,4 +1,4 @@
-"""train.stop_at_window (unified/experiment.py, docs/metrics.md): a run ends after the batch in which
+"""train.stop_at_window (unified/loop/experiment.py, docs/metrics.md): a run ends after the batch in which
 a training window first reached the given reward; scripts/bench_thesis.py --stop-at-max passes the
 thesis's max reward of each row as that value. Tiny budgets: windows of 16 steps, 512 frames."""
 
@@ -7,9 +7,8 @@ from __future__ import annotations
 import csv
 import json
 
-from omegaconf import OmegaConf
-
 from conftest import load_script, run_config
+from omegaconf import OmegaConf
 
 BASE = ["env=cartpole", "algo=ppo", "env.num_envs=4", "algo.steps_per_batch=32", "metrics.window=16", "train.frames=2048",
         "eval.every=0", "checkpoint.every=1000000", "progress=none", "seed=0"]

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from conftest import compose_config, run_cli, run_main
+
 from unified import sweeps
-from unified.errors import UserError
+from unified.common.errors import UserError
 
 TINY = ["train.frames=256", "metrics.window=16", "eval.every=128", "eval.steps=50", "checkpoint.every=128",
         "checkpoint.every_seconds=null", "progress=none"]
@@ -27,7 +27,7 @@ class Killed(BaseException):
 
 def kill_at_finish(monkeypatch, n: int) -> None:
     """The n-th run to finish dies just before writing its summary.json (its last checkpoint is written)."""
-    from unified.experiment import Experiment
+    from unified.loop.experiment import Experiment
 
     finish, calls = Experiment.finish, [0]
 
@@ -251,7 +251,7 @@ def test_the_slurm_preset_takes_its_cpus_from_threads():
 
 
 def _hydra(overrides: list[str]):
-    from unified.schemas import compose_config as compose
+    from unified.config.schemas import compose_config as compose
 
     return compose(overrides, return_hydra_config=True).hydra
 

@@ -1,14 +1,14 @@
-"""unified.tensordict_shortcuts: from_any hands a tensor back unchanged, as tensordict's own does, and a run
+"""unified.fast.shortcuts: from_any hands a tensor back unchanged, as tensordict's own does, and a run
 through `unified-run` with fast=true then never imports pandas (fast=false: tensordict's own path does)."""
 
 from __future__ import annotations
 
 import pytest
 import torch
+from conftest import run_cli_imports
 from tensordict import TensorDict
 
-from conftest import run_cli_imports
-from unified import tensordict_shortcuts
+from unified.fast import shortcuts as tensordict_shortcuts
 
 
 @pytest.fixture

@@ -11,9 +11,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from conftest import CONF, compose_config, load_script
 from omegaconf import OmegaConf
 
-from conftest import CONF, compose_config, load_script
 from unified.metrics.thesis import result_rows
 
 IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # rows that learn from algo.dataset

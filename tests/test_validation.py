@@ -1,6 +1,6 @@
 """Issue 13: every bad value is one line (exit 2), never a traceback or a silent garbage run.
 
-Ranges declared on the schema dataclasses and checked in one place (unified.validation); run
+Ranges declared on the schema dataclasses and checked in one place (unified.config.validation); run
 folders that must not be written into; a full disk; training that turns nan / inf (exit 3);
 sweeps with a failing trial; paths with spaces, unicode and '='.
 """
@@ -16,13 +16,13 @@ from pathlib import Path
 
 import pytest
 import torch
-
 from conftest import CONF, TINY, compose_config, run_cli, run_config, run_main
-from unified import checkpoint as ckpt
-from unified.config import MAX_SEED, RANGE, Config, Range
-from unified.errors import DiskFullError, NonFiniteError, UserError
-from unified.nonfinite import check_finite
-from unified.validation import _numeric, _type_hints, check_run_dir, numeric_fields, validate
+
+from unified.common.errors import DiskFullError, NonFiniteError, UserError
+from unified.config.settings import MAX_SEED, RANGE, Config, Range
+from unified.config.validation import _numeric, _type_hints, check_run_dir, numeric_fields, validate
+from unified.loop import checkpoint as ckpt
+from unified.loop.nonfinite import check_finite
 
 # a run of a few 64-frame batches: 4 envs x 16 steps, a checkpoint after each
 SMALL = ["env=cartpole", "env.num_envs=4", "algo.steps_per_batch=16", "train.frames=256", "checkpoint.every=64",
@@ -169,7 +169,7 @@ def test_every_numeric_field_of_every_schema_declares_its_range_and_its_default_
             numeric = _numeric(hints[f.name])
             if numeric is None:
                 continue
-            assert RANGE in f.metadata, f"{cls.__name__}.{f.name}: declare its range (unified.config positive / at_least / ...)"
+            assert RANGE in f.metadata, f"{cls.__name__}.{f.name}: declare its range (unified.config.settings positive / at_least / ...)"
             rng: Range = f.metadata[RANGE]
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
             for value in (default if isinstance(default, list) else [default]):

@@ -1,6 +1,6 @@
 """`unified-run`: the Hydra app. It turns a config into an experiment and reports user mistakes
 as one line on stderr with exit status 2 (3: training became nan / inf); the library
-(unified.launch, then unified.experiment) does the work.
+(unified.loop.launch, then unified.loop.experiment) does the work.
 
 A refused command leaves no folder behind: the `RunFolders` callback (conf/config.yaml
 hydra.callbacks) checks the values and the run folder before Hydra creates the folder, and notes
@@ -24,9 +24,9 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
-from unified.config import CONF_DIR
-from unified.schemas import store_schemas
-from unified.errors import Interrupted, UserError
+from unified.common.errors import Interrupted, UserError
+from unified.config.schemas import store_schemas
+from unified.config.settings import CONF_DIR
 
 store_schemas()
 
@@ -39,8 +39,8 @@ def _task(cfg: DictConfig):
     run_dir = Path(hydra_cfg.runtime.output_dir)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     overrides = list(hydra_cfg.overrides.task)
-    if cfg.fast:  # a shortcut over a library internal, applied here by the entry point (unified/tensordict_shortcuts.py)
-        from unified.tensordict_shortcuts import return_tensors_at_once
+    if cfg.fast:  # a shortcut over a library internal, applied here by the entry point (unified/fast/shortcuts.py)
+        from unified.fast.shortcuts import return_tensors_at_once
 
         return_tensors_at_once()
     try:
@@ -139,10 +139,10 @@ def _remove_empty_sweep() -> None:
 
 class RunFolders(Callback):
     """Before Hydra creates a run's folder: refuses bad values and a folder the run must not write into
-    (unified.validation), and notes the folders Hydra will create, for `_remove_created`."""
+    (unified.config.validation), and notes the folders Hydra will create, for `_remove_created`."""
 
     def on_run_start(self, config: DictConfig, **kwargs) -> None:
-        from unified.validation import validate
+        from unified.config.validation import validate
 
         try:
             run_dir = Path(str(config.hydra.run.dir))
@@ -155,7 +155,7 @@ class RunFolders(Callback):
             _fail(str(err), err.exit_code)
 
     def on_multirun_start(self, config: DictConfig, **kwargs) -> None:
-        from unified.validation import check_run_dir
+        from unified.config.validation import check_run_dir
 
         try:
             sweep_dir = Path(str(config.hydra.sweep.dir)).absolute()
@@ -211,7 +211,7 @@ def _missing_option_error(err: BaseException) -> Optional[str]:
         return None
     group, missing = match.group("group"), match.group("missing")
     name = missing[len(group) + 1:] if missing.startswith(group + "/") else missing
-    # the typed schemas (unified.schemas, group schema/...) are no option a user picks
+    # the typed schemas (unified.config.schemas, group schema/...) are no option a user picks
     options = sorted({o.strip() for o in match.group("options").splitlines()
                       if o.strip() and "/" not in o.strip() and not o.strip().startswith("schema")})
     line = f"unknown {group}={name}"
@@ -278,7 +278,7 @@ def _print_help(overrides: list[str]) -> None:
     `--hydra-help` is still Hydra's."""
     from omegaconf import OmegaConf
 
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
 
     cfg = compose_config(overrides, return_hydra_config=True, registry_types=False)
     help_cfg = cfg.hydra.help

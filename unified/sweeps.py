@@ -15,7 +15,7 @@ again into the same sweep folder, it runs only the trials still missing from `n_
 ones killed with the previous run (same parameters, so the same folder, resumed), and writes
 `optuna_trials.csv` beside the plugin's optimization_results.yaml.
 
-Nothing here imports torch at import time: the objective is read from JSON, and training (unified.launch)
+Nothing here imports torch at import time: the objective is read from JSON, and training (unified.loop.launch)
 is imported when a run starts.
 """
 
@@ -37,9 +37,9 @@ import yaml
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from unified.config import MAX_SEED
-from unified.errors import Interrupted, UserError
-from unified.schemas import override_key
+from unified.common.errors import Interrupted, UserError
+from unified.config.schemas import override_key
+from unified.config.settings import MAX_SEED
 
 SWEEP_CSV = "sweep.csv"
 COLUMNS = ("job", "folder", "overrides", "status", "objective", "values", "seeds", "error", "updated")
@@ -133,7 +133,7 @@ class Trial:
 
 def run_single(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> Trial:
     """`unified-run` without -m: one run, as always; with an objective, its value too."""
-    from unified.launch import run_experiment
+    from unified.loop.launch import run_experiment
 
     check_objective(cfg.objective)
     if cfg.trial.seeds > 1:
@@ -209,7 +209,7 @@ def _values(trial: Trial) -> dict:
 
 def _run_seed(cfg: DictConfig, seed: int, run_dir: Path, overrides: list[str], trial: Trial) -> dict:
     """One run of a trial: read back when it finished, resumed when it was killed, else run."""
-    from unified.launch import run_experiment
+    from unified.loop.launch import run_experiment
 
     seeded = cfg.copy()
     seeded.seed = seed
@@ -249,7 +249,7 @@ def _check_same_run(cfg: DictConfig, run_dir: Path) -> None:
 
 
 def _read_config(run_dir: Path) -> DictConfig:
-    from unified.safe_io import read_run_config
+    from unified.common.safe_io import read_run_config
 
     return read_run_config(run_dir / "config.yaml", fix="delete that run folder to run it again")
 

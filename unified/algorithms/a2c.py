@@ -25,9 +25,17 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import A2CLoss
 from torchrl.objectives.value import GAE, TD0Estimator
 
-from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs, sequence_values
-from unified.config import at_least, positive, unit_interval
-from unified.errors import UserError
+from unified.algorithms.base import (
+    ALGORITHMS,
+    AlgoConfig,
+    Algorithm,
+    clip_and_step,
+    make_adam,
+    mean_logs,
+    sequence_values,
+)
+from unified.common.errors import UserError
+from unified.config.settings import at_least, positive, unit_interval
 from unified.networks import build_network
 from unified.networks.heads import make_actor, make_collect_policy
 

@@ -12,7 +12,7 @@ types it supports, `accepts_recurrent` / `accepts_image_input` for the networks'
   - `state_dict()` / `load_state_dict()`: everything a checkpoint needs to continue;
   - `replay_buffers()`: replay buffers it keeps itself (default none), which checkpoints save too.
 `fast` (the run's `fast`, default true) picks the hand-written fast paths (fast_losses.py,
-unified.networks.fast); false builds TorchRL's own modules instead, for the same maths.
+unified.fast.acting); false builds TorchRL's own modules instead, for the same maths.
 Evaluation runs `collect_policy` under `ExplorationType.DETERMINISTIC` with dropout off.
 Also here: helpers several algorithms share (Adam, gradient steps, recurrent critics' values).
 """
@@ -31,12 +31,12 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer, TensorSpec
 from torchrl.data.replay_buffers import ReplayBuffer
 from torchrl.modules import set_recurrent_mode
 
-from unified.config import at_least, positive, unit_interval
-from unified.errors import UserError
+from unified.common.errors import UserError
+from unified.common.registry import Registry
+from unified.common.specs import is_discrete
+from unified.config.settings import at_least, positive, unit_interval
 from unified.networks import NETWORKS
 from unified.networks.base import is_recurrent
-from unified.registry import Registry
-from unified.specs import is_discrete
 
 ALGORITHMS: Registry[type] = Registry("algo")
 

@@ -24,9 +24,15 @@ from typing import Optional
 from tensordict import TensorDictBase
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, make_adam
-from unified.algorithms.imitation import (BCLossKind, DemonstrationSampler, SupervisedImitation, bc_steps, make_bc_loss,
-                                         require_demonstrations)
-from unified.config import positive
+from unified.algorithms.imitation import (
+    BCLossKind,
+    DemonstrationSampler,
+    SupervisedImitation,
+    bc_steps,
+    make_bc_loss,
+    require_demonstrations,
+)
+from unified.config.settings import positive
 from unified.networks.heads import make_actor
 
 

@@ -14,7 +14,7 @@ beta, which compounds (0.5, 0.25, 0.0156, ...): `beta_schedule=literal` does exa
 `labels=executed` stores the action actually taken, as its "add (s_t, a_t)" reads literally.
 
 Standard DAgger: `algo.expert=PATH` names a trained checkpoint (any algorithm with a
-non-recurrent policy, loaded with torch.load(weights_only=True) via unified.checkpoint); it acts
+non-recurrent policy, loaded with torch.load(weights_only=True) via unified.loop.checkpoint); it acts
 with probability beta and labels every state the learner visits. `algo.dataset` is then optional
 (without it the first buffer is the expert's own states, beta being 1).
 
@@ -35,15 +35,22 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 
-from unified import checkpoint as ckpt
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, make_adam
-from unified.algorithms.imitation import (BCLossKind, DemonstrationSampler, SupervisedImitation, bc_steps, epoch_steps, make_bc_loss,
-                                          require_demonstrations)
-from unified.config import Choice, positive, unit_interval
-from unified.errors import UserError
+from unified.algorithms.imitation import (
+    BCLossKind,
+    DemonstrationSampler,
+    SupervisedImitation,
+    bc_steps,
+    epoch_steps,
+    make_bc_loss,
+    require_demonstrations,
+)
+from unified.common.errors import UserError
+from unified.common.safe_io import read_run_config
+from unified.common.specs import action_spec_label
+from unified.config.settings import Choice, positive, unit_interval
+from unified.loop import checkpoint as ckpt
 from unified.networks.heads import make_actor
-from unified.safe_io import read_run_config
-from unified.specs import action_spec_label
 
 
 class BetaSchedule(Choice):
@@ -113,7 +120,7 @@ class MixturePolicy(TensorDictModuleBase):
 
 def load_expert(path: str, observation_shape, action_spec, device: torch.device, fast: bool = True):
     """The policy of a trained checkpoint (run folder or checkpoints/ckpt_*), rebuilt from its
-    run's config.yaml (with `fast`, as the learner) and loaded without executing code (unified.checkpoint)."""
+    run's config.yaml (with `fast`, as the learner) and loaded without executing code (unified.loop.checkpoint)."""
     from unified.networks import NETWORKS, is_recurrent
 
     try:

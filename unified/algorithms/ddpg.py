@@ -25,9 +25,9 @@ from torchrl.modules import OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import DDPGLoss
 
 from unified.algorithms.base import ALGORITHMS
-from unified.algorithms.fast_losses import FastDDPGLoss
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
-from unified.config import at_least, positive
+from unified.config.settings import at_least, positive
+from unified.fast.losses import FastDDPGLoss
 
 
 class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):

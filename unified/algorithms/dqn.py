@@ -19,10 +19,10 @@ from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
-from unified.algorithms.fast_losses import FastDQNLoss, soft_update
-from unified.config import Choice, at_least, positive, unit_interval
+from unified.config.settings import Choice, at_least, positive, unit_interval
+from unified.fast.acting import EGreedyQPolicy
+from unified.fast.losses import FastDQNLoss, soft_update
 from unified.networks import build_network
-from unified.networks.fast import EGreedyQPolicy
 
 
 class Exploration(Choice):

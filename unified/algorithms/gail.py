@@ -31,12 +31,18 @@ from torchrl.modules import MLP
 from torchrl.objectives import GAILLoss
 
 from unified.algorithms.base import ALGORITHMS, clip_and_step, make_adam
-from unified.algorithms.imitation import (BCLossKind, DemonstrationSampler, bc_steps, epoch_steps, make_bc_loss,
-                                          require_demonstrations)
+from unified.algorithms.imitation import (
+    BCLossKind,
+    DemonstrationSampler,
+    bc_steps,
+    epoch_steps,
+    make_bc_loss,
+    require_demonstrations,
+)
 from unified.algorithms.ppo import PPO, PPOConfig
-from unified.config import at_least, positive
+from unified.common.specs import is_discrete, num_actions
+from unified.config.settings import at_least, positive
 from unified.networks.base import activation_class, resolve_network
-from unified.specs import is_discrete, num_actions
 
 
 @dataclass

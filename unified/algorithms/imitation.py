@@ -22,10 +22,10 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import BCLoss
 
 from unified.algorithms.base import Algorithm, clip_and_step
-from unified.config import Choice
+from unified.common.errors import UserError
+from unified.common.specs import is_discrete
+from unified.config.settings import Choice
 from unified.datasets import Demonstrations, load_dataset
-from unified.errors import UserError
-from unified.specs import is_discrete
 
 
 class BCLossKind(Choice):

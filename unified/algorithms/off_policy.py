@@ -17,8 +17,8 @@ from tensordict import TensorDictBase
 from torchrl.objectives import LossModule, ValueEstimators
 
 from unified.algorithms.base import AlgoConfig, Algorithm
-from unified.algorithms.fast_losses import soft_update
-from unified.config import at_least, positive, unit_interval
+from unified.config.settings import at_least, positive, unit_interval
+from unified.fast.losses import soft_update
 from unified.networks.critics import make_deterministic_actor, make_qvalue
 
 

@@ -17,7 +17,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, sequence_values
-from unified.config import at_least, positive, unit_interval
+from unified.config.settings import at_least, positive, unit_interval
 from unified.networks import build_network
 from unified.networks.heads import make_actor, make_collect_policy, make_shared_actor_critic
 

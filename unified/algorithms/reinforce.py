@@ -40,11 +40,11 @@ from torchrl.objectives import ReinforceLoss
 from torchrl.objectives.value.functional import reward2go
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, mean_logs
-from unified.config import at_least, positive
-from unified.errors import UserError
+from unified.common.errors import UserError
+from unified.config.settings import at_least, positive
+from unified.loop.state import tensordict_from_items, tensordict_items
 from unified.networks import build_network
 from unified.networks.heads import make_actor, make_collect_policy, make_shared_actor_critic
-from unified.state import tensordict_from_items, tensordict_items
 
 NAN = float("nan")
 

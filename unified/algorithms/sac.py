@@ -16,11 +16,11 @@ from dataclasses import dataclass
 from torchrl.objectives import SACLoss
 
 from unified.algorithms.base import ALGORITHMS
-from unified.algorithms.fast_losses import FastSACLoss
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
-from unified.config import at_least, positive, unit_interval
+from unified.common.specs import num_actions
+from unified.config.settings import at_least, positive, unit_interval
+from unified.fast.losses import FastSACLoss
 from unified.networks.heads import make_actor, make_collect_policy
-from unified.specs import num_actions
 
 
 @dataclass

@@ -17,9 +17,9 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import TD3Loss
 
 from unified.algorithms.base import ALGORITHMS
-from unified.algorithms.fast_losses import FastTD3Loss
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
-from unified.config import at_least, positive, unit_interval
+from unified.config.settings import at_least, positive, unit_interval
+from unified.fast.losses import FastTD3Loss
 
 
 @dataclass

@@ -20,8 +20,21 @@ Modules: format (the format's names and the statistics), writer (`record_demonst
 `DatasetWriter`), loader (`load_dataset`, `Demonstrations`), minari (`export_minari`).
 """
 
-from unified.datasets.format import (DATA, DATASET_DIR, EPISODE_KEY, FORMAT, INFO, STATS_JSON, STATS_MD, TRANSITION_KEYS, VERSION,
-                                     describe_action_spec, describe_observation, statistics, statistics_table)
+from unified.datasets.format import (
+                                     DATA,
+                                     DATASET_DIR,
+                                     EPISODE_KEY,
+                                     FORMAT,
+                                     INFO,
+                                     STATS_JSON,
+                                     STATS_MD,
+                                     TRANSITION_KEYS,
+                                     VERSION,
+                                     describe_action_spec,
+                                     describe_observation,
+                                     statistics,
+                                     statistics_table,
+)
 from unified.datasets.loader import IN_MEMORY_BYTES, Demonstrations, find_dataset, load_dataset
 from unified.datasets.minari import export_minari
 from unified.datasets.writer import CHUNK_BYTES, DatasetWriter, record_demonstrations

@@ -12,9 +12,18 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from unified.datasets.format import (DATA, DATASET_DIR, EPISODE_KEY, FORMAT, INFO, STATS_JSON, VERSION, describe_action_spec,
-                                     describe_observation)
-from unified.errors import UserError
+from unified.common.errors import UserError
+from unified.datasets.format import (
+    DATA,
+    DATASET_DIR,
+    EPISODE_KEY,
+    FORMAT,
+    INFO,
+    STATS_JSON,
+    VERSION,
+    describe_action_spec,
+    describe_observation,
+)
 
 IN_MEMORY_BYTES = 1 << 30  # datasets up to this size are copied to the device to train on; larger ones stay memory-mapped
 

@@ -10,8 +10,8 @@ from typing import Optional
 import numpy as np
 import torch
 
+from unified.common.errors import UserError
 from unified.datasets.loader import load_dataset
-from unified.errors import UserError
 
 
 def export_minari(path: str | Path, dataset_id: str, out_dir: Optional[str | Path] = None, env_id: Optional[str] = None) -> Path:

@@ -13,10 +13,21 @@ import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 
-from unified.checkpoint import fsync_path
-from unified.datasets.format import (DATA, DATASET_DIR, EPISODE_KEY, FORMAT, INFO, STATS_JSON, STATS_MD, TRANSITION_KEYS, VERSION,
-                                     statistics, statistics_table)
-from unified.errors import UserError
+from unified.common.errors import UserError
+from unified.datasets.format import (
+    DATA,
+    DATASET_DIR,
+    EPISODE_KEY,
+    FORMAT,
+    INFO,
+    STATS_JSON,
+    STATS_MD,
+    TRANSITION_KEYS,
+    VERSION,
+    statistics,
+    statistics_table,
+)
+from unified.loop.checkpoint import fsync_path
 
 
 class DatasetWriter:

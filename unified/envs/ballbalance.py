@@ -33,9 +33,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from unified.config import at_least, finite, positive
+from unified.common.errors import UserError
+from unified.config.settings import at_least, finite, positive
 from unified.envs.base import ENVS, EnvConfig, MujocoSceneSpec, load_numpy_rng_state, numpy_rng_state
-from unified.errors import UserError
 
 PLATFORM_HALF = (2.5, 2.5, 0.25)  # the platform box's half sizes (m)
 BALL_RADIUS = 0.5  # m

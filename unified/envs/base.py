@@ -20,9 +20,9 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from torch.nn.parameter import UninitializedBuffer
 from torchrl.envs import CatFrames, EnvBase, TransformedEnv
 
-from unified.config import positive
-from unified.registry import Registry
-from unified.state import tensordict_from_items, tensordict_items
+from unified.common.registry import Registry
+from unified.config.settings import positive
+from unified.loop.state import tensordict_from_items, tensordict_items
 
 EnvBuilder = Callable[["EnvConfig", int, torch.device], EnvBase]
 ENVS: Registry[EnvBuilder] = Registry("env")
@@ -82,7 +82,7 @@ def innermost_env(env: EnvBase) -> EnvBase:
 # method on its EnvBase, or a handler registered here for a class it does not own (TorchRL's
 # GymWrapper, in unified/envs/gym.py); an env with neither but a `render(env_index)` method is drawn
 # as that image. Class attributes `observation_names` / `action_names` name the entries (others are
-# numbered). unified.replay.scenes turns a spec into a Rerun drawing; nothing here imports unified.replay.
+# numbered). unified.episodes.scenes turns a spec into a Rerun drawing; nothing here imports unified.replay.
 
 @dataclass(frozen=True)
 class ImageSceneSpec:

@@ -22,7 +22,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from unified.config import finite, positive
+from unified.config.settings import finite, positive
 from unified.envs.base import ENVS, CartPoleSceneSpec, EnvConfig, load_tensors_state, tensors_state
 
 

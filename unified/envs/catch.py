@@ -29,9 +29,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from unified.config import positive
+from unified.common.errors import UserError
+from unified.config.settings import positive
 from unified.envs.base import ENVS, EnvConfig, load_tensors_state, tensors_state
-from unified.errors import UserError
 
 
 @dataclass

@@ -28,11 +28,21 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase, TransformedEnv
 
-from unified.config import at_least, positive
-from unified.envs.base import (ENVS, EnvConfig, InexactState, MujocoSceneSpec, copy_mujoco_positions, is_stateless, load_mujoco_state,
-                               load_object_state, mujoco_state, object_state)
+from unified.common.errors import UserError
+from unified.config.settings import at_least, positive
+from unified.envs.base import (
+    ENVS,
+    EnvConfig,
+    InexactState,
+    MujocoSceneSpec,
+    copy_mujoco_positions,
+    is_stateless,
+    load_mujoco_state,
+    load_object_state,
+    mujoco_state,
+    object_state,
+)
 from unified.envs.gym import image_transforms
-from unified.errors import UserError
 
 
 @dataclass

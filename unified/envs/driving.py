@@ -49,10 +49,17 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from unified.config import at_least, finite, positive
-from unified.envs.base import (ENVS, EnvConfig, ImageSceneSpec, load_numpy_rng_state, load_tensors_state, numpy_rng_state,
-                               tensors_state)
-from unified.errors import UserError
+from unified.common.errors import UserError
+from unified.config.settings import at_least, finite, positive
+from unified.envs.base import (
+    ENVS,
+    EnvConfig,
+    ImageSceneSpec,
+    load_numpy_rng_state,
+    load_tensors_state,
+    numpy_rng_state,
+    tensors_state,
+)
 
 
 @dataclass

@@ -30,16 +30,40 @@ import torch.nn.functional as F
 from gymnasium.wrappers import AddRenderObservation
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, TensorSpec, Unbounded
-from torchrl.envs import Compose, DoubleToFloat, EnvBase, GrayScale, GymWrapper, ObservationTransform, ToTensorImage, TransformedEnv
+from torchrl.envs import (
+    Compose,
+    DoubleToFloat,
+    EnvBase,
+    GrayScale,
+    GymWrapper,
+    ObservationTransform,
+    ToTensorImage,
+    TransformedEnv,
+)
 from torchrl.envs.libs.gym import _gym_to_torchrl_spec_transform
 from torchrl.envs.transforms.transforms import _apply_to_composite
 from torchrl.envs.transforms.utils import _set_missing_tolerance
 
-from unified.config import positive
-from unified.envs.base import (ENVS, CartPoleSceneSpec, EnvConfig, InexactState, MujocoSceneSpec, SceneSpec, copy_mujoco_positions,
-                               decode, encode, is_stateless, load_mujoco_state, load_object_state, mujoco_state, object_state,
-                               register_scene_handler, register_state_handler)
-from unified.errors import UserError
+from unified.common.errors import UserError
+from unified.config.settings import positive
+from unified.envs.base import (
+    ENVS,
+    CartPoleSceneSpec,
+    EnvConfig,
+    InexactState,
+    MujocoSceneSpec,
+    SceneSpec,
+    copy_mujoco_positions,
+    decode,
+    encode,
+    is_stateless,
+    load_mujoco_state,
+    load_object_state,
+    mujoco_state,
+    object_state,
+    register_scene_handler,
+    register_state_handler,
+)
 
 # entry-point packages whose envs take `width`/`height` render arguments (MujocoEnv, MujocoRobotEnv)
 SIZED_RENDERERS = ("gymnasium.envs.mujoco", "gymnasium_robotics")

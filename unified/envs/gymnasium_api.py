@@ -36,9 +36,9 @@ from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical, TensorSpec, Unbounded
 from torchrl.envs import EnvBase
 
+from unified.common.errors import UserError
 from unified.envs.base import ENVS
 from unified.envs.cartpole import CartPoleEnv
-from unified.errors import UserError
 
 GYMNASIUM_IDS = {
     "unified/Catch-v0": "catch",

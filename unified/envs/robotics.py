@@ -21,9 +21,9 @@ import torch
 from gymnasium.wrappers import TransformObservation
 from torchrl.envs import EnvBase
 
+from unified.common.errors import UserError
 from unified.envs.base import ENVS, EnvConfig
 from unified.envs.gym import make_vector_env, wrap_vector_env
-from unified.errors import UserError
 
 GOAL_KEYS = ("observation", "desired_goal", "achieved_goal")
 

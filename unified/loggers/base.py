@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from unified.config import missing_logger_engine
-from unified.errors import UserError
+from unified.common.errors import UserError
+from unified.common.registry import Registry
+from unified.config.settings import missing_logger_engine
 from unified.metrics import Window
-from unified.registry import Registry
 
 LOGGERS: Registry[type["Logger"]] = Registry("logger")
 
@@ -59,7 +59,7 @@ class Logger:
         """Losses, frames/s, episode returns... once per collected batch."""
 
     def log_replay(self, frames: int, seconds: float, episode) -> None:
-        """logger.replay_every: one greedy episode (unified.replay.replayer's Episode) to draw; most loggers skip it."""
+        """logger.replay_every: one greedy episode (unified.episodes.replayer's Episode) to draw; most loggers skip it."""
 
     def log_video(self, frames: int, seconds: float, video: Video) -> None:
         """logger.video_every: one greedy episode as a video; loggers that show none skip it."""
@@ -75,8 +75,8 @@ class Logger:
 
 
 def check_engines(logger_cfg) -> None:
-    """UserError (one line) for the first logger asked for whose engine is not installed (unified.validation
-    checks the same before a run starts: the engines each needs are declared in unified.config)."""
+    """UserError (one line) for the first logger asked for whose engine is not installed (unified.config.validation
+    checks the same before a run starts: the engines each needs are declared in unified.config.settings)."""
     problem = missing_logger_engine(logger_cfg)
     if problem:
         raise UserError(problem)

@@ -7,9 +7,9 @@ import csv
 import os
 from pathlib import Path
 
+from unified.config.validation import disk_full_error, is_disk_full
 from unified.loggers.base import LOGGERS, Logger
 from unified.metrics import Window
-from unified.validation import disk_full_error, is_disk_full
 
 COLUMNS = {"train": ["window", "frames", "seconds", "reward"], "eval": ["window", "frames", "seconds", "reward", "episode_return"]}
 FILES = {"train": "metrics.csv", "eval": "eval.csv"}

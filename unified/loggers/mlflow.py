@@ -18,7 +18,7 @@ from typing import Optional
 
 from torchrl.record.loggers.mlflow import MLFlowLogger as TorchRLMLFlowLogger
 
-from unified.config import LoggerConfig, MLflowConfig
+from unified.config.settings import LoggerConfig, MLflowConfig
 from unified.loggers.base import LOGGERS, MetricsAtStep, Video
 
 FOLDER = "mlruns"

@@ -13,7 +13,7 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from unified.config import LoggerConfig
+from unified.config.settings import LoggerConfig
 from unified.loggers.base import LOGGERS, Logger
 from unified.metrics import Window
 
@@ -57,7 +57,7 @@ def curves_and_replay_blueprint(layout) -> "rrb.Blueprint":
     stays open to scrub (train_time / frames: the curves; step: play a replay)."""
     import rerun.blueprint as rrb
 
-    from unified.replay.drawing import replay_views
+    from unified.episodes.drawing import replay_views
 
     return rrb.Blueprint(rrb.Horizontal(curves_views(), replay_views(layout), column_shares=[2, 3]),
                          rrb.TimePanel(timeline="train_time"), rrb.BlueprintPanel(state="collapsed"),
@@ -110,11 +110,11 @@ class RerunLogger(Logger):
             self.rec.log(f"train/{key}", self.rr.Scalars(float(value)))
 
     def log_replay(self, frames: int, seconds: float, episode) -> None:
-        """One replay episode (unified.replay.replayer) at this point of the curves (`frames`,
+        """One replay episode (unified.episodes.replayer) at this point of the curves (`frames`,
         `train_time`), on the `step` timeline after the previous replays, `episode` = its number."""
         import dataclasses
 
-        from unified.replay import drawing
+        from unified.episodes import drawing
 
         if not self._replay_layout_sent:
             drawing.log_static(self.rec, episode.layout)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from torchrl.record.loggers.tensorboard import TensorboardLogger
 
-from unified.config import LoggerConfig, TensorboardConfig
+from unified.config.settings import LoggerConfig, TensorboardConfig
 from unified.loggers.base import EPISODE_RETURN, LOGGERS, REWARD, Logger, Video, scalar_name
 from unified.metrics import Window
 

@@ -15,7 +15,7 @@ import secrets
 import shutil
 from pathlib import Path
 
-from unified.config import LoggerConfig, WandbConfig
+from unified.config.settings import LoggerConfig, WandbConfig
 from unified.loggers.base import LOGGERS, MetricsAtStep, Video
 
 

@@ -4,7 +4,15 @@ package imports every module in it, and those that register a kind (NETWORKS.reg
 import importlib
 import pkgutil
 
-from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class, build_network, build_trunk, is_recurrent
+from unified.networks.base import (
+    NETWORKS,
+    Network,
+    NetworkConfig,
+    activation_class,
+    build_network,
+    build_trunk,
+    is_recurrent,
+)
 
 for _module in pkgutil.iter_modules(__path__):  # a module that registers nothing (base, heads, fast, critics) is fine
     importlib.import_module(f"{__name__}.{_module.name}")

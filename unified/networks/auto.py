@@ -13,9 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar, Optional
 
-from unified.config import positive
-from unified.networks.base import NETWORKS, Network, NetworkConfig, is_image_shape
+from unified.config.settings import positive
 from unified.networks import cnn, mlp  # noqa: F401  (registered before auto can pick them)
+from unified.networks.base import NETWORKS, Network, NetworkConfig, is_image_shape
 
 
 @dataclass

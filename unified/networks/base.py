@@ -20,9 +20,9 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 
-from unified.config import positive
-from unified.errors import UserError
-from unified.registry import Registry
+from unified.common.errors import UserError
+from unified.common.registry import Registry
+from unified.config.settings import positive
 
 NETWORKS: Registry[type] = Registry("network")
 
@@ -97,7 +97,7 @@ def activation_class(name: str) -> type[nn.Module]:
 
 def build_network(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, dropout: float = 0.0, fast: bool = True):
     """A TensorDict module reading "observation" and writing `out_key` ([..., out_features]);
-    `fast=False`: stock modules instead of unified.networks.fast's."""
+    `fast=False`: stock modules instead of unified.fast.acting's."""
     cfg = resolve_network(cfg, obs_shape)  # network=auto: the network it picks for these observations
     return NETWORKS[cfg.name].target.build(cfg, tuple(obs_shape), out_features, out_key, dropout=dropout, fast=fast)
 

@@ -9,7 +9,7 @@ Reinforcement Learning", NIPS workshop 2013): conv 16x8x8/4, conv 32x4x4/2. `net
 
 Images arrive as [C, H, W] (C = stacked frames), either uint8 (scaled to [0, 1] here, so that
 replay buffers keep the compact uint8 form) or float already in [0, 1]. The pooling is
-unified.networks.fast's `FramePool` (`fast=false`: `nn.AvgPool2d`).
+unified.fast.acting's `FramePool` (`fast=false`: `nn.AvgPool2d`).
 """
 
 from __future__ import annotations
@@ -21,10 +21,10 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import MLP
 
-from unified.config import positive
-from unified.errors import UserError
+from unified.common.errors import UserError
+from unified.config.settings import positive
+from unified.fast.acting import FramePool
 from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class
-from unified.networks.fast import FramePool
 
 # (out channels, kernel, stride) of each conv layer, each followed by a ReLU
 ENCODERS = {

@@ -18,7 +18,7 @@ from torch import nn
 from torchrl.data import TensorSpec
 from torchrl.modules import MLP, TanhModule, ValueOperator
 
-from unified.errors import UserError
+from unified.common.errors import UserError
 from unified.networks.base import NetworkConfig, activation_class, resolve_network
 
 FINAL_INIT = 3e-3  # output-layer weights and biases start in U(-FINAL_INIT, FINAL_INIT)

@@ -5,7 +5,7 @@ and imitation algorithms (PPO, A2C, REINFORCE, SAC, BC, DAgger, GAIL).
     action spec's bounds (continuous), as an `Actor`: a ProbabilisticActor whose parts have names;
   - `trunk_and_head` / `make_shared_actor_critic`: an actor and a V(s) critic on one `build_trunk`
     trunk, each with its own linear output layer (`algo.shared_network`);
-  - `make_collect_policy`: the module that acts (with `fast`, unified.networks.fast's
+  - `make_collect_policy`: the module that acts (with `fast`, unified.fast.acting's
     `CategoricalSampler` over the actor's logits for a discrete, feed-forward policy).
 """
 
@@ -18,9 +18,9 @@ from torch import nn
 from torch.distributions import Categorical as CategoricalDist
 from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal
 
+from unified.common.specs import is_discrete, num_actions
+from unified.fast.acting import CategoricalSampler, TanhNormalSampler
 from unified.networks.base import build_network, build_trunk, is_recurrent
-from unified.networks.fast import CategoricalSampler, TanhNormalSampler
-from unified.specs import is_discrete, num_actions
 
 
 class TrunkAndHead(TensorDictSequential):

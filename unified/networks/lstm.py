@@ -3,7 +3,7 @@
 The recurrent state lives in the tensordict under `<out_key>_h` / `<out_key>_c`, so an actor
 and a critic can each own one. The env needs the module's primer and an InitTracker; the
 experiment adds both (`torchrl.modules.get_primers_from_module`). Training on sequences goes
-through `torchrl.modules.set_recurrent_mode(True)`. The LSTM is unified.networks.fast's
+through `torchrl.modules.set_recurrent_mode(True)`. The LSTM is unified.fast.acting's
 `StepLSTMModule` (`fast=false`: TorchRL's `LSTMModule`).
 """
 
@@ -14,12 +14,12 @@ from dataclasses import dataclass
 
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
-from torchrl.modules import LSTMModule, MLP
+from torchrl.modules import MLP, LSTMModule
 
-from unified.config import positive
+from unified.config.settings import positive
+from unified.fast.acting import StepLSTMModule
 from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class
 from unified.networks.cnn import make_encoder
-from unified.networks.fast import StepLSTMModule
 
 
 @dataclass

@@ -9,10 +9,10 @@ from typing import Any, Optional
 
 import rerun as rr
 
-from unified.errors import UserError
-from unified.replay.drawing import ROOT, draw_episode, log_static, replay_blueprint
-from unified.replay.replayer import DEFAULT_MAX_STEPS, Episode, Replayer
-from unified.replay.runs import load_run_config, locate
+from unified.common.errors import UserError
+from unified.config.run_folder import load_run_config, locate
+from unified.episodes.drawing import ROOT, draw_episode, log_static, replay_blueprint
+from unified.episodes.replayer import DEFAULT_MAX_STEPS, Episode, Replayer
 
 USAGE = "usage: unified-replay RUN_DIR_OR_CHECKPOINT [episodes=N] [out=FILE.rrd] [seed=INT] [max_steps=INT]"
 HELP = f"""{USAGE}
@@ -47,7 +47,7 @@ def output_path(run_dir: Path, out: Optional[str]) -> Path:
 def replay(source: str | Path, episodes: int = 1, out: Optional[str] = None, seed: Optional[int] = None,
            max_steps: int = DEFAULT_MAX_STEPS) -> tuple[Path, list[Episode]]:
     """Replays the policy of a run folder or checkpoint folder into a new .rrd; returns it and the episodes."""
-    from unified.experiment import EVAL_SEED_OFFSET, Experiment
+    from unified.loop.experiment import EVAL_SEED_OFFSET, Experiment
 
     if episodes < 1 or max_steps < 1:
         raise UserError(f"episodes={episodes} and max_steps={max_steps} must be positive; pass values above 0")

@@ -13,12 +13,46 @@ Rerun; `build_report`), cli (`main`, the console script).
 
 from unified.report.cli import main
 from unified.report.plots import algo_colors, plot_aggregates, plot_curves, plot_profile, pyplot
-from unified.report.render import (Report, aggregate_cells, build_report, html_table, md_table, problem_lines, table_cells,
-                                   write_aggregates_csv, write_rerun, write_scores_csv, write_table_csv)
-from unified.report.runs import (Run, env_label, find_run_dirs, group_runs, load_run, load_runs, pooled_differences, read_curve,
-                                 read_summary)
-from unified.report.statistics import (AGGREGATES, CI, Aggregates, Normalisation, aggregate_func, aggregates, interval_estimates,
-                                       mean_and_ci, mean_curve, normalisations, normalise, run_score, seeded, table_rows)
+from unified.report.render import (
+                                   Report,
+                                   aggregate_cells,
+                                   build_report,
+                                   html_table,
+                                   md_table,
+                                   problem_lines,
+                                   table_cells,
+                                   write_aggregates_csv,
+                                   write_rerun,
+                                   write_scores_csv,
+                                   write_table_csv,
+)
+from unified.report.runs import (
+                                   Run,
+                                   env_label,
+                                   find_run_dirs,
+                                   group_runs,
+                                   load_run,
+                                   load_runs,
+                                   pooled_differences,
+                                   read_curve,
+                                   read_summary,
+)
+from unified.report.statistics import (
+                                   AGGREGATES,
+                                   CI,
+                                   Aggregates,
+                                   Normalisation,
+                                   aggregate_func,
+                                   aggregates,
+                                   interval_estimates,
+                                   mean_and_ci,
+                                   mean_curve,
+                                   normalisations,
+                                   normalise,
+                                   run_score,
+                                   seeded,
+                                   table_rows,
+)
 
 __all__ = ["main", "build_report", "Report", "Run", "env_label", "find_run_dirs", "read_curve", "read_summary", "load_run",
            "load_runs", "group_runs", "pooled_differences", "CI", "AGGREGATES", "seeded", "interval_estimates", "aggregate_func",

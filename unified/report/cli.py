@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Optional
 
-from unified.errors import UserError
+from unified.common.errors import UserError
 from unified.report.render import build_report
 
 

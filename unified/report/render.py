@@ -13,11 +13,19 @@ from typing import Optional
 
 import numpy as np
 
-from unified.errors import UserError
+from unified.common.errors import UserError
 from unified.report.plots import algo_colors, plot_aggregates, plot_curves, plot_profile
 from unified.report.runs import Run, group_runs, load_runs, pooled_differences
+from unified.report.statistics import (
+    AGGREGATES,
+    TABLE_COLUMNS,
+    Aggregates,
+    aggregates,
+    normalise,
+    run_score,
+    table_rows,
+)
 from unified.report.trials import failed_trials
-from unified.report.statistics import AGGREGATES, TABLE_COLUMNS, Aggregates, aggregates, normalise, run_score, table_rows
 
 CSV_NAMES = {"max_reward": "max_reward", "steps_to_max": "steps_to_max_k", "time_to_max": "time_to_max_s", "mean_step_ms": "mean_step_ms"}
 THESIS_KEYS = {"max_reward": "max_reward", "steps_to_max": "steps_to_max_thousand", "time_to_max": "time_to_max_s", "mean_step_ms": "mean_step_ms"}

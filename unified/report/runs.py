@@ -12,8 +12,8 @@ from typing import Optional
 import numpy as np
 from omegaconf import OmegaConf
 
-from unified.errors import UserError
-from unified.safe_io import read_run_config
+from unified.common.errors import UserError
+from unified.common.safe_io import read_run_config
 
 SKIP_DIRS = {".hydra", "checkpoints", ".git", ".venv", "__pycache__"}
 SUMMARY_KEYS = ("max_reward", "steps_to_max", "time_to_max", "mean_step_ms", "frames", "seconds")

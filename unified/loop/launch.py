@@ -10,12 +10,13 @@ from typing import Optional, Sequence
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from unified import checkpoint as ckpt
-from unified.errors import UserError
-from unified.experiment import Experiment
-from unified.progress import Progress
-from unified.schemas import RUN_GROUPS, checkpoint_run_folder, named_groups, override_key, with_registry_types
-from unified.validation import check_run_dir, stop_on_full_disk, validate
+from unified.common.errors import UserError
+from unified.config.run_folder import checkpoint_run_folder
+from unified.config.schemas import RUN_GROUPS, named_groups, override_key, with_registry_types
+from unified.config.validation import check_run_dir, stop_on_full_disk, validate
+from unified.loop import checkpoint as ckpt
+from unified.loop.experiment import Experiment
+from unified.loop.progress import Progress
 
 IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
 BUDGET_KEYS = ("train.frames", "train.seconds", "train.episodes")  # given beside resume=true, they extend the run
@@ -30,7 +31,7 @@ def checkpoint_run_config(cfg: DictConfig, overrides: Sequence[str]) -> tuple[Di
     "env=... algo=... network=..." ('' when nothing was taken from a run)."""
     if cfg.mode not in ("eval", "record") or not cfg.checkpoint.load or cfg.resume:
         return cfg, [], ""
-    from unified.replay.runs import load_run_config
+    from unified.config.run_folder import load_run_config
 
     source = checkpoint_run_folder(cfg.checkpoint.load)
     if source is None:  # a bare checkpoint folder: the command line's groups (checked against its meta)
@@ -61,7 +62,7 @@ def checkpoint_run_config(cfg: DictConfig, overrides: Sequence[str]) -> tuple[Di
 def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictConfig:
     """`resume=true hydra.run.dir=RUN [budget keys]`: RUN's own config.yaml, with the budget keys given.
     Any other key must repeat the run's value; one that would change it is refused, naming it."""
-    from unified.replay import load_run_config
+    from unified.config.run_folder import load_run_config
 
     if not (run_dir / "config.yaml").is_file():
         raise UserError(f"resume=true: {run_dir} holds no run (no config.yaml); pass hydra.run.dir=RUN_DIR of the run to continue")
@@ -146,7 +147,8 @@ def write_config(path: Path, cfg: DictConfig) -> None:
 def record(experiment: Experiment) -> dict:
     """mode=record: the loaded policy, greedy as in evaluation, rolled out on the training env
     (env.num_envs copies) into RUN_DIR/dataset, with its statistics (unified.datasets)."""
-    from unified.datasets import describe_action_spec as describe_action, describe_observation, record_demonstrations
+    from unified.datasets import describe_action_spec as describe_action
+    from unified.datasets import describe_observation, record_demonstrations
 
     cfg = experiment.cfg
     info = {"env": cfg.env.name, "demonstrator": cfg.algo.name, "network": cfg.network.name,

@@ -1,4 +1,4 @@
-"""Typed config schemas (unified.schemas stores them in Hydra's ConfigStore).
+"""Typed config schemas (unified.config.schemas stores them in Hydra's ConfigStore).
 
 The top-level schema is `Config`; the schema of each env / algo / network option is the config
 dataclass its component was registered with, stored under `schema/<group>/<name>` and extended
@@ -6,7 +6,7 @@ by the option's yaml in `conf/<group>/`. A wrong type or an unknown key fails at
 before any work starts.
 
 Every numeric field declares the values it accepts as field metadata (`positive`, `at_least`,
-`unit_interval`, `between`, `finite` below); unified.validation checks a composed config against
+`unit_interval`, `between`, `finite` below); unified.config.validation checks a composed config against
 them, in one place, before any work starts.
 """
 
@@ -24,7 +24,7 @@ from omegaconf import MISSING
 def _conf_dir() -> str:
     """The yaml tree Hydra composes from: the package's own conf/ (a wheel or `pip install .`, whose build
     copies the repo's conf/ in: setup.py), else the repo's conf/ beside the package (an editable install)."""
-    package = Path(__file__).resolve().parent
+    package = Path(__file__).resolve().parent.parent  # unified/
     packaged = package / "conf"
     return str(packaged if (packaged / "config.yaml").is_file() else package.parent / "conf")
 
@@ -140,7 +140,7 @@ class StopAt(Choice):
     both = "both"  # stop once both have reached it
 
 
-class Progress(Choice):
+class ProgressStyle(Choice):
     auto = "auto"  # a bar on a terminal, log lines otherwise
     bar = "bar"
     log = "log"
@@ -296,7 +296,7 @@ class Config:
     seed: int = between(0, MAX_SEED, 0)  # seeds torch, numpy, random and the envs
     device: Device = Device.cpu
     resume: bool = False  # continue the run in hydra.run.dir from its last checkpoint
-    progress: Progress = Progress.auto
+    progress: ProgressStyle = ProgressStyle.auto
     threads: int = positive(1, high=1024)  # torch CPU threads (1 is fastest for small networks on 2 cores)
     fast: bool = True  # hand-written fast paths (algorithms/fast_losses.py, networks/fast.py); false: TorchRL's own modules
     # what a sweep's trial returns (to Optuna): a dotted key of summary.json, e.g. eval.max_episode_return,

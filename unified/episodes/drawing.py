@@ -9,7 +9,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from unified.replay.replayer import Episode, Layout
+from unified.episodes.replayer import Episode, Layout
 
 ROOT = "replay"  # every replay entity lives under /replay (also inside a training recording)
 

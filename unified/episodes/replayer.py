@@ -15,7 +15,7 @@ from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from unified.envs.base import innermost_env, replay_names
-from unified.replay.scenes import Scene, scene_for
+from unified.episodes.scenes import Scene, scene_for
 
 DEFAULT_MAX_STEPS = 10_000  # an episode still running after this many steps is cut (and says so)
 
@@ -135,7 +135,7 @@ class Replayer:
     """Greedy episodes of an algorithm's policy on one env copy, with all a replay draws."""
 
     def __init__(self, env: EnvBase, algo, env_cfg, network_cfg, seed: int):
-        from unified.specs import is_discrete, num_actions
+        from unified.common.specs import is_discrete, num_actions
 
         self.env, self.algo, self.seed = env, algo, int(seed)
         self.frame_stack = int(getattr(env_cfg, "frame_stack", 1) or 1)

@@ -2,7 +2,7 @@
 network option, stored in its ConfigStore, and a compose that runs as `unified-run` would.
 
 The options' schemas come from the registries, which import torch with their components. Composing
-needs only the dataclasses, so `component_schemas` takes them from unified.schema_cache's description
+needs only the dataclasses, so `component_schemas` takes them from unified.config.schema_cache's description
 when the registries are not imported yet: `unified-run --help` and a config mistake answer without
 torch, and a run types its config with the registries' own classes once it starts (`with_registry_types`)."""
 
@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import importlib
 import sys
-from pathlib import Path
-from typing import Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-from unified import schema_cache
-from unified.config import CONF_DIR, Config, MetricsConfig
+from unified.config import schema_cache
+from unified.config.run_folder import checkpoint_run_folder
+from unified.config.settings import CONF_DIR, Config, MetricsConfig
 
 # the config groups whose schema is the chosen option's dataclass: group -> (module, registry, the key naming the option)
 COMPONENTS = {"env": ("unified.envs", "ENVS", "adapter"), "algo": ("unified.algorithms", "ALGORITHMS", "name"),
@@ -67,13 +66,6 @@ def with_registry_types(cfg: DictConfig) -> DictConfig:
 RUN_GROUPS = ("env", "algo", "network")  # mode=eval / record take these from the checkpoint's run unless the command line names them
 
 
-def checkpoint_run_folder(load) -> Optional[Path]:
-    """The run folder (one with config.yaml) of checkpoint.load: the folder itself, or the run of a checkpoint inside one."""
-    path = Path(str(load)).expanduser()
-    source = path.parent.parent if (path / "meta.json").is_file() else path
-    return source if (source / "config.yaml").is_file() else None
-
-
 def override_key(override: str) -> str:
     """The key a command-line override sets: `+algo.lr=1` -> algo.lr, `env=catch` -> env."""
     return str(override).split("=", 1)[0].lstrip("+~")
@@ -87,7 +79,7 @@ def named_groups(overrides) -> list[str]:
 
 def run_name(*, _root_: DictConfig) -> str:
     """conf/config.yaml's `${unified.run_name:}`: ENV_ALGO; for mode=eval / record of a run folder, the env and
-    algo it takes from that run (unified.launch.checkpoint_run_config) unless the command line names them."""
+    algo it takes from that run (unified.loop.launch.checkpoint_run_config) unless the command line names them."""
     import yaml
 
     names = {"env": _root_.env.name, "algo": _root_.algo.name}

@@ -32,10 +32,10 @@ from typing import Any, Optional
 import numpy as np
 import torch
 
+from unified.common.errors import UserError
+from unified.common.safe_io import read_json
 from unified.envs.base import env_state, env_state_exact, load_env_state
-from unified.errors import UserError
-from unified.safe_io import read_json
-from unified.state import tensordict_from_items, tensordict_items
+from unified.loop.state import tensordict_from_items, tensordict_items
 
 LATEST = "latest"
 BUFFERS = "buffers"  # a checkpoint's replay buffers, one folder per name

@@ -1,7 +1,7 @@
 """One registry per kind of component (envs, algorithms, networks).
 
 A component is registered once, with its config dataclass; the Hydra ConfigStore schemas are
-derived from the registries (see `unified.schemas.store_schemas`), so no second list is kept in
+derived from the registries (see `unified.config.schemas.store_schemas`), so no second list is kept in
 step by hand.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Generic, TypeVar
 
-from unified.errors import UserError
+from unified.common.errors import UserError
 
 T = TypeVar("T")
 

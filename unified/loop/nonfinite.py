@@ -9,7 +9,7 @@ from typing import Any
 
 import torch
 
-from unified.errors import NonFiniteError
+from unified.common.errors import NonFiniteError
 
 NON_FINITE_FIX = "lower algo.lr or clip gradients with algo.max_grad_norm, then start a new run (the last good checkpoint is kept)"
 

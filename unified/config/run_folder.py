@@ -1,19 +1,28 @@
-"""The run folder a replay reads: its checkpoint (`locate`) and its config.yaml on today's schemas
-(`load_run_config`, also what resume=true compares against)."""
+"""A run folder as later commands read it: the run of a checkpoint.load (`checkpoint_run_folder`), its checkpoint
+(`locate`: replays, reports) and its config.yaml on today's schemas (`load_run_config`, also what resume=true and
+mode=eval / record compare against)."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Optional
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from unified.errors import UserError
+from unified.common.errors import UserError
+
+
+def checkpoint_run_folder(load) -> Optional[Path]:
+    """The run folder (one with config.yaml) of checkpoint.load: the folder itself, or the run of a checkpoint inside one."""
+    path = Path(str(load)).expanduser()
+    source = path.parent.parent if (path / "meta.json").is_file() else path
+    return source if (source / "config.yaml").is_file() else None
 
 
 def locate(source: str | Path) -> tuple[Path, Path]:
     """(run folder, checkpoint folder) of a run folder or a checkpoints/ckpt_* folder."""
-    from unified import checkpoint as ckpt
+    from unified.loop import checkpoint as ckpt
 
     path = Path(source).expanduser()
     fix = "pass a run folder (it holds config.yaml and checkpoints/) or one of its checkpoints/ckpt_* folders"
@@ -32,10 +41,10 @@ def locate(source: str | Path) -> tuple[Path, Path]:
 def load_run_config(run_dir: Path) -> DictConfig:
     """The run's config.yaml on today's schemas (new fields get their defaults, types are checked)."""
     from unified.algorithms import ALGORITHMS
-    from unified.config import Config
+    from unified.common.safe_io import read_run_config
+    from unified.config.settings import Config
     from unified.envs import ENVS
     from unified.networks import NETWORKS
-    from unified.safe_io import read_run_config
 
     path = run_dir / "config.yaml"
     raw = read_run_config(path, fix="pass a run folder with an intact config.yaml")  # plain YAML only: no tag runs code

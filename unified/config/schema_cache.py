@@ -23,10 +23,10 @@ from typing import Any, Optional, Union
 
 from omegaconf import MISSING
 
-from unified.config import RANGE, Choice, Range
+from unified.config.settings import RANGE, Choice, Range
 
 FORMAT = 1  # bump when the description's layout changes
-PACKAGE = Path(__file__).resolve().parent
+PACKAGE = Path(__file__).resolve().parent.parent  # unified/: every source file is hashed
 PRUNE_AFTER_DAYS = 7  # descriptions of other source versions (other installs, earlier edits) older than this are removed
 _SCALARS = {int: "int", float: "float", bool: "bool", str: "str"}
 

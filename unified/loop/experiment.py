@@ -1,6 +1,6 @@
 """The experiment: setup (seed, env, algorithm, collector, loggers), then the loop (collect,
 update, evaluate, checkpoint). Algorithms, metrics and loggers plug in through their hooks; the
-loop has no branch per algorithm. `unified.launch` decides what a command runs (new run, resume,
+loop has no branch per algorithm. `unified.loop.launch` decides what a command runs (new run, resume,
 evaluation, recording) and calls in here.
 
 Time accounting (thesis 4.1): the training clock runs only while collecting and learning;
@@ -24,23 +24,23 @@ from torchrl.collectors import Collector
 from torchrl.data import TensorDictReplayBuffer
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from unified import checkpoint as ckpt
 from unified.algorithms import ALGORITHMS, Algorithm
 from unified.algorithms.base import check_supported
-from unified.config import MAX_SEED
+from unified.common.errors import Interrupted, UserError
+from unified.common.specs import action_spec_label
+from unified.config.settings import MAX_SEED
 from unified.envs import make_env
 from unified.envs.base import observation_shape, with_policy_transforms
-from unified.errors import Interrupted, UserError
 from unified.loggers import Loggers, open_loggers, video_schedule
+from unified.loop import checkpoint as ckpt
+from unified.loop.nonfinite import check_finite
+from unified.loop.progress import Progress
+from unified.loop.schedule import Every
+from unified.loop.signals import StopSignals
+from unified.loop.state import rng_states, seed_everything, set_rng_states
 from unified.metrics import TrainingMetrics, Window
 from unified.networks import NETWORKS
 from unified.networks.base import resolve_network
-from unified.progress import Progress
-from unified.schedule import Every
-from unified.signals import StopSignals
-from unified.specs import action_spec_label
-from unified.state import rng_states, seed_everything, set_rng_states
-from unified.nonfinite import check_finite
 
 EVAL_SEED_OFFSET = 1_000_003  # the evaluation env's seed, away from the training envs'
 WORKER_SEED_OFFSET = 2_000_003  # collector.workers > 1: the first worker's seed (TorchRL chains the others' from it), away from both
@@ -354,7 +354,7 @@ class Experiment:
 
     def _log_replay(self) -> None:
         """logger.replay_every: one greedy episode handed to the loggers that draw replays."""
-        from unified.replay import Replayer
+        from unified.episodes.replayer import Replayer
 
         if self._replayer is None:
             self._replayer = Replayer.build(self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET)
@@ -363,7 +363,8 @@ class Experiment:
     def _log_video(self) -> None:
         """logger.video_every: one greedy episode as a video (RUN/videos/<frames>.mp4, unified/loggers/video.py)
         handed to the loggers that show videos."""
-        from unified.loggers.video import episode_video, video_replayer
+        from unified.episodes.camera import video_replayer
+        from unified.loggers.video import episode_video
 
         if self._video_replayer is None:
             self._video_replayer = video_replayer(self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET)

@@ -2,7 +2,7 @@
 
 Nothing read here runs as code: YAML goes through a `yaml.SafeLoader` (OmegaConf's own rules for
 floats and duplicate keys, no `!!python/...` tags), JSON through `json`. Any damage is a
-`UserError` naming the file and the fix, never a traceback. Checkpoints (unified.checkpoint) and
+`UserError` naming the file and the fix, never a traceback. Checkpoints (unified.loop.checkpoint) and
 datasets (unified.datasets) read their tensors with the same rule: `torch.load(weights_only=True)`
 or raw arrays, never pickle.
 """
@@ -17,7 +17,7 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from unified.errors import UserError
+from unified.common.errors import UserError
 
 CONFIG_FIX = "pass a run folder with an intact config.yaml, as unified-run wrote it"
 

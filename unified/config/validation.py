@@ -1,7 +1,7 @@
 """Refusing bad input in one line, before any work starts, and stopping a run that went wrong.
 
 - `check_ranges`: every numeric field of the composed config against the range its schema
-  dataclass declares (unified.config's `positive`, `at_least`, `unit_interval`, `between`,
+  dataclass declares (unified.config.settings's `positive`, `at_least`, `unit_interval`, `between`,
   `finite` field metadata): the top-level `Config` and the config dataclass of the chosen env,
   algo and network option (found through their registries). nan and inf are refused unless a
   field allows them, integers above `MAX_INT` always.
@@ -26,9 +26,9 @@ from typing import Any, Optional, Union
 
 from omegaconf import DictConfig, OmegaConf
 
-from unified.config import MAX_INT, RANGE, Config, Range, missing_logger_engine
-from unified.errors import DiskFullError, UserError
-from unified.schemas import COMPONENTS, component_schemas
+from unified.common.errors import DiskFullError, UserError
+from unified.config.schemas import COMPONENTS, component_schemas
+from unified.config.settings import MAX_INT, RANGE, Config, Range, missing_logger_engine
 
 ANY_NUMBER = Range()
 
@@ -104,7 +104,7 @@ def _walk(schema: type, node: DictConfig, prefix: str) -> Iterator[NumericField]
 
 
 def _component_schema(group: str, node: DictConfig) -> Optional[type]:
-    """The config dataclass of the option chosen for env / algo / network (unified.schemas)."""
+    """The config dataclass of the option chosen for env / algo / network (unified.config.schemas)."""
     options = component_schemas()[group]
     name = OmegaConf.select(node, f"{group}.{COMPONENTS[group][2]}", default=None)
     if isinstance(name, str) and name in options:
