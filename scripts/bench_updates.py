@@ -7,7 +7,7 @@ update (replay sample, loss, backward, Adam, soft target update; TD3's with the 
 DDPG, TD3 or SAC preset in these variants, each on its own agent built by `Experiment` from the
 preset's config, all loaded with the same weights and sampling the same replay buffer:
 
-  - `fast=true`: unified's losses (fast_losses.py: FastDDPGLoss / FastTD3Loss / FastSACLoss and
+  - `fast=true`: unified's losses (unified/fast/losses.py: FastDDPGLoss / FastTD3Loss / FastSACLoss and
     ForeachSoftUpdate), as a run with fast=true builds them;
   - `fast=false`: TorchRL's DDPGLoss / TD3Loss / SACLoss and SoftUpdate, as a run with fast=false
     builds them;
@@ -290,9 +290,12 @@ def bench_updates(args, batch_size: int) -> tuple[list[Variant], tuple]:
 
 def bench_soft_update(loss, tau: float, repeats: int, calls: int) -> tuple[float, float, float, int]:
     """ms per step() of ForeachSoftUpdate and of TorchRL's SoftUpdate over the same loss's parameters (interleaved, medians)."""
-    from unified.fast.losses import soft_update
+    from torchrl.objectives import SoftUpdate
 
-    ours, theirs = soft_update(loss, tau, True), soft_update(loss, tau, False)
+    from unified.fast import accelerate_modules
+
+    ours, theirs = SoftUpdate(loss, tau=tau), SoftUpdate(loss, tau=tau)
+    accelerate_modules(ours)
     (a, b), (sa, sb) = interleaved_medians([ours.step, theirs.step], repeats, calls)
     return a, b, ratio(sa, sb), len(ours._source_data)
 
@@ -334,8 +337,11 @@ def bench_encoder(repeats: int, calls: int = 50) -> None:
     from unified.networks.cnn import ConvEncoder
 
     cfg = compose_config(["experiment=thesis_catch_dqn_tuned"]).network
+    from unified.fast import accelerate_modules
+
     ours = build_network(cfg, (1, 80, 80), 3, "action_value").module
-    theirs = build_network(cfg, (1, 80, 80), 3, "action_value", fast=False).module  # nn.AvgPool2d on frames scaled to [0, 1]
+    accelerate_modules(ours)
+    theirs = build_network(cfg, (1, 80, 80), 3, "action_value").module  # nn.AvgPool2d on frames scaled to [0, 1]
     theirs.load_state_dict(ours.state_dict())
     assert isinstance(ours[0], ConvEncoder) and isinstance(ours[0].convs[0], FramePool)
     assert isinstance(theirs[0].convs[0], torch.nn.AvgPool2d)
@@ -359,8 +365,12 @@ def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
 
     cfg = compose_config(["experiment=thesis_catch_reinforce_lstm_tuned"])
     algo_cls, cpu = ALGORITHMS["reinforce"].target, torch.device("cpu")
-    ours = algo_cls(cfg.algo, cfg.network, (1, 80, 80), Categorical(3), cpu).collect_policy  # Catch: 3 actions
-    theirs = algo_cls(cfg.algo, cfg.network, (1, 80, 80), Categorical(3), cpu, fast=False).collect_policy
+    from unified.fast import accelerate
+
+    fast = algo_cls(cfg.algo, cfg.network, (1, 80, 80), Categorical(3), cpu)  # Catch: 3 actions
+    accelerate(fast)
+    ours = fast.collect_policy
+    theirs = algo_cls(cfg.algo, cfg.network, (1, 80, 80), Categorical(3), cpu).collect_policy
     theirs.load_state_dict(ours.state_dict())
     lstm = next(m for m in ours.modules() if isinstance(m, StepLSTMModule))
     assert not any(isinstance(m, StepLSTMModule) for m in theirs.modules()) and any(isinstance(m, LSTMModule) for m in theirs.modules())

@@ -52,6 +52,16 @@ def compose_config(overrides: list[str]):
     return _compose_config(with_switches(overrides))
 
 
+def build_agent(algo_cls, *args, fast: bool):
+    """An algorithm built as the experiment builds it: TorchRL's stock modules, then with `fast` unified.fast's
+    stand-ins swapped in (unified.fast.accelerate)."""
+    from unified.fast import accelerate
+
+    agent = algo_cls(*args)
+    if fast:
+        accelerate(agent)
+    return agent
+
 
 def load_script(name: str):
     """scripts/<name>.py as a module (the scripts are not a package)."""

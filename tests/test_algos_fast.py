@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import TINY, compose_config, run_config
+from conftest import build_agent, TINY, compose_config, run_config
 from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 from torchrl.modules import LSTMModule
@@ -23,7 +23,8 @@ from torchrl.objectives import DDPGLoss, DQNLoss, SACLoss, SoftUpdate, TD3Loss
 from unified.algorithms import ALGORITHMS
 from unified.envs import make_env
 from unified.envs.base import with_policy_transforms
-from unified.fast.acting import CategoricalSampler, EGreedyQPolicy, FramePool, StepLSTMModule, TanhNormalSampler
+from unified.algorithms.ddpg import EpisodicOUNoise
+from unified.fast.acting import CategoricalSampler, EGreedyQPolicy, FramePool, OUNoiseStep, StepLSTMModule, TanhNormalSampler
 from unified.fast.losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
 
 CPU = torch.device("cpu")
@@ -57,8 +58,8 @@ CASES = {
     "FastDQNLoss(double, dropout)": ("dqn", [*CARTPOLE, "algo.learning_starts=16", "algo.batch_size=16", "algo.updates_per_batch=3",
                                              "algo.double_dqn=true", "algo.exploration=dropout", "algo.loss_function=smooth_l1", "algo.tau=0.1"],
                                      lambda a: type(a.loss) is FastDQNLoss, lambda a: type(a.loss) is DQNLoss),
-    "FastDDPGLoss+OU": ("ddpg", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastDDPGLoss and a.noise.fast,
-                        lambda a: type(a.loss) is DDPGLoss and not a.noise.fast and type(a.target_updater) is SoftUpdate),
+    "FastDDPGLoss+OU": ("ddpg", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastDDPGLoss and type(a.noise) is OUNoiseStep,
+                        lambda a: type(a.loss) is DDPGLoss and type(a.noise) is EpisodicOUNoise and type(a.target_updater) is SoftUpdate),
     "FastTD3Loss": ("td3", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastTD3Loss, lambda a: type(a.loss) is TD3Loss),
     "FastSACLoss+TanhNormalSampler": ("sac", [*PENDULUM, *OFF_POLICY],
                                       lambda a: type(a.loss) is FastSACLoss and isinstance(a.collect_policy, TanhNormalSampler),
@@ -72,7 +73,7 @@ def train(algo: str, overrides: list[str], fast: bool, batches: int = 3):
     cfg = compose_config([f"algo={algo}", *overrides])
     env = make_env(cfg.env, cfg.env.num_envs, CPU, 0)
     obs_shape = tuple(env.observation_spec["observation"].shape[len(env.batch_size):])
-    agent = ALGORITHMS[algo].target(cfg.algo, cfg.network, obs_shape, env.action_spec_unbatched, CPU, fast=fast)
+    agent = build_agent(ALGORITHMS[algo].target, cfg.algo, cfg.network, obs_shape, env.action_spec_unbatched, CPU, fast=fast)
     initial = {k: v.clone() for k, v in _flat(agent.state_dict()["modules"])}
     env = with_policy_transforms(env, agent.collect_policy)
     buffer = agent.make_replay_buffer(CPU) if agent.replay_buffer_size() > 0 else None
@@ -112,7 +113,7 @@ def test_the_experiment_builds_what_fast_asks_for_and_sac_runs_agree(tmp_path):
     overrides = ["experiment=pendulum_sac", "algo.learning_starts=64", "algo.batch_size=32", *TINY, "train.frames=256"]
     for fast in (True, False):
         algo = Experiment(compose_config([*overrides, f"fast={str(fast).lower()}"]), tmp_path / f"built_{fast}").algo
-        assert algo.fast is fast and type(algo.loss) is (FastSACLoss if fast else SACLoss)
+        assert type(algo.loss) is (FastSACLoss if fast else SACLoss)
     states = []
     for fast in ("true", "false"):
         run_config([*overrides, f"fast={fast}", "seed=2"], tmp_path / fast)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import TINY, compose_config, run_config
+from conftest import build_agent, TINY, compose_config, run_config
 from tensordict import TensorDict
 
 from unified.algorithms import ALGORITHMS
@@ -23,8 +23,8 @@ def build(algo: str, *overrides: str, num_envs: int = 1, fast: bool | None = Non
     transforms the experiment adds."""
     cfg = compose_config([f"experiment=pendulum_{algo}", *overrides])
     env = make_env(cfg.env, num_envs, CPU, cfg.seed)
-    agent = ALGORITHMS[algo].target(cfg.algo, cfg.network, (3,), env.action_spec_unbatched, CPU,
-                                    fast=cfg.fast if fast is None else fast)
+    agent = build_agent(ALGORITHMS[algo].target, cfg.algo, cfg.network, (3,), env.action_spec_unbatched, CPU,
+                        fast=cfg.fast if fast is None else fast)
     return agent, with_policy_transforms(env, agent.collect_policy)
 
 
@@ -123,17 +123,20 @@ def test_ou_noise_restarts_at_each_episode_start():
 
 @pytest.mark.parametrize("fast", [True, False])
 def test_ou_noise_fast_path_matches_torchrl(fast):
-    """EpisodicOUNoise.forward writes out TorchRL's OU step (fast=true; fast=false: TorchRL's step): the
+    """OUNoiseStep writes out TorchRL's OU step (fast=true; fast=false: EpisodicOUNoise, TorchRL's step): the
     same noise, steps and clamped actions as OrnsteinUhlenbeckProcessModule (safe) from the same seed,
     restarts included."""
     from torchrl.data import Bounded
     from torchrl.modules import OrnsteinUhlenbeckProcessModule
 
     from unified.algorithms.ddpg import EpisodicOUNoise
+    from unified.fast import accelerate_modules
 
     spec = Bounded(-1.0, 1.0, shape=(3, 2))
     kwargs = dict(eps_init=1.0, eps_end=1.0, theta=0.15, sigma=0.6, dt=1.0)
-    ours, theirs = EpisodicOUNoise(spec, fast=fast, **kwargs), OrnsteinUhlenbeckProcessModule(spec, safe=True, **kwargs)
+    ours, theirs = EpisodicOUNoise(spec, **kwargs), OrnsteinUhlenbeckProcessModule(spec, safe=True, **kwargs)
+    if fast:
+        assert accelerate_modules(ours) == ["OUNoiseStep"]
     state = TensorDict({"_ou_prev_noise": torch.zeros(3, 2), "_ou_steps": torch.zeros(3, dtype=torch.long)}, [3])
     outs = {}
     for name, module in (("ours", ours), ("theirs", theirs)):

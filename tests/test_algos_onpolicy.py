@@ -7,7 +7,7 @@ import math
 
 import pytest
 import torch
-from conftest import TINY, compose_config, run_config
+from conftest import build_agent, TINY, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import Categorical
 
@@ -48,7 +48,7 @@ def _batch(algo: Reinforce, dones: list[list[int]], steps: int) -> TensorDict:
 
 def test_reinforce_learns_each_finished_step_once_and_carries_open_episodes():
     cfg = compose_config(["algo=reinforce", "network=mlp"])
-    algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
+    algo = build_agent(Reinforce, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
     # env 0 ends an episode at t=1; env 1 runs on: steps 0-1 of env 0 are learned, the rest waits
     first = algo.update(_batch(algo, [[1], []], 4))
     assert first["learned_steps"] == 2 and algo.carry.shape == (2, 4)
@@ -62,7 +62,7 @@ def test_reinforce_learns_each_finished_step_once_and_carries_open_episodes():
 
 def test_reinforce_min_learn_steps_waits_and_minibatches_split_one_pass():
     cfg = compose_config(["algo=reinforce", "network=mlp", "algo.min_learn_steps=6", "algo.minibatches=3"])
-    algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
+    algo = build_agent(Reinforce, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
     # as in the test above, but the 2 finished steps of the first batch are too few: they wait
     first = algo.update(_batch(algo, [[1], []], 4))
     assert first["learned_steps"] == 0 and algo.carry.shape == (2, 4) and not algo.carry_learned.any()
@@ -78,7 +78,7 @@ def test_reinforce_min_learn_steps_waits_and_minibatches_split_one_pass():
 
 def test_reinforce_return_horizon_learns_steps_of_open_episodes_once_their_horizon_is_known():
     cfg = compose_config(["algo=reinforce", "network=mlp", "algo.return_horizon=3"])
-    algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
+    algo = build_agent(Reinforce, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
     # no episode ends: of 5 steps per env, steps 0-1 have 3 successors known (learned), 2-4 wait
     first = algo.update(_batch(algo, [[], []], 5))
     assert first["learned_steps"] == 2 * 2 and algo.carry.shape == (2, 3)
@@ -94,7 +94,7 @@ def test_reinforce_entropy_bonus_keeps_the_policy_stochastic():
     for coeff in (0.0, 1.0):
         torch.manual_seed(0)
         cfg = compose_config(["algo=reinforce", "network=mlp", "algo.return_horizon=1", f"algo.entropy_coeff={coeff}", "algo.lr=1e-2"])
-        algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
+        algo = build_agent(Reinforce, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
         torch.manual_seed(1)
         batches = [_batch(algo, [[], []], 8) for _ in range(10)]
         for batch in batches:
@@ -109,10 +109,10 @@ def test_reinforce_entropy_bonus_keeps_the_policy_stochastic():
 def test_reinforce_entropy_weight_anneals_linearly_per_frame_and_resumes():
     cfg = compose_config(["algo=reinforce", "network=mlp", "algo.return_horizon=1", "algo.entropy_coeff=0.02",
                           "algo.entropy_coeff_final=0.004", "algo.entropy_anneal_start=16", "algo.entropy_anneal_frames=32"])
-    algo = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
+    algo = build_agent(Reinforce, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
     weights = [algo.update(_batch(algo, [[], []], 8))["entropy_coeff"] for _ in range(5)]  # 16 frames each
     torch.testing.assert_close(weights, [0.02, 0.02, 0.012, 0.004, 0.004])  # the weight each batch was learned with
-    resumed = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
+    resumed = build_agent(Reinforce, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
     resumed.load_extra_state(algo.extra_state())
     assert resumed.entropy_weight() == pytest.approx(0.004)
     with pytest.raises(UserError, match="entropy_anneal_frames"):
@@ -144,7 +144,7 @@ def test_lstm_policy_rerun_from_a_stored_state_reproduces_the_rollout():
 
     cfg = compose_config(["algo=reinforce", "network=lstm", "env=cartpole"])
     env = make_env(cfg.env, 2, torch.device("cpu"), 0)
-    agent = ALGORITHMS["reinforce"].target(cfg.algo, cfg.network, (4,), env.action_spec_unbatched, torch.device("cpu"), fast=cfg.fast)
+    agent = build_agent(ALGORITHMS["reinforce"].target, cfg.algo, cfg.network, (4,), env.action_spec_unbatched, torch.device("cpu"), fast=cfg.fast)
     env = with_policy_transforms(env, agent.collect_policy)
     with torch.no_grad():
         rollout = env.rollout(60, agent.collect_policy, break_when_any_done=False)
@@ -192,13 +192,13 @@ def test_reaches_475_on_cartpole_v1(tmp_path, experiment, frames):
 
 @pytest.mark.parametrize("shared", [False, True])
 def test_categorical_sampler_acts_as_the_probabilistic_actor(shared):
-    """make_collect_policy with fast=true (the CategoricalSampler) acts as with fast=false (the
+    """unified.fast's collection policy (the CategoricalSampler) acts as the stock one (the
     ProbabilisticActor itself), on a network of its own or a shared trunk: the same actions for the
     same seed, the same log-probs, and the greedy action under ExplorationType.DETERMINISTIC."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from unified.fast.acting import CategoricalSampler
-    from unified.networks.heads import make_actor, make_collect_policy, make_shared_actor_critic
+    from unified.fast.acting import CategoricalSampler, categorical_policy
+    from unified.networks.heads import make_actor, make_shared_actor_critic
 
     cfg = compose_config(["algo=ppo"])
     spec = Categorical(3)
@@ -206,8 +206,8 @@ def test_categorical_sampler_acts_as_the_probabilistic_actor(shared):
         actor = make_shared_actor_critic(cfg.network, (4,), spec, torch.device("cpu"))[0]
     else:
         actor = make_actor(cfg.network, (4,), spec)
-    sampler, stock = (make_collect_policy(actor, cfg.network, spec, fast=fast) for fast in (True, False))
-    assert isinstance(sampler.module, CategoricalSampler) and stock is actor
+    sampler, stock = categorical_policy(actor), actor
+    assert isinstance(sampler.module, CategoricalSampler)
     obs = TensorDict({"observation": torch.randn(64, 4)}, batch_size=[64])
     with torch.no_grad():
         for mode in (ExplorationType.RANDOM, ExplorationType.DETERMINISTIC):
@@ -235,7 +235,7 @@ def test_ppo_shared_network_loss_reads_the_actor_pass_trunk(action):
     spec = Categorical(3) if action == "discrete" else Bounded(-1.0, 1.0, shape=(2,))
     cfg = compose_config(["algo=ppo", "algo.shared_network=true", "algo.entropy_coeff=0.01"])
     torch.manual_seed(0)
-    agent = PPO(cfg.algo, cfg.network, (4,), spec, torch.device("cpu"), fast=cfg.fast)
+    agent = build_agent(PPO, cfg.algo, cfg.network, (4,), spec, torch.device("cpu"), fast=cfg.fast)
     td = TensorDict({"observation": torch.randn(32, 4)}, batch_size=[32])
     with torch.no_grad():
         agent.actor(td)
@@ -284,7 +284,7 @@ def test_reinforce_shared_network_loss_reads_the_actor_pass_trunk(network):
 
     cfg = compose_config(["algo=reinforce", "algo.shared_network=true", f"network={network}", "network.hidden=[16]"])
     torch.manual_seed(0)
-    agent = Reinforce(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
+    agent = build_agent(Reinforce, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
     envs, steps = 3, 5
     td = TensorDict({"observation": torch.randn(envs, steps, 4)}, batch_size=[envs, steps])
     if network == "lstm":

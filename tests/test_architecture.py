@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import sys
 from pathlib import Path
 
 import unified
@@ -91,3 +92,93 @@ def test_no_module_imports_one_that_imports_it_back():
     graph = import_graph()
     assert len(graph) > 40 and graph["unified.loop.experiment"]  # the walk found the package and its imports
     assert cycles(graph) == []
+
+
+def test_nothing_below_the_consumers_imports_them():
+    """The never-arrows: replay, report and sweeps sit on top. Nothing in the algorithms, networks, envs, the loop,
+    the episodes or the loggers imports them; nothing imports the CLI; only unified.fast imports unified.fast's
+    stand-ins (the loop calls its entry point, unified/fast/__init__.py)."""
+    graph = import_graph()
+    consumers = ("unified.replay", "unified.report", "unified.sweeps")
+    below = ("unified.algorithms", "unified.networks", "unified.envs", "unified.loop", "unified.episodes", "unified.loggers",
+             "unified.metrics", "unified.common", "unified.config", "unified.datasets", "unified.fast")
+
+    def within(name, prefixes):
+        return any(name == p or name.startswith(p + ".") for p in prefixes)
+
+    wrong = sorted((a, b) for a, deps in graph.items() for b in deps
+                   if (within(a, below) and within(b, consumers)) or b == "unified.cli"
+                   or (b.startswith("unified.fast.") and not a.startswith("unified.fast")))
+    assert wrong == []
+
+
+def private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def foreign_privates() -> dict[str, set[str]]:
+    """Private names of other libraries that unified's source uses: `obj._name` where unified never defines `_name`
+    itself (a def, a class, `self._name = ...`, a class attribute, `__dict__["_name"]`), and `from lib._private import
+    x` / `from lib import _x`. name -> the files using it."""
+    defined, uses = set(), {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = str(path.relative_to(PACKAGE.parent))
+        tree = ast.parse(path.read_text(), str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                defined.add(node.name)
+                if isinstance(node, ast.ClassDef):
+                    for stmt in node.body:
+                        for target in getattr(stmt, "targets", [getattr(stmt, "target", None)]):
+                            if isinstance(target, ast.Name):
+                                defined.add(target.id)
+            elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+                for target in node.targets if isinstance(node, ast.Assign) else [node.target]:
+                    for part in ast.walk(target):  # `self._a, self._b = ...` too
+                        if isinstance(part, ast.Attribute) and isinstance(part.value, ast.Name) and part.value.id in ("self", "cls"):
+                            defined.add(part.attr)
+            elif isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant) and isinstance(node.slice.value, str):
+                if isinstance(node.value, ast.Attribute) and node.value.attr == "__dict__":
+                    defined.add(node.slice.value)
+            if isinstance(node, ast.Attribute) and private(node.attr):
+                uses.setdefault(node.attr, set()).add(rel)
+            elif isinstance(node, ast.ImportFrom) and node.module and not node.module.startswith("unified") and not node.level:
+                parts = node.module.split(".")
+                private_module = next((".".join(parts[: i + 1]) for i, p in enumerate(parts) if private(p)), None)
+                if private_module:
+                    uses.setdefault(private_module, set()).add(rel)
+                for alias in node.names:
+                    if private(alias.name):
+                        uses.setdefault(alias.name, set()).add(rel)
+    return {name: files for name, files in uses.items() if name not in defined or name in LISTED}
+
+
+from unified.fast.internals import INTERNALS  # noqa: E402
+
+LISTED = {entry.name for entry in INTERNALS}
+
+
+def test_every_private_of_another_library_is_listed_with_where_it_is_used():
+    """unified.fast.internals holds every private attribute and module of another library that the code uses, and the
+    files that use it; an entry nothing uses any more is stale. (Patched public methods are listed too, by hand.)"""
+    found = foreign_privates()
+    listed: dict[str, set[str]] = {}  # a name two libraries share (optuna's and torchrl's `_storage`) has two entries
+    for entry in INTERNALS:
+        if private(entry.name.split(".")[-1]) or "._" in entry.name:
+            listed.setdefault(entry.name, set()).update(entry.used_in)
+    unlisted = {name: sorted(files) for name, files in found.items() if name not in listed}
+    assert unlisted == {}, "a private of another library, not in unified/fast/internals.py"
+    stale = sorted(name for name in listed if name not in found)
+    assert stale == []
+    wrong_files = {name: (sorted(found[name]), sorted(listed[name])) for name in listed if found[name] != listed[name]}
+    assert wrong_files == {}
+
+
+def test_the_scan_sees_a_new_private_use(tmp_path, monkeypatch):
+    """The check above can fail: a file that reads `collector._fresh_internal` is reported."""
+    pkg = tmp_path / "unified"
+    pkg.mkdir()
+    (pkg / "a.py").write_text("class A:\n    def f(self, c):\n        self._mine = 1\n        return c._fresh_internal, self._mine\n"
+                              "from torchrl._utils import x\n")
+    monkeypatch.setattr(sys.modules[__name__], "PACKAGE", pkg)
+    assert foreign_privates() == {"_fresh_internal": {"unified/a.py"}, "torchrl._utils": {"unified/a.py"}}

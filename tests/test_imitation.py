@@ -17,7 +17,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
-from conftest import TINY, UNIFIED_RUN, compose_config, run_config
+from conftest import build_agent, TINY, UNIFIED_RUN, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical
 
@@ -186,7 +186,7 @@ def _dagger(demo, *overrides):
 
     cfg = compose_config(["env=cartpole", "algo=dagger", f"algo.dataset={demo.dataset}", "algo.aggregate_every=64",
                           "algo.expert_epochs=1", "algo.epochs=0.05", "algo.batch_size=64", *overrides])
-    return DAgger(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
+    return build_agent(DAgger, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
 
 
 def _batch(seed: int, n: int = 4, t: int = 8) -> TensorDict:
@@ -263,7 +263,7 @@ def _gail(demo, *overrides):
     from unified.algorithms.gail import GAIL
 
     cfg = compose_config(["env=cartpole", "algo=gail", f"algo.dataset={demo.dataset}", *overrides])
-    return GAIL(cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
+    return build_agent(GAIL, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
 
 
 def test_gail_discriminator_separates_demonstrations_from_random_pairs_and_rewards_minus_log_1_minus_d(demo):

@@ -10,6 +10,7 @@ from tensordict import TensorDict
 from torch import nn
 from torchrl.modules import LSTMModule
 
+from unified.fast import accelerate_modules
 from unified.fast.acting import FramePool, StepLSTMModule
 from unified.networks import NETWORKS, build_network
 
@@ -26,7 +27,8 @@ def test_step_lstm_module_steps_as_torchrl_lstm_module(layers, shape):
     states, and zero states when the tensordict has none yet."""
     cfg = compose_config(["network=lstm", "network.hidden_size=7", f"network.num_layers={layers}", "network.hidden=[6]"])
     torch.manual_seed(0)
-    fast, stock = (build_network(cfg.network, (5,), 4, "y", fast=f) for f in (True, False))
+    fast, stock = (build_network(cfg.network, (5,), 4, "y") for _ in range(2))
+    accelerate_modules(fast)
     assert [type(m) for m in lstm_modules(fast)] == [StepLSTMModule] and [type(m) for m in lstm_modules(stock)] == [LSTMModule]
     stock.load_state_dict(fast.state_dict())
     td = TensorDict({"observation": torch.randn(*shape, 5), "y_h": torch.randn(*shape, layers, 7), "y_c": torch.randn(*shape, layers, 7),
@@ -52,7 +54,8 @@ def test_frame_pool_encoders_match_avg_pool_encoders(network, k, frame):
     to [0, 1]), the same weights: the same outputs for uint8 and float frames."""
     cfg = compose_config([f"network={network}", "network.encoder=nips", f"network.downsample={k}", "network.hidden=[8]"])
     torch.manual_seed(0)
-    fast, stock = (build_network(cfg.network, frame, 3, "y", fast=f) for f in (True, False))
+    fast, stock = (build_network(cfg.network, frame, 3, "y") for _ in range(2))
+    accelerate_modules(fast)
     pools = [[type(m) for m in net.modules() if isinstance(m, (FramePool, nn.AvgPool2d))] for net in (fast, stock)]
     assert pools == [[FramePool], [nn.AvgPool2d]]
     stock.load_state_dict(fast.state_dict())
@@ -71,7 +74,7 @@ def test_every_network_declares_its_capabilities():
     import unified.networks
 
     modules = {m.name for m in pkgutil.iter_modules(unified.networks.__path__)}
-    assert {"base", "heads", "fast", "critics"} < modules
+    assert {"base", "heads", "critics"} < modules
     assert all(f"unified.networks.{name}" in sys.modules for name in modules)
     assert set(NETWORKS) == {"auto", "mlp", "cnn", "lstm"}
     capabilities = {name: (NETWORKS[name].target.recurrent, NETWORKS[name].target.image_input, NETWORKS[name].target.takes_images,

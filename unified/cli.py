@@ -39,10 +39,6 @@ def _task(cfg: DictConfig):
     run_dir = Path(hydra_cfg.runtime.output_dir)
     multirun = hydra_cfg.mode == RunMode.MULTIRUN
     overrides = list(hydra_cfg.overrides.task)
-    if cfg.fast:  # a shortcut over a library internal, applied here by the entry point (unified/fast/shortcuts.py)
-        from unified.fast.shortcuts import return_tensors_at_once
-
-        return_tensors_at_once()
     try:
         if multirun:  # a sweep's trial (unified.sweeps): its seeds, its row in sweep.csv, its objective
             trial = sweeps.run_trial(cfg, run_dir, overrides, sweep_dir=Path(str(hydra_cfg.sweep.dir)), job=hydra_cfg.job.num,
@@ -244,7 +240,10 @@ def _fail(message: str, exit_code: int = 2):
 class _HeldJobErrorLine:
     """sys.stderr, except that Hydra's "Error executing job with overrides: [...]" line (written as a
     sweep re-raises its first failed trial) is held back: dropped when that trial already printed its
-    own line (TrialFailed), written out otherwise."""
+    own line (TrialFailed), written out otherwise.
+
+    Hydra 1.3 writes that line straight to sys.stderr (hydra.core.utils.JobReturn.return_value) and then raises: no
+    callback, logging config or compose option reaches it, so a one-line error needs this wrapper around main()."""
 
     PREFIX = "Error executing job with overrides:"
 
@@ -290,18 +289,6 @@ def _print_help(overrides: list[str]) -> None:
           + f"\n\n== Config ==\n{OmegaConf.to_yaml(shown).rstrip()}\n\n{help_cfg.footer.rstrip()}")
 
 
-def _skip_mode_composition(argv: list[str]) -> None:
-    """Hydra 1.3 composes the whole config once only to read `hydra.mode` (Hydra.get_mode, relies on
-    that private method), then again to run. Unless the command line or a file of conf/ sets hydra.mode,
-    the answer is None and -m alone decides, as Hydra then does: that first composition is skipped."""
-    from hydra._internal.hydra import Hydra
-
-    sets_mode = re.compile(r"^\s*mode:\s*(RUN|MULTIRUN)\b", re.MULTILINE)
-    if any("hydra.mode" in arg for arg in argv) or any(sets_mode.search(p.read_text()) for p in Path(CONF_DIR).rglob("*.yaml")):
-        return
-    Hydra.get_mode = lambda self, config_name, overrides: None
-
-
 def main() -> None:
     # Let Hydra's errors reach us (instead of its multi-line report), to answer in one line.
     os.environ["HYDRA_FULL_ERROR"] = "1"
@@ -311,7 +298,9 @@ def main() -> None:
         if help_overrides is not None:
             _print_help(help_overrides)
             return
-        _skip_mode_composition(sys.argv[1:])
+        from unified.fast import skip_hydra_mode_composition
+
+        skip_hydra_mode_composition(sys.argv[1:], CONF_DIR)
         _task()
     except TrialFailed as err:  # a sweep's trial: its line is printed; the others ran to their end
         stderr.held = ""

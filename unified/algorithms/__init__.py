@@ -1,6 +1,6 @@
 """Algorithms, one file each; importing this package imports every module in it, and those that
-register an algorithm (ALGORITHMS.register) add it. Shared modules (base, off_policy, imitation,
-fast_losses) register nothing, which is fine."""
+register an algorithm (ALGORITHMS.register) add it. Shared modules (base, off_policy, imitation)
+register nothing, which is fine."""
 
 import importlib
 import pkgutil

@@ -37,7 +37,7 @@ from unified.algorithms.base import (
 from unified.common.errors import UserError
 from unified.config.settings import at_least, positive, unit_interval
 from unified.networks import build_network
-from unified.networks.heads import make_actor, make_collect_policy
+from unified.networks.heads import make_actor
 
 REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"))
 
@@ -65,13 +65,13 @@ class A2C(Algorithm):
     # on-policy (the default) even with replay=true: that variant asks for the experiment's buffer
     # through replay_buffer_size(), which sees the config
 
-    def __init__(self, cfg: A2CConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
+    def __init__(self, cfg: A2CConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         if cfg.replay and self.recurrent:
             raise UserError("algo=a2c algo.replay=true samples single transitions, which an LSTM cannot use; use network=mlp|cnn or algo.replay=false")
-        self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
-        self.critic = build_network(network_cfg, observation_shape, 1, "state_value", fast=fast).to(device)  # V(s)
-        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec, fast=fast)
+        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
+        self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
+        self.collect_policy = self.actor
         if cfg.replay:
             self.advantage = TD0Estimator(gamma=cfg.gamma, value_network=self.critic)
         else:

@@ -11,8 +11,8 @@ types it supports, `accepts_recurrent` / `accepts_image_input` for the networks'
   - `update(batch, replay_buffer)`: learn from one collected batch [num_envs, T];
   - `state_dict()` / `load_state_dict()`: everything a checkpoint needs to continue;
   - `replay_buffers()`: replay buffers it keeps itself (default none), which checkpoints save too.
-`fast` (the run's `fast`, default true) picks the hand-written fast paths (fast_losses.py,
-unified.fast.acting); false builds TorchRL's own modules instead, for the same maths.
+An algorithm builds TorchRL's stock modules only; with `fast=true` (the default) unified.fast swaps its
+hand-written equivalents in after the build.
 Evaluation runs `collect_policy` under `ExplorationType.DETERMINISTIC` with dropout off.
 Also here: helpers several algorithms share (Adam, gradient steps, recurrent critics' values).
 """
@@ -80,9 +80,8 @@ class Algorithm(ABC):
     def supports_continuous() -> bool:
         return True
 
-    def __init__(self, cfg, network_cfg, observation_shape, action_spec: TensorSpec, device: torch.device, *, fast: bool = True):
+    def __init__(self, cfg, network_cfg, observation_shape, action_spec: TensorSpec, device: torch.device):
         self.cfg, self.network_cfg, self.device = cfg, network_cfg, device
-        self.fast = fast  # the hand-written fast paths; False: TorchRL's own modules
         self.recurrent = is_recurrent(network_cfg)  # the network keeps a state: learning runs on sequences
         self.observation_shape = tuple(observation_shape)
         self.action_spec = action_spec

@@ -50,10 +50,10 @@ class BCConfig(AlgoConfig):
 @ALGORITHMS.register("bc", config=BCConfig)
 class BC(SupervisedImitation):
 
-    def __init__(self, cfg: BCConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
+    def __init__(self, cfg: BCConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.demonstrations = require_demonstrations(cfg, observation_shape, action_spec, "bc")
-        self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
+        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
         self.collect_policy = self.actor
         self.loss = make_bc_loss(self.actor, action_spec, cfg.loss)
         self.params = list(self.actor.parameters())

@@ -118,7 +118,7 @@ class MixturePolicy(TensorDictModuleBase):
         return td.set("action", torch.where(use_expert, expert, learner)).set("expert_action", expert)
 
 
-def load_expert(path: str, observation_shape, action_spec, device: torch.device, fast: bool = True):
+def load_expert(path: str, observation_shape, action_spec, device: torch.device):
     """The policy of a trained checkpoint (run folder or checkpoints/ckpt_*), rebuilt from its
     run's config.yaml (with `fast`, as the learner) and loaded without executing code (unified.loop.checkpoint)."""
     from unified.networks import NETWORKS, is_recurrent
@@ -145,7 +145,7 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device,
                         "pass a checkpoint inside its run folder, as unified-run wrote it") from None
     if is_recurrent(net_cfg):
         raise UserError(f"algo.expert={path} is a recurrent ({net_cfg.name}) policy; DAgger needs a feed-forward expert (mlp or cnn)")
-    expert = entry.target(algo_cfg, net_cfg, observation_shape, action_spec, device, fast=fast)
+    expert = entry.target(algo_cfg, net_cfg, observation_shape, action_spec, device)
     try:
         expert.load_state_dict(state["algorithm"])
     except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as err:
@@ -160,17 +160,17 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device,
 class DAgger(SupervisedImitation):
     collects_in_workers = False  # beta, the expert's share of the collection policy, is a plain attribute the workers never receive
 
-    def __init__(self, cfg: DAggerConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
+    def __init__(self, cfg: DAggerConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.standard = bool(cfg.expert)
         if cfg.dataset or not self.standard:
             self.demonstrations = require_demonstrations(cfg, observation_shape, action_spec, "dagger")
-        self.learner = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
+        self.learner = make_actor(network_cfg, observation_shape, action_spec).to(device)
         if self.standard:
-            self.expert = load_expert(cfg.expert, observation_shape, action_spec, device, fast=fast)
+            self.expert = load_expert(cfg.expert, observation_shape, action_spec, device)
             self.expert_net = None
         else:
-            self.expert_net = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
+            self.expert_net = make_actor(network_cfg, observation_shape, action_spec).to(device)
             self.expert = self.expert_net
         self.collect_policy = MixturePolicy(self.expert, self.learner, beta=1.0)
         self.loss = make_bc_loss(self.learner, action_spec, cfg.loss)

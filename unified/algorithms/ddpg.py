@@ -5,8 +5,7 @@ Lillicrap et al., "Continuous control with deep reinforcement learning", 2015; t
 and critic), `SoftUpdate` (target <- (1 - tau) target + tau online after every gradient step),
 `OrnsteinUhlenbeckProcessModule` (temporally correlated exploration noise, restarted with every
 episode), a `TensorDictReplayBuffer`. As in the thesis: the critic's optimiser alone carries an L2
-weight decay, and the action joins the critic at its second hidden layer. The loss is
-fast_losses.py's `FastDDPGLoss` (`fast=false`: `DDPGLoss`); the replay, optimisers and update loop
+weight decay, and the action joins the critic at its second hidden layer. The replay, optimisers and update loop
 are `OffPolicyActorCritic`'s (off_policy.py), shared with TD3 and SAC.
 """
 
@@ -14,20 +13,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.data import Unbounded
 from torchrl.envs import TensorDictPrimer
-from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import OrnsteinUhlenbeckProcessModule
 from torchrl.objectives import DDPGLoss
 
 from unified.algorithms.base import ALGORITHMS
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
 from unified.config.settings import at_least, positive
-from unified.fast.losses import FastDDPGLoss
 
 
 class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):
@@ -40,13 +36,10 @@ class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):
     step after a reset (the partial resets of a vector env included), and the primer made here,
     which declares the process as env state: zero after every reset, and present from the first
     step on (also after the random-action warm-up, which does not run this module).
-    With `fast` (the default) the common case's step is written out (see `forward`); `fast=False`:
-    always TorchRL's step, then the clamp.
     """
 
-    def __init__(self, spec, fast: bool = True, **kwargs):
+    def __init__(self, spec, **kwargs):
         super().__init__(spec, safe=False, **kwargs)  # forward clamps to the spec itself (the safe hook's job)
-        self.fast = fast
         space = getattr(self.spec[self.ou.key], "space", None)
         self._bounds = (space.low, space.high) if space is not None else None
 
@@ -54,31 +47,9 @@ class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):
         return action if self._bounds is None else torch.clamp(action, *self._bounds)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        """TorchRL's OU step (its formula, its random draw, its clamp to the action spec), written
-        out for the common case: one plain action key, the process state present (the primer's),
-        and `is_init` shaped like the batch (relies on its `ou` process's fields: `noise_key`, `x0`,
-        `theta`, `mu`, `dt`, `current_sigma`). TorchRL's generic add_sample (nested keys, shape
-        checks, clones) and its safe-action hook cost more than the actor's MLP on every frame DDPG
-        collects. Other cases, and `fast=False`, go to TorchRL's."""
-        ou = self.ou
-        noise, steps = tensordict.get(ou.noise_key, None), tensordict.get(ou.steps_key, None)
-        is_init = tensordict.get(self.is_init_key, None)
-        action = tensordict.get(ou.key, None) if isinstance(ou.key, str) else None
-        if (not self.fast or noise is None or steps is None or action is None or is_init is None
-                or is_init.shape != steps.shape + (1,) or noise.shape != action.shape or action.ndim != steps.ndim + 1):
-            tensordict = super().forward(tensordict)
-            return tensordict.set(self.ou.key, self._clamp(tensordict.get(self.ou.key)))
-        if exploration_type() not in (ExplorationType.RANDOM, None):  # no noise; the clamp still applies
-            return tensordict.set(ou.key, self._clamp(action))
-        noise = noise.masked_fill(is_init, 0.0)  # a new episode: the process starts again
-        steps = steps.masked_fill(is_init.squeeze(-1), 0)
-        prev = noise + ou.x0
-        noise = (prev + ou.theta * (ou.mu - prev) * ou.dt
-                 + ou.current_sigma(steps.unsqueeze(-1).expand_as(prev)) * np.sqrt(ou.dt) * torch.randn_like(prev))
-        tensordict.set(ou.noise_key, noise - ou.x0)
-        tensordict.set(ou.key, self._clamp(action + self.eps * noise))
-        tensordict.set(ou.steps_key, steps + 1)
-        return tensordict
+        """TorchRL's OU step, then the clamp to the action spec (its safe hook's job: `safe=False` above)."""
+        tensordict = super().forward(tensordict)
+        return tensordict.set(self.ou.key, self._clamp(tensordict.get(self.ou.key)))
 
     def make_tensordict_primer(self) -> TensorDictPrimer:
         action = self.spec[self.ou.key]
@@ -102,11 +73,11 @@ class DDPGConfig(ActorCriticConfig):
 class DDPG(OffPolicyActorCritic):
     LOSS_GROUPS = {"loss_actor": "actor", "loss_value": "critic"}  # DDPGLoss's name for the critic's term
 
-    def __init__(self, cfg: DDPGConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
+    def __init__(self, cfg: DDPGConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.actor, critic = self._deterministic_actor(), self._critic()
         self.noise = EpisodicOUNoise(action_spec, eps_init=1.0, eps_end=1.0, theta=cfg.ou_theta, sigma=cfg.ou_sigma,
-                                     dt=cfg.ou_dt, device=device, fast=fast)  # eps fixed at 1: no annealing
+                                     dt=cfg.ou_dt, device=device)  # eps fixed at 1: no annealing
         self.collect_policy = TensorDictSequential(self.actor, self.noise)
-        loss = (FastDDPGLoss if fast else DDPGLoss)(self.actor, critic, delay_actor=True, delay_value=True, loss_function=cfg.loss_function)
+        loss = DDPGLoss(self.actor, critic, delay_actor=True, delay_value=True, loss_function=cfg.loss_function)
         self._setup(loss, loss.value_network_params)

@@ -1,8 +1,7 @@
 """Deep Q-learning, with or without a target network.
 
 Mnih et al., "Human-level control through deep reinforcement learning", Nature 2015.
-TorchRL pieces: `QValueActor`, `DQNLoss` (TD(0) target), `HardUpdate` / `SoftUpdate` (with
-`fast=true` as fast_losses.py's `ForeachSoftUpdate`) for the target network, `EGreedyModule` for
+TorchRL pieces: `QValueActor`, `DQNLoss` (TD(0) target), `HardUpdate` / `SoftUpdate` for the target network, `EGreedyModule` for
 epsilon-greedy exploration, a `TensorDictReplayBuffer` (the experiment's).
 
 `exploration=dropout` is the thesis's "Bayesian" method (section 3.3): always the greedy action,
@@ -16,12 +15,10 @@ from dataclasses import dataclass
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.modules import EGreedyModule, QValueActor
-from torchrl.objectives import DQNLoss, HardUpdate, ValueEstimators
+from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
 from unified.config.settings import Choice, at_least, positive, unit_interval
-from unified.fast.acting import EGreedyQPolicy
-from unified.fast.losses import FastDQNLoss, soft_update
 from unified.networks import build_network
 
 
@@ -63,25 +60,25 @@ class DQN(Algorithm):
     def supports_continuous() -> bool:
         return False  # argmax over actions needs a finite action set
 
-    def __init__(self, cfg: DQNConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
+    def __init__(self, cfg: DQNConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         dropout = cfg.dropout if cfg.exploration == Exploration.dropout else 0.0
-        net = build_network(network_cfg, observation_shape, int(action_spec.space.n), "action_value", dropout=dropout, fast=fast)
+        net = build_network(network_cfg, observation_shape, int(action_spec.space.n), "action_value", dropout=dropout)
         self.qnet = QValueActor(net, in_keys=["observation"], spec=action_spec).to(device)
         if cfg.exploration == Exploration.egreedy:
             self.egreedy = EGreedyModule(action_spec, eps_init=cfg.eps_start, eps_end=cfg.eps_end, annealing_num_steps=cfg.eps_frames).to(device)
-            self.collect_policy = EGreedyQPolicy(self.qnet, self.egreedy) if fast else TensorDictSequential(self.qnet, self.egreedy)
+            self.collect_policy = TensorDictSequential(self.qnet, self.egreedy)
         else:
             self.egreedy = None
             self.collect_policy = self.qnet  # greedy; dropout active in train mode explores
-        self.loss = (FastDQNLoss if fast else DQNLoss)(self.qnet, action_space=action_spec, delay_value=cfg.target_network,
+        self.loss = DQNLoss(self.qnet, action_space=action_spec, delay_value=cfg.target_network,
                             double_dqn=cfg.double_dqn and cfg.target_network, loss_function=cfg.loss_function)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
         self.target_updater = None
         if cfg.target_network:
             # HardUpdate copies on the call *after* its counter reaches the interval (every
             # interval + 1 calls; tests/test_algos_dqn.py), hence the - 1
-            self.target_updater = (soft_update(self.loss, cfg.tau, fast) if cfg.tau > 0 else
+            self.target_updater = (SoftUpdate(self.loss, tau=cfg.tau) if cfg.tau > 0 else
                                    HardUpdate(self.loss, value_network_update_interval=max(0, cfg.target_update_interval - 1)))
         self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
 

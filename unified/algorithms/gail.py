@@ -81,8 +81,8 @@ class GAIL(PPO):
     accepts_image_input = False
     needs_demonstrations = True
 
-    def __init__(self, cfg: GAILConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
+    def __init__(self, cfg: GAILConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.demonstrations = require_demonstrations(cfg, observation_shape, action_spec, "gail")
         self.sampler = DemonstrationSampler(*self.demonstrations.pairs(device), action_spec, device)
         self.discrete = is_discrete(action_spec)

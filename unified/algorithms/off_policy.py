@@ -2,9 +2,8 @@
 
 `ActorCriticConfig`: the fields all three have (replay, two learning rates, soft target updates,
 the critic's shape and loss). `OffPolicyActorCritic`: the experiment's replay buffer, one Adam
-optimiser per network, the update loop and the soft target update after each actor update
-(`fast_losses.soft_update`: ForeachSoftUpdate, or TorchRL's SoftUpdate with `fast=false`). Each
-subclass builds its TorchRL loss (fast_losses.py's with `fast=true`) and calls `_setup`.
+optimiser per network, the update loop and the soft target update after each actor update (TorchRL's SoftUpdate).
+Each subclass builds its TorchRL loss and calls `_setup`.
 """
 
 from __future__ import annotations
@@ -14,11 +13,10 @@ from typing import ClassVar, Optional
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.objectives import LossModule, ValueEstimators
+from torchrl.objectives import LossModule, SoftUpdate, ValueEstimators
 
 from unified.algorithms.base import AlgoConfig, Algorithm
 from unified.config.settings import at_least, positive, unit_interval
-from unified.fast.losses import soft_update
 from unified.networks.critics import make_deterministic_actor, make_qvalue
 
 
@@ -80,7 +78,7 @@ class OffPolicyActorCritic(Algorithm):
                   "critic": (critic_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay), **(extra or {})}
         self.loss = loss.to(self.device)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=self.cfg.gamma)
-        self.target_updater = soft_update(self.loss, self.cfg.tau, self.fast)
+        self.target_updater = SoftUpdate(self.loss, tau=self.cfg.tau)
         self.params = {name: list(params) for name, (params, _, _) in groups.items()}
         self._optimizers = {name: torch.optim.Adam(self.params[name], lr=lr, weight_decay=wd, fused=True)
                             for name, (_, lr, wd) in groups.items()}

@@ -19,7 +19,7 @@ from torchrl.objectives.value import GAE
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam, sequence_values
 from unified.config.settings import at_least, positive, unit_interval
 from unified.networks import build_network
-from unified.networks.heads import make_actor, make_collect_policy, make_shared_actor_critic
+from unified.networks.heads import make_actor, make_shared_actor_critic
 
 
 @dataclass
@@ -44,14 +44,14 @@ class PPOConfig(AlgoConfig):
 @ALGORITHMS.register("ppo", config=PPOConfig)
 class PPO(Algorithm):
 
-    def __init__(self, cfg: PPOConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
+    def __init__(self, cfg: PPOConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         if cfg.shared_network:
-            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device, fast=fast)
+            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device)
         else:
-            self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
-            self.critic = loss_critic = build_network(network_cfg, observation_shape, 1, "state_value", fast=fast).to(device)  # V(s)
-        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec, fast=fast)
+            self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
+            self.critic = loss_critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
+        self.collect_policy = self.actor
         # A recurrent critic's values are computed on whole sequences first (GAE's vmap over
         # (state, next state) cannot run an LSTM); GAE without a value network then reads them.
         self.advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None if self.recurrent else self.critic,

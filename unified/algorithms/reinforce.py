@@ -44,7 +44,7 @@ from unified.common.errors import UserError
 from unified.config.settings import at_least, positive
 from unified.loop.state import tensordict_from_items, tensordict_items
 from unified.networks import build_network
-from unified.networks.heads import make_actor, make_collect_policy, make_shared_actor_critic
+from unified.networks.heads import make_actor, make_shared_actor_critic
 
 NAN = float("nan")
 
@@ -114,24 +114,24 @@ class ZeroValue(nn.Module):
 @ALGORITHMS.register("reinforce", config=ReinforceConfig)
 class Reinforce(Algorithm):
 
-    def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
+    def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         if cfg.minibatches > 1 and self.recurrent:
             raise UserError("algo.minibatches > 1 splits an update's steps, which an LSTM learns as sequences; use algo.minibatches=1 with network=lstm")
         if cfg.shared_network:
             if not cfg.baseline:
                 raise UserError("algo.shared_network=true shares the policy's network with the learned baseline; it needs algo.baseline=true")
-            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device, fast=fast)
+            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device)
             self.learned = list(self.actor.parameters()) + list(loss_critic.parameters())
         else:
-            self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
+            self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
             if cfg.baseline:
-                self.critic = build_network(network_cfg, observation_shape, 1, "state_value", fast=fast).to(device)
+                self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)
             else:
                 self.critic = TensorDictModule(ZeroValue(len(observation_shape)), in_keys=["observation"], out_keys=["state_value"])
             loss_critic = self.critic
             self.learned = list(self.actor.parameters())  # the policy's; a baseline has its own optimizer
-        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec, fast=fast)
+        self.collect_policy = self.actor
         self.loss = ReinforceLoss(self.actor, loss_critic, loss_critic_type="l2", reduction="none")
         self.actor_optimizer = make_adam(self.learned, cfg.lr)
         separate = cfg.baseline and not cfg.shared_network

@@ -5,8 +5,7 @@ temperature and no separate value network). TorchRL pieces: `SACLoss` (critic ta
 of two target critics minus alpha * log-prob at a freshly sampled next action; alpha tuned so the
 policy's entropy tracks -action_dim), `SoftUpdate` for the target critics. The actor is the
 policy-gradient algorithms' continuous one (unified.networks.heads.make_actor); exploration is its
-own sampling. The loop, replay and optimisers are `OffPolicyActorCritic`'s (off_policy.py). The
-loss is fast_losses.py's `FastSACLoss`, SACLoss with its forward on plain tensors (`fast=false`: `SACLoss`).
+own sampling. The loop, replay and optimisers are `OffPolicyActorCritic`'s (off_policy.py).
 """
 
 from __future__ import annotations
@@ -19,8 +18,7 @@ from unified.algorithms.base import ALGORITHMS
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
 from unified.common.specs import num_actions
 from unified.config.settings import at_least, positive, unit_interval
-from unified.fast.losses import FastSACLoss
-from unified.networks.heads import make_actor, make_collect_policy
+from unified.networks.heads import make_actor
 
 
 @dataclass
@@ -39,12 +37,12 @@ class SACConfig(ActorCriticConfig):
 class SAC(OffPolicyActorCritic):
     LOSS_GROUPS = {"loss_actor": "actor", "loss_qvalue": "critic", "loss_alpha": "alpha"}
 
-    def __init__(self, cfg: SACConfig, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
-        self.actor = make_actor(network_cfg, observation_shape, action_spec, fast=fast).to(device)
+    def __init__(self, cfg: SACConfig, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
+        self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
         critic = self._critic()
-        self.collect_policy = make_collect_policy(self.actor, network_cfg, action_spec, fast=fast)  # acts; the loss trains self.actor
-        loss = (FastSACLoss if fast else SACLoss)(self.actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=action_spec,
+        self.collect_policy = self.actor  # acts; the loss trains self.actor
+        loss = SACLoss(self.actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=action_spec,
                                                   target_entropy=-float(num_actions(action_spec)), loss_function=cfg.loss_function)
         self._setup(loss, loss.qvalue_network_params, {"alpha": ([loss.log_alpha], cfg.alpha_lr, 0.0)})
 

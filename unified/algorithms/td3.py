@@ -4,8 +4,7 @@ Fujimoto, van Hoof, Meger, "Addressing Function Approximation Error in Actor-Cri
 TorchRL pieces: `TD3Loss` (the critic target is the smaller of two target critics, at a target
 action perturbed by clipped Gaussian noise), `SoftUpdate`, `AdditiveGaussianModule` for exploration.
 The actor and the target networks are updated once every `policy_delay` critic updates; the loop,
-replay and optimisers are `OffPolicyActorCritic`'s (off_policy.py). The loss is fast_losses.py's
-`FastTD3Loss` (`fast=false`: `TD3Loss`).
+replay and optimisers are `OffPolicyActorCritic`'s (off_policy.py).
 """
 
 from __future__ import annotations
@@ -19,7 +18,6 @@ from torchrl.objectives import TD3Loss
 from unified.algorithms.base import ALGORITHMS
 from unified.algorithms.off_policy import ActorCriticConfig, OffPolicyActorCritic
 from unified.config.settings import at_least, positive, unit_interval
-from unified.fast.losses import FastTD3Loss
 
 
 @dataclass
@@ -37,13 +35,13 @@ class TD3Config(ActorCriticConfig):
 
 @ALGORITHMS.register("td3", config=TD3Config)
 class TD3(OffPolicyActorCritic):
-    def __init__(self, cfg: TD3Config, network_cfg, observation_shape, action_spec, device, *, fast: bool = True):
-        super().__init__(cfg, network_cfg, observation_shape, action_spec, device, fast=fast)
+    def __init__(self, cfg: TD3Config, network_cfg, observation_shape, action_spec, device):
+        super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.actor, critic = self._deterministic_actor(), self._critic()
         noise = AdditiveGaussianModule(action_spec, sigma_init=cfg.exploration_noise, sigma_end=cfg.exploration_noise,
                                        device=device)  # fixed sigma; projects the noisy action into the bounds
         self.collect_policy = TensorDictSequential(self.actor, noise)
-        loss = (FastTD3Loss if fast else TD3Loss)(self.actor, critic, action_spec=action_spec, num_qvalue_nets=2,
+        loss = TD3Loss(self.actor, critic, action_spec=action_spec, num_qvalue_nets=2,
                                                   policy_noise=cfg.policy_noise, noise_clip=cfg.noise_clip, loss_function=cfg.loss_function)
         self._setup(loss, loss.qvalue_network_params)
 

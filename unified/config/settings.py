@@ -298,7 +298,7 @@ class Config:
     resume: bool = False  # continue the run in hydra.run.dir from its last checkpoint
     progress: ProgressStyle = ProgressStyle.auto
     threads: int = positive(1, high=1024)  # torch CPU threads (1 is fastest for small networks on 2 cores)
-    fast: bool = True  # hand-written fast paths (algorithms/fast_losses.py, networks/fast.py); false: TorchRL's own modules
+    fast: bool = True  # unified.fast: hand-written stand-ins swapped in after the build; false: pure TorchRL
     # what a sweep's trial returns (to Optuna): a dotted key of summary.json, e.g. eval.max_episode_return,
     # max_reward, time_to_max; a trial whose summary lacks it fails in one line. None: trials return their summary
     objective: Optional[str] = None

@@ -1,11 +1,12 @@
-"""Hand-written stand-ins for stock modules on the acting path, used when `fast=true` (the default).
+"""Hand-written stand-ins for stock modules on the acting path, swapped in by unified.fast.accelerate.
 
 Each computes what the module it replaces computes, from the same parameters and the same random
-draws; `fast=false` builds the stock one instead (tests/test_networks.py compares the two):
+draws (tests/fast/ compares each pair):
   - `StepLSTMModule` for TorchRL's `LSTMModule` (the one-step path of collection and evaluation);
-  - `CategoricalSampler` for acting with a `ProbabilisticActor` over a Categorical;
+  - `CategoricalSampler` for acting with a `ProbabilisticActor` over a Categorical (`categorical_policy`);
   - `TanhNormalSampler` for the exploring draw of a `ProbabilisticActor` over a TanhNormal;
   - `EGreedyQPolicy` for DQN's acting, a `QValueActor` followed by an `EGreedyModule`;
+  - `OUNoiseStep` for DDPG's `EpisodicOUNoise` step;
   - `FramePool` for `nn.AvgPool2d` on frames (the CNN encoders' `downsample`).
 """
 
@@ -13,21 +14,28 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import nn
 from torchrl.data import Composite
 from torchrl.envs.utils import ExplorationType, exploration_type
 from torchrl.modules import LSTMModule
 from torchrl.modules.distributions.continuous import safetanh_noeps
 
+from unified.algorithms.ddpg import EpisodicOUNoise
+
 LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
 
 class StepLSTMModule(LSTMModule):
     """TorchRL's LSTMModule, its one-step path on plain tensors (relies on its `lstm`, `recurrent_mode`, key order): the stock step reshapes and pads the tensordict."""
+
+    @classmethod
+    def adopt(cls, module: LSTMModule) -> None:
+        module.__class__ = cls  # the same parameters and keys: only the one-step forward differs
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self.recurrent_mode:  # training on sequences: LSTMModule's own path
@@ -72,6 +80,21 @@ class CategoricalSampler(nn.Module):
             action = torch.multinomial(torch.softmax(logits.reshape(flat.shape), -1), 1, True)
         log_prob = flat.gather(-1, action).reshape(log_probs.shape[:-1])
         return logits, action.reshape(log_probs.shape[:-1]), log_prob
+
+
+def _plain_module(module: TensorDictModule) -> nn.Module:
+    """The nn.Module of a chain of one-input, one-output TensorDict modules."""
+    if isinstance(module, TensorDictSequential):
+        return nn.Sequential(*(_plain_module(m) for m in module.module))
+    return module.module
+
+
+def categorical_policy(actor) -> TensorDictModule:
+    """A Categorical actor's acting as one CategoricalSampler over its logits network (one network, or a trunk
+    and a head): shared parameters, so training the actor trains it too."""
+    net = actor.params_net
+    return TensorDictModule(CategoricalSampler(_plain_module(net)), in_keys=list(net.in_keys),
+                            out_keys=["logits", "action", "action_log_prob"])
 
 
 class TanhNormalSampler(TensorDictModuleBase):
@@ -148,6 +171,40 @@ class EGreedyQPolicy(TensorDictModuleBase):
             action = torch.where(explore, spec.rand(), action)
         for key, value in zip(self.out_keys, (action, values, chosen)):
             tensordict.set(key, value)
+        return tensordict
+
+
+class OUNoiseStep(EpisodicOUNoise):
+    """DDPG's EpisodicOUNoise with the common case's step written out (`forward`)."""
+
+    @classmethod
+    def adopt(cls, module: EpisodicOUNoise) -> None:
+        module.__class__ = cls  # the same buffers and process: only the step differs
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """TorchRL's OU step (its formula, its random draw, its clamp to the action spec), written
+        out for the common case: one plain action key, the process state present (the primer's),
+        and `is_init` shaped like the batch (relies on its `ou` process's fields: `noise_key`, `x0`,
+        `theta`, `mu`, `dt`, `current_sigma`). TorchRL's generic add_sample (nested keys, shape
+        checks, clones) and its safe-action hook cost more than the actor's MLP on every frame DDPG
+        collects. Other cases go to TorchRL's."""
+        ou = self.ou
+        noise, steps = tensordict.get(ou.noise_key, None), tensordict.get(ou.steps_key, None)
+        is_init = tensordict.get(self.is_init_key, None)
+        action = tensordict.get(ou.key, None) if isinstance(ou.key, str) else None
+        if (noise is None or steps is None or action is None or is_init is None
+                or is_init.shape != steps.shape + (1,) or noise.shape != action.shape or action.ndim != steps.ndim + 1):
+            return super().forward(tensordict)  # TorchRL's step and the clamp
+        if exploration_type() not in (ExplorationType.RANDOM, None):  # no noise; the clamp still applies
+            return tensordict.set(ou.key, self._clamp(action))
+        noise = noise.masked_fill(is_init, 0.0)  # a new episode: the process starts again
+        steps = steps.masked_fill(is_init.squeeze(-1), 0)
+        prev = noise + ou.x0
+        noise = (prev + ou.theta * (ou.mu - prev) * ou.dt
+                 + ou.current_sigma(steps.unsqueeze(-1).expand_as(prev)) * np.sqrt(ou.dt) * torch.randn_like(prev))
+        tensordict.set(ou.noise_key, noise - ou.x0)
+        tensordict.set(ou.key, self._clamp(action + self.eps * noise))
+        tensordict.set(ou.steps_key, steps + 1)
         return tensordict
 
 

@@ -1,9 +1,11 @@
-"""Hand-written stand-ins for TorchRL's off-policy losses and soft target update, used when `fast=true`.
+"""Hand-written stand-ins for TorchRL's off-policy losses and soft target update, swapped in by
+unified.fast.accelerate onto the stock objects an algorithm built (`adopt`: the object's class becomes the
+subclass, nothing else changes).
 
 Each is the TorchRL class itself (its parameters, targets, TD(0) settings and checkpoint layout)
 with its hot method written on plain tensors: the same losses, the same random draws in the same
-order and the same gradients; `fast=false` builds the TorchRL class instead
-(tests/test_algos_offpolicy.py compares the two, scripts/bench_updates.py times them):
+order and the same gradients (tests/fast/ compares each with the stock class, scripts/bench_updates.py
+times them):
   - `FastDQNLoss`, `FastDDPGLoss`, `FastTD3Loss`, `FastSACLoss`: forward (TD3: `actor_loss`,
     `value_loss`) on `BoundCopies` of the loss's networks, with the TD helpers below;
   - `ForeachSoftUpdate`: SoftUpdate's step as one fused lerp over all parameter pairs.
@@ -58,9 +60,22 @@ class BoundCopies:
 
     # {copy: (template, the loss's parameter attribute it holds, detached)}: each loss declares its own
     BINDINGS: ClassVar[dict[str, tuple[str, str, bool]]]
+    # {template: the loss's attribute holding that network as it was given (TorchRL keeps it in __dict__)}
+    TEMPLATES: ClassVar[dict[str, str]]
 
-    def _keep_templates(self, **modules) -> None:
-        self.__dict__["_templates"] = {name: deepcopy(module) for name, module in modules.items()}
+    @staticmethod
+    def takes(loss: LossModule) -> bool:
+        """Whether the plain-tensor forward computes what this loss's configuration does."""
+        return True
+
+    @classmethod
+    def adopt(cls, loss: LossModule) -> None:
+        """Makes a stock loss this class, in place: its parameters, buffers and state_dict stay as they are."""
+        loss.__class__ = cls
+        loss.__dict__["_templates"] = None
+
+    def _keep_templates(self) -> None:
+        self.__dict__["_templates"] = {name: deepcopy(self.__dict__[attr]) for name, attr in self.TEMPLATES.items()}
         self.__dict__["_copies"] = self.__dict__["_bound_to"] = None
 
     def __getstate__(self):
@@ -68,6 +83,8 @@ class BoundCopies:
 
     def _bound(self) -> dict:
         """The copies of BINDINGS, (re)bound when the loss's parameter tensors were replaced."""
+        if self.__dict__.get("_templates") is None:
+            self._keep_templates()
         sources = {attr: getattr(self, attr) for _, attr, _ in self.BINDINGS.values()}
         key = held_tensors(list(sources.values()))
         if self._copies is None or key != self._bound_to:
@@ -90,10 +107,11 @@ class FastDQNLoss(BoundCopies, DQNLoss):
     It writes no "td_error" priorities into the sample (unified's replay buffers sample uniformly)."""
 
     BINDINGS = {"q": ("q", "value_network_params", False), "target_q": ("q", "target_value_network_params", False)}
+    TEMPLATES = {"q": "value_network"}
 
-    def __init__(self, value_network, **kwargs):
-        super().__init__(value_network, **kwargs)
-        self._keep_templates(q=value_network)
+    @staticmethod
+    def takes(loss: DQNLoss) -> bool:
+        return loss.action_space == "categorical"  # an index action (unified's Categorical specs), not one-hot
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         nets = {name: actor.module[0].module for name, actor in self._bound().items()}  # QValueActor -> its Q-network
@@ -120,10 +138,7 @@ class FastDDPGLoss(BoundCopies, DDPGLoss):
                 "target_actor": ("actor", "target_actor_network_params", False),
                 "target_critic": ("critic", "target_value_network_params", False),
                 "frozen_critic": ("critic", "value_network_params", True)}
-
-    def __init__(self, actor_network, value_network, **kwargs):
-        super().__init__(actor_network, value_network, **kwargs)
-        self._keep_templates(actor=actor_network, critic=value_network)
+    TEMPLATES = {"actor": "actor_network", "critic": "value_network"}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         nets = self._bound()
@@ -148,10 +163,7 @@ class FastTD3Loss(BoundCopies, TD3Loss):
     BINDINGS = {"actor": ("actor", "actor_network_params", False), "target_actor": ("actor", "target_actor_network_params", False),
                 "critic": ("qvalue", "qvalue_network_params", False), "target_critic": ("qvalue", "target_qvalue_network_params", False),
                 "frozen_critic": ("qvalue", "qvalue_network_params", True)}
-
-    def __init__(self, actor_network, qvalue_network, **kwargs):
-        super().__init__(actor_network, qvalue_network, **kwargs)
-        self._keep_templates(actor=actor_network, qvalue=qvalue_network)
+    TEMPLATES = {"actor": "actor_network", "qvalue": "qvalue_network"}
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """-Q1(s, a(s)), the critic's parameters detached (TD3Loss uses the first critic only)."""
@@ -187,12 +199,11 @@ class FastSACLoss(BoundCopies, SACLoss):
     BINDINGS = {"actor": ("actor", "actor_network_params", False), "critic": ("qvalue", "qvalue_network_params", False),
                 "target_critic": ("qvalue", "target_qvalue_network_params", False),
                 "frozen_critic": ("qvalue", "qvalue_network_params", True)}
+    TEMPLATES = {"actor": "actor_network", "qvalue": "qvalue_network"}
 
-    def __init__(self, actor_network, qvalue_network, **kwargs):
-        super().__init__(actor_network, qvalue_network, **kwargs)
-        if self._version != 2 or self.skip_done_states:
-            raise ValueError("FastSACLoss computes SAC version 2 (no value network) without skip_done_states")
-        self._keep_templates(actor=actor_network, qvalue=qvalue_network)
+    @staticmethod
+    def takes(loss: SACLoss) -> bool:
+        return loss._version == 2 and not loss.skip_done_states  # version 2: no value network
 
     def _sample(self, actor, observation: torch.Tensor):
         """A reparameterised action and its log-prob, as the actor's get_dist and compute_rsample_log_prob."""
@@ -224,8 +235,16 @@ class FastSACLoss(BoundCopies, SACLoss):
 class ForeachSoftUpdate(SoftUpdate):
     """SoftUpdate's step as one fused `torch._foreach_lerp_` (relies on its `_sources`, `_targets`, `eps`): TorchRL's walks the pairs one by one through TensorDict lookups."""
 
-    def __init__(self, loss_module: LossModule, *, tau: float):
-        super().__init__(loss_module, tau=tau)
+    @staticmethod
+    def takes(updater: SoftUpdate) -> bool:
+        return True
+
+    @classmethod
+    def adopt(cls, updater: SoftUpdate) -> None:
+        updater.__class__ = cls
+        updater._pair_tensors()
+
+    def _pair_tensors(self) -> None:
         keys = list(self._sources.keys(True, True))  # the distinct pairs init_ kept
         self._source_data = [self._sources.get(key).data for key in keys]
         self._target_data = [self._targets.get(("target_" + key[0], *key[1:]) if isinstance(key, tuple) else "target_" + key).data
@@ -235,7 +254,3 @@ class ForeachSoftUpdate(SoftUpdate):
     def step(self) -> None:
         torch._foreach_lerp_(self._target_data, self._source_data, 1 - self.eps)  # target <- (1 - tau) target + tau online
 
-
-def soft_update(loss: LossModule, tau: float, fast: bool) -> SoftUpdate:
-    """target <- (1 - tau) target + tau online, after each call of `step()`: ForeachSoftUpdate, or with `fast=False` TorchRL's SoftUpdate."""
-    return (ForeachSoftUpdate if fast else SoftUpdate)(loss, tau=tau)

@@ -24,6 +24,7 @@ from torchrl.collectors import Collector
 from torchrl.data import TensorDictReplayBuffer
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from unified import fast
 from unified.algorithms import ALGORITHMS, Algorithm
 from unified.algorithms.base import check_supported
 from unified.common.errors import Interrupted, UserError
@@ -73,6 +74,7 @@ def resolve_device(name: str) -> torch.device:
 class Experiment:
     def __init__(self, cfg: DictConfig, run_dir: Path):
         self.cfg, self.run_dir = cfg, Path(run_dir)
+        self.fast = fast.enable(cfg.fast)  # the one read of `fast`: unified.fast's stand-ins, else pure TorchRL
         torch.set_num_threads(cfg.threads)
         self.device = resolve_device(cfg.device)
         seed_everything(cfg.seed)
@@ -86,7 +88,8 @@ class Experiment:
         requested = cfg.network.name
         cfg.network = resolve_network(cfg.network, self.obs_shape)  # network=auto: the network it picks (config.yaml names it)
         check_supported(algo_cls, cfg.algo.name, cfg.network.name, cfg.env.name, action_spec, self.obs_shape, requested)
-        self.algo: Algorithm = algo_cls(cfg.algo, cfg.network, self.obs_shape, action_spec.to(self.device), self.device, fast=cfg.fast)
+        self.algo: Algorithm = algo_cls(cfg.algo, cfg.network, self.obs_shape, action_spec.to(self.device), self.device)
+        self.fast_paths = fast.accelerate(self.algo) if self.fast else []  # before the env transforms read its policy
         if self.algo.demonstrations is not None:  # IL: the dataset must fit this env (observation dtype included)
             self.algo.demonstrations.check(self.obs_shape, action_spec, env.observation_spec["observation"].dtype)
         self.env = with_policy_transforms(env, self.algo.collect_policy)
@@ -224,8 +227,9 @@ class Experiment:
             trust_policy=True,  # our policies write the action spec's shapes: skip the per-step check
         )
         if self.workers == 1:
-            return Collector(self.env, self.algo.collect_policy, **common,
-                             track_traj_ids=False)  # nothing here reads trajectory ids; saves work on every step
+            make = fast.make_collector if self.fast else Collector
+            return make(self.env, self.algo.collect_policy, **common,
+                        track_traj_ids=False)  # nothing here reads trajectory ids; saves work on every step
         k, policy, seed = self.workers, self.algo.collect_policy, (self.cfg.seed + WORKER_SEED_OFFSET) % MAX_SEED
         collector = Collector(
             [functools.partial(_worker_env, self.cfg.env, self.num_envs // k, self.device, (seed + i) % MAX_SEED, policy) for i in range(k)],

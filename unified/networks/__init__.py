@@ -14,7 +14,7 @@ from unified.networks.base import (
     is_recurrent,
 )
 
-for _module in pkgutil.iter_modules(__path__):  # a module that registers nothing (base, heads, fast, critics) is fine
+for _module in pkgutil.iter_modules(__path__):  # a module that registers nothing (base, heads, critics) is fine
     importlib.import_module(f"{__name__}.{_module.name}")
 
 __all__ = ["NETWORKS", "Network", "NetworkConfig", "activation_class", "build_network", "build_trunk", "is_recurrent"]

@@ -41,9 +41,9 @@ class AutoNetwork(Network):
         return cls.for_images if is_image_shape(obs_shape) else cls.for_vectors
 
     @staticmethod
-    def build(cfg, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0, fast: bool = True):
+    def build(cfg, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
         from unified.networks.base import resolve_network
 
         resolved = resolve_network(cfg, obs_shape)
         return NETWORKS[resolved.name].target.build(resolved, tuple(obs_shape), out_features, out_key, in_key=in_key,
-                                                    dropout=dropout, fast=fast)
+                                                    dropout=dropout)

@@ -95,18 +95,18 @@ def activation_class(name: str) -> type[nn.Module]:
     return ACTIVATIONS[name]
 
 
-def build_network(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, dropout: float = 0.0, fast: bool = True):
+def build_network(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, dropout: float = 0.0):
     """A TensorDict module reading "observation" and writing `out_key` ([..., out_features]);
     `fast=False`: stock modules instead of unified.fast.acting's."""
     cfg = resolve_network(cfg, obs_shape)  # network=auto: the network it picks for these observations
-    return NETWORKS[cfg.name].target.build(cfg, tuple(obs_shape), out_features, out_key, dropout=dropout, fast=fast)
+    return NETWORKS[cfg.name].target.build(cfg, tuple(obs_shape), out_features, out_key, dropout=dropout)
 
 
 def is_recurrent(cfg: NetworkConfig) -> bool:
     return NETWORKS[cfg.name].target.recurrent
 
 
-def build_trunk(cfg: NetworkConfig, obs_shape, fast: bool = True) -> TensorDictModule:
+def build_trunk(cfg: NetworkConfig, obs_shape) -> TensorDictModule:
     """The network of `cfg` without its output layer, for heads to share (an actor's and a
     critic's): reads "observation" (and an LSTM's state), writes "trunk", [..., trunk.out_features]:
     the last hidden layer's activations, or for an LSTM without hidden layers after it its output."""
@@ -115,7 +115,7 @@ def build_trunk(cfg: NetworkConfig, obs_shape, fast: bool = True) -> TensorDictM
     trunk_cfg = copy.deepcopy(cfg)
     trunk_cfg.hidden = hidden[:-1]
     if hidden:
-        net = build_network(trunk_cfg, obs_shape, hidden[-1], "trunk", fast=fast)
+        net = build_network(trunk_cfg, obs_shape, hidden[-1], "trunk")
         act = activation_class(cfg.activation)()
         if isinstance(net, TensorDictSequential):  # an LSTM's stack of modules
             trunk = TensorDictSequential(net, TensorDictModule(act, in_keys=["trunk"], out_keys=["trunk"]))
@@ -123,7 +123,7 @@ def build_trunk(cfg: NetworkConfig, obs_shape, fast: bool = True) -> TensorDictM
             trunk = TensorDictModule(nn.Sequential(net.module, act), in_keys=list(net.in_keys), out_keys=["trunk"])
         trunk.out_features = hidden[-1]
     elif is_recurrent(cfg):
-        trunk = build_network(trunk_cfg, obs_shape, 0, "trunk", fast=fast)  # 0: no output layer (LSTMNetwork)
+        trunk = build_network(trunk_cfg, obs_shape, 0, "trunk")  # 0: no output layer (LSTMNetwork)
         trunk.out_features = cfg.hidden_size
     else:
         raise UserError("algo.shared_network=true needs at least one hidden layer to share (network.hidden is empty)")

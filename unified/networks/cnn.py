@@ -8,8 +8,7 @@ Reinforcement Learning", NIPS workshop 2013): conv 16x8x8/4, conv 32x4x4/2. `net
 4x fewer multiply-adds in every conv.
 
 Images arrive as [C, H, W] (C = stacked frames), either uint8 (scaled to [0, 1] here, so that
-replay buffers keep the compact uint8 form) or float already in [0, 1]. The pooling is
-unified.fast.acting's `FramePool` (`fast=false`: `nn.AvgPool2d`).
+replay buffers keep the compact uint8 form) or float already in [0, 1].
 """
 
 from __future__ import annotations
@@ -23,7 +22,6 @@ from torchrl.modules import MLP
 
 from unified.common.errors import UserError
 from unified.config.settings import positive
-from unified.fast.acting import FramePool
 from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class
 
 # (out channels, kernel, stride) of each conv layer, each followed by a ReLU
@@ -45,14 +43,14 @@ class CNNConfig(NetworkConfig):
 class ConvEncoder(nn.Module):
     """Optional average pooling, then conv layers (each with ReLU), then flatten."""
 
-    def __init__(self, obs_shape, layers=ENCODERS["nature"], downsample: int = 1, fast: bool = True):
+    def __init__(self, obs_shape, layers=ENCODERS["nature"], downsample: int = 1):
         super().__init__()
         if downsample < 1:
             raise UserError(f"network.downsample must be >= 1 (got {downsample})")
         channels, mods = obs_shape[0], []
-        self.pooled = downsample > 1 and fast  # FramePool takes the uint8 frames itself
+        self.pooled = False  # True once unified.fast's FramePool, which takes the uint8 frames itself, replaces the AvgPool2d
         if downsample > 1:
-            mods.append(FramePool(downsample) if fast else nn.AvgPool2d(downsample))
+            mods.append(nn.AvgPool2d(downsample))
         for out, kernel, stride in layers:
             mods += [nn.Conv2d(channels, out, kernel, stride=stride), nn.ReLU()]
             channels = out
@@ -79,15 +77,15 @@ class NatureEncoder(ConvEncoder):
         super().__init__(obs_shape, ENCODERS["nature"])
 
 
-def make_encoder(cfg: NetworkConfig, obs_shape, fast: bool = True) -> ConvEncoder:
+def make_encoder(cfg: NetworkConfig, obs_shape) -> ConvEncoder:
     name = getattr(cfg, "encoder", "nature")
     if name not in ENCODERS:
         raise UserError(f"unknown network.encoder {name!r}; choose one of: {', '.join(ENCODERS)}")
-    return ConvEncoder(obs_shape, ENCODERS[name], int(getattr(cfg, "downsample", 1)), fast=fast)
+    return ConvEncoder(obs_shape, ENCODERS[name], int(getattr(cfg, "downsample", 1)))
 
 
-def cnn_body(cfg: NetworkConfig, obs_shape, out_features: int, dropout: float = 0.0, fast: bool = True) -> nn.Module:
-    encoder = make_encoder(cfg, obs_shape, fast=fast)
+def cnn_body(cfg: NetworkConfig, obs_shape, out_features: int, dropout: float = 0.0) -> nn.Module:
+    encoder = make_encoder(cfg, obs_shape)
     head = MLP(in_features=encoder.out_features, out_features=out_features, num_cells=list(cfg.hidden),
                activation_class=activation_class(cfg.activation), dropout=dropout or None)
     return nn.Sequential(encoder, head)
@@ -98,8 +96,7 @@ class CNNNetwork(Network):
     image_input = True
 
     @staticmethod
-    def build(cfg: CNNConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0,
-              fast: bool = True):
+    def build(cfg: CNNConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
         if len(obs_shape) != 3:
             raise UserError(f"network=cnn needs image observations [C, H, W], this env gives shape {list(obs_shape)}; use network=mlp")
-        return TensorDictModule(cnn_body(cfg, obs_shape, out_features, dropout, fast), in_keys=[in_key], out_keys=[out_key])
+        return TensorDictModule(cnn_body(cfg, obs_shape, out_features, dropout), in_keys=[in_key], out_keys=[out_key])

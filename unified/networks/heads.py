@@ -5,8 +5,6 @@ and imitation algorithms (PPO, A2C, REINFORCE, SAC, BC, DAgger, GAIL).
     action spec's bounds (continuous), as an `Actor`: a ProbabilisticActor whose parts have names;
   - `trunk_and_head` / `make_shared_actor_critic`: an actor and a V(s) critic on one `build_trunk`
     trunk, each with its own linear output layer (`algo.shared_network`);
-  - `make_collect_policy`: the module that acts (with `fast`, unified.fast.acting's
-    `CategoricalSampler` over the actor's logits for a discrete, feed-forward policy).
 """
 
 from __future__ import annotations
@@ -19,8 +17,7 @@ from torch.distributions import Categorical as CategoricalDist
 from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal
 
 from unified.common.specs import is_discrete, num_actions
-from unified.fast.acting import CategoricalSampler, TanhNormalSampler
-from unified.networks.base import build_network, build_trunk, is_recurrent
+from unified.networks.base import build_network, build_trunk
 
 
 class TrunkAndHead(TensorDictSequential):
@@ -68,14 +65,14 @@ class Actor(ProbabilisticActor):
         return self.module[-1]
 
 
-def make_actor(network_cfg, observation_shape, action_spec, trunk: Optional[TensorDictModule] = None, fast: bool = True) -> Actor:
+def make_actor(network_cfg, observation_shape, action_spec, trunk: Optional[TensorDictModule] = None) -> Actor:
     """Categorical policy over logits (discrete) or TanhNormal within the action bounds; on a
     `build_trunk` trunk plus its own linear layer if one is given."""
     n = num_actions(action_spec)
 
     def network(out_features: int, out_key: str):
         if trunk is None:
-            return build_network(network_cfg, observation_shape, out_features, out_key, fast=fast)
+            return build_network(network_cfg, observation_shape, out_features, out_key)
         return trunk_and_head(trunk, out_features, out_key)
 
     if is_discrete(action_spec):
@@ -93,33 +90,13 @@ def make_actor(network_cfg, observation_shape, action_spec, trunk: Optional[Tens
     )
 
 
-def make_shared_actor_critic(network_cfg, observation_shape, action_spec, device, fast: bool = True):
+def make_shared_actor_critic(network_cfg, observation_shape, action_spec, device):
     """`algo.shared_network`: an actor and a V(s) critic on one `build_trunk` trunk, each with its own
     linear layer; returns them and the critic's head alone, the critic to give a loss. ClipPPOLoss and
     ReinforceLoss run the actor before the critic on the same tensordict (torchrl 0.14), so that head
     reads the "trunk" the actor's pass wrote, gradient and all: the trunk runs once per loss call
     (tests/test_algos_onpolicy.py checks losses and gradients against a critic re-running the trunk)."""
-    trunk = build_trunk(network_cfg, observation_shape, fast=fast)
-    actor = make_actor(network_cfg, observation_shape, action_spec, trunk, fast=fast).to(device)
+    trunk = build_trunk(network_cfg, observation_shape)
+    actor = make_actor(network_cfg, observation_shape, action_spec, trunk).to(device)
     critic = trunk_and_head(trunk, 1, "state_value").to(device)  # V(s) from an observation (GAE, baselines)
     return actor, critic, critic.head
-
-
-def _plain_module(module: TensorDictModule) -> nn.Module:
-    """The nn.Module of a chain of one-input, one-output TensorDict modules."""
-    if isinstance(module, TensorDictSequential):
-        return nn.Sequential(*(_plain_module(m) for m in module.module))
-    return module.module
-
-
-def make_collect_policy(actor: Actor, network_cfg, action_spec, fast: bool = True) -> TensorDictModuleBase:
-    """The module that acts: `actor` itself, or with `fast` for a non-recurrent one the CategoricalSampler
-    over the same logits network (discrete), or the TanhNormalSampler over the actor's own parts
-    (continuous, a network of its own): shared parameters, so training the actor trains both."""
-    if not fast or is_recurrent(network_cfg):
-        return actor
-    if not is_discrete(action_spec):
-        space = action_spec.space
-        return TanhNormalSampler(actor, space.low, space.high) if TanhNormalSampler.takes(actor) else actor
-    net = actor.params_net  # writes "logits": one network, or a trunk and a head
-    return TensorDictModule(CategoricalSampler(_plain_module(net)), in_keys=list(net.in_keys), out_keys=["logits", "action", "action_log_prob"])

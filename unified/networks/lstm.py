@@ -3,8 +3,7 @@
 The recurrent state lives in the tensordict under `<out_key>_h` / `<out_key>_c`, so an actor
 and a critic can each own one. The env needs the module's primer and an InitTracker; the
 experiment adds both (`torchrl.modules.get_primers_from_module`). Training on sequences goes
-through `torchrl.modules.set_recurrent_mode(True)`. The LSTM is unified.fast.acting's
-`StepLSTMModule` (`fast=false`: TorchRL's `LSTMModule`).
+through `torchrl.modules.set_recurrent_mode(True)`.
 """
 
 from __future__ import annotations
@@ -17,7 +16,6 @@ from torch import nn
 from torchrl.modules import MLP, LSTMModule
 
 from unified.config.settings import positive
-from unified.fast.acting import StepLSTMModule
 from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class
 from unified.networks.cnn import make_encoder
 
@@ -38,12 +36,11 @@ class LSTMNetwork(Network):
     takes_images = True  # and images through a CNN encoder
 
     @staticmethod
-    def build(cfg: LSTMConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0,
-              fast: bool = True):
+    def build(cfg: LSTMConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
         modules = []
         lstm_in = in_key
         if len(obs_shape) == 3:
-            encoder = make_encoder(cfg, obs_shape, fast=fast)
+            encoder = make_encoder(cfg, obs_shape)
             modules.append(TensorDictModule(encoder, in_keys=[in_key], out_keys=[f"{out_key}_features"]))
             lstm_in, input_size = f"{out_key}_features", encoder.out_features
         else:
@@ -54,7 +51,7 @@ class LSTMNetwork(Network):
         h, c = f"{out_key}_h", f"{out_key}_c"
         headless = out_features == 0  # build_trunk: the LSTM's output is the network's
         modules.append(
-            (StepLSTMModule if fast else LSTMModule)(
+            LSTMModule(
                 input_size=input_size,
                 hidden_size=cfg.hidden_size,
                 num_layers=cfg.num_layers,
