@@ -22,7 +22,7 @@ What each algorithm supports (the thesis's Table 3), generated from the code's o
 (`supports_discrete`, `supports_continuous`, `accepts_recurrent`, `accepts_image_input`,
 `on_policy`, `needs_demonstrations`) and each registered network's capabilities (`recurrent`,
 `image_input`), one column per network, by `scripts/algorithms_table.py`;
-`tests/test_algorithms_table.py` fails when this file and the code disagree. Asking for a pairing
+`tests/algorithms/test_algorithms_table.py` fails when this file and the code disagree. Asking for a pairing
 marked `-` is a user mistake: `unified-run` says so in one line.
 
 """

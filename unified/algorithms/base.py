@@ -248,7 +248,7 @@ def check_supported(algo_cls: type[Algorithm], algo_name: str, network_name: str
 def support_table(registry: Registry = ALGORITHMS) -> str:
     """The thesis's Table 3 (algorithm x action type x network) as Markdown, from each registered
     algorithm's own declarations and each registered network's capabilities (docs/algorithms.md is
-    this, written by scripts/algorithms_table.py and checked against the code by tests/test_algorithms_table.py)."""
+    this, written by scripts/algorithms_table.py and checked against the code by tests/algorithms/test_algorithms_table.py)."""
 
     def mark(flag: bool) -> str:
         return "yes" if flag else "-"

@@ -77,7 +77,7 @@ class DQN(Algorithm):
         self.target_updater = None
         if cfg.target_network:
             # HardUpdate copies on the call *after* its counter reaches the interval (every
-            # interval + 1 calls; tests/test_algos_dqn.py), hence the - 1
+            # interval + 1 calls; tests/algorithms/test_algos_dqn.py), hence the - 1
             self.target_updater = (SoftUpdate(self.loss, tau=cfg.tau) if cfg.tau > 0 else
                                    HardUpdate(self.loss, value_network_update_interval=max(0, cfg.target_update_interval - 1)))
         self.optimizer = make_adam(self.loss.parameters(), cfg.lr)

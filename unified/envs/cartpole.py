@@ -4,7 +4,7 @@ Why not gymnasium's CartPole through TorchRL's GymEnv: that path pays TorchRL's 
 machinery (spec checks, TensorDicts) on every step, many times the raw env's own step time on 2
 cores. Here the whole batch steps with a handful of tensor ops, on CPU or GPU. The dynamics are
 gymnasium's CartPole-v1 line for line (Euler integration, tau 0.02, thresholds 2.4 m and 12
-degrees), checked against gymnasium in tests/test_envs_cartpole.py.
+degrees), checked against gymnasium in tests/envs/test_envs_cartpole.py.
 
 `end_penalty` and `max_steps=200` give the thesis's protocol (section 4.2, `env=cartpole_seed`):
 +1 per step and -50 when an episode ends, so a perfect 1000-step window scores 5 * 150 = 750.

@@ -20,7 +20,7 @@ from unified.networks.base import NETWORKS, Network, NetworkConfig, is_image_sha
 
 @dataclass
 class AutoConfig(NetworkConfig):
-    """The candidates' fields (tests/test_networks.py checks it covers both); one left unset (None)
+    """The candidates' fields (tests/algorithms/test_networks.py checks it covers both); one left unset (None)
     takes the chosen network's own default (e.g. the CNN's hidden=[512], activation=relu)."""
 
     name: str = "auto"

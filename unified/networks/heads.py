@@ -95,7 +95,7 @@ def make_shared_actor_critic(network_cfg, observation_shape, action_spec, device
     linear layer; returns them and the critic's head alone, the critic to give a loss. ClipPPOLoss and
     ReinforceLoss run the actor before the critic on the same tensordict (torchrl 0.14), so that head
     reads the "trunk" the actor's pass wrote, gradient and all: the trunk runs once per loss call
-    (tests/test_algos_onpolicy.py checks losses and gradients against a critic re-running the trunk)."""
+    (tests/algorithms/test_algos_onpolicy.py checks losses and gradients against a critic re-running the trunk)."""
     trunk = build_trunk(network_cfg, observation_shape)
     actor = make_actor(network_cfg, observation_shape, action_spec, trunk).to(device)
     critic = trunk_and_head(trunk, 1, "state_value").to(device)  # V(s) from an observation (GAE, baselines)

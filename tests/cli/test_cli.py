@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import TINY, UNIFIED_RUN, run_cli, run_main
+from conftest import ROOT, TINY, UNIFIED_RUN, run_cli, run_main
 
 
 def run_dirs(root: Path) -> list[Path]:
@@ -95,7 +95,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, expected):
     assert not run_dirs(tmp_path)  # no run folder left behind
 
 
-CONF = Path(__file__).resolve().parent.parent / "conf"
+CONF = ROOT / "conf"
 
 # an unknown option of each group the user picks from: the one line keeps Hydra's list of the options
 UNKNOWN_OPTIONS = [("algo", "ppoo"), ("env", "cartpol"), ("network", "transformer"), ("experiment", "cartpole"), ("logger", "visdom")]
@@ -152,7 +152,7 @@ def test_an_earlier_run_folder_is_never_overwritten(tmp_path):
 
 def test_sigkilled_run_resumes_exactly(tmp_path):
     """A real SIGKILL at whatever point the run has reached past its second checkpoint; `resume=true`
-    alone then writes what the uninterrupted run writes (tests/test_resume.py kills at chosen points)."""
+    alone then writes what the uninterrupted run writes (tests/loop/test_resume.py kills at chosen points)."""
     from test_resume import outputs
 
     budget = 20_480  # whole batches of 8 envs x 32 steps

@@ -3,7 +3,7 @@
 Every thesis_<env>_<algo>[_tuned] preset composes with its env and algorithm and the wall-clock
 budget of its table (unified/metrics/thesis_results.csv); every row of the thesis's tables (RL and
 imitation) has both presets; scripts/bench_thesis.py prints its table and draws its curves (one tiny
-run; its imitation rows: tests/test_bench_thesis.py).
+run; its imitation rows: tests/benchmarks/test_bench_thesis.py).
 """
 
 from __future__ import annotations

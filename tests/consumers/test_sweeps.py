@@ -22,7 +22,7 @@ OBJECTIVE = "objective=eval.max_reward"  # measured by every evaluation (an eval
 
 
 class Killed(BaseException):
-    """The process dies here: no handler, no final checkpoint (as tests/test_resume.py)."""
+    """The process dies here: no handler, no final checkpoint (as tests/loop/test_resume.py)."""
 
 
 def kill_at_finish(monkeypatch, n: int) -> None:

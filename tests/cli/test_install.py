@@ -15,7 +15,7 @@ import pytest
 
 from unified.config.settings import CONF_DIR
 
-ROOT = Path(__file__).resolve().parent.parent
+from conftest import ROOT  # noqa: E402
 BUILD_INPUTS = ["pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "conf", "unified"]  # what a build reads
 
 
