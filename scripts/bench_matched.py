@@ -7,7 +7,10 @@ seconds of its phases (scripts/matched_cases.PHASES):
   - random phase (off-policy): `learning_starts` frames of uniformly random actions;
   - collection: the frames the policy collects (acting, env step, storing), updates excluded;
   - updates: gradient steps (replay sampling or minibatching, losses, backward, optimisers, targets);
+  - learning loop: the frames the policy collects and learns from, over collection + update seconds;
   - whole loop: the training loop's wall time, from the first env step to the last update.
+The off-policy cases are weighted like the start of a real run: a short random phase, then more frames learned
+from (SAC and TD3: 2k random frames, then 3k learned ones), and the random phase is reported on its own.
 The table gives frames/s of each phase for unified, and each peer's ratio unified / peer (above 1: unified
 is faster), the median over --pairs interleaved rounds of the per-round ratio (scripts/timing.py; the
 order of the sides reverses every other round). Update throughput is counted per gradient step, so a side
@@ -217,13 +220,13 @@ def rates(t: dict, case: dict) -> dict:
     else:
         per_update = case["train_freq"] * case["n_envs"] / case["gradient_steps"]
     out = {"collect": t["frames"] / t["collect_s"], "update": per_update * t["updates"] / t["update_s"] if t["update_s"] else float("nan"),
-           "loop": (t["frames"] + t["random_frames"]) / t["loop_s"]}
+           "learning": t["frames"] / (t["collect_s"] + t["update_s"]), "loop": (t["frames"] + t["random_frames"]) / t["loop_s"]}
     if t["random_frames"]:
         out["random"] = t["random_frames"] / t["random_s"]
     return out
 
 
-PHASE_NAMES = {"random": "random phase", "collect": "collection", "update": "updates", "loop": "whole loop"}
+PHASE_NAMES = {"random": "random phase", "collect": "collection", "update": "updates", "learning": "learning loop", "loop": "whole loop"}
 
 
 def main(argv: Optional[list[str]] = None) -> None:
@@ -259,7 +262,7 @@ def main(argv: Optional[list[str]] = None) -> None:
 
         interleaved(one, sides, args.pairs)
         measured = {s: [rates(t, case) for t in runs[s]] for s in sides}
-        for phase in case.get("only", ("random", "collect", "update", "loop")):
+        for phase in case.get("only", ("learning", "random", "collect", "update", "loop")):
             if phase not in measured["unified"][0]:
                 continue
             ours = [r[phase] for r in measured["unified"]]

@@ -33,12 +33,12 @@ CASES: dict[str, dict] = {
         target_update_interval=10, eps_start=1.0, eps_end=0.04, eps_frames=8000, frames=256 * 16),
     "sac_halfcheetah": dict(
         algo="sac", env_id="HalfCheetah-v5", n_envs=1, hidden=[256, 256], activation="relu", lr=3e-4, gamma=0.99,
-        learning_starts=5000, buffer_size=1_000_000, batch_size=256, train_freq=1, gradient_steps=1, tau=0.005,
-        frames=1000),
+        learning_starts=2000, buffer_size=1_000_000, batch_size=256, train_freq=1, gradient_steps=1, tau=0.005,
+        frames=3000),
     "td3_halfcheetah": dict(
         algo="td3", env_id="HalfCheetah-v5", n_envs=1, hidden=[400, 300], activation="relu", lr=1e-3, gamma=0.99,
         learning_starts=5000, buffer_size=1_000_000, batch_size=256, train_freq=1, gradient_steps=1, tau=0.005,
-        policy_delay=2, target_noise=0.2, noise_clip=0.5, exploration_noise=0.1, frames=1000),
+        policy_delay=2, target_noise=0.2, noise_clip=0.5, exploration_noise=0.1, frames=3000),
 }
 
 # collection with a policy at N = 1 and 16 copies: the PPO CartPole policy, one gradient step per batch

@@ -56,8 +56,8 @@ class Network:
         """The registered network to use for observations of `obs_shape`; None: this one (a concrete kind)."""
         return None
 
-    # Each kind defines `build(cfg, obs_shape, out_features, out_key, in_key="observation", dropout=0.0,
-    # fast=True) -> TensorDictModule` as a staticmethod; a class without one is refused when it is defined.
+    # Each kind defines `build(cfg, obs_shape, out_features, out_key, in_key="observation", dropout=0.0)
+    # -> TensorDictModule` as a staticmethod; a class without one is refused when it is defined.
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
         if not callable(getattr(cls, "build", None)):
@@ -96,8 +96,7 @@ def activation_class(name: str) -> type[nn.Module]:
 
 
 def build_network(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, dropout: float = 0.0):
-    """A TensorDict module reading "observation" and writing `out_key` ([..., out_features]);
-    `fast=False`: stock modules instead of unified.fast.acting's."""
+    """A TensorDict module reading "observation" and writing `out_key` ([..., out_features]), of stock modules."""
     cfg = resolve_network(cfg, obs_shape)  # network=auto: the network it picks for these observations
     return NETWORKS[cfg.name].target.build(cfg, tuple(obs_shape), out_features, out_key, dropout=dropout)
 
