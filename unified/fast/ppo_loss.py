@@ -23,7 +23,9 @@ an actor of plain TensorDictModules ending in a Categorical or TanhNormal, a cri
 unified's separate and shared-trunk networks; an LSTM's modules are refused). `FastClipPPOLoss.adopt(loss)`
 turns such a loss into this class in place: the same modules, parameters and state_dict keys. At call time a
 minibatch this does not cover (no advantage yet, a loss mask or "shifted_valid", unexpected shapes, a
-keyword call) goes to ClipPPOLoss.forward itself.
+keyword call) goes to ClipPPOLoss.forward itself. `minibatch_keys()` names the entries forward reads, for an
+update to select before indexing a batch into minibatches (tests/fast/test_ppo_loss.py compares all this with
+ClipPPOLoss; scripts/bench_ppo_update.py times it).
 
 Internals of torchrl / tensordict relied on (tested on torchrl 0.14.1, tensordict 0.14.3), listed in
 `INTERNALS`: `PPOLoss._entropy_coeff_map` (a per-head entropy mapping is refused) and
