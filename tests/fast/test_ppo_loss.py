@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import importlib
+from unittest import mock
 
 import pytest
 import torch
@@ -19,6 +20,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from unified.algorithms.base import clip_and_step, make_adam
+from unified.algorithms.ppo import PPO, PPOConfig
 from unified.fast.ppo_loss import INTERNALS, FastClipPPOLoss
 from unified.networks import build_network
 from unified.networks.heads import make_actor, make_shared_actor_critic
@@ -100,6 +102,11 @@ def stock_and_fast(action: str, shared: bool, seed: int = 0, **loss_kwargs):
     return stock, fast, batch
 
 
+def fast_path_only():
+    """While active, a fall back to ClipPPOLoss.forward fails: what runs is FastClipPPOLoss's own forward."""
+    return mock.patch.object(ClipPPOLoss, "forward", side_effect=AssertionError("the stock forward ran"))
+
+
 def total_loss(out: TensorDict) -> torch.Tensor:
     """What PPO.update steps on."""
     return out["loss_objective"] + out.get("loss_critic", torch.zeros(())) + out.get("loss_entropy", torch.zeros(()))
@@ -131,7 +138,8 @@ def compare_one_minibatch(stock, fast, minibatch) -> TensorDict:
     torch.manual_seed(1)  # TanhNormal's Monte Carlo entropy draws
     stock_out = stock(minibatch)
     torch.manual_seed(1)
-    fast_out = fast(minibatch)
+    with fast_path_only():
+        fast_out = fast(minibatch)
     assert_same_outputs(stock_out, fast_out)
     total_loss(stock_out).backward()
     total_loss(fast_out).backward()
@@ -162,7 +170,8 @@ def test_fast_loss_matches_stock_outputs_gradients_and_training(action, shared, 
     assert set(out.keys()) == expected | ({"entropy", "loss_entropy"} if entropy_coeff else set())
     assert 0 < float(out["clip_fraction"]) < 1  # both branches of the clipped objective are taken
     train(stock, batch)
-    train(fast, batch)
+    with fast_path_only():
+        train(fast, batch)
     assert_same_tensors(stock.parameters(), fast.parameters(), "parameter after training")
 
 
@@ -176,6 +185,27 @@ def test_fast_loss_matches_stock_in_other_configurations(changes):
     stock, fast, batch = stock_and_fast("tanh_normal_bounds", True, **changes)
     torch.manual_seed(3)
     compare_one_minibatch(stock, fast, next(minibatches(batch)))
+
+
+@pytest.mark.parametrize("shared", [False, True], ids=["separate", "shared"])
+@pytest.mark.parametrize("action", ["categorical", "tanh_normal_bounds"])
+def test_ppo_update_with_the_adopted_loss_matches_stock(action, shared):
+    cfg = PPOConfig(steps_per_batch=16, epochs=2, minibatches=4, entropy_coeff=0.01, shared_network=shared)
+    torch.manual_seed(0)
+    stock = PPO(cfg, MLPConfig(), OBS, ACTIONS[action], torch.device("cpu"), fast=False)
+    batch = collected(stock.actor, stock.critic, envs=2, steps=16).exclude("advantage", "value_target")
+    fast = copy.deepcopy(stock)  # its optimiser holds the copy's parameters
+    FastClipPPOLoss.adopt(fast.loss)
+    logs = []
+    torch.manual_seed(1)
+    logs.append(stock.update(batch.clone()))
+    torch.manual_seed(1)
+    with fast_path_only():
+        logs.append(fast.update(batch.clone()))
+    assert logs[1].keys() == logs[0].keys()
+    for key in logs[0]:
+        assert logs[1][key] == pytest.approx(logs[0][key], rel=1e-6, abs=1e-7), key
+    assert_same_tensors(stock.loss.parameters(), fast.loss.parameters(), "parameter after PPO.update")
 
 
 def test_adopt_keeps_parameters_state_dict_and_deep_copies():
@@ -212,7 +242,9 @@ def test_minibatch_keys_select_what_forward_reads():
     torch.manual_seed(3)
     selected = next(minibatches(batch.select(*keys, strict=False)))
     assert len(list(selected.keys(True, True))) < len(list(full.keys(True, True)))
-    stock_out, fast_out = stock(full), fast(selected)
+    stock_out = stock(full)
+    with fast_path_only():
+        fast_out = fast(selected)
     assert_same_outputs(stock_out, fast_out)
     total_loss(stock_out).backward()
     total_loss(fast_out).backward()
