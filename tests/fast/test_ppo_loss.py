@@ -131,7 +131,8 @@ def assert_same_tensors(stock_tensors, fast_tensors, what: str) -> None:
 
 
 def assert_same_gradients(stock, fast) -> None:
-    assert_same_tensors([p.grad for p in stock.parameters()], [p.grad for p in fast.parameters()], "gradient of parameter")
+    assert_same_tensors([p.grad for p in stock.parameters()], [p.grad for p in fast.parameters()],
+                        "gradient of parameter")
 
 
 def compare_one_minibatch(stock, fast, minibatch) -> TensorDict:
