@@ -7,7 +7,9 @@ deep-copied and the copy's loss adopted by `FastClipPPOLoss`; both then run from
   - `loss`: one ClipPPOLoss forward + backward on a minibatch of the case's size (of the batch after GAE);
   - `update`: the whole `PPO.update` (GAE, `epochs` x `minibatches` gradient steps) on a copy of the batch; with
     `fast+select` also the change proposed for unified/algorithms/ppo.py's `_minibatches`: the flattened batch
-    `select`ed to `FastClipPPOLoss.minibatch_keys()` before it is indexed (set on a deep copy of the agent here).
+    `select`ed to `FastClipPPOLoss.minibatch_keys()` before it is indexed (set on a deep copy of the agent here);
+    `-diag`: the loss's `diagnostics` off (no clip_fraction, kl_approx, ESS, max_ratio, mean_ratio, which
+    PPO.update does not read).
 
 Both are checked first to give the same losses (one update each from the same seed, and the parameters after
 it). Timings are interleaved rounds (scripts/timing.py, the order reversed every other round); each ratio is
@@ -127,6 +129,13 @@ def profile_update(algo, batch, lines: int, sort: str = "tottime") -> str:
     return out.getvalue()
 
 
+def without_diagnostics(algo):
+    """A deep copy of `algo` whose FastClipPPOLoss leaves out the logging-only entries PPO.update does not read."""
+    algo = copy.deepcopy(algo)
+    algo.loss.diagnostics = False
+    return algo
+
+
 def with_selected_minibatches(algo):
     """`algo` (a deep copy) whose PPO._minibatches first selects the flattened batch to its loss's `minibatch_keys`,
     the change to unified/algorithms/ppo.py this measures (the same permutation, the same minibatch entries)."""
@@ -167,11 +176,13 @@ def main(argv=None) -> None:
             (Path(tmp) / "run").mkdir()
             stock, fast, batch = agents_and_batch(case, Path(tmp) / "run")
         selected = with_selected_minibatches(fast)
+        lean = without_diagnostics(selected)
+        algos = {"stock": stock, "fast": fast, "fast+select": selected, "fast+select-diag": lean}
         cfg = stock.cfg
         steps = cfg.epochs * cfg.minibatches
         print(f"\n## {name}: batch {list(batch.shape)}, {cfg.epochs} epochs x {cfg.minibatches} minibatches of "
               f"{batch.numel() // cfg.minibatches}; {torch.get_num_threads()} thread(s)")
-        for label, algo in (("fast", fast), ("fast+select", selected)):
+        for label, algo in (("fast", fast), ("fast+select", selected), ("fast+select-diag", lean)):
             difference = check_same(stock, algo, batch)
             print(f"{label}: largest relative difference to stock of one update's logged losses and parameters: "
                   f"{difference:.2e}")
@@ -180,12 +191,12 @@ def main(argv=None) -> None:
                 prepared = batch.clone()
                 stock.advantage(prepared)
             minibatch = prepared.reshape(-1)[torch.randperm(batch.numel())[: batch.numel() // cfg.minibatches]]
-            steps_of = {"stock": loss_step(stock, minibatch), "fast": loss_step(fast, minibatch)}
+            steps_of = {"stock": loss_step(stock, minibatch), "fast": loss_step(fast, minibatch),
+                        "fast-diag": loss_step(without_diagnostics(fast), minibatch)}
             for step in steps_of.values():
                 timed(step, 20)  # warm-up
             slices = interleaved(lambda step: timed(step, args.loss_steps), list(steps_of.values()), args.repeats)
             print(median_line("loss forward+backward", dict(zip(steps_of, slices)), 1e6, "us"))
-            algos = {"stock": stock, "fast": fast, "fast+select": selected}
             for algo in algos.values():
                 update_slice(algo, batch, 1)  # warm-up
             slices = interleaved(lambda algo: update_slice(algo, batch, args.updates), list(algos.values()),
@@ -193,7 +204,7 @@ def main(argv=None) -> None:
             print(median_line("PPO.update", dict(zip(algos, slices)), 1e3, "ms"))
             print(median_line("  per gradient step", dict(zip(algos, slices)), 1e6, "us", per=steps))
         if args.profile:
-            for label, algo in (("stock", stock), ("fast", fast), ("fast+select", selected)):
+            for label, algo in algos.items():
                 update_slice(algo, batch, 1)
                 print(f"\n### cProfile of one update, {label} ({steps} gradient steps)\n")
                 print(profile_update(algo, batch, args.profile_lines))

@@ -209,6 +209,25 @@ def test_ppo_update_with_the_adopted_loss_matches_stock(action, shared):
     assert_same_tensors(stock.loss.parameters(), fast.loss.parameters(), "parameter after PPO.update")
 
 
+@pytest.mark.parametrize("action", ["categorical", "tanh_normal_bounds"])
+def test_without_diagnostics_the_loss_terms_and_gradients_are_stock_ones(action):
+    stock, fast, batch = stock_and_fast(action, False)
+    fast.diagnostics = False
+    torch.manual_seed(3)
+    minibatch = next(minibatches(batch))
+    torch.manual_seed(1)
+    stock_out = stock(minibatch)
+    torch.manual_seed(1)
+    with fast_path_only():
+        fast_out = fast(minibatch)
+    assert set(fast_out.keys()) == {"loss_objective", "loss_critic", "loss_entropy", "entropy"}
+    assert_same_outputs(stock_out.select(*fast_out.keys()), fast_out)
+    total_loss(stock_out).backward()
+    total_loss(fast_out).backward()
+    assert_same_gradients(stock, fast)
+    assert "diagnostics" not in str(list(fast.state_dict()))
+
+
 def test_adopt_keeps_parameters_state_dict_and_deep_copies():
     stock, fast, batch = stock_and_fast("tanh_normal", True)
     adopted = copy.deepcopy(stock)

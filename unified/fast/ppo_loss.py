@@ -24,8 +24,9 @@ unified's separate and shared-trunk networks; an LSTM's modules are refused). `F
 turns such a loss into this class in place: the same modules, parameters and state_dict keys. At call time a
 minibatch this does not cover (no advantage yet, a loss mask or "shifted_valid", unexpected shapes, a
 keyword call) goes to ClipPPOLoss.forward itself. `minibatch_keys()` names the entries forward reads, for an
-update to select before indexing a batch into minibatches (tests/fast/test_ppo_loss.py compares all this with
-ClipPPOLoss; scripts/bench_ppo_update.py times it).
+update to select before indexing a batch into minibatches; `diagnostics = False` on an instance leaves out the
+logging-only entries (clip_fraction, kl_approx, ESS, max_ratio, mean_ratio). tests/fast/test_ppo_loss.py
+compares all this with ClipPPOLoss; scripts/bench_ppo_update.py times it.
 
 Internals of torchrl / tensordict relied on (tested on torchrl 0.14.1, tensordict 0.14.3), listed in
 `INTERNALS`: `PPOLoss._entropy_coeff_map` (a per-head entropy mapping is refused) and
@@ -149,6 +150,10 @@ def distribution_of(dist_module: ProbabilisticTensorDictModule) -> tuple[Optiona
 
 class FastClipPPOLoss(ClipPPOLoss):
     """ClipPPOLoss with forward on plain tensors (see the module docstring); build a ClipPPOLoss, then `adopt` it."""
+
+    # False (set on an instance): forward leaves out stock's logging-only entries (clip_fraction, kl_approx, ESS,
+    # max_ratio, mean_ratio), for an update that reads only the loss terms; the losses and gradients are the same
+    diagnostics: bool = True
 
     @staticmethod
     def takes(loss: ClipPPOLoss) -> bool:
@@ -278,17 +283,16 @@ class FastClipPPOLoss(ClipPPOLoss):
             log_prob = -log_jacobian.sum(-1) + normal_log_prob(pre, loc, scale).sum(-1)
 
         log_weight = (log_prob - prev_log_prob).unsqueeze(-1)
-        with torch.no_grad():
-            kl_approx = (prev_log_prob - log_prob).unsqueeze(-1).mean()
-            lw = log_weight.squeeze(-1)
-            ess = (2 * lw.logsumexp(0) - (2 * lw).logsumexp(0)).exp()
         weight = log_weight.exp()
         gain1 = weight * advantage
         log_weight_clip = log_weight.clamp(*self._clip_log_bounds())
-        clip_fraction = (log_weight_clip != log_weight).to(log_weight.dtype).mean()
         gain2 = log_weight_clip.exp() * advantage
         gain = torch.stack([gain1, gain2], -1).min(dim=-1).values  # stock's min: the same gradient on ties
-        out = {"loss_objective": (-gain).mean(), "clip_fraction": clip_fraction, "kl_approx": kl_approx}
+        out = {"loss_objective": (-gain).mean()}
+        if self.diagnostics:
+            with torch.no_grad():
+                out["clip_fraction"] = (log_weight_clip != log_weight).to(log_weight.dtype).mean()
+                out["kl_approx"] = (prev_log_prob - log_prob).unsqueeze(-1).mean()
 
         if self.entropy_bonus:
             if plan["dist"] == "categorical":
@@ -322,9 +326,11 @@ class FastClipPPOLoss(ClipPPOLoss):
                     total = torch.var(target, correction=0, dim=0)
                     out["explained_variance"] = 1.0 - residual / (total + torch.finfo(target.dtype).eps)
 
-        out["ESS"] = ess / log_weight.shape[0]
-        with torch.no_grad():
-            ratio = weight.detach()  # stock recomputes log_weight.exp(): the same values
-            out["max_ratio"], out["mean_ratio"] = ratio.max(), ratio.mean()
+        if self.diagnostics:
+            with torch.no_grad():
+                lw = log_weight.squeeze(-1)
+                out["ESS"] = (2 * lw.logsumexp(0) - (2 * lw).logsumexp(0)).exp() / log_weight.shape[0]
+                ratio = weight.detach()  # stock recomputes log_weight.exp(): the same values
+                out["max_ratio"], out["mean_ratio"] = ratio.max(), ratio.mean()
         return TensorDict(out, batch_size=[])
 
