@@ -280,6 +280,10 @@ def test_minibatches_it_does_not_cover_go_to_the_stock_forward():
     assert_same_outputs(stock(masked), fast(masked))
     without_advantage = minibatch.exclude("advantage", "value_target")  # stock runs its value estimator
     assert_same_outputs(stock(without_advantage.clone()), fast(without_advantage.clone()))
+    # tensordict's dispatch: inputs as keywords ("next_reward" for ("next", "reward")), along [envs, time]
+    inputs = {"_".join(key) if isinstance(key, tuple) else key: batch.get(key) for key in stock.in_keys}
+    for stock_value, fast_value in zip(stock(**inputs), fast(**inputs)):
+        torch.testing.assert_close(fast_value, stock_value, rtol=1e-6, atol=1e-7)
 
 
 def test_takes_refuses_what_the_fast_forward_does_not_reproduce():

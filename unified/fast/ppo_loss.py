@@ -253,7 +253,7 @@ class FastClipPPOLoss(ClipPPOLoss):
 
     def forward(self, tensordict: TensorDictBase = None, *args, **kwargs) -> TensorDictBase:
         if not isinstance(tensordict, TensorDictBase) or args or kwargs:  # dispatch's keyword form: stock
-            return ClipPPOLoss.forward(self, tensordict, *args, **kwargs)
+            return ClipPPOLoss.forward(self, *(() if tensordict is None else (tensordict,)), *args, **kwargs)
         plan, keys = self._fast_plan, self.tensor_keys
         advantage = tensordict.get(keys.advantage, None)
         action = tensordict.get(keys.action, None)
