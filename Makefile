@@ -3,7 +3,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run test test-ray test-fast bench wheel-check clean
+.PHONY: setup run lint test test-ray test-fast bench wheel-check clean
 
 setup: $(STAMP)
 
@@ -17,7 +17,10 @@ $(STAMP): pyproject.toml
 run: setup  ## the main job: PPO on the thesis's CartPole, printing the thesis's results table
 	$(BIN)/unified-run experiment=cartpole_seed_ppo
 
-test: setup  ## the whole suite (CI runs this), one worker per core
+lint: setup  ## ruff: pyflakes, pycodestyle (lines up to 120) and import order
+	$(BIN)/ruff check unified tests scripts
+
+test: lint  ## ruff, then the whole suite (CI runs this), one worker per core
 	$(BIN)/pytest -n auto
 
 test-ray: setup  ## the Ray launcher's scale test, after installing the ray extra (torchrl imports ray at start-up once it is installed)

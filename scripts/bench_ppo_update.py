@@ -51,11 +51,11 @@ PPO_CASES = ("ppo_halfcheetah", "ppo_cartpole")
 def agents_and_batch(case: dict, run_dir: Path):
     """The case's PPO agent as a run builds it (stock ClipPPOLoss), a deep copy whose loss FastClipPPOLoss
     adopted, and one batch [num_envs, T] collected by the agent's policy."""
-    from unified.experiment import Experiment
+    from unified.loop.experiment import Experiment
     from unified.fast.ppo_loss import FastClipPPOLoss
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
 
-    experiment = Experiment(compose_config(ours_overrides(case, SEED)), run_dir)
+    experiment = Experiment(compose_config([*ours_overrides(case, SEED), "fast=false"]), run_dir)  # stock modules
     collector = experiment.make_collector()
     batches = iter(collector)
     batch = next(batches)

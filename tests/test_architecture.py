@@ -142,6 +142,10 @@ def foreign_privates() -> dict[str, set[str]]:
                     defined.add(node.slice.value)
             if isinstance(node, ast.Attribute) and private(node.attr):
                 uses.setdefault(node.attr, set()).add(rel)
+            elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("getattr", "hasattr")
+                  and len(node.args) > 1 and isinstance(node.args[1], ast.Constant) and isinstance(node.args[1].value, str)
+                  and private(node.args[1].value)):  # getattr(obj, "_name", ...)
+                uses.setdefault(node.args[1].value, set()).add(rel)
             elif isinstance(node, ast.ImportFrom) and node.module and not node.module.startswith("unified") and not node.level:
                 parts = node.module.split(".")
                 private_module = next((".".join(parts[: i + 1]) for i, p in enumerate(parts) if private(p)), None)

@@ -21,7 +21,8 @@ from torchrl.objectives.value import GAE
 
 from unified.algorithms.base import clip_and_step, make_adam
 from unified.algorithms.ppo import PPO, PPOConfig
-from unified.fast.ppo_loss import INTERNALS, FastClipPPOLoss
+from unified.fast.internals import INTERNALS
+from unified.fast.ppo_loss import FastClipPPOLoss
 from unified.networks import build_network
 from unified.networks.heads import make_actor, make_shared_actor_critic
 from unified.networks.lstm import LSTMConfig
@@ -51,9 +52,9 @@ def networks(action: str, shared: bool, network_cfg=None):
     network_cfg = network_cfg or MLPConfig()
     spec = ACTIONS[action]
     if shared:  # the loss's critic is the critic's head, reading the trunk the actor's pass wrote
-        return make_shared_actor_critic(network_cfg, OBS, spec, torch.device("cpu"), fast=False)
-    actor = make_actor(network_cfg, OBS, spec, fast=False)
-    critic = build_network(network_cfg, OBS, 1, "state_value", fast=False)
+        return make_shared_actor_critic(network_cfg, OBS, spec, torch.device("cpu"))
+    actor = make_actor(network_cfg, OBS, spec)
+    critic = build_network(network_cfg, OBS, 1, "state_value")
     return actor, critic, critic
 
 
@@ -193,7 +194,7 @@ def test_fast_loss_matches_stock_in_other_configurations(changes):
 def test_ppo_update_with_the_adopted_loss_matches_stock(action, shared):
     cfg = PPOConfig(steps_per_batch=16, epochs=2, minibatches=4, entropy_coeff=0.01, shared_network=shared)
     torch.manual_seed(0)
-    stock = PPO(cfg, MLPConfig(), OBS, ACTIONS[action], torch.device("cpu"), fast=False)
+    stock = PPO(cfg, MLPConfig(), OBS, ACTIONS[action], torch.device("cpu"))
     batch = collected(stock.actor, stock.critic, envs=2, steps=16).exclude("advantage", "value_target")
     fast = copy.deepcopy(stock)  # its optimiser holds the copy's parameters
     FastClipPPOLoss.adopt(fast.loss)
@@ -314,9 +315,8 @@ def test_takes_refuses_what_the_fast_forward_does_not_reproduce():
 def test_internals_listed_exist_in_the_installed_versions():
     actor, critic, _ = networks("categorical", False)
     instances = {"PPOLoss": ppo_loss(actor, critic), "TensorDictModule": critic}
-    for package, path, why in INTERNALS:
-        assert package in ("torchrl", "tensordict") and path.startswith(package + ".") and why
-        module_path, owner, attribute = path.rsplit(".", 2)
+    for entry in (e for e in INTERNALS if "unified/fast/ppo_loss.py" in e.used_in):
+        module_path, owner = entry.owner.rsplit(".", 1)
         cls = getattr(importlib.import_module(module_path), owner)
         instance = instances[owner]
-        assert isinstance(instance, cls) and attribute in vars(instance), path
+        assert isinstance(instance, cls) and entry.name in vars(instance), entry

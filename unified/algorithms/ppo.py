@@ -100,6 +100,13 @@ class PPO(Algorithm):
                 n_updates += 1
         return {k: v / n_updates for k, v in logs.items()}
 
+    def _loss_inputs(self) -> list:
+        """The batch entries ClipPPOLoss reads: the actor's and the critic's inputs, the action, its log-prob, the
+        advantage and the value target."""
+        keys = self.loss.tensor_keys
+        return list(dict.fromkeys([*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.sample_log_prob,
+                                   keys.advantage, keys.value_target]))
+
     def _minibatches(self, batch: TensorDictBase):
         """Random minibatches; sequences (the env dim) are kept whole for a recurrent net."""
         if self.recurrent:
@@ -107,7 +114,7 @@ class PPO(Algorithm):
             for idx in order.chunk(min(self.cfg.minibatches, batch.shape[0])):
                 yield batch[idx]
         else:
-            flat = batch.reshape(-1)
+            flat = batch.reshape(-1).select(*self._loss_inputs(), strict=False)  # index only what the loss reads
             order = torch.randperm(flat.shape[0], device=flat.device)
             for idx in order.chunk(self.cfg.minibatches):
                 yield flat[idx]

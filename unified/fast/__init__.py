@@ -58,22 +58,16 @@ def _stand_ins() -> dict[type, type]:
     """stock class -> its stand-in, for the modules swapped in place (an exact class match only: a subclass of a
     stock class may compute something else)."""
     from torchrl.modules import LSTMModule
-    from torchrl.objectives import DDPGLoss, DQNLoss, SACLoss, SoftUpdate, TD3Loss
+    from torchrl.objectives import ClipPPOLoss, DDPGLoss, DQNLoss, SACLoss, SoftUpdate, TD3Loss
 
     from unified.algorithms.ddpg import EpisodicOUNoise
     from unified.fast.acting import OUNoiseStep, StepLSTMModule
     from unified.fast.losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
+    from unified.fast.ppo_loss import FastClipPPOLoss
 
     table = {DQNLoss: FastDQNLoss, DDPGLoss: FastDDPGLoss, TD3Loss: FastTD3Loss, SACLoss: FastSACLoss,
              SoftUpdate: ForeachSoftUpdate, LSTMModule: StepLSTMModule, EpisodicOUNoise: OUNoiseStep}
-    try:
-        from torchrl.objectives import ClipPPOLoss
-
-        from unified.fast.ppo_loss import FastClipPPOLoss
-
-        table[ClipPPOLoss] = FastClipPPOLoss
-    except ImportError:  # the PPO stand-in is optional: without it PPO runs TorchRL's loss
-        pass
+    table[ClipPPOLoss] = FastClipPPOLoss
     return table
 
 
@@ -82,6 +76,8 @@ def _adopt_in_place(objects, table: dict[type, type], applied: list[str]) -> Non
         stand_in = table.get(type(obj))
         if stand_in is not None and getattr(stand_in, "takes", lambda o: True)(obj):
             stand_in.adopt(obj)
+            if hasattr(obj, "diagnostics"):  # FastClipPPOLoss: unified's PPO and GAIL read only the three loss terms
+                obj.diagnostics = False
             applied.append(stand_in.__name__)
 
 

@@ -19,7 +19,7 @@ from typing import Optional
 
 # the versions every entry below was tested on (pyproject.toml pins them)
 TESTED = {"torch": "2.13.0", "torchrl": "0.14.1", "tensordict": "0.14.3", "hydra-core": "1.3.8", "omegaconf": "2.3.1",
-          "gymnasium": "1.4.0", "optuna": "2.10.1"}
+          "gymnasium": "1.4.0", "optuna": "2.10.1", "dm-control": "1.0.44"}
 # the libraries whose internals the fast paths read: another version of any turns the fast paths off
 FAST_PATH_LIBRARIES = ("torch", "torchrl", "tensordict")
 
@@ -41,6 +41,10 @@ INTERNALS: tuple[Internal, ...] = (
              "the temperature's loss, as SACLoss.forward computes it"),
     Internal("torchrl", "_version", "torchrl.objectives.SACLoss", ("unified/fast/losses.py",),
              "which SAC the loss computes (2: no value network), the only one FastSACLoss writes out"),
+    Internal("torchrl", "_entropy_coeff_map", "torchrl.objectives.ppo.PPOLoss", ("unified/fast/ppo_loss.py",),
+             "FastClipPPOLoss.takes: a loss with per-head entropy coefficients (composite actions) is refused"),
+    Internal("tensordict", "_kwargs", "tensordict.nn.TensorDictModule", ("unified/fast/ppo_loss.py",),
+             "FastClipPPOLoss.takes: a module whose in_keys were given as a dict (keyword inputs) is refused"),
     Internal("torchrl", "_sources", "torchrl.objectives.SoftUpdate", ("unified/fast/losses.py",),
              "the online parameters SoftUpdate pairs with targets, for one fused lerp over all pairs"),
     Internal("torchrl", "_targets", "torchrl.objectives.SoftUpdate", ("unified/fast/losses.py",),
@@ -60,6 +64,8 @@ INTERNALS: tuple[Internal, ...] = (
              "a loaded storage's filled length"),
     Internal("torchrl", "_set_last_cursor", "torchrl.data.LazyTensorStorage", ("unified/loop/checkpoint.py",),
              "a loaded storage's last written row"),
+    Internal("torchrl", "_rng", "torchrl.data.ReplayBuffer", ("unified/loop/checkpoint.py",),
+             "a buffer's own sampling generator, when it has one, saved with the sampler state"),
     Internal("torchrl", "_cursor", "torchrl.data.replay_buffers.RoundRobinWriter", ("unified/loop/checkpoint.py",),
              "where the writer writes next (its state_dict keys)"),
     Internal("torchrl", "_write_count", "torchrl.data.replay_buffers.RoundRobinWriter", ("unified/loop/checkpoint.py",),
@@ -77,6 +83,8 @@ INTERNALS: tuple[Internal, ...] = (
              "a TensorDict of tensors already of the specs' shapes, without re-checking them"),
     Internal("torchrl", "_memo", "torchrl.envs.VecGymEnvTransform", ("unified/envs/base.py",),
              "the reset observations of the envs that ended last step (GymWrapper's autoreset), saved with the env state"),
+    Internal("dm-control", "_contexts", "dm_control.mujoco.Physics", ("unified/envs/dmc.py",),
+             "the rendering context a loaded terrain (a height field) is uploaded to"),
     Internal("torch", "_buffers", "torch.nn.Module", ("unified/envs/base.py",),
              "a transform's own buffers (not its children's), saved with the env state"),
     Internal("gymnasium", "_viewers", "gymnasium.envs.mujoco.mujoco_rendering.MujocoRenderer", ("unified/envs/gym.py",),

@@ -28,9 +28,9 @@ update to select before indexing a batch into minibatches; `diagnostics = False`
 logging-only entries (clip_fraction, kl_approx, ESS, max_ratio, mean_ratio). tests/fast/test_ppo_loss.py
 compares all this with ClipPPOLoss; scripts/bench_ppo_update.py times it.
 
-Internals of torchrl / tensordict relied on (tested on torchrl 0.14.1, tensordict 0.14.3), listed in
-`INTERNALS`: `PPOLoss._entropy_coeff_map` (a per-head entropy mapping is refused) and
-`TensorDictModule._kwargs` (a module called with keyword inputs is refused). Everything else is public:
+Internals of torchrl / tensordict relied on (listed in unified.fast.internals with the versions tested):
+`PPOLoss._entropy_coeff_map` (a per-head entropy mapping is refused) and `TensorDictModule._kwargs` (a module
+called with keyword inputs is refused). Everything else is public:
 loss attributes and buffers, `tensor_keys`, `loss_mask_key` with `AUTO_LOSS_MASK_KEYS`, the actor's
 `det_part` and `dist_keys`, `distance_loss`.
 """
@@ -50,13 +50,6 @@ from torchrl.modules import TanhNormal
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.common import AUTO_LOSS_MASK_KEYS
 from torchrl.objectives.utils import distance_loss
-
-INTERNALS = [
-    ("torchrl", "torchrl.objectives.ppo.PPOLoss._entropy_coeff_map",
-     "takes: a loss built with a mapping of per-head entropy coefficients (composite actions) is refused"),
-    ("tensordict", "tensordict.nn.TensorDictModule._kwargs",
-     "takes: a module whose in_keys were given as a dict (called with keyword inputs) is refused"),
-]
 
 LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))  # torch's Normal.log_prob constant
 LOG_2 = math.log(2.0)  # torch's TanhTransform.log_abs_det_jacobian constant
