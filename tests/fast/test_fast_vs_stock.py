@@ -24,7 +24,8 @@ from unified.algorithms import ALGORITHMS
 from unified.envs import make_env
 from unified.envs.base import with_policy_transforms
 from unified.algorithms.ddpg import EpisodicOUNoise
-from unified.fast.acting import CategoricalSampler, EGreedyQPolicy, FramePool, OUNoiseStep, StepLSTMModule, TanhNormalSampler
+from unified.fast.acting import (CategoricalSampler, EGreedyQPolicy, FramePool, GaussianNoisePolicy, OUNoiseStep, StepLSTMModule,
+                                 TanhNormalSampler)
 from unified.fast.losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
 
 CPU = torch.device("cpu")
@@ -60,7 +61,9 @@ CASES = {
                                      lambda a: type(a.loss) is FastDQNLoss, lambda a: type(a.loss) is DQNLoss),
     "FastDDPGLoss+OU": ("ddpg", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastDDPGLoss and type(a.noise) is OUNoiseStep,
                         lambda a: type(a.loss) is DDPGLoss and type(a.noise) is EpisodicOUNoise and type(a.target_updater) is SoftUpdate),
-    "FastTD3Loss": ("td3", [*PENDULUM, *OFF_POLICY], lambda a: type(a.loss) is FastTD3Loss, lambda a: type(a.loss) is TD3Loss),
+    "FastTD3Loss+GaussianNoisePolicy": ("td3", [*PENDULUM, *OFF_POLICY],
+                                        lambda a: type(a.loss) is FastTD3Loss and isinstance(a.collect_policy, GaussianNoisePolicy),
+                                        lambda a: type(a.loss) is TD3Loss and not isinstance(a.collect_policy, GaussianNoisePolicy)),
     "FastSACLoss+TanhNormalSampler": ("sac", [*PENDULUM, *OFF_POLICY],
                                       lambda a: type(a.loss) is FastSACLoss and isinstance(a.collect_policy, TanhNormalSampler),
                                       lambda a: type(a.loss) is SACLoss and a.collect_policy is a.actor),

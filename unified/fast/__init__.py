@@ -13,7 +13,8 @@ Each stand-in computes what the module it replaces computes, from the same param
   - losses.py: `FastDQNLoss`, `FastDDPGLoss`, `FastTD3Loss`, `FastSACLoss` (forward on plain tensors), and
     `ForeachSoftUpdate` (one fused lerp); ppo_loss.py: `FastClipPPOLoss`. Each is a subclass of the stock class,
     adopted in place (`adopt`: the object's class changes, its parameters, optimisers and state_dict stay);
-  - acting.py: the collection policy (`CategoricalSampler`, `TanhNormalSampler`, `EGreedyQPolicy`), the LSTM's one
+  - acting.py: the collection policy (`CategoricalSampler`, `TanhNormalSampler`, `EGreedyQPolicy`,
+    `GaussianNoisePolicy`), the LSTM's one
     step (`StepLSTMModule`), DDPG's OU noise step (`OUNoiseStep`) and frame pooling (`FramePool`);
   - collector.py: `LeanCollector`, a TorchRL collector that steps the envs it knows without the generic checks.
 Every library internal they read is listed in internals.py, with the versions it was tested on.
@@ -101,7 +102,7 @@ def _collection_policy(policy) -> tuple[object, str]:
     from tensordict.nn import TensorDictSequential
     from torchrl.modules import EGreedyModule, LSTMModule, QValueActor
 
-    from unified.fast.acting import EGreedyQPolicy, TanhNormalSampler, categorical_policy
+    from unified.fast.acting import EGreedyQPolicy, GaussianNoisePolicy, TanhNormalSampler, categorical_policy
     from unified.networks.heads import Actor
 
     if isinstance(policy, Actor):
@@ -116,6 +117,8 @@ def _collection_policy(policy) -> tuple[object, str]:
     if (type(policy) is TensorDictSequential and len(policy.module) == 2 and isinstance(policy.module[0], QValueActor)
             and type(policy.module[1]) is EGreedyModule and policy.module[1].action_key == "action"):
         return EGreedyQPolicy(policy.module[0], policy.module[1]), "EGreedyQPolicy"
+    if GaussianNoisePolicy.takes(policy):
+        return GaussianNoisePolicy(*policy.module), "GaussianNoisePolicy"
     return policy, ""
 
 

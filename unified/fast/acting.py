@@ -6,6 +6,7 @@ draws (tests/fast/ compares each pair):
   - `CategoricalSampler` for acting with a `ProbabilisticActor` over a Categorical (`categorical_policy`);
   - `TanhNormalSampler` for the exploring draw of a `ProbabilisticActor` over a TanhNormal;
   - `EGreedyQPolicy` for DQN's acting, a `QValueActor` followed by an `EGreedyModule`;
+  - `GaussianNoisePolicy` for TD3's acting, a deterministic actor followed by an `AdditiveGaussianModule`;
   - `OUNoiseStep` for DDPG's `EpisodicOUNoise` step;
   - `FramePool` for `nn.AvgPool2d` on frames (the CNN encoders' `downsample`).
 """
@@ -206,6 +207,43 @@ class OUNoiseStep(EpisodicOUNoise):
         tensordict.set(ou.key, self._clamp(action + self.eps * noise))
         tensordict.set(ou.steps_key, steps + 1)
         return tensordict
+
+
+class GaussianNoisePolicy(TensorDictModuleBase):
+    """A deterministic actor (unified.networks.critics.make_deterministic_actor: an MLP, then TanhModule) followed by an
+    AdditiveGaussianModule, on plain tensors (relies on the module's draw: torch.normal over its mean and std expanded
+    to the action's shape, times its sigma, then its spec's project; and TanhModule's squash, as
+    unified.networks.critics.squash_action writes it out): the stock pair runs two TensorDict sequences per call."""
+
+    def __init__(self, actor, noise):
+        super().__init__()
+        self.actor, self.noise = actor, noise
+        self.in_keys, self.out_keys = list(actor.in_keys), list(actor.out_keys)
+        self._spec = noise.spec[noise.action_key]
+
+    @staticmethod
+    def takes(policy) -> bool:
+        from torchrl.modules import AdditiveGaussianModule, TanhModule
+
+        if type(policy) is not TensorDictSequential or len(policy.module) != 2:
+            return False
+        actor, noise = policy.module
+        return (type(noise) is AdditiveGaussianModule and noise.action_key == "action" and type(actor) is TensorDictSequential
+                and len(actor.module) == 2 and type(actor.module[1]) is TanhModule
+                and list(actor.out_keys) == ["action_preactivation", "action"])
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        from unified.networks.critics import squash_action
+
+        net, squash = self.actor.module
+        preactivation = net.module(tensordict.get(self.in_keys[0]))
+        action = squash_action(squash, preactivation)
+        if exploration_type() in (ExplorationType.RANDOM, None):  # AdditiveGaussianModule explores there
+            noise = self.noise
+            draw = torch.normal(mean=noise.mean.expand(action.shape), std=noise.std.expand(action.shape))
+            action = self._spec.project(action + draw * noise.sigma)
+        tensordict.set("action_preactivation", preactivation)
+        return tensordict.set("action", action)
 
 
 class FramePool(nn.Module):

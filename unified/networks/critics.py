@@ -85,8 +85,12 @@ def make_deterministic_actor(network_cfg: NetworkConfig, obs_shape, action_spec:
 def deterministic_action(actor: TensorDictSequential, observation: torch.Tensor) -> torch.Tensor:
     """What `make_deterministic_actor`'s module writes as "action", computed on a plain tensor (no
     tensordict in between): its MLP, then TanhModule's squash into the bounds."""
-    mlp, squash = actor[0].module, actor[1]
-    action = mlp(observation).tanh()
+    return squash_action(actor[1], actor[0].module(observation))
+
+
+def squash_action(squash, preactivation: torch.Tensor) -> torch.Tensor:
+    """TanhModule's squash of `preactivation` into its bounds, on a plain tensor."""
+    action = preactivation.tanh()
     if squash.clamp:
         eps = torch.finfo(action.dtype).resolution
         action = action.clamp(-1 + eps, 1 - eps)
