@@ -31,6 +31,7 @@ from unified.config import MAX_SEED
 from unified.envs import make_env
 from unified.envs.base import observation_shape, with_policy_transforms
 from unified.errors import Interrupted, UserError
+from unified.fast import collector as lean
 from unified.loggers import Loggers, open_loggers, video_schedule
 from unified.metrics import TrainingMetrics, Window
 from unified.networks import NETWORKS
@@ -224,6 +225,9 @@ class Experiment:
             trust_policy=True,  # our policies write the action spec's shapes: skip the per-step check
         )
         if self.workers == 1:
+            if self.cfg.fast and lean.LeanCollector.takes(self.env, self.algo.collect_policy):  # the same batches, a lighter step
+                return lean.LeanCollector(self.env, self.algo.collect_policy, **common, random_phase_frames=lean.RANDOM_PHASE_FRAMES,
+                                          random_phase_limit=self._random_phase_limit)
             return Collector(self.env, self.algo.collect_policy, **common,
                              track_traj_ids=False)  # nothing here reads trajectory ids; saves work on every step
         k, policy, seed = self.workers, self.algo.collect_policy, (self.cfg.seed + WORKER_SEED_OFFSET) % MAX_SEED
@@ -242,6 +246,16 @@ class Experiment:
         )
         collector.set_seed(seed)  # worker i seeds torch, numpy and its envs from the i-th seed of TorchRL's seed chain
         return collector
+
+    def _random_phase_limit(self) -> int:
+        """The frames LeanCollector's next random-phase batch may hold: up to the first batch end at which this loop
+        must look (the frame budget, a due evaluation, replay, video or checkpoint), so that it runs, logs and saves
+        at the frame counts it would with one batch at a time; one batch where a stop depends on each batch's episodes."""
+        t = self._budget
+        if t.episodes is not None or t.stop_at_target != "none" or getattr(t, "stop_at_window", None) is not None:
+            return 0
+        due = [every.next for every in (self.evals, self.checkpoints, self.replays, self.videos) if every.next is not None]
+        return min([t.frames, *due]) - self.frames
 
     def train(self, resume: bool = False, restart: bool = False) -> dict:
         """Trains to the budget. resume: continue from the run folder's newest checkpoint; restart: the

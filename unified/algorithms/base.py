@@ -121,7 +121,12 @@ class Algorithm(ABC):
     def store_batch(self, batch: TensorDictBase, replay_buffer: ReplayBuffer, keys: Optional[tuple] = None) -> bool:
         """The replay learners' first step in `update`: the batch's transitions (only `keys`, if given)
         into the replay buffer, counted in `frames_seen`; True once `learning_starts` frames were seen."""
-        replay_buffer.extend((batch if keys is None else batch.select(*keys)).reshape(-1))
+        rows = batch if keys is None else batch.select(*keys)
+        steps = self.frames_per_batch(rows.shape[0]) // rows.shape[0]
+        if rows.ndim == 2 and rows.shape[1] > steps and rows.shape[1] % steps == 0:
+            # several batches' worth in one (unified.fast.collector's random phase): stored in the order those batches would be
+            rows = rows.reshape(rows.shape[0], -1, steps).transpose(0, 1)
+        replay_buffer.extend(rows.reshape(-1))
         self.frames_seen += batch.numel()
         return self.frames_seen >= self.cfg.learning_starts
 
