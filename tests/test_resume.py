@@ -189,6 +189,22 @@ def test_other_algorithms_and_envs_resume_exactly(tmp_path, monkeypatch, uninter
     assert_same(outputs(resumed), uninterrupted(tuple(overrides)))
 
 
+# SAC one frame per batch with 600 random frames first, collected by unified.fast.collector in batches that end
+# where an evaluation (every 192) or a checkpoint (every 256) is due: [0, 192], [192, 256], [256, 384], [384, 512],
+# [512, 576], [576, 596], then [596, 600] and 42 one-frame batches of 4 envs
+RANDOM_PHASE = [*(o for o in BASE if not o.startswith("algo.steps_per_batch")), "train.frames=768", "algo=sac",
+                "env=pendulum", "algo.steps_per_batch=1", "algo.learning_starts=600", "algo.batch_size=32"]
+
+
+@pytest.mark.parametrize("kill", ["in_the_random_phase", "after_it", "in_a_checkpoint_write"])
+def test_a_run_killed_in_or_after_its_random_phase_resumes_exactly(tmp_path, monkeypatch, uninterrupted, kill):
+    how = {"in_the_random_phase": lambda m: kill_at_update(m, "sac", 3),  # resumes from the checkpoint at 256
+           "after_it": lambda m: kill_at_update(m, "sac", 20),  # from the one at 512
+           "in_a_checkpoint_write": lambda m: kill_in_checkpoint_write(m, 2)}[kill]
+    resumed = killed_and_resumed(tmp_path, monkeypatch, RANDOM_PHASE, how)
+    assert_same(outputs(resumed), uninterrupted(tuple(RANDOM_PHASE)))
+
+
 def test_resume_alone_takes_the_runs_config_and_budget_keys_extend_it(tmp_path):
     overrides = [*BASE, "env=cartpole", "algo=dqn", "algo.learning_starts=128"]
     run_config(overrides, tmp_path / "run")

@@ -254,7 +254,9 @@ class Experiment:
         t = self._budget
         if t.episodes is not None or t.stop_at_target != "none" or getattr(t, "stop_at_window", None) is not None:
             return 0
-        due = [every.next for every in (self.evals, self.checkpoints, self.replays, self.videos) if every.next is not None]
+        # a point at or before self.frames is due already (a resumed run's checkpoint): the next batch end serves it
+        schedules = (self.evals, self.checkpoints, self.replays, self.videos)
+        due = [every.next for every in schedules if (every.next or 0) > self.frames]
         return min([t.frames, *due]) - self.frames
 
     def train(self, resume: bool = False, restart: bool = False) -> dict:

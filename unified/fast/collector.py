@@ -27,24 +27,45 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import nn
 from torchrl.collectors import BaseCollector
-from torchrl.envs import Compose, EnvBase, TransformedEnv
+from torchrl.envs import Compose, EnvBase, Transform, TransformedEnv
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import set_exploration_modules_spec_from_env
 
-# Private attributes of torchrl / tensordict this module relies on (tested on torchrl 0.14.1, tensordict 0.14.3):
-# (package, attribute, why)
+# Private attributes of torchrl / tensordict this module relies on, tested on torchrl 0.14.1 and tensordict 0.14.3
+# (tests/fast/test_collector.py checks that they exist): (package, attribute, why)
 INTERNALS = [
-    ("torchrl", "torchrl.envs.EnvBase._step", "each step calls the env's own simulator step, without EnvBase.step's checks"),
-    ("torchrl", "torchrl.envs.EnvBase._reset", "the envs that ended are reset through the env's own partial reset ('_reset' mask)"),
-    ("torchrl", "torchrl.envs.TransformedEnv._step / _reset", "a transformed env: its transforms run as TransformedEnv runs them"),
-    ("torchrl", "torchrl.envs.EnvBase._step_mdp (a _StepMDP: exclude_from_root, keys_from_next)",
-     "which entries of a step carry over to the next one, read once from TorchRL's own step_mdp"),
-    ("torchrl", "torchrl.envs.EnvBase._supports_set_state", "takes() refuses envs whose reset would be passed set_state"),
-    ("torchrl", "torchrl.envs.EnvBase._torchrl_native_autoreset, _compiled_step_and_maybe_reset (instance __dict__)",
-     "takes() refuses envs that reset themselves inside step, or whose step_and_maybe_reset is compiled"),
-    ("torchrl", "torchrl.envs.Transform._post_step_mdp_hooks", "takes() refuses transforms that change a step after step_mdp"),
-    ("torchrl", "torchrl.collectors.Collector._carrier", "the name of the open rollout: unified.checkpoint reads and updates it"),
-    ("tensordict", "tensordict.TensorDict._new_unsafe", "builds each step's carrier without validating what is already valid"),
+    ("torchrl", "torchrl.envs.EnvBase._step",
+     "each step calls the env's own simulator step, not EnvBase.step's checks"),
+    ("torchrl", "torchrl.envs.EnvBase._reset",
+     "the envs that ended are reset by the env's own partial reset ('_reset')"),
+    ("torchrl", "torchrl.envs.TransformedEnv._step",
+     "a transformed env's step: its transforms run as TransformedEnv runs them"),
+    ("torchrl", "torchrl.envs.TransformedEnv._reset",
+     "a transformed env's partial reset, its transforms' resets included"),
+    ("torchrl", "torchrl.envs.EnvBase._step_mdp",
+     "the env's own step_mdp (a _StepMDP), whose key lists are read once"),
+    ("torchrl", "torchrl.envs.utils._StepMDP.exclude_from_root",
+     "the root entries a step does not carry over"),
+    ("torchrl", "torchrl.envs.utils._StepMDP.keys_from_next",
+     "the entries of 'next' a step carries over"),
+    ("torchrl", "torchrl.envs.EnvBase._supports_set_state",
+     "takes() refuses envs whose reset would be passed set_state"),
+    ("torchrl", "torchrl.envs.EnvBase._torchrl_native_autoreset",
+     "takes() refuses envs that reset themselves in step"),
+    ("torchrl", "torchrl.envs.EnvBase._compiled_step_and_maybe_reset",
+     "takes() refuses a compiled step_and_maybe_reset"),
+    ("torchrl", "torchrl.envs.Transform._post_step_mdp_hooks",
+     "takes() refuses transforms that change a step after step_mdp"),
+    ("torchrl", "torchrl.collectors.Collector._carrier",
+     "the open rollout's name: unified.checkpoint reads and updates it"),
+    ("torchrl", "torchrl.data.Bounded.rand",
+     "public, but `_uniform` repeats its arithmetic to draw the same numbers"),
+    ("tensordict", "tensordict.TensorDict._new_unsafe",
+     "builds carriers and batches without validating what is valid"),
+    ("tensordict", "tensordict.TensorDict._tensordict",
+     "a TensorDict's own dict of entries, read without a lookup per key"),
+    ("tensordict", "tensordict.TensorDict._set_str",
+     "writes a random action into the carrier without validating it"),
 ]
 
 RANDOM_PHASE_FRAMES = 1000  # the random phase in batches of up to this many frames (at least one normal batch)
@@ -58,7 +79,8 @@ def _is_private(key) -> bool:
 
 
 def _known_envs() -> tuple[type, ...]:
-    """The env classes whose `_step` / `_reset` this collector calls (their outputs are complete: every done key, the specs' shapes)."""
+    """The env classes whose `_step` / `_reset` this collector calls: their outputs are complete (every done
+    key, the specs' shapes), so EnvBase.step's completion and checks have nothing to do."""
     from unified.envs.ballbalance import BallBalanceEnv
     from unified.envs.cartpole import CartPoleEnv
     from unified.envs.catch import CatchEnv
@@ -123,10 +145,13 @@ def _uniform(spec) -> Optional[Callable[[], torch.Tensor]]:
     about as much as a MuJoCo step. None for any other spec (its own rand() is then called)."""
     from torchrl.data import Bounded
 
-    if not isinstance(spec, Bounded) or type(spec).rand is not Bounded.rand or spec.dtype not in (torch.float, torch.double, torch.half) or any(d < 0 for d in spec.shape):
+    floats = (torch.float, torch.double, torch.half)
+    if not isinstance(spec, Bounded) or type(spec).rand is not Bounded.rand or spec.dtype not in floats:
+        return None
+    if min(spec.shape, default=0) < 0:  # a heterogeneous shape
         return None
     low, high = spec.space.low, spec.space.high
-    if low.dtype != spec.dtype or high.dtype != spec.dtype or not (torch.isfinite(low).all() and torch.isfinite(high).all()):
+    if low.dtype != spec.dtype or high.dtype != spec.dtype or not (low.isfinite().all() and high.isfinite().all()):
         return None
     span, shape, dtype, device = high - low, tuple(spec.shape), spec.dtype, spec.device
 
@@ -166,7 +191,7 @@ class LeanCollector(BaseCollector):
         if not self.takes(env, policy):
             raise TypeError(f"LeanCollector does not take this env/policy ({env!r}); use torchrl's Collector")
         if track_traj_ids or auto_register_policy_transforms:
-            raise TypeError("LeanCollector keeps no trajectory ids and adds no policy transforms (apply them to the env first)")
+            raise TypeError("LeanCollector keeps no trajectory ids and adds no policy transforms (add them to the env)")
         device = env.device if device is None else torch.device(device)
         if device != env.device:
             raise TypeError(f"LeanCollector collects on the env's device ({env.device}), not {device}")
@@ -185,14 +210,15 @@ class LeanCollector(BaseCollector):
         self._iterator = None
 
         if isinstance(policy, nn.Module):
-            set_exploration_modules_spec_from_env(policy, env)  # as Collector: exploration modules built without a spec get the env's
+            set_exploration_modules_spec_from_env(policy, env)  # as Collector: modules without a spec get the env's
         # EnvBase.rand_action's draws: the full action spec's rand(), key by key
-        self._random_actions = [(key, _uniform(spec) or spec.rand) for key, spec in env.full_action_spec.items(True, True)]
-        self._layouts: dict[bool, list] = {}  # random / policy batch -> where each batch key comes from
+        actions = env.full_action_spec.items(True, True)
+        self._random_actions = [(key, _uniform(spec) or spec.rand) for key, spec in actions]
+        self._layouts: dict[bool, list] = {}  # random / policy batches -> where each batch key comes from
         step_mdp = env._step_mdp
-        self._carried_over = set(step_mdp.exclude_from_root)  # root entries a step does not carry over (next, done, reward, _reset)
+        self._not_carried = set(step_mdp.exclude_from_root)  # root entries a step drops (next, done, reward, _reset)
         self._from_next = _flat_tree(step_mdp.keys_from_next)  # what it takes from "next" (observations, done flags)
-        self._env_step, self._env_reset = env._step, env._reset  # TransformedEnv's when transformed: its transforms run in them
+        self._env_step, self._env_reset = env._step, env._reset  # a TransformedEnv's run its transforms
 
         with torch.no_grad():
             self._carrier = env.reset()
@@ -207,8 +233,6 @@ class LeanCollector(BaseCollector):
         if not isinstance(env, EnvBase):
             return False
         transforms, base = _levels(env)
-        from torchrl.envs import Transform
-
         if type(base) not in _known_envs() or any(type(t) not in _known_transforms() for t in transforms):
             return False
         if any(type(t)._post_step_mdp_hooks is not Transform._post_step_mdp_hooks for t in transforms):
@@ -254,7 +278,7 @@ class LeanCollector(BaseCollector):
                 if missing:
                     keys.update(missing)
                     template.update(output.select(*missing))
-            return template.clone().zero_(), list(keys)
+            return template.clone().zero_(), list(keys)  # a clone: the template holds the carrier's tensors
         template.update(carrier.copy())
         policy_input = carrier.copy()
         input_copy, input_clone = policy_input.copy(), policy_input.clone()
@@ -262,13 +286,14 @@ class LeanCollector(BaseCollector):
 
         def changed(name, value_output, value_input, value_input_clone):  # Collector's filter_policy, the same test
             if value_input is None or (value_output is not value_input and (
-                    value_output.device != value_input_clone.device or ~torch.isclose(value_output, value_input_clone).any())):
+                    value_output.device != value_input_clone.device
+                    or ~torch.isclose(value_output, value_input_clone).any())):
                 return value_output
 
         changed_keys = output.apply(changed, input_copy, input_clone, default=None, filter_empty=True, named=True)
         keys = list(keys.union(changed_keys.keys(True, True)))
         template.update(output.select(*keys))
-        return template.clone().zero_(), keys  # a clone: the template shares the carrier's tensors
+        return template.clone().zero_(), keys
 
     # ------------------------------------------------------------------ collection
     def iterator(self) -> Iterator[TensorDictBase]:
@@ -297,9 +322,9 @@ class LeanCollector(BaseCollector):
 
     @torch.no_grad()
     def rollout(self, steps: Optional[int] = None) -> TensorDictBase:
-        """One batch [num_envs, steps] (default: frames_per_batch / num_envs steps), as Collector.rollout collects it:
-        per step the policy's action (or a random one), the env's step, the step's entries kept for the batch,
-        then the next step's carrier (`_next_carrier`)."""
+        """One batch [num_envs, steps] (default: frames_per_batch / num_envs), as Collector.rollout collects it: per
+        step the policy's action (or a random one), the env's step, the step's entries kept for the batch, then
+        the next step's carrier (`_next_carrier`)."""
         steps = self.frames_per_batch if steps is None else steps
         random = self._frames < self.init_random_frames
         carrier, record = self._carrier, None
@@ -312,7 +337,7 @@ class LeanCollector(BaseCollector):
                     output = self.policy(carrier)
                     if output is not carrier:
                         carrier.update(output, keys_to_update=self._policy_keys)
-                preset = _entries(carrier).get("next")  # a policy may write next entries (an LSTM's next hidden state)
+                preset = _entries(carrier).get("next")  # a policy may write next entries (an LSTM's next state)
                 following = self._env_step(carrier)
                 if preset is not None:
                     following.update(preset.exclude(*following.keys(True, True)))
@@ -334,12 +359,12 @@ class LeanCollector(BaseCollector):
         TorchRL's own key lists): the root entries a step carries over, the observations and done flags of
         "next", then a partial reset of the envs that are done, merged as _update_during_reset merges it."""
         carried = {key: value.copy() if isinstance(value, TensorDictBase) else value
-                   for key, value in root.items() if key not in self._carried_over}
+                   for key, value in root.items() if key not in self._not_carried}
         for key in self._from_next:
             value = after.get(key)
             if value is not None:
                 carried[key] = value
-        batch_size, device = carrier.batch_size, carrier.device
+        batch_size, device = carrier.batch_size, self.env_device  # step_and_maybe_reset's input is moved there
         done = carried["done"]
         if not done.any():
             return TensorDict._new_unsafe(carried, batch_size=batch_size, device=device)
@@ -347,13 +372,14 @@ class LeanCollector(BaseCollector):
         fresh = self._env_reset(TensorDict._new_unsafe({"_reset": reset}, batch_size=batch_size, device=device))
         fresh_entries = {key: value for key, value in _entries(fresh).items() if key != "_reset"}
         if any(isinstance(v, TensorDictBase) for v in (*carried.values(), *fresh_entries.values())):
-            out = TensorDict._new_unsafe(carried, batch_size=batch_size, device=device)  # nested entries: TensorDict's own merge
+            out = TensorDict._new_unsafe(carried, batch_size=batch_size, device=device)  # nested: TensorDict's merge
+            fresh = fresh.exclude("_reset")
             if reset.all():
-                return out.update(fresh.exclude("_reset"), update_batch_size=True)
-            return out.where(~reset.reshape(out.shape), other=fresh.exclude("_reset"), out=out, pad=0, update_batch_size=True)
+                return out.update(fresh, update_batch_size=True)
+            return out.where(~reset.reshape(out.shape), other=fresh, out=out, pad=0, update_batch_size=True)
         if reset.all():
             carried.update(fresh_entries)
-        else:  # TensorDict.where(~reset, other=fresh, pad=0) on flat entries: an entry of only one side is 0 elsewhere
+        else:  # TensorDict.where(~reset, other=fresh, pad=0) on flat entries: an entry of one side only is 0 elsewhere
             mask = reset.reshape(batch_size)
             for key in {**carried, **fresh_entries}:
                 mine, theirs = carried.get(key), fresh_entries.get(key)
@@ -363,9 +389,9 @@ class LeanCollector(BaseCollector):
                 carried[key] = torch.where(where, zero if theirs is None else theirs, zero if mine is None else mine)
         return TensorDict._new_unsafe(carried, batch_size=batch_size, device=device)
 
-    def _record_layout(self, random: bool, carrier: TensorDictBase, following: TensorDictBase) -> "_Record":
-        """Where each batch key comes from (the carrier, or the step's "next"), worked out at a batch's first step
-        once for random batches and once for policy batches (their entries do not change from step to step)."""
+    def _record_layout(self, random: bool, carrier: TensorDictBase, following: TensorDictBase) -> _Record:
+        """Where each batch key comes from (the carrier, or the step's "next"), worked out at a batch's first step,
+        once for random batches and once for policy batches (their entries stay the same from step to step)."""
         layout = self._layouts.get(random)
         if layout is None:
             root_keys, next_keys = set(carrier.keys(True, True)), set(following.keys(True, True))
@@ -382,22 +408,18 @@ class LeanCollector(BaseCollector):
             self._layouts[random] = layout
         return _Record(layout)
 
-    def _batch(self, record: "_Record", steps: int) -> TensorDictBase:
+    def _batch(self, record: _Record, steps: int) -> TensorDictBase:
         """The steps' entries stacked along time; the batch keys no step provided (the policy's, in the random
-        phase) are zeros, as in Collector's preallocated rollout. Hand-written: TorchRL's TensorDict stack and clone
-        per batch cost more than a one-frame batch's step."""
-        n, names, device = self.n_env, [None, "time"], self.storing_device
-        root, after = {}, {}
-        for key, values in record.root:
-            root[key] = torch.stack(values, 1)
-        for key, values in record.next:
-            after[key] = torch.stack(values, 1)
-        nested = [((key if where == "root" else ("next", *_as_tuple(key))), torch.stack(values, 1)) for key, where, values in record.nested]
+        phase) are zeros, as in Collector's preallocated rollout. Hand-written: TorchRL's TensorDict stack and
+        clone cost more per batch than a one-frame batch's step."""
+        n, names, shape = self.n_env, [None, "time"], torch.Size([self.n_env, steps])
+        root = {key: torch.stack(values, 1) for key, values in record.root}
+        after = {key: torch.stack(values, 1) for key, values in record.next}
+        nested = {key if where == "root" else ("next", *key): torch.stack(values, 1)
+                  for key, where, values in record.nested}
         for key, value in self._template.items(True, True):
-            if _is_private(key):
-                continue
             inner = key[1] if isinstance(key, tuple) and len(key) == 2 and key[0] == "next" else None
-            if (inner is not None and inner in after) or key in root or any(key == k for k, _ in nested):
+            if _is_private(key) or key in root or inner in after or key in nested:
                 continue
             zeros = torch.zeros((n, steps, *value.shape[1:]), dtype=value.dtype, device=value.device)
             if inner is not None:
@@ -405,11 +427,10 @@ class LeanCollector(BaseCollector):
             elif isinstance(key, str):
                 root[key] = zeros
             else:
-                nested.append((key, zeros))
-        shape = torch.Size([n, steps])
-        root["next"] = TensorDict._new_unsafe(after, batch_size=shape, device=device, names=names)
-        batch = TensorDict._new_unsafe(root, batch_size=shape, device=device, names=names)
-        for key, value in nested:
+                nested[key] = zeros
+        root["next"] = TensorDict._new_unsafe(after, batch_size=shape, device=self.storing_device, names=names)
+        batch = TensorDict._new_unsafe(root, batch_size=shape, device=self.storing_device, names=names)
+        for key, value in nested.items():
             batch.set(key, value)
         return batch
 
@@ -456,4 +477,4 @@ class LeanCollector(BaseCollector):
             pass
 
     def __repr__(self) -> str:
-        return f"{type(self).__name__}(env={type(self.env).__name__}, frames_per_batch={self.requested_frames_per_batch})"
+        return f"{type(self).__name__}({type(self.env).__name__}, frames_per_batch={self.requested_frames_per_batch})"
