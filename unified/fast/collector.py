@@ -130,13 +130,15 @@ def _entries(td: TensorDictBase) -> dict:
 
 
 class _Record:
-    """A batch's entries step by step: flat root keys, flat "next" keys, and nested keys (looked up the slow way)."""
+    """A batch's entries step by step: flat root keys, flat "next" keys, nested keys (looked up the slow way), and
+    the batch keys no step provides (zeros: a policy's outputs in the random phase)."""
 
-    def __init__(self, layout: list):
-        flat = [(key, where) for key, where in layout if isinstance(key, str)]
-        self.root = [(key, []) for key, where in flat if where == "root"]
-        self.next = [(key, []) for key, where in flat if where == "next"]
-        self.nested = [(key, where, []) for key, where in layout if not isinstance(key, str)]
+    def __init__(self, layout: tuple[list, list]):
+        recorded, zeros = layout
+        self.root = [(key, []) for key, where in recorded if where == "root" and isinstance(key, str)]
+        self.next = [(key, []) for key, where in recorded if where == "next" and isinstance(key, str)]
+        self.nested = [(key, where, []) for key, where in recorded if not isinstance(key, str)]
+        self.zeros = zeros  # [(key, where, template entry [num_envs, ...])]
 
 
 def _uniform(spec) -> Optional[Callable[[], torch.Tensor]]:
@@ -390,44 +392,41 @@ class LeanCollector(BaseCollector):
         return TensorDict._new_unsafe(carried, batch_size=batch_size, device=device)
 
     def _record_layout(self, random: bool, carrier: TensorDictBase, following: TensorDictBase) -> _Record:
-        """Where each batch key comes from (the carrier, or the step's "next"), worked out at a batch's first step,
-        once for random batches and once for policy batches (their entries stay the same from step to step)."""
+        """Where each batch key comes from (the carrier, the step's "next", or zeros), worked out at a batch's first
+        step, once for random batches and once for policy batches (their entries stay the same from step to step)."""
         layout = self._layouts.get(random)
         if layout is None:
             root_keys, next_keys = set(carrier.keys(True, True)), set(following.keys(True, True))
-            layout = []
-            for key in self._template.keys(True, True):
+            recorded, zeros = [], []
+            for key, value in self._template.items(True, True):
                 if _is_private(key):
                     continue
-                if isinstance(key, tuple) and key[0] == "next":
-                    inner = key[1:] if len(key) > 2 else key[1]
-                    if inner in next_keys:
-                        layout.append((inner, "next"))
-                elif key in root_keys:
-                    layout.append((key, "root"))
-            self._layouts[random] = layout
+                if _as_tuple(key)[0] == "next":
+                    inner, where, present = (key[1:] if len(key) > 2 else key[1]), "next", next_keys
+                else:
+                    inner, where, present = key, "root", root_keys
+                if inner in present:
+                    recorded.append((inner, where))
+                else:
+                    zeros.append((inner, where, value))
+            layout = self._layouts[random] = (recorded, zeros)
         return _Record(layout)
 
     def _batch(self, record: _Record, steps: int) -> TensorDictBase:
-        """The steps' entries stacked along time; the batch keys no step provided (the policy's, in the random
-        phase) are zeros, as in Collector's preallocated rollout. Hand-written: TorchRL's TensorDict stack and
-        clone cost more per batch than a one-frame batch's step."""
+        """The steps' entries stacked along time; the batch keys no step provided are zeros, as in Collector's
+        preallocated rollout. Hand-written: TorchRL's TensorDict stack and clone of a batch cost more than a
+        one-frame batch's step."""
         n, names, shape = self.n_env, [None, "time"], torch.Size([self.n_env, steps])
         root = {key: torch.stack(values, 1) for key, values in record.root}
         after = {key: torch.stack(values, 1) for key, values in record.next}
-        nested = {key if where == "root" else ("next", *key): torch.stack(values, 1)
+        nested = {key if where == "root" else ("next", *_as_tuple(key)): torch.stack(values, 1)
                   for key, where, values in record.nested}
-        for key, value in self._template.items(True, True):
-            inner = key[1] if isinstance(key, tuple) and len(key) == 2 and key[0] == "next" else None
-            if _is_private(key) or key in root or inner in after or key in nested:
-                continue
+        for key, where, value in record.zeros:
             zeros = torch.zeros((n, steps, *value.shape[1:]), dtype=value.dtype, device=value.device)
-            if inner is not None:
-                after[inner] = zeros
-            elif isinstance(key, str):
-                root[key] = zeros
+            if not isinstance(key, str):
+                nested[key if where == "root" else ("next", *key)] = zeros
             else:
-                nested[key] = zeros
+                (root if where == "root" else after)[key] = zeros
         root["next"] = TensorDict._new_unsafe(after, batch_size=shape, device=self.storing_device, names=names)
         batch = TensorDict._new_unsafe(root, batch_size=shape, device=self.storing_device, names=names)
         for key, value in nested.items():
