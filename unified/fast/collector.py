@@ -60,6 +60,10 @@ INTERNALS = [
      "the open rollout's name: unified.checkpoint reads and updates it"),
     ("torchrl", "torchrl.data.Bounded.rand",
      "public, but `_uniform` repeats its arithmetic to draw the same numbers"),
+    ("torchrl", "torchrl.data.Categorical.rand",
+     "public, but `_integers` repeats its randint call to draw the same numbers"),
+    ("torchrl", "torchrl.data.Categorical._undefined_n",
+     "`_integers` leaves a spec of undefined cardinality to its own rand()"),
     ("tensordict", "tensordict.TensorDict._new_unsafe",
      "builds carriers and batches without validating what is valid"),
     ("tensordict", "tensordict.TensorDict._tensordict",
@@ -164,6 +168,19 @@ def _uniform(spec) -> Optional[Callable[[], torch.Tensor]]:
     return draw
 
 
+def _integers(spec) -> Optional[Callable[[], torch.Tensor]]:
+    """Categorical.rand without a mask, written out: its one torch.randint call, so the same numbers, without the
+    spec's per-call shape handling. None for any other spec."""
+    from torchrl.data import Categorical
+
+    if not isinstance(spec, Categorical) or type(spec).rand is not Categorical.rand or spec.mask is not None:
+        return None
+    if spec._undefined_n or min(spec.shape, default=0) < 0:
+        return None
+    n, shape, dtype, device = spec.space.n, torch.Size(spec.shape), spec.dtype, spec.device
+    return lambda: torch.randint(0, n, shape, device=device, dtype=dtype)
+
+
 class LeanCollector(BaseCollector):
     """A single-process collector with TorchRL `Collector`'s batches; `takes(env)` says for which envs.
 
@@ -215,7 +232,7 @@ class LeanCollector(BaseCollector):
             set_exploration_modules_spec_from_env(policy, env)  # as Collector: modules without a spec get the env's
         # EnvBase.rand_action's draws: the full action spec's rand(), key by key
         actions = env.full_action_spec.items(True, True)
-        self._random_actions = [(key, _uniform(spec) or spec.rand) for key, spec in actions]
+        self._random_actions = [(key, _uniform(spec) or _integers(spec) or spec.rand) for key, spec in actions]
         self._layouts: dict[bool, list] = {}  # random / policy batches -> where each batch key comes from
         step_mdp = env._step_mdp
         self._not_carried = set(step_mdp.exclude_from_root)  # root entries a step drops (next, done, reward, _reset)
