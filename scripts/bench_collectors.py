@@ -29,6 +29,12 @@ run interleaved (the order reversed every other round); ratios are medians over 
 
     .venv/bin/python scripts/bench_collectors.py --lean --markdown     # ~3 minutes on 2 cores
     .venv/bin/python scripts/bench_collectors.py --lean --quick
+
+`--random-phase` times whole training runs that are all random phase (the SAC HalfCheetah preset, one
+frame per batch, algo.learning_starts = train.frames = 4000) on the training clock: TorchRL's Collector,
+LeanCollector one batch at a time, and LeanCollector with the random phase in large batches (training's).
+
+    .venv/bin/python scripts/bench_collectors.py --random-phase --sizes 1 4   # ~2 minutes on 2 cores
 """
 
 from __future__ import annotations
@@ -199,6 +205,37 @@ def bench_lean(sizes: list[int], repeats: int, frames: int, threads: int, markdo
             print("  ".join(row))
 
 
+def bench_random_phase(sizes: list[int], repeats: int, frames: int) -> None:
+    """Training-clock frames/s of runs that are all random phase, the three collections interleaved."""
+    from unittest import mock
+
+    from unified.experiment import Experiment
+    from unified.fast import collector as lean
+    from unified.schemas import compose_config
+
+    def run(mode: str, overrides: list[str]) -> float:
+        with tempfile.TemporaryDirectory() as tmp, mock.patch.object(lean, "RANDOM_PHASE_FRAMES",
+                                                                      0 if mode == "lean, one at a time" else 1000):
+            if mode == "TorchRL Collector":
+                mock.patch.object(lean.LeanCollector, "takes", classmethod(lambda cls, env, policy=None: False)).start()
+            try:
+                summary = Experiment(compose_config(overrides), Path(tmp)).train()
+            finally:
+                mock.patch.stopall()
+        return summary["frames"] / summary["seconds"]
+
+    modes = ["TorchRL Collector", "lean, one at a time", "lean, large batches"]
+    header = ["N", *(f"{m} frames/s" for m in modes), *(f"{m} vs TorchRL" for m in modes[1:])]
+    print("| " + " | ".join(header) + " |\n|" + "---|" * len(header))
+    for num_envs in sizes:
+        overrides = ["experiment=halfcheetah_sac", f"env.num_envs={num_envs}", f"algo.learning_starts={frames}",
+                     f"train.frames={frames}", "train.seconds=null", "eval.every=0", "checkpoint.every=100000000",
+                     "metrics.window=1000", "progress=none"]
+        slices = interleaved(lambda mode: run(mode, overrides), modes, repeats)
+        print(f"| {num_envs} | " + " | ".join(f"{statistics.median(x):,.0f}" for x in slices) + " | "
+              + " | ".join(f"{ratio(x, slices[0]):.2f}x" for x in slices[1:]) + " |", flush=True)
+
+
 def main(argv: Optional[list[str]] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES))
@@ -209,17 +246,25 @@ def main(argv: Optional[list[str]] = None) -> None:
     parser.add_argument("--markdown", action="store_true", help="print the table as markdown (docs/performance.md)")
     parser.add_argument("--quick", action="store_true", help="a smoke run: 2 repeats of about 256 frames")
     parser.add_argument("--lean", action="store_true", help="LeanCollector vs TorchRL's Collector vs raw gymnasium")
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 16], help="--lean: env copies per case")
+    parser.add_argument("--sizes", type=int, nargs="+", help="env copies: --lean 1 16, --random-phase 1 4 by default")
+    parser.add_argument("--random-phase", action="store_true", help="whole runs of random phase, one frame per batch")
     args = parser.parse_args(argv)
     workers = sorted({1, *args.workers})
     repeats, frames = (2, 256) if args.quick else (args.repeats, args.frames)
 
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    if args.random_phase:
+        print(f"Training-clock frames/s of runs that are all random phase, median of {repeats} interleaved runs; "
+              f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n")
+        runs, frames = (2, 1000) if args.quick else (min(args.repeats, 3), 4000)
+        bench_random_phase(args.sizes or [1, 4], runs, frames)
+        print(f"\nload average at the end: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        return
     if args.lean:
         frames = 256 if args.quick else min(args.frames, 2048)
         print(f"Collection frames/s, median of {repeats} interleaved slices of ~{frames} frames, one process; "
               f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n")
-        bench_lean(args.sizes, repeats, frames, args.threads, args.markdown)
+        bench_lean(args.sizes or [1, 16], repeats, frames, args.threads, args.markdown)
         print(f"\nload average at the end: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
         return
     print(f"Collection frames/s, median of {repeats} interleaved slices of ~{frames} frames; workers=1 is one process; "
