@@ -254,9 +254,9 @@ def main(argv: Optional[list[str]] = None) -> None:
 
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     if args.random_phase:
-        print(f"Training-clock frames/s of runs that are all random phase, median of {repeats} interleaved runs; "
-              f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n")
         runs, frames = (2, 1000) if args.quick else (min(args.repeats, 3), 4000)
+        print(f"Training-clock frames/s of runs that are all random phase, median of {runs} interleaved runs; "
+              f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n")
         bench_random_phase(args.sizes or [1, 4], runs, frames)
         print(f"\nload average at the end: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
         return
