@@ -116,11 +116,29 @@ def private(name: str) -> bool:
     return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
 
 
+def _is_dict_of(node) -> bool:
+    """`obj.__dict__` or `vars(obj)`."""
+    return (isinstance(node, ast.Attribute) and node.attr == "__dict__") or (
+        isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "vars")
+
+
+def _private_name_read(call: ast.Call):
+    """The private name a `getattr(obj, "_x")`, `hasattr(obj, "_x")` or `obj.__dict__.get("_x")` reads, else None."""
+    func, args = call.func, call.args
+    if isinstance(func, ast.Name) and func.id in ("getattr", "hasattr") and len(args) > 1:
+        arg = args[1]
+    elif isinstance(func, ast.Attribute) and func.attr == "get" and _is_dict_of(func.value) and args:
+        arg = args[0]
+    else:
+        return None
+    return arg.value if isinstance(arg, ast.Constant) and isinstance(arg.value, str) and private(arg.value) else None
+
+
 def foreign_privates() -> dict[str, set[str]]:
     """Private names of other libraries that unified's source uses: `obj._name` where unified never defines `_name`
     itself (a def, a class, `self._name = ...`, a class attribute, `__dict__["_name"]`), and `from lib._private import
     x` / `from lib import _x`. name -> the files using it."""
-    defined, uses = set(), {}
+    defined, uses, own_uses = set(), {}, {}  # own_uses: self._x / cls._x
     for path in sorted(PACKAGE.rglob("*.py")):
         rel = str(path.relative_to(PACKAGE.parent))
         tree = ast.parse(path.read_text(), str(path))
@@ -141,11 +159,13 @@ def foreign_privates() -> dict[str, set[str]]:
                 if isinstance(node.value, ast.Attribute) and node.value.attr == "__dict__":
                     defined.add(node.slice.value)
             if isinstance(node, ast.Attribute) and private(node.attr):
-                uses.setdefault(node.attr, set()).add(rel)
-            elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("getattr", "hasattr")
-                  and len(node.args) > 1 and isinstance(node.args[1], ast.Constant) and isinstance(node.args[1].value, str)
-                  and private(node.args[1].value)):  # getattr(obj, "_name", ...)
-                uses.setdefault(node.args[1].value, set()).add(rel)
+                on_self = isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")
+                (own_uses if on_self else uses).setdefault(node.attr, set()).add(rel)
+            elif isinstance(node, ast.Call) and (name := _private_name_read(node)):  # getattr(obj, "_name"), vars(obj).get(...)
+                uses.setdefault(name, set()).add(rel)
+            elif (isinstance(node, ast.Compare) and isinstance(node.left, ast.Constant) and isinstance(node.left.value, str)
+                  and private(node.left.value) and isinstance(node.ops[0], ast.In) and _is_dict_of(node.comparators[0])):
+                uses.setdefault(node.left.value, set()).add(rel)  # "_name" in obj.__dict__
             elif isinstance(node, ast.ImportFrom) and node.module and not node.module.startswith("unified") and not node.level:
                 parts = node.module.split(".")
                 private_module = next((".".join(parts[: i + 1]) for i, p in enumerate(parts) if private(p)), None)
@@ -154,7 +174,12 @@ def foreign_privates() -> dict[str, set[str]]:
                 for alias in node.names:
                     if private(alias.name):
                         uses.setdefault(alias.name, set()).add(rel)
-    return {name: files for name, files in uses.items() if name not in defined or name in LISTED}
+    # a name unified defines is its own when read on self (a2c's `self._step`), another library's elsewhere
+    # (`env._step`) when the list holds it
+    found = {name: files | own_uses.get(name, set()) for name, files in uses.items() if name not in defined}
+    found.update({name: own_uses[name] for name in own_uses if name not in defined and name not in found})
+    found.update({name: files for name, files in uses.items() if name in defined and name in LISTED})
+    return found
 
 
 from unified.fast.internals import INTERNALS  # noqa: E402

@@ -22,7 +22,7 @@ Every library internal they read is listed in internals.py, with the versions it
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Optional
 
 from unified.fast.internals import fast_paths_supported
 from unified.fast.shortcuts import return_tensors_at_once, skip_hydra_mode_composition
@@ -145,13 +145,13 @@ def accelerate(algo) -> list[str]:
     return applied
 
 
-def make_collector(env, policy, **kwargs):
-    """The lean collector where it knows `env`, else TorchRL's `Collector`; the same arguments either way."""
+def make_collector(env, policy, *, random_phase_limit: Optional[Callable[[], int]] = None, **kwargs):
+    """The lean collector where it knows `env` and `policy` (its random phase in large batches, each ending at or
+    before `random_phase_limit()` frames from now), else TorchRL's `Collector`; the same other arguments either way."""
     from torchrl.collectors import Collector
 
-    try:
-        from unified.fast.collector import LeanCollector
-    except ImportError:
-        LeanCollector = None
-    cls: Callable = LeanCollector if LeanCollector is not None and LeanCollector.takes(env) else Collector
-    return cls(env, policy, **kwargs)
+    from unified.fast.collector import RANDOM_PHASE_FRAMES, LeanCollector
+
+    if LeanCollector.takes(env, policy):
+        return LeanCollector(env, policy, random_phase_frames=RANDOM_PHASE_FRAMES, random_phase_limit=random_phase_limit, **kwargs)
+    return Collector(env, policy, **kwargs)

@@ -227,9 +227,11 @@ class Experiment:
             trust_policy=True,  # our policies write the action spec's shapes: skip the per-step check
         )
         if self.workers == 1:
-            make = fast.make_collector if self.fast else Collector
-            return make(self.env, self.algo.collect_policy, **common,
-                        track_traj_ids=False)  # nothing here reads trajectory ids; saves work on every step
+            if self.fast:  # the lean collector where it knows the env: the same batches, a lighter step
+                return fast.make_collector(self.env, self.algo.collect_policy, random_phase_limit=self._random_phase_limit,
+                                           track_traj_ids=False, **common)
+            return Collector(self.env, self.algo.collect_policy, **common,
+                             track_traj_ids=False)  # nothing here reads trajectory ids; saves work on every step
         k, policy, seed = self.workers, self.algo.collect_policy, (self.cfg.seed + WORKER_SEED_OFFSET) % MAX_SEED
         collector = Collector(
             [functools.partial(_worker_env, self.cfg.env, self.num_envs // k, self.device, (seed + i) % MAX_SEED, policy) for i in range(k)],
@@ -246,6 +248,18 @@ class Experiment:
         )
         collector.set_seed(seed)  # worker i seeds torch, numpy and its envs from the i-th seed of TorchRL's seed chain
         return collector
+
+    def _random_phase_limit(self) -> int:
+        """The frames LeanCollector's next random-phase batch may hold: up to the first batch end at which this loop
+        must look (the frame budget, a due evaluation, replay, video or checkpoint), so that it runs, logs and saves
+        at the frame counts it would with one batch at a time; one batch where a stop depends on each batch's episodes."""
+        t = self._budget
+        if t.episodes is not None or t.stop_at_target != "none" or getattr(t, "stop_at_window", None) is not None:
+            return 0
+        # a point at or before self.frames is due already (a resumed run's checkpoint): the next batch end serves it
+        schedules = (self.evals, self.checkpoints, self.replays, self.videos)
+        due = [every.next for every in schedules if (every.next or 0) > self.frames]
+        return min([t.frames, *due]) - self.frames
 
     def train(self, resume: bool = False, restart: bool = False) -> dict:
         """Trains to the budget. resume: continue from the run folder's newest checkpoint; restart: the
