@@ -78,8 +78,8 @@ INTERNALS: tuple[Internal, ...] = (
              "writes a random action into the carrier without validating it"),
     # ---- checkpoints: replay buffers saved without pickle, and the collector's open rollout
     Internal("torchrl", "_carrier", "torchrl.collectors.Collector", ("unified/loop/checkpoint.py",),
-             "the open rollout (next observations, recurrent and noise states) an exact resume continues; LeanCollector keeps its
-             own under the same name"),
+             "the open rollout (next observations, recurrent and noise states) an exact resume continues; LeanCollector "
+             "keeps its own under the same name"),
     Internal("torchrl", "_storage", "torchrl.data.LazyTensorStorage", ("unified/loop/checkpoint.py",),
              "the storage's TensorDict, written row range by row range without pickle"),
     Internal("torchrl", "_len", "torchrl.data.LazyTensorStorage", ("unified/loop/checkpoint.py",),
