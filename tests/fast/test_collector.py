@@ -240,6 +240,10 @@ def test_takes_only_envs_it_knows(tmp_path, monkeypatch):
     assert not LeanCollector.takes(wrapped)
     with pytest.raises(TypeError, match="Collector"):
         LeanCollector(wrapped, None, frames_per_batch=4)
+    from torchrl.modules import Actor
+
+    specced = Actor(torch.nn.LazyLinear(1), in_keys=["observation"], spec=cartpole.full_action_spec_unbatched)
+    assert not LeanCollector.takes(cartpole, specced)  # Collector reads its output keys from the spec: not mirrored
     overrides = ["env=cartpole", "algo=ppo", "env.num_envs=2", "progress=none", "fast=false"]
     experiment = Experiment(compose_config(overrides), tmp_path)
     collector = experiment.make_collector()  # fast=false: TorchRL's own modules, and its own collector

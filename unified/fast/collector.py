@@ -247,8 +247,8 @@ class LeanCollector(BaseCollector):
     @classmethod
     def takes(cls, env, policy=None) -> bool:
         """Whether this collector gives exactly Collector's batches for `env` (and `policy`, whose
-        parameters must be on the env's device): one of unified's native envs or VectorGymEnv, with
-        a 1-d batch, the plain done/reward/action keys, under none but unified's own transforms."""
+        parameters must be on the env's device, without a full spec): one of unified's native envs or
+        VectorGymEnv, with a 1-d batch, the plain done/reward/action keys, under unified's own transforms."""
         if not isinstance(env, EnvBase):
             return False
         transforms, base = _levels(env)
@@ -271,33 +271,19 @@ class LeanCollector(BaseCollector):
         if isinstance(policy, nn.Module):
             if any(p.device != env.device for p in (*policy.parameters(), *policy.buffers())):
                 return False  # Collector would copy such a policy to the env's device
+        spec = getattr(policy, "spec", None)
+        if spec is not None and all(v is not None for v in spec.values(True, True)):
+            return False  # Collector reads such a policy's output keys from its spec (no unified policy has one)
         return True
 
     # ------------------------------------------------------------------ construction: Collector's policy probe
     def _probe_policy(self) -> tuple[TensorDictBase, list]:
         """A zero [num_envs] TensorDict with every key a batch holds, and the policy's output keys, found as
-        Collector._maybe_make_final_rollout finds them: from a spec covering its out_keys, else by calling
-        the policy once on a copy of the carrier (which draws random numbers, as Collector's call does)."""
+        Collector._maybe_make_final_rollout finds them for a policy without a full spec (`takes` refuses one
+        with it): by calling the policy once on a copy of the carrier, which draws random numbers as Collector's
+        call does, and keeping the entries it added or changed."""
         policy, carrier = self.policy, self._carrier
         template = self.env.fake_tensordict().to(self.storing_device)
-        keys = set()
-        spec = getattr(policy, "spec", None)
-        if spec is not None and all(v is not None for v in spec.values(True, True)):
-            if any(key not in template.keys(isinstance(key, tuple)) for key in spec.keys(True, True)):
-                if spec.ndim < template.ndim:
-                    spec = spec.expand(template.shape)
-                for key, leaf in spec.items(True, True):
-                    keys.add(key)
-                    if key not in template.keys(True):
-                        template.set(key, leaf.zero())
-            missing = [key for key in getattr(policy, "out_keys", ()) if key not in keys]
-            if missing:
-                output = policy(carrier.copy())
-                missing = [key for key in missing if key in set(output.keys(True, True))]
-                if missing:
-                    keys.update(missing)
-                    template.update(output.select(*missing))
-            return template.clone().zero_(), list(keys)  # a clone: the template holds the carrier's tensors
         template.update(carrier.copy())
         policy_input = carrier.copy()
         input_copy, input_clone = policy_input.copy(), policy_input.clone()
@@ -310,9 +296,9 @@ class LeanCollector(BaseCollector):
                 return value_output
 
         changed_keys = output.apply(changed, input_copy, input_clone, default=None, filter_empty=True, named=True)
-        keys = list(keys.union(changed_keys.keys(True, True)))
+        keys = list(changed_keys.keys(True, True))
         template.update(output.select(*keys))
-        return template.clone().zero_(), keys
+        return template.clone().zero_(), keys  # a clone: the template holds the carrier's tensors
 
     # ------------------------------------------------------------------ collection
     def iterator(self) -> Iterator[TensorDictBase]:
