@@ -117,9 +117,9 @@ def lean_members(overrides: list[str], num_envs: int, random: bool, threads: int
     from torchrl.collectors import Collector
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from unified.experiment import Experiment
+    from unified.loop.experiment import Experiment
     from unified.fast.collector import RANDOM_PHASE_FRAMES, LeanCollector
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
 
     cfg = compose_config([*overrides, f"env.num_envs={num_envs}", f"threads={threads}", "progress=none"])
     runners, experiments = {}, []
@@ -209,9 +209,9 @@ def bench_random_phase(sizes: list[int], repeats: int, frames: int) -> None:
     """Training-clock frames/s of runs that are all random phase, the three collections interleaved."""
     from unittest import mock
 
-    from unified.experiment import Experiment
+    from unified.loop.experiment import Experiment
     from unified.fast import collector as lean
-    from unified.schemas import compose_config
+    from unified.config.schemas import compose_config
 
     def run(mode: str, overrides: list[str]) -> float:
         with tempfile.TemporaryDirectory() as tmp, mock.patch.object(lean, "RANDOM_PHASE_FRAMES",

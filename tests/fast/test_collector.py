@@ -14,11 +14,11 @@ from tensordict import TensorDict
 from torchrl.collectors import Collector
 
 from conftest import compose_config
-from unified import checkpoint as ckpt
-from unified.experiment import Experiment
+from unified.loop import checkpoint as ckpt
+from unified.loop.experiment import Experiment
 from unified.fast import collector as lean
 from unified.fast.collector import LeanCollector
-from unified.state import rng_states, set_rng_states
+from unified.loop.state import rng_states, set_rng_states
 
 STEPS = 8  # steps per env in a batch
 BATCHES = 4  # batches compared per case: two of random actions (off-policy algorithms), then two of the policy's
