@@ -1,7 +1,7 @@
 """Writes docs/algorithms.md: the thesis's Table 3 regenerated from the algorithms' and networks' declarations.
 
-    .venv/bin/python scripts/algorithms_table.py          # rewrite docs/algorithms.md
-    .venv/bin/python scripts/algorithms_table.py --check  # exit 1 if the file is out of date
+.venv/bin/python scripts/algorithms_table.py          # rewrite docs/algorithms.md
+.venv/bin/python scripts/algorithms_table.py --check  # exit 1 if the file is out of date
 """
 
 from __future__ import annotations

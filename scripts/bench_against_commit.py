@@ -41,10 +41,14 @@ COMMON = ["progress=none", "eval.every=0", "checkpoint.every_seconds=null", "thr
 
 def worktree(base: str, folder: Path) -> Path:
     """A checkout of `base` (made once, reused while it is at that commit)."""
-    rev = subprocess.run(["git", "-C", str(ROOT), "rev-parse", base], check=True, capture_output=True, text=True).stdout.strip()
+    rev = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", base], check=True, capture_output=True, text=True
+    ).stdout.strip()
     path = folder / rev[:12]
     if not path.exists():
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), rev], check=True, capture_output=True)
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(path), rev], check=True, capture_output=True
+        )
     return path
 
 
@@ -53,8 +57,13 @@ def train(tree: Path, overrides: list[str], run_dir: Path) -> tuple[float, float
     env = {**os.environ, "PYTHONPATH": str(tree)}
     code = "import sys; from unified.cli import main; sys.argv = ['unified-run', *sys.argv[1:]]; main()"
     start = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code, *overrides, f"hydra.run.dir={run_dir}"], env=env, cwd=tree, check=True,
-                   stdout=subprocess.DEVNULL)
+    subprocess.run(
+        [sys.executable, "-c", code, *overrides, f"hydra.run.dir={run_dir}"],
+        env=env,
+        cwd=tree,
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
     wall = time.perf_counter() - start
     seconds = json.loads((run_dir / "summary.json").read_text())["seconds"]
     with open(run_dir / "metrics.csv", newline="") as fh:
@@ -71,21 +80,28 @@ def main(argv=None) -> None:
     parser.add_argument("--worktree", type=Path, default=Path(tempfile.gettempdir()) / "unified-bench-worktrees")
     args = parser.parse_args(argv)
     trees = {"this": ROOT, "base": worktree(args.base, args.worktree)}
-    print(f"| run ({' '.join(args.extra) or 'defaults'}) | same rewards | training s, this / base | wall s, this / base |")
+    print(
+        f"| run ({' '.join(args.extra) or 'defaults'}) | same rewards | training s, this / base | wall s, this / base |"
+    )
     print("|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.runs:
             overrides = [*RUNS[name], *COMMON, *args.extra]
             results = {side: [] for side in trees}
             for r in range(args.rounds):
-                for side in (("this", "base") if r % 2 == 0 else ("base", "this")):
+                for side in ("this", "base") if r % 2 == 0 else ("base", "this"):
                     results[side].append(train(trees[side], overrides, Path(tmp) / f"{name}_{side}_{r}"))
             same = all(a[2] == b[2] for a, b in zip(results["this"], results["base"]))
-            seconds = ratio([r[0] for r in results["this"]], [r[0] for r in results["base"]])  # a time ratio: this / base
+            seconds = ratio(
+                [r[0] for r in results["this"]], [r[0] for r in results["base"]]
+            )  # a time ratio: this / base
             wall = ratio([r[1] for r in results["this"]], [r[1] for r in results["base"]])
             medians = {side: statistics.median(r[0] for r in results[side]) for side in trees}
-            print(f"| {name} | {'yes' if same else 'NO'} | {seconds:.2f}x ({medians['this']:.1f} / {medians['base']:.1f}) | "
-                  f"{wall:.2f}x |", flush=True)
+            print(
+                f"| {name} | {'yes' if same else 'NO'} | {seconds:.2f}x ({medians['this']:.1f} / {medians['base']:.1f}) | "
+                f"{wall:.2f}x |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

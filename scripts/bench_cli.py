@@ -67,12 +67,16 @@ def main() -> None:
             print(f"| `{name}` | {medians[name]:.2f} | 1.00x | baseline |")
         for row, _, base, target in COMMANDS:
             ratio = medians[row] / medians[base]
-            print(f"| `{row}` | {medians[row]:.2f} | {ratio:.2f}x `{base.split()[-1][:-1]}` | {'met' if ratio < target else 'missed'} (< {target}x) |")
+            print(
+                f"| `{row}` | {medians[row]:.2f} | {ratio:.2f}x `{base.split()[-1][:-1]}` | {'met' if ratio < target else 'missed'} (< {target}x) |"
+            )
     else:
         for name in BASELINES:
             print(f"{name:60s} {medians[name]:6.2f} s")
         for row, _, base, target in COMMANDS:
-            print(f"{row:60s} {medians[row]:6.2f} s  {medians[row] / medians[base]:5.2f}x of {base.split()[-1][:-1]} (target < {target}x)")
+            print(
+                f"{row:60s} {medians[row]:6.2f} s  {medians[row] / medians[base]:5.2f}x of {base.split()[-1][:-1]} (target < {target}x)"
+            )
 
 
 if __name__ == "__main__":

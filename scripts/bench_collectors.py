@@ -56,17 +56,31 @@ from timing import interleaved, ratio  # noqa: E402
 # name: (what it is, the overrides of its config); env.num_envs must be a multiple of every K measured
 CASES = {
     "cartpole_ppo": ("native batched-torch CartPole, PPO preset: 16 envs x 128 steps", ["experiment=cartpole_ppo"]),
-    "halfcheetah_16x16": ("gymnasium HalfCheetah-v5 (MuJoCo), SAC [256, 256] policy: 16 envs x 16 steps",
-                          ["experiment=halfcheetah_sac", "env.num_envs=16", "algo.steps_per_batch=16", "algo.learning_starts=0"]),
-    "dmc_cheetah_x8": ("dm_control cheetah-run, 8 physics steps per action (a CPU-heavier step), SAC [256, 256] policy: 16 envs x 16 steps",
-                       ["experiment=halfcheetah_sac", "env=dmc", "env.action_repeat=8", "env.num_envs=16", "algo.steps_per_batch=16",
-                        "algo.learning_starts=0"]),
-    "halfcheetah_sac": ("gymnasium HalfCheetah-v5 (MuJoCo), SAC preset as it trains: 4 envs x 1 step",
-                        ["experiment=halfcheetah_sac", "algo.learning_starts=0"]),
+    "halfcheetah_16x16": (
+        "gymnasium HalfCheetah-v5 (MuJoCo), SAC [256, 256] policy: 16 envs x 16 steps",
+        ["experiment=halfcheetah_sac", "env.num_envs=16", "algo.steps_per_batch=16", "algo.learning_starts=0"],
+    ),
+    "dmc_cheetah_x8": (
+        "dm_control cheetah-run, 8 physics steps per action (a CPU-heavier step), SAC [256, 256] policy: 16 envs x 16 steps",
+        [
+            "experiment=halfcheetah_sac",
+            "env=dmc",
+            "env.action_repeat=8",
+            "env.num_envs=16",
+            "algo.steps_per_batch=16",
+            "algo.learning_starts=0",
+        ],
+    ),
+    "halfcheetah_sac": (
+        "gymnasium HalfCheetah-v5 (MuJoCo), SAC preset as it trains: 4 envs x 1 step",
+        ["experiment=halfcheetah_sac", "algo.learning_starts=0"],
+    ),
 }
 
 
-def bench_case(overrides: list[str], workers: list[int], repeats: int, frames: int, threads: int) -> tuple[dict, int, int]:
+def bench_case(
+    overrides: list[str], workers: list[int], repeats: int, frames: int, threads: int
+) -> tuple[dict, int, int]:
     """{K: frames/s slices} of one case; and its env.num_envs and frames per batch."""
     from unified.config.schemas import compose_config
     from unified.loop.experiment import Experiment
@@ -75,8 +89,7 @@ def bench_case(overrides: list[str], workers: list[int], repeats: int, frames: i
         collectors = {}
         try:
             for k in workers:
-                cfg = compose_config([*overrides, f"collector.workers={k}", f"threads={threads}",
-                                      "progress=none"])
+                cfg = compose_config([*overrides, f"collector.workers={k}", f"threads={threads}", "progress=none"])
                 collector = Experiment(cfg, Path(tmp) / f"workers_{k}").make_collector()
                 batches = iter(collector)
                 collectors[k] = (collector, batches)
@@ -117,9 +130,9 @@ def lean_members(overrides: list[str], num_envs: int, random: bool, threads: int
     from torchrl.collectors import Collector
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    from unified.loop.experiment import Experiment
-    from unified.fast.collector import RANDOM_PHASE_FRAMES, LeanCollector
     from unified.config.schemas import compose_config
+    from unified.fast.collector import RANDOM_PHASE_FRAMES, LeanCollector
+    from unified.loop.experiment import Experiment
 
     cfg = compose_config([*overrides, f"env.num_envs={num_envs}", f"threads={threads}", "progress=none"])
     runners, experiments = {}, []
@@ -127,15 +140,23 @@ def lean_members(overrides: list[str], num_envs: int, random: bool, threads: int
         experiment = Experiment(cfg, tmp / name)
         experiments.append(experiment)
         frames_per_batch = experiment.algo.frames_per_batch(num_envs)
-        kwargs = dict(frames_per_batch=frames_per_batch, total_frames=-1, init_random_frames=10**12 if random else 0,
-                      device=experiment.device, auto_register_policy_transforms=False, trust_policy=True,
-                      track_traj_ids=False)  # make_collector's arguments
+        kwargs = dict(
+            frames_per_batch=frames_per_batch,
+            total_frames=-1,
+            init_random_frames=10**12 if random else 0,
+            device=experiment.device,
+            auto_register_policy_transforms=False,
+            trust_policy=True,
+            track_traj_ids=False,
+        )  # make_collector's arguments
         if name == "torchrl":
             collector = Collector(experiment.env, experiment.algo.collect_policy, **kwargs)
         else:
             assert LeanCollector.takes(experiment.env, experiment.algo.collect_policy)
             phase = RANDOM_PHASE_FRAMES if name == "phase" else 0
-            collector = LeanCollector(experiment.env, experiment.algo.collect_policy, **kwargs, random_phase_frames=phase)
+            collector = LeanCollector(
+                experiment.env, experiment.algo.collect_policy, **kwargs, random_phase_frames=phase
+            )
         batches = iter(collector)
         for _ in range(3):  # warm-up
             next(batches)
@@ -149,8 +170,12 @@ def lean_members(overrides: list[str], num_envs: int, random: bool, threads: int
         runners[name] = run
 
     env_id = cfg.env.id
-    vec = gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
-                             vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP})
+    vec = gymnasium.make_vec(
+        env_id,
+        num_envs=num_envs,
+        vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP},
+    )
     obs, _ = vec.reset(seed=0)
     vec.action_space.seed(0)
     actions = [vec.action_space.sample() for _ in range(64)]  # drawing them is not what is measured
@@ -177,8 +202,19 @@ def bench_lean(sizes: list[int], repeats: int, frames: int, threads: int, markdo
     import torch
 
     torch.set_num_threads(threads)
-    header = ["env (policy)", "N", "actions", "raw frames/s", "TorchRL Collector frames/s", "LeanCollector frames/s",
-              "lean vs TorchRL", "TorchRL vs raw", "lean vs raw", "random phase batches frames/s", "vs TorchRL"]
+    header = [
+        "env (policy)",
+        "N",
+        "actions",
+        "raw frames/s",
+        "TorchRL Collector frames/s",
+        "LeanCollector frames/s",
+        "lean vs TorchRL",
+        "TorchRL vs raw",
+        "lean vs raw",
+        "random phase batches frames/s",
+        "vs TorchRL",
+    ]
     table = []
     for name, (overrides, label) in LEAN_CASES.items():
         for num_envs in sizes:
@@ -188,10 +224,16 @@ def bench_lean(sizes: list[int], repeats: int, frames: int, threads: int, markdo
                     members = [*LEAN_MEMBERS, *(["phase"] if random else [])]
                     slices = dict(zip(members, interleaved(lambda member: runners[member](frames), members, repeats)))
                 raw, torchrl, lean, phase = (slices.get(m) for m in (*LEAN_MEMBERS, "phase"))
-                row = [f"{name} ({label})", str(num_envs), "random" if random else "policy",
-                       *(f"{statistics.median(x):,.0f}" for x in (raw, torchrl, lean)),
-                       f"{ratio(lean, torchrl):.2f}x", f"{ratio(torchrl, raw):.2f}x", f"{ratio(lean, raw):.2f}x",
-                       *((f"{statistics.median(phase):,.0f}", f"{ratio(phase, torchrl):.2f}x") if phase else ("-", "-"))]
+                row = [
+                    f"{name} ({label})",
+                    str(num_envs),
+                    "random" if random else "policy",
+                    *(f"{statistics.median(x):,.0f}" for x in (raw, torchrl, lean)),
+                    f"{ratio(lean, torchrl):.2f}x",
+                    f"{ratio(torchrl, raw):.2f}x",
+                    f"{ratio(lean, raw):.2f}x",
+                    *((f"{statistics.median(phase):,.0f}", f"{ratio(phase, torchrl):.2f}x") if phase else ("-", "-")),
+                ]
                 table.append(row)
                 if not markdown:
                     print("  ".join(row), flush=True)
@@ -209,13 +251,15 @@ def bench_random_phase(sizes: list[int], repeats: int, frames: int) -> None:
     """Training-clock frames/s of runs that are all random phase, the three collections interleaved."""
     from unittest import mock
 
-    from unified.loop.experiment import Experiment
-    from unified.fast import collector as lean
     from unified.config.schemas import compose_config
+    from unified.fast import collector as lean
+    from unified.loop.experiment import Experiment
 
     def run(mode: str, overrides: list[str]) -> float:
-        with tempfile.TemporaryDirectory() as tmp, mock.patch.object(lean, "RANDOM_PHASE_FRAMES",
-                                                                      0 if mode == "lean, one at a time" else 1000):
+        with (
+            tempfile.TemporaryDirectory() as tmp,
+            mock.patch.object(lean, "RANDOM_PHASE_FRAMES", 0 if mode == "lean, one at a time" else 1000),
+        ):
             if mode == "TorchRL Collector":
                 mock.patch.object(lean.LeanCollector, "takes", classmethod(lambda cls, env, policy=None: False)).start()
             try:
@@ -228,21 +272,39 @@ def bench_random_phase(sizes: list[int], repeats: int, frames: int) -> None:
     header = ["N", *(f"{m} frames/s" for m in modes), *(f"{m} vs TorchRL" for m in modes[1:])]
     print("| " + " | ".join(header) + " |\n|" + "---|" * len(header))
     for num_envs in sizes:
-        overrides = ["experiment=halfcheetah_sac", f"env.num_envs={num_envs}", f"algo.learning_starts={frames}",
-                     f"train.frames={frames}", "train.seconds=null", "eval.every=0", "checkpoint.every=100000000",
-                     "metrics.window=1000", "progress=none"]
+        overrides = [
+            "experiment=halfcheetah_sac",
+            f"env.num_envs={num_envs}",
+            f"algo.learning_starts={frames}",
+            f"train.frames={frames}",
+            "train.seconds=null",
+            "eval.every=0",
+            "checkpoint.every=100000000",
+            "metrics.window=1000",
+            "progress=none",
+        ]
         slices = interleaved(lambda mode: run(mode, overrides), modes, repeats)
-        print(f"| {num_envs} | " + " | ".join(f"{statistics.median(x):,.0f}" for x in slices) + " | "
-              + " | ".join(f"{ratio(x, slices[0]):.2f}x" for x in slices[1:]) + " |", flush=True)
+        print(
+            f"| {num_envs} | "
+            + " | ".join(f"{statistics.median(x):,.0f}" for x in slices)
+            + " | "
+            + " | ".join(f"{ratio(x, slices[0]):.2f}x" for x in slices[1:])
+            + " |",
+            flush=True,
+        )
 
 
 def main(argv: Optional[list[str]] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", nargs="+", choices=list(CASES), default=list(CASES))
-    parser.add_argument("--workers", type=int, nargs="+", default=[1, 2, 4], help="K values to measure (1 always: the baseline)")
+    parser.add_argument(
+        "--workers", type=int, nargs="+", default=[1, 2, 4], help="K values to measure (1 always: the baseline)"
+    )
     parser.add_argument("--repeats", type=int, default=5, help="timed slices per K (rounds)")
     parser.add_argument("--frames", type=int, default=4096, help="frames per timed slice (whole batches)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads of the main process (training's threads=1)")
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads of the main process (training's threads=1)"
+    )
     parser.add_argument("--markdown", action="store_true", help="print the table as markdown (docs/performance.md)")
     parser.add_argument("--quick", action="store_true", help="a smoke run: 2 repeats of about 256 frames")
     parser.add_argument("--lean", action="store_true", help="LeanCollector vs TorchRL's Collector vs raw gymnasium")
@@ -255,28 +317,45 @@ def main(argv: Optional[list[str]] = None) -> None:
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
     if args.random_phase:
         runs, frames = (2, 1000) if args.quick else (min(args.repeats, 3), 4000)
-        print(f"Training-clock frames/s of runs that are all random phase, median of {runs} interleaved runs; "
-              f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n")
+        print(
+            f"Training-clock frames/s of runs that are all random phase, median of {runs} interleaved runs; "
+            f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n"
+        )
         bench_random_phase(args.sizes or [1, 4], runs, frames)
         print(f"\nload average at the end: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
         return
     if args.lean:
         frames = 256 if args.quick else min(args.frames, 2048)
-        print(f"Collection frames/s, median of {repeats} interleaved slices of ~{frames} frames, one process; "
-              f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n")
+        print(
+            f"Collection frames/s, median of {repeats} interleaved slices of ~{frames} frames, one process; "
+            f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n"
+        )
         bench_lean(args.sizes or [1, 16], repeats, frames, args.threads, args.markdown)
         print(f"\nload average at the end: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
         return
-    print(f"Collection frames/s, median of {repeats} interleaved slices of ~{frames} frames; workers=1 is one process; "
-          f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n")
-    header = ["case", "envs x steps", *[f"workers={k} frames/s" for k in workers], *[f"{k} vs 1" for k in workers if k > 1]]
+    print(
+        f"Collection frames/s, median of {repeats} interleaved slices of ~{frames} frames; workers=1 is one process; "
+        f"{os.cpu_count()} CPUs, load average {load} (1, 5, 15 min) at the start\n"
+    )
+    header = [
+        "case",
+        "envs x steps",
+        *[f"workers={k} frames/s" for k in workers],
+        *[f"{k} vs 1" for k in workers if k > 1],
+    ]
     table = []
     for name in args.cases:
         what, overrides = CASES[name]
         print(f"# {name}: {what}", file=sys.stderr, flush=True)
         slices, num_envs, fpb = bench_case(overrides, workers, repeats, frames, args.threads)
-        table.append([name, f"{num_envs} x {fpb // num_envs}", *[f"{statistics.median(slices[k]):,.0f}" for k in workers],
-                      *[f"{ratio(slices[k], slices[1]):.2f}x" for k in workers if k > 1]])
+        table.append(
+            [
+                name,
+                f"{num_envs} x {fpb // num_envs}",
+                *[f"{statistics.median(slices[k]):,.0f}" for k in workers],
+                *[f"{ratio(slices[k], slices[1]):.2f}x" for k in workers if k > 1],
+            ]
+        )
         if not args.markdown:
             print("  ".join(table[-1]), flush=True)
     if args.markdown:

@@ -52,7 +52,9 @@ def median_rate(run_slice: Callable[[float], int], seconds: float, repeats: int 
 
 def collector_rate(env, num_envs: int, seconds: float) -> float:
     """Our adapter through a Collector with a random policy (one warm-up batch first)."""
-    collector = Collector(env, RandomPolicy(env.action_spec), frames_per_batch=num_envs * STEPS_PER_BATCH, total_frames=-1)
+    collector = Collector(
+        env, RandomPolicy(env.action_spec), frames_per_batch=num_envs * STEPS_PER_BATCH, total_frames=-1
+    )
     batches = iter(collector)
     next(batches)
 
@@ -70,8 +72,12 @@ def collector_rate(env, num_envs: int, seconds: float) -> float:
 
 
 def raw_gym_rate(env_id: str, num_envs: int, seconds: float) -> float:
-    vec = gymnasium.make_vec(env_id, num_envs=num_envs, vectorization_mode="sync",
-                             vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP})
+    vec = gymnasium.make_vec(
+        env_id,
+        num_envs=num_envs,
+        vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": gymnasium.vector.AutoresetMode.SAME_STEP},
+    )
     vec.reset(seed=0)
     vec.action_space.seed(0)
     actions = [vec.action_space.sample() for _ in range(64)]  # sampling is not what is measured
@@ -150,8 +156,10 @@ def main(argv: Optional[list[str]] = None) -> None:
     seconds = args.seconds or (0.2 if args.quick else 1.0)
     torch.set_num_threads(1)  # as in training (threads=1)
 
-    print(f"Frames/s, median of 3 slices of {seconds} s; {STEPS_PER_BATCH} steps per env per collected batch; "
-          f"torch threads 1.\n")
+    print(
+        f"Frames/s, median of 3 slices of {seconds} s; {STEPS_PER_BATCH} steps per env per collected batch; "
+        f"torch threads 1.\n"
+    )
     print("| env | N | raw frames/s | ours (Collector) frames/s | overhead |")
     print("|---|---|---|---|---|")
     for name, n, raw, ours in rows(sizes, seconds):

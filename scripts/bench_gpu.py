@@ -29,7 +29,14 @@ from unified.config.schemas import compose_config  # noqa: E402
 from unified.loop.experiment import Experiment  # noqa: E402
 from unified.loop.launch import run_experiment  # noqa: E402
 
-CATCH = ["experiment=thesis_catch_ppo_tuned", "env.num_envs=1024", "algo.steps_per_batch=16", "eval.every=0", "checkpoint.every=1000000000", "progress=none"]
+CATCH = [
+    "experiment=thesis_catch_ppo_tuned",
+    "env.num_envs=1024",
+    "algo.steps_per_batch=16",
+    "eval.every=0",
+    "checkpoint.every=1000000000",
+    "progress=none",
+]
 SAC = ["experiment=halfcheetah_sac", "progress=none"]
 
 
@@ -38,14 +45,18 @@ def catch_frames_per_second(device: str, batches: int) -> float:
     cfg = compose_config([*CATCH, f"device={device}"])
     frames = batches * cfg.env.num_envs * cfg.algo.steps_per_batch
     with tempfile.TemporaryDirectory() as folder:
-        summary = run_experiment(compose_config([*CATCH, f"device={device}", f"train.frames={frames}"]), Path(folder) / "run")
+        summary = run_experiment(
+            compose_config([*CATCH, f"device={device}", f"train.frames={frames}"]), Path(folder) / "run"
+        )
     return summary["frames"] / summary["seconds"]
 
 
 def sac_updates_per_second(device: str, batch_size: int, updates: int, repeats: int) -> float:
     """Median updates/s over `repeats` slices of `updates` updates, after a warm-up slice."""
     with tempfile.TemporaryDirectory() as folder:
-        experiment = Experiment(compose_config([*SAC, f"device={device}", f"algo.batch_size={batch_size}"]), Path(folder) / "run")
+        experiment = Experiment(
+            compose_config([*SAC, f"device={device}", f"algo.batch_size={batch_size}"]), Path(folder) / "run"
+        )
         fill_buffer(experiment)
         step, buffer = update_of(experiment.algo), experiment.replay_buffer
 
@@ -58,7 +69,9 @@ def sac_updates_per_second(device: str, batch_size: int, updates: int, repeats: 
 
 def main(argv: Optional[list[str]] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--devices", nargs="+", choices=["cuda", "cpu"], default=None, help="default: cuda (when there is one) and cpu")
+    parser.add_argument(
+        "--devices", nargs="+", choices=["cuda", "cpu"], default=None, help="default: cuda (when there is one) and cpu"
+    )
     parser.add_argument("--batches", type=int, default=4, help="Catch PPO: collected batches per run")
     parser.add_argument("--updates", type=int, default=50, help="SAC: updates per timed slice")
     parser.add_argument("--repeats", type=int, default=5, help="SAC: timed slices (the median is reported)")
@@ -76,10 +89,19 @@ def main(argv: Optional[list[str]] = None) -> None:
         sys.exit(2)
     torch.set_num_threads(1)  # the CPU rows as training runs them (threads=1)
 
-    rows = [("Catch PPO, 1024 envs x 16 steps a batch: training frames/s", {d: catch_frames_per_second(d, args.batches) for d in devices})]
+    rows = [
+        (
+            "Catch PPO, 1024 envs x 16 steps a batch: training frames/s",
+            {d: catch_frames_per_second(d, args.batches) for d in devices},
+        )
+    ]
     for batch_size in (256, 1024):
-        rows.append((f"HalfCheetah SAC, batch {batch_size}: updates/s",
-                     {d: sac_updates_per_second(d, batch_size, args.updates, args.repeats) for d in devices}))
+        rows.append(
+            (
+                f"HalfCheetah SAC, batch {batch_size}: updates/s",
+                {d: sac_updates_per_second(d, batch_size, args.updates, args.repeats) for d in devices},
+            )
+        )
     card = torch.cuda.get_device_name(0) if "cuda" in devices else "none"
     if args.markdown:
         print(f"GPU: {card}; CPU: {torch.get_num_threads()} torch thread\n")

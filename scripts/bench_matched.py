@@ -47,6 +47,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
+
 from matched_cases import CASES, PHASES, quick  # noqa: E402
 from timing import interleaved, ratio  # noqa: E402
 
@@ -58,31 +59,69 @@ def ours_overrides(case: dict, seed: int) -> list[str]:
     """unified-run's command line for a case."""
     c = case
     total = c.get("learning_starts", 0) + c["frames"]
-    common = ["env=gym", f"env.id={c['env_id']}", f"env.num_envs={c['n_envs']}", "network=mlp",
-              f"network.hidden=[{','.join(map(str, c['hidden']))}]", f"network.activation={c['activation']}",
-              f"algo={c['algo']}", f"algo.lr={c['lr']}", f"algo.gamma={c['gamma']}", f"train.frames={total}", f"seed={seed}",
-              "eval.every=0", f"checkpoint.every={10 * total}", "checkpoint.every_seconds=null", "progress=none", "threads=1",
-              "device=cpu", "metrics.window=1000"]
+    common = [
+        "env=gym",
+        f"env.id={c['env_id']}",
+        f"env.num_envs={c['n_envs']}",
+        "network=mlp",
+        f"network.hidden=[{','.join(map(str, c['hidden']))}]",
+        f"network.activation={c['activation']}",
+        f"algo={c['algo']}",
+        f"algo.lr={c['lr']}",
+        f"algo.gamma={c['gamma']}",
+        f"train.frames={total}",
+        f"seed={seed}",
+        "eval.every=0",
+        f"checkpoint.every={10 * total}",
+        "checkpoint.every_seconds=null",
+        "progress=none",
+        "threads=1",
+        "device=cpu",
+        "metrics.window=1000",
+    ]
     if c["algo"] == "ppo":
         batch = c["n_envs"] * c["n_steps"]
-        return common + [f"algo.steps_per_batch={c['n_steps']}", f"algo.epochs={c['epochs']}",
-                         f"algo.minibatches={batch // c['minibatch_size']}", f"algo.lmbda={c['gae_lambda']}",
-                         f"algo.clip_epsilon={c['clip']}", f"algo.entropy_coeff={c['ent_coef']}", f"algo.critic_coeff={c['vf_coef']}",
-                         f"algo.max_grad_norm={c['max_grad_norm']}", f"algo.normalize_advantage={c['normalize_advantage']}"]
-    off = common + [f"algo.steps_per_batch={c['train_freq']}", f"algo.updates_per_batch={c['gradient_steps']}",
-                    f"algo.batch_size={c['batch_size']}", f"algo.buffer_size={c['buffer_size']}",
-                    f"algo.learning_starts={c['learning_starts']}"]
+        return common + [
+            f"algo.steps_per_batch={c['n_steps']}",
+            f"algo.epochs={c['epochs']}",
+            f"algo.minibatches={batch // c['minibatch_size']}",
+            f"algo.lmbda={c['gae_lambda']}",
+            f"algo.clip_epsilon={c['clip']}",
+            f"algo.entropy_coeff={c['ent_coef']}",
+            f"algo.critic_coeff={c['vf_coef']}",
+            f"algo.max_grad_norm={c['max_grad_norm']}",
+            f"algo.normalize_advantage={c['normalize_advantage']}",
+        ]
+    off = common + [
+        f"algo.steps_per_batch={c['train_freq']}",
+        f"algo.updates_per_batch={c['gradient_steps']}",
+        f"algo.batch_size={c['batch_size']}",
+        f"algo.buffer_size={c['buffer_size']}",
+        f"algo.learning_starts={c['learning_starts']}",
+    ]
     if c["algo"] == "dqn":
         # SB3 copies the target every target_update_interval env steps, during collection: the same number of
         # copies per gradient step here, where the interval counts gradient steps
-        copies_every = max(1, round(c["target_update_interval"] * c["gradient_steps"] / (c["train_freq"] * c["n_envs"])))
-        return off + [f"algo.target_update_interval={copies_every}", "algo.tau=0.0", f"algo.eps_start={c['eps_start']}",
-                      f"algo.eps_end={c['eps_end']}", f"algo.eps_frames={c['eps_frames']}", "algo.max_grad_norm=10.0"]
+        copies_every = max(
+            1, round(c["target_update_interval"] * c["gradient_steps"] / (c["train_freq"] * c["n_envs"]))
+        )
+        return off + [
+            f"algo.target_update_interval={copies_every}",
+            "algo.tau=0.0",
+            f"algo.eps_start={c['eps_start']}",
+            f"algo.eps_end={c['eps_end']}",
+            f"algo.eps_frames={c['eps_frames']}",
+            "algo.max_grad_norm=10.0",
+        ]
     off += [f"algo.critic_lr={c['lr']}", f"algo.tau={c['tau']}", "algo.critic_action_layer=0"]
     if c["algo"] == "sac":
         return off + [f"algo.alpha_lr={c['lr']}", "algo.alpha_init=1.0"]
-    return off + [f"algo.policy_delay={c['policy_delay']}", f"algo.policy_noise={c['target_noise']}",
-                  f"algo.noise_clip={c['noise_clip']}", f"algo.exploration_noise={c['exploration_noise']}"]
+    return off + [
+        f"algo.policy_delay={c['policy_delay']}",
+        f"algo.policy_noise={c['target_noise']}",
+        f"algo.noise_clip={c['noise_clip']}",
+        f"algo.exploration_noise={c['exploration_noise']}",
+    ]
 
 
 def run_ours(case: dict, seed: int) -> dict:
@@ -97,7 +136,9 @@ def run_ours(case: dict, seed: int) -> dict:
             t.setdefault("first", start)
             if self.algo.init_random_frames > self.frames:  # collected with random actions
                 t["random_frames"] += batch.numel()
-                t["random_s"] += (collected - start) + (0.0 if scalars else learned - collected)  # storing counts as theirs, as the peers'
+                t["random_s"] += (collected - start) + (
+                    0.0 if scalars else learned - collected
+                )  # storing counts as theirs, as the peers'
             else:
                 t["frames"] += batch.numel()
                 t["collect_s"] += collected - start
@@ -138,25 +179,58 @@ def run_sb3(case: dict, seed: int) -> dict:
     common = dict(learning_rate=c["lr"], gamma=c["gamma"], seed=seed, device="cpu", verbose=0)
     total = c.get("learning_starts", 0) + c["frames"]
     if c["algo"] == "ppo":
-        model = PPO("MlpPolicy", env, n_steps=c["n_steps"], batch_size=c["minibatch_size"], n_epochs=c["epochs"],
-                    gae_lambda=c["gae_lambda"], clip_range=c["clip"], ent_coef=c["ent_coef"], vf_coef=c["vf_coef"],
-                    max_grad_norm=c["max_grad_norm"], normalize_advantage=c["normalize_advantage"],
-                    policy_kwargs=dict(net_arch=dict(pi=c["hidden"], vf=c["hidden"]), activation_fn=activation), **common)
+        model = PPO(
+            "MlpPolicy",
+            env,
+            n_steps=c["n_steps"],
+            batch_size=c["minibatch_size"],
+            n_epochs=c["epochs"],
+            gae_lambda=c["gae_lambda"],
+            clip_range=c["clip"],
+            ent_coef=c["ent_coef"],
+            vf_coef=c["vf_coef"],
+            max_grad_norm=c["max_grad_norm"],
+            normalize_advantage=c["normalize_advantage"],
+            policy_kwargs=dict(net_arch=dict(pi=c["hidden"], vf=c["hidden"]), activation_fn=activation),
+            **common,
+        )
     else:
-        off = dict(buffer_size=c["buffer_size"], learning_starts=c["learning_starts"] - 1, batch_size=c["batch_size"], tau=c["tau"],
-                   train_freq=c["train_freq"], gradient_steps=c["gradient_steps"], **common)
+        off = dict(
+            buffer_size=c["buffer_size"],
+            learning_starts=c["learning_starts"] - 1,
+            batch_size=c["batch_size"],
+            tau=c["tau"],
+            train_freq=c["train_freq"],
+            gradient_steps=c["gradient_steps"],
+            **common,
+        )
         net = dict(net_arch=c["hidden"], activation_fn=activation)
         if c["algo"] == "dqn":
-            model = DQN("MlpPolicy", env, target_update_interval=c["target_update_interval"], exploration_initial_eps=c["eps_start"],
-                        exploration_final_eps=c["eps_end"], exploration_fraction=c["eps_frames"] / total, max_grad_norm=10.0,
-                        policy_kwargs=net, **off)
+            model = DQN(
+                "MlpPolicy",
+                env,
+                target_update_interval=c["target_update_interval"],
+                exploration_initial_eps=c["eps_start"],
+                exploration_final_eps=c["eps_end"],
+                exploration_fraction=c["eps_frames"] / total,
+                max_grad_norm=10.0,
+                policy_kwargs=net,
+                **off,
+            )
         elif c["algo"] == "sac":
             model = SAC("MlpPolicy", env, ent_coef="auto_1.0", policy_kwargs=net, **off)
         else:
             actions = env.action_space.shape[-1]
-            model = TD3("MlpPolicy", env, policy_delay=c["policy_delay"], target_policy_noise=c["target_noise"],
-                        target_noise_clip=c["noise_clip"], action_noise=NormalActionNoise(np.zeros(actions), c["exploration_noise"] * np.ones(actions)),
-                        policy_kwargs=net, **off)
+            model = TD3(
+                "MlpPolicy",
+                env,
+                policy_delay=c["policy_delay"],
+                target_policy_noise=c["target_noise"],
+                target_noise_clip=c["noise_clip"],
+                action_noise=NormalActionNoise(np.zeros(actions), c["exploration_noise"] * np.ones(actions)),
+                policy_kwargs=net,
+                **off,
+            )
     t = dict.fromkeys(PHASES, 0.0)
     learning_starts = getattr(model, "learning_starts", 0) + 1  # the first frame the policy acts at (see the docstring)
     collect, train, setup = model.collect_rollouts, model.train, model._setup_learn
@@ -219,29 +293,45 @@ def rates(t: dict, case: dict) -> dict:
         per_update = case["minibatch_size"] / case["epochs"]  # each frame is in `epochs` minibatches of minibatch_size
     else:
         per_update = case["train_freq"] * case["n_envs"] / case["gradient_steps"]
-    out = {"collect": t["frames"] / t["collect_s"], "update": per_update * t["updates"] / t["update_s"] if t["update_s"] else float("nan"),
-           "learning": t["frames"] / (t["collect_s"] + t["update_s"]), "loop": (t["frames"] + t["random_frames"]) / t["loop_s"]}
+    out = {
+        "collect": t["frames"] / t["collect_s"],
+        "update": per_update * t["updates"] / t["update_s"] if t["update_s"] else float("nan"),
+        "learning": t["frames"] / (t["collect_s"] + t["update_s"]),
+        "loop": (t["frames"] + t["random_frames"]) / t["loop_s"],
+    }
     if t["random_frames"]:
         out["random"] = t["random_frames"] / t["random_s"]
     return out
 
 
-PHASE_NAMES = {"random": "random phase", "collect": "collection", "update": "updates", "learning": "learning loop", "loop": "whole loop"}
+PHASE_NAMES = {
+    "random": "random phase",
+    "collect": "collection",
+    "update": "updates",
+    "learning": "learning loop",
+    "loop": "whole loop",
+}
 
 
 def main(argv: Optional[list[str]] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", nargs="+", default=list(CASES), choices=list(CASES))
-    parser.add_argument("--pairs", type=int, default=3, help="interleaved rounds per case (each: one run of every side)")
+    parser.add_argument(
+        "--pairs", type=int, default=3, help="interleaved rounds per case (each: one run of every side)"
+    )
     parser.add_argument("--sides", nargs="+", default=list(SIDES), choices=list(SIDES))
-    parser.add_argument("--quick", action="store_true", help="a few batches per case (a smoke run: the numbers mean little)")
+    parser.add_argument(
+        "--quick", action="store_true", help="a few batches per case (a smoke run: the numbers mean little)"
+    )
     parser.add_argument("--markdown", action="store_true", help="only the table (for docs/benchmarks.md)")
     args = parser.parse_args(argv)
     if args.pairs < 1:
         parser.error("--pairs must be positive")
     if "SB3" in args.sides and importlib.util.find_spec("stable_baselines3") is None:
-        print("bench_matched: stable-baselines3 is not installed; run `.venv/bin/pip install -e \".[bench]\"` (or --sides unified CleanRL)",
-              file=sys.stderr)
+        print(
+            'bench_matched: stable-baselines3 is not installed; run `.venv/bin/pip install -e ".[bench]"` (or --sides unified CleanRL)',
+            file=sys.stderr,
+        )
         sys.exit(2)
     torch.set_num_threads(1)
 
@@ -274,7 +364,10 @@ def main(argv: Optional[list[str]] = None) -> None:
                     cells.append("n/a")
                     continue
                 cells.append(f"{ratio(ours, [r[phase] for r in measured[side]]):.2f}x")  # ours / theirs, frames/s
-            print(f"| {name} | {PHASE_NAMES[phase]} | {statistics.median(ours):,.0f} | " + " | ".join(cells) + " |", flush=True)
+            print(
+                f"| {name} | {PHASE_NAMES[phase]} | {statistics.median(ours):,.0f} | " + " | ".join(cells) + " |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -45,16 +45,44 @@ from unified.loop.launch import run_experiment  # noqa: E402
 TARGET, LAST = 475.0, 10
 EVAL_EVERY, EVAL_STEPS, EVAL_SEED = 2000, 1000, 1_000_003
 Reached = dict  # criterion ("train" | "eval") -> (frames, seconds), for those reached; "end" -> the whole run's (frames, seconds)
-ENVS = {"native": ("native CartPole (env=cartpole)", []), "gym": ("gymnasium CartPole-v1", ["env=gym", "env.id=CartPole-v1"])}
+ENVS = {
+    "native": ("native CartPole (env=cartpole)", []),
+    "gym": ("gymnasium CartPole-v1", ["env=gym", "env.id=CartPole-v1"]),
+}
 
 # RL Zoo (rl-baselines3-zoo, hyperparams/*.yml), CartPole-v1
 ZOO = {
-    "ppo": {"n_envs": 8, "n_timesteps": 100_000, "kwargs": dict(n_steps=32, batch_size=256, gae_lambda=0.8, gamma=0.98, n_epochs=20,
-                                                                ent_coef=0.0, learning_rate="lin_0.001", clip_range="lin_0.2")},
-    "dqn": {"n_envs": 1, "n_timesteps": 50_000, "kwargs": dict(learning_rate=2.3e-3, batch_size=64, buffer_size=100_000, learning_starts=1000,
-                                                               gamma=0.99, target_update_interval=10, train_freq=256, gradient_steps=128,
-                                                               exploration_fraction=0.16, exploration_final_eps=0.04,
-                                                               policy_kwargs=dict(net_arch=[256, 256]))},
+    "ppo": {
+        "n_envs": 8,
+        "n_timesteps": 100_000,
+        "kwargs": dict(
+            n_steps=32,
+            batch_size=256,
+            gae_lambda=0.8,
+            gamma=0.98,
+            n_epochs=20,
+            ent_coef=0.0,
+            learning_rate="lin_0.001",
+            clip_range="lin_0.2",
+        ),
+    },
+    "dqn": {
+        "n_envs": 1,
+        "n_timesteps": 50_000,
+        "kwargs": dict(
+            learning_rate=2.3e-3,
+            batch_size=64,
+            buffer_size=100_000,
+            learning_starts=1000,
+            gamma=0.99,
+            target_update_interval=10,
+            train_freq=256,
+            gradient_steps=128,
+            exploration_fraction=0.16,
+            exploration_final_eps=0.04,
+            policy_kwargs=dict(net_arch=[256, 256]),
+        ),
+    },
 }
 
 
@@ -107,7 +135,10 @@ def run_sb3(algo: str, seed: int, budget: Optional[int]) -> Reached:
             return len(self.reached) < 2
 
     zoo = ZOO[algo]
-    kwargs = {k: (linear(float(v[4:])) if isinstance(v, str) and v.startswith("lin_") else v) for k, v in zoo["kwargs"].items()}
+    kwargs = {
+        k: (linear(float(v[4:])) if isinstance(v, str) and v.startswith("lin_") else v)
+        for k, v in zoo["kwargs"].items()
+    }
     env = make_vec_env("CartPole-v1", n_envs=zoo["n_envs"], seed=seed)
     model = (PPO if algo == "ppo" else DQN)("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **kwargs)
     callback = UntilSolved()
@@ -117,14 +148,26 @@ def run_sb3(algo: str, seed: int, budget: Optional[int]) -> Reached:
 
 
 def run_ours(algo: str, seed: int, budget: Optional[int], env: str = "native") -> Reached:
-    overrides = [f"experiment=cartpole_{algo}", *ENVS[env][1], f"seed={seed}", f"train.frames={budget or ZOO[algo]['n_timesteps']}",
-                 "train.stop_at_target=both", f"metrics.target_episodes={LAST}", f"metrics.target_return={TARGET}",
-                 f"eval.every={EVAL_EVERY}", f"eval.steps={EVAL_STEPS}", "checkpoint.every=100000000", "progress=none"]
+    overrides = [
+        f"experiment=cartpole_{algo}",
+        *ENVS[env][1],
+        f"seed={seed}",
+        f"train.frames={budget or ZOO[algo]['n_timesteps']}",
+        "train.stop_at_target=both",
+        f"metrics.target_episodes={LAST}",
+        f"metrics.target_return={TARGET}",
+        f"eval.every={EVAL_EVERY}",
+        f"eval.steps={EVAL_STEPS}",
+        "checkpoint.every=100000000",
+        "progress=none",
+    ]
     with tempfile.TemporaryDirectory() as tmp:
         summary = run_experiment(compose_config(overrides), Path(tmp) / "run")
     target = summary["target_return"]
-    return {**{k: (target[k]["frames"], target[k]["seconds"]) for k in ("train", "eval") if target[k] is not None},
-            "end": (summary["frames"], summary["seconds"])}
+    return {
+        **{k: (target[k]["frames"], target[k]["seconds"]) for k in ("train", "eval") if target[k] is not None},
+        "end": (summary["frames"], summary["seconds"]),
+    }
 
 
 def censored_median(runs: list[Reached], criterion: str, index: int) -> tuple[float, bool]:
@@ -140,41 +183,64 @@ def main(argv: Optional[list[str]] = None) -> None:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--first-seed", type=int, default=100, help="seeds FIRST.. (the presets were tuned on 0-2)")
     parser.add_argument("--algos", nargs="+", default=["ppo", "dqn"], choices=["ppo", "dqn"])
-    parser.add_argument("--frames", type=int, help="frame budget per run (default: RL Zoo's n_timesteps, 100k PPO / 50k DQN)")
-    parser.add_argument("--ours-env", choices=sorted(ENVS), default="native", help="the env our side steps (SB3: gymnasium's CartPole-v1)")
+    parser.add_argument(
+        "--frames", type=int, help="frame budget per run (default: RL Zoo's n_timesteps, 100k PPO / 50k DQN)"
+    )
+    parser.add_argument(
+        "--ours-env",
+        choices=sorted(ENVS),
+        default="native",
+        help="the env our side steps (SB3: gymnasium's CartPole-v1)",
+    )
     args = parser.parse_args(argv)
     if args.seeds < 1 or (args.frames is not None and args.frames < 1):
         parser.error("--seeds and --frames must be positive")
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
-        print("bench_peers: stable-baselines3 is not installed; run `.venv/bin/pip install -e \".[bench]\"`", file=sys.stderr)
+        print(
+            'bench_peers: stable-baselines3 is not installed; run `.venv/bin/pip install -e ".[bench]"`',
+            file=sys.stderr,
+        )
         sys.exit(2)
     torch.set_num_threads(1)
 
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    print(f"## CartPole, time (s) / env steps (k) to 475: train = last {LAST} training episodes' mean, "
-          f"eval = greedy evaluation; medians over seeds {seeds.start}-{seeds.stop - 1} (a seed that never reaches it counts as "
-          f"its whole run: >=); SB3 steps gymnasium CartPole-v1, ours {ENVS[args.ours_env][0]}\n")
+    print(
+        f"## CartPole, time (s) / env steps (k) to 475: train = last {LAST} training episodes' mean, "
+        f"eval = greedy evaluation; medians over seeds {seeds.start}-{seeds.stop - 1} (a seed that never reaches it counts as "
+        f"its whole run: >=); SB3 steps gymnasium CartPole-v1, ours {ENVS[args.ours_env][0]}\n"
+    )
     print("| algorithm | criterion | SB3 + RL Zoo | ours | ours / SB3 (time) | seeds reached (SB3, ours) |")
     print("|---|---|---|---|---|---|")
     for algo in args.algos:
         results = {"sb3": [], "ours": []}
-        sides = {"sb3": lambda seed: run_sb3(algo, seed, args.frames), "ours": lambda seed: run_ours(algo, seed, args.frames, args.ours_env)}
+        sides = {
+            "sb3": lambda seed: run_sb3(algo, seed, args.frames),
+            "ours": lambda seed: run_ours(algo, seed, args.frames, args.ours_env),
+        }
         for i, seed in enumerate(seeds):  # interleaved, so both see the same machine load; who goes first alternates
-            for name in (("sb3", "ours") if i % 2 == 0 else ("ours", "sb3")):
+            for name in ("sb3", "ours") if i % 2 == 0 else ("ours", "sb3"):
                 reached = sides[name](seed)
                 results[name].append(reached)
-                shown = ", ".join(f"{k} {s:.2f} s / {f} steps" for k, (f, s) in sorted(reached.items()) if k != "end") or "not reached"
+                shown = (
+                    ", ".join(f"{k} {s:.2f} s / {f} steps" for k, (f, s) in sorted(reached.items()) if k != "end")
+                    or "not reached"
+                )
                 print(f"#   {algo} seed {seed} {name}: {shown}", file=sys.stderr, flush=True)
         for criterion in ("train", "eval"):
             cells, times = [], []
             for name in ("sb3", "ours"):
-                (t, t_censored), (f, f_censored) = censored_median(results[name], criterion, 1), censored_median(results[name], criterion, 0)
+                (t, t_censored), (f, f_censored) = (
+                    censored_median(results[name], criterion, 1),
+                    censored_median(results[name], criterion, 0),
+                )
                 times.append(t)
                 cells.append(f"{'>=' if t_censored else ''}{t:.2f} s / {'>=' if f_censored else ''}{f / 1000:.1f}k")
             count = ", ".join(f"{sum(criterion in r for r in results[n])}/{args.seeds}" for n in ("sb3", "ours"))
-            print(f"| {algo} | {criterion} | {cells[0]} | {cells[1]} | {times[1] / times[0]:.2f}x | {count} |", flush=True)
+            print(
+                f"| {algo} | {criterion} | {cells[0]} | {cells[1]} | {times[1] / times[0]:.2f}x | {count} |", flush=True
+            )
 
 
 if __name__ == "__main__":

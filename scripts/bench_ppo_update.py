@@ -40,8 +40,8 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
-
 from bench_matched import SEED, ours_overrides  # noqa: E402
+
 from matched_cases import CASES  # noqa: E402
 from timing import interleaved, ratio  # noqa: E402
 
@@ -51,9 +51,9 @@ PPO_CASES = ("ppo_halfcheetah", "ppo_cartpole")
 def agents_and_batch(case: dict, run_dir: Path):
     """The case's PPO agent as a run builds it (stock ClipPPOLoss), a deep copy whose loss FastClipPPOLoss
     adopted, and one batch [num_envs, T] collected by the agent's policy."""
-    from unified.loop.experiment import Experiment
-    from unified.fast.ppo_loss import FastClipPPOLoss
     from unified.config.schemas import compose_config
+    from unified.fast.ppo_loss import FastClipPPOLoss
+    from unified.loop.experiment import Experiment
 
     experiment = Experiment(compose_config([*ours_overrides(case, SEED), "fast=false"]), run_dir)  # stock modules
     collector = experiment.make_collector()
@@ -180,27 +180,35 @@ def main(argv=None) -> None:
         algos = {"stock": stock, "fast": fast, "fast+select": selected, "fast+select-diag": lean}
         cfg = stock.cfg
         steps = cfg.epochs * cfg.minibatches
-        print(f"\n## {name}: batch {list(batch.shape)}, {cfg.epochs} epochs x {cfg.minibatches} minibatches of "
-              f"{batch.numel() // cfg.minibatches}; {torch.get_num_threads()} thread(s)")
+        print(
+            f"\n## {name}: batch {list(batch.shape)}, {cfg.epochs} epochs x {cfg.minibatches} minibatches of "
+            f"{batch.numel() // cfg.minibatches}; {torch.get_num_threads()} thread(s)"
+        )
         for label, algo in (("fast", fast), ("fast+select", selected), ("fast+select-diag", lean)):
             difference = check_same(stock, algo, batch)
-            print(f"{label}: largest relative difference to stock of one update's logged losses and parameters: "
-                  f"{difference:.2e}")
+            print(
+                f"{label}: largest relative difference to stock of one update's logged losses and parameters: "
+                f"{difference:.2e}"
+            )
         if args.repeats:
             with torch.no_grad():
                 prepared = batch.clone()
                 stock.advantage(prepared)
             minibatch = prepared.reshape(-1)[torch.randperm(batch.numel())[: batch.numel() // cfg.minibatches]]
-            steps_of = {"stock": loss_step(stock, minibatch), "fast": loss_step(fast, minibatch),
-                        "fast-diag": loss_step(without_diagnostics(fast), minibatch)}
+            steps_of = {
+                "stock": loss_step(stock, minibatch),
+                "fast": loss_step(fast, minibatch),
+                "fast-diag": loss_step(without_diagnostics(fast), minibatch),
+            }
             for step in steps_of.values():
                 timed(step, 20)  # warm-up
             slices = interleaved(lambda step: timed(step, args.loss_steps), list(steps_of.values()), args.repeats)
             print(median_line("loss forward+backward", dict(zip(steps_of, slices)), 1e6, "us"))
             for algo in algos.values():
                 update_slice(algo, batch, 1)  # warm-up
-            slices = interleaved(lambda algo: update_slice(algo, batch, args.updates), list(algos.values()),
-                                 args.repeats)
+            slices = interleaved(
+                lambda algo: update_slice(algo, batch, args.updates), list(algos.values()), args.repeats
+            )
             print(median_line("PPO.update", dict(zip(algos, slices)), 1e3, "ms"))
             print(median_line("  per gradient step", dict(zip(algos, slices)), 1e6, "us", per=steps))
         if args.profile:

@@ -78,7 +78,10 @@ def read_curve(run_dir: Path) -> list[tuple[int, float, float]]:
     """(frames, seconds, reward) of each closed training window (metrics.csv, read as unified-report reads it)."""
     from unified.report import read_curve as read_metrics
 
-    return [(int(frames), seconds, reward) for frames, seconds, reward in read_metrics(Path(run_dir) / "metrics.csv").tolist()]
+    return [
+        (int(frames), seconds, reward)
+        for frames, seconds, reward in read_metrics(Path(run_dir) / "metrics.csv").tolist()
+    ]
 
 
 def first_reaching(curve: list[tuple[int, float, float]], level: float) -> Optional[tuple[int, float]]:
@@ -131,10 +134,23 @@ def train_expert(table: str, out: Path) -> Path:
         return run_dir
     if run_dir.exists():
         shutil.rmtree(run_dir)  # an interrupted run: start it again
-    cfg = compose_config([f"experiment={preset}", "seed=0", "eval.every=0", "checkpoint.every=1000000000000", "progress=none", *overrides])
+    cfg = compose_config(
+        [
+            f"experiment={preset}",
+            "seed=0",
+            "eval.every=0",
+            "checkpoint.every=1000000000000",
+            "progress=none",
+            *overrides,
+        ]
+    )
     summary = run_experiment(cfg, run_dir)
-    print(f"#   expert {preset}: max {fmt(summary['max_reward'], '.1f')} in {summary['frames']} frames, "
-          f"{summary['seconds']:.1f} s: {run_dir}", file=sys.stderr, flush=True)
+    print(
+        f"#   expert {preset}: max {fmt(summary['max_reward'], '.1f')} in {summary['frames']} frames, "
+        f"{summary['seconds']:.1f} s: {run_dir}",
+        file=sys.stderr,
+        flush=True,
+    )
     return run_dir
 
 
@@ -150,25 +166,43 @@ def record_dataset(checkpoint: Path, expert: Path, env: str, out: Path, frames: 
 
     saved = OmegaConf.load(expert / "config.yaml")
     if saved.env.name != env:
-        fail(f"--expert {expert} was trained on env={saved.env.name}, this table is on env={env}; pass an expert of {env}")
+        fail(
+            f"--expert {expert} was trained on env={saved.env.name}, this table is on env={env}; pass an expert of {env}"
+        )
     run_dir = out / "dataset"
     if (run_dir / "dataset" / "dataset.json").is_file():
         info = json.loads((find_dataset(run_dir) / "dataset.json").read_text())
         recorded = OmegaConf.load(run_dir / "config.yaml").record.frames
         if Path(info.get("checkpoint", "")).resolve() != Path(checkpoint).resolve() or recorded != frames:
-            fail(f"{run_dir} holds a dataset of another expert or size ({info.get('checkpoint')}, record.frames={recorded}); "
-                 "pass another --out")
+            fail(
+                f"{run_dir} holds a dataset of another expert or size ({info.get('checkpoint')}, record.frames={recorded}); "
+                "pass another --out"
+            )
         print(f"#   dataset (reused): {run_dir / 'dataset'}", file=sys.stderr, flush=True)
         return run_dir / "dataset"
     if run_dir.exists():
         shutil.rmtree(run_dir)  # an interrupted recording
     try:
-        cfg = compose_config([f"env={saved.env.name}", f"algo={saved.algo.name}", f"network={saved.network.name}", "mode=record",
-                              f"checkpoint.load={checkpoint}", f"record.frames={frames}", "seed=0", "progress=none"])
-        cfg = OmegaConf.merge(cfg, {"env": saved.env, "algo": saved.algo, "network": saved.network})  # the expert's own values
+        cfg = compose_config(
+            [
+                f"env={saved.env.name}",
+                f"algo={saved.algo.name}",
+                f"network={saved.network.name}",
+                "mode=record",
+                f"checkpoint.load={checkpoint}",
+                f"record.frames={frames}",
+                "seed=0",
+                "progress=none",
+            ]
+        )
+        cfg = OmegaConf.merge(
+            cfg, {"env": saved.env, "algo": saved.algo, "network": saved.network}
+        )  # the expert's own values
     except Exception as err:  # a config.yaml of another version of unified, or damaged
-        fail(f"--expert {checkpoint}: cannot rebuild its run's config from {expert / 'config.yaml'} ({type(err).__name__}); "
-             "pass a run of this version of unified")
+        fail(
+            f"--expert {checkpoint}: cannot rebuild its run's config from {expert / 'config.yaml'} ({type(err).__name__}); "
+            "pass a run of this version of unified"
+        )
     result = run_experiment(cfg, run_dir)
     print(result["table"], file=sys.stderr, flush=True)
     return run_dir / "dataset"
@@ -189,22 +223,31 @@ def demonstrations_for(args, table: str, env: str, out: Path):
         elif table in EXPERTS:
             checkpoint = expert = train_expert(table, out)
         else:
-            fail(f"Table {table}'s imitation rows need demonstrations: pass --expert RUN_DIR (a trained run on {env}) or "
-                 f"--dataset PATH (a mode=record dataset); {NO_EXPERT.get(table, 'no expert preset for it')}")
+            fail(
+                f"Table {table}'s imitation rows need demonstrations: pass --expert RUN_DIR (a trained run on {env}) or "
+                f"--dataset PATH (a mode=record dataset); {NO_EXPERT.get(table, 'no expert preset for it')}"
+            )
         path = record_dataset(checkpoint, expert, env, out, args.record_frames)
     demos = load_dataset(path, option="--dataset")
     if demos.info.get("env") != env:
-        fail(f"--dataset {path} was recorded on env={demos.info.get('env')}, Table {table} is on env={env}; pass a dataset of {env}")
+        fail(
+            f"--dataset {path} was recorded on env={demos.info.get('env')}, Table {table} is on env={env}; pass a dataset of {env}"
+        )
     stats = demos.stats or {}
     episodes, windows = stats.get("episodes", {}), stats.get("windows", {})
-    print(f"#   demonstrations {demos.path}: {len(demos)} interactions{'' if len(demos) == THESIS_INTERACTIONS else ' (the thesis: %d)' % THESIS_INTERACTIONS}, "
-          f"{episodes.get('count')} complete episodes, average episode {fmt(episodes.get('average_reward'), '.1f')}, "
-          f"average 1000-step window {fmt(windows.get('average_reward'), '.1f')}", file=sys.stderr, flush=True)
+    print(
+        f"#   demonstrations {demos.path}: {len(demos)} interactions{'' if len(demos) == THESIS_INTERACTIONS else ' (the thesis: %d)' % THESIS_INTERACTIONS}, "
+        f"{episodes.get('count')} complete episodes, average episode {fmt(episodes.get('average_reward'), '.1f')}, "
+        f"average 1000-step window {fmt(windows.get('average_reward'), '.1f')}",
+        file=sys.stderr,
+        flush=True,
+    )
     return demos
 
 
-def run_one(preset: str, seed: int, budget: list[str], run_dir: Path, extra: list[str], eval_every: int,
-            keep_checkpoints: bool) -> tuple[dict, bool]:
+def run_one(
+    preset: str, seed: int, budget: list[str], run_dir: Path, extra: list[str], eval_every: int, keep_checkpoints: bool
+) -> tuple[dict, bool]:
     """Trains one seed of `preset` in `run_dir` (or reuses the finished run there); (summary, reused)."""
     from omegaconf import OmegaConf
 
@@ -212,12 +255,22 @@ def run_one(preset: str, seed: int, budget: list[str], run_dir: Path, extra: lis
     from unified.loop.launch import run_experiment
     from unified.report import read_summary
 
-    overrides = [f"experiment={preset}", f"seed={seed}", f"eval.every={eval_every}", "checkpoint.every=1000000000000", "progress=none",
-                 *budget, *extra]
+    overrides = [
+        f"experiment={preset}",
+        f"seed={seed}",
+        f"eval.every={eval_every}",
+        "checkpoint.every=1000000000000",
+        "progress=none",
+        *budget,
+        *extra,
+    ]
     cfg = compose_config(overrides)
     summary_path = run_dir / "summary.json"
     if summary_path.is_file():
-        saved, now = OmegaConf.load(run_dir / "config.yaml"), OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+        saved, now = (
+            OmegaConf.load(run_dir / "config.yaml"),
+            OmegaConf.create(OmegaConf.to_container(cfg, resolve=True)),
+        )
         for c in (saved, now):
             c.pop("progress", None)
         if saved != now:
@@ -242,7 +295,10 @@ def budget_overrides(args) -> list[str]:
 def run_seeds(preset: str, seeds: int, args, algo_dir: Path, extra: list[str]) -> Iterator[tuple[dict, bool]]:
     """run_one for seeds 0..seeds-1, in seed order as each finishes; --jobs of them at once
     (separate processes: each its own torch)."""
-    jobs = [(preset, seed, budget_overrides(args), algo_dir / f"seed{seed}", extra, args.eval_every, args.keep_checkpoints) for seed in range(seeds)]
+    jobs = [
+        (preset, seed, budget_overrides(args), algo_dir / f"seed{seed}", extra, args.eval_every, args.keep_checkpoints)
+        for seed in range(seeds)
+    ]
     if args.jobs == 1:
         yield from (run_one(*job) for job in jobs)
         return
@@ -259,7 +315,9 @@ def aggregate(runs: list[dict], thesis: dict) -> dict:
     agg = {
         "seeds": len(runs),
         "max_reward": median([r["summary"]["max_reward"] for r in runs]),
-        "steps_to_max_thousand": median([None if r["summary"]["steps_to_max"] is None else r["summary"]["steps_to_max"] / 1000 for r in runs]),
+        "steps_to_max_thousand": median(
+            [None if r["summary"]["steps_to_max"] is None else r["summary"]["steps_to_max"] / 1000 for r in runs]
+        ),
         "time_to_max_s": median([r["summary"]["time_to_max"] for r in runs]),
         "mean_step_ms": median([r["summary"]["mean_step_ms"] for r in runs]),
         "frames": median([r["summary"]["frames"] for r in runs]),
@@ -298,41 +356,52 @@ def demonstrations_text(demos, env: str) -> str:
 
     stats = demos.stats or {}
     episodes, windows = stats.get("episodes", {}), stats.get("windows", {})
-    text = (f"Demonstrations of the imitation rows: {demos.path} ({demos.info.get('demonstrator')} expert, {len(demos)} interactions, "
-            f"{episodes.get('count')} complete episodes averaging {fmt(episodes.get('average_reward'), '.1f')}, "
-            f"1000-step windows averaging {fmt(windows.get('average_reward'), '.1f')})")
+    text = (
+        f"Demonstrations of the imitation rows: {demos.path} ({demos.info.get('demonstrator')} expert, {len(demos)} interactions, "
+        f"{episodes.get('count')} complete episodes averaging {fmt(episodes.get('average_reward'), '.1f')}, "
+        f"1000-step windows averaging {fmt(windows.get('average_reward'), '.1f')})"
+    )
     theirs = thesis_datasets().get(env)
     if theirs:
-        text += (f"; the thesis's (Table {theirs['table']}, {theirs['demonstrator']}): {theirs['interactions']} interactions, "
-                 f"windows averaging {theirs['average_reward']}")
+        text += (
+            f"; the thesis's (Table {theirs['table']}, {theirs['demonstrator']}): {theirs['interactions']} interactions, "
+            f"windows averaging {theirs['average_reward']}"
+        )
     return text + "."
 
 
 def format_rows(table: str, rows: list[dict], results: dict[str, dict], tuned: bool, demos=None, jobs: int = 1) -> str:
     env = TABLE_ENVS[table]
     kind = "ours (tuned presets, *_tuned)" if tuned else "the thesis's hyperparameters (thesis_* presets)"
-    lines = [f"## Thesis Table {table} ({env}) rerun with {kind}: medians over seeds\n",
-             "max reward = best 1000-step window; seeds at max = seeds whose best window reached the thesis's max; "
-             "time to thesis max = median training seconds at which those seeds first did; "
-             "vs thesis = the thesis's time to max over ours to the same reward; "
-             "vs demonstrations (imitation rows) = max reward over the dataset's average 1000-step window "
-             "(eval: the best greedy evaluation episode over the dataset's average episode return)."
-             + (f" {jobs} seeds trained at once (--jobs {jobs}): they shared the machine." if jobs > 1 else "") + "\n",
-             "| algorithm | seeds | max reward | seeds at thesis max | steps to max (k) | time to max (s) | mean step (ms) "
-             "| time to thesis max (s) | thesis: max / steps (k) / time (s) / step (ms) | vs thesis | vs demonstrations |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"## Thesis Table {table} ({env}) rerun with {kind}: medians over seeds\n",
+        "max reward = best 1000-step window; seeds at max = seeds whose best window reached the thesis's max; "
+        "time to thesis max = median training seconds at which those seeds first did; "
+        "vs thesis = the thesis's time to max over ours to the same reward; "
+        "vs demonstrations (imitation rows) = max reward over the dataset's average 1000-step window "
+        "(eval: the best greedy evaluation episode over the dataset's average episode return)."
+        + (f" {jobs} seeds trained at once (--jobs {jobs}): they shared the machine." if jobs > 1 else "")
+        + "\n",
+        "| algorithm | seeds | max reward | seeds at thesis max | steps to max (k) | time to max (s) | mean step (ms) "
+        "| time to thesis max (s) | thesis: max / steps (k) / time (s) / step (ms) | vs thesis | vs demonstrations |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for row in rows:
         algo = row["algorithm"]
-        theirs = f"{row['max_reward']} / {row['steps_to_max_thousand']} / {row['time_to_max_s']} / {row['mean_step_ms']}"
+        theirs = (
+            f"{row['max_reward']} / {row['steps_to_max_thousand']} / {row['time_to_max_s']} / {row['mean_step_ms']}"
+        )
         res = results.get(algo)
         if res is None or "status" in res:
             status = "not built" if res is None else res["status"]
             lines.append(f"| {algo} | {status} | - | - | - | - | - | - | {theirs} | - | - |")
             continue
         a = res["aggregate"]
-        lines.append(f"| {algo} | {a['seeds']} | {fmt(a['max_reward'], '.1f')} | {a['seeds_at_thesis_max']}/{a['seeds']} "
-                     f"| {fmt(a['steps_to_max_thousand'], '.1f')} | {fmt(a['time_to_max_s'], '.1f')} | {fmt(a['mean_step_ms'], '.3f')} "
-                     f"| {fmt(a['time_to_thesis_max_s'], '.1f')} | {theirs} | {ratio_text(a['speedup_vs_thesis'])} | {share_text(a)} |")
+        lines.append(
+            f"| {algo} | {a['seeds']} | {fmt(a['max_reward'], '.1f')} | {a['seeds_at_thesis_max']}/{a['seeds']} "
+            f"| {fmt(a['steps_to_max_thousand'], '.1f')} | {fmt(a['time_to_max_s'], '.1f')} | {fmt(a['mean_step_ms'], '.3f')} "
+            f"| {fmt(a['time_to_thesis_max_s'], '.1f')} | {theirs} | {ratio_text(a['speedup_vs_thesis'])} | {share_text(a)} |"
+        )
     if demos is not None:
         lines += ["", demonstrations_text(demos, env)]
     return "\n".join(lines)
@@ -356,7 +425,12 @@ def plot_curves(table: str, rows: list[dict], results: dict[str, dict], path: Pa
             end = max(c[-1, 0] for c in curves)
             grid = np.linspace(0.0, end, 400)
             # each seed between its first and last window; NaN outside
-            ys = np.stack([np.where((grid >= c[0, 0]) & (grid <= c[-1, 0]), np.interp(grid, c[:, 0], c[:, 1]), np.nan) for c in curves])
+            ys = np.stack(
+                [
+                    np.where((grid >= c[0, 0]) & (grid <= c[-1, 0]), np.interp(grid, c[:, 0], c[:, 1]), np.nan)
+                    for c in curves
+                ]
+            )
             have = ~np.all(np.isnan(ys), axis=0)
             g, y = grid[have], ys[:, have]
             ax.plot(g, np.nanmean(y, axis=0), color=color, label=f"{algo} (ours, {len(curves)} seeds)")
@@ -364,8 +438,17 @@ def plot_curves(table: str, rows: list[dict], results: dict[str, dict], path: Pa
                 ax.fill_between(g, np.nanmin(y, axis=0), np.nanmax(y, axis=0), color=color, alpha=0.2, linewidth=0)
             if len(g) == 1:  # a single window: a line needs two points
                 ax.scatter(g, np.nanmean(y, axis=0), color=color)
-        ax.scatter([float(row["time_to_max_s"])], [float(row["max_reward"])], marker="*", s=160, color=color,
-                   edgecolors="black", linewidths=0.5, zorder=5, label=f"{algo} thesis max at its time to max")
+        ax.scatter(
+            [float(row["time_to_max_s"])],
+            [float(row["max_reward"])],
+            marker="*",
+            s=160,
+            color=color,
+            edgecolors="black",
+            linewidths=0.5,
+            zorder=5,
+            label=f"{algo} thesis max at its time to max",
+        )
     ax.set_xlabel("training time (s)")
     ax.set_ylabel("reward per 1000-step window")
     which = "tuned presets" if tuned else "thesis hyperparameters"
@@ -382,28 +465,61 @@ def plot_curves(table: str, rows: list[dict], results: dict[str, dict], path: Pa
 def main(argv: Optional[list[str]] = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--table", required=True, choices=sorted(TABLE_ENVS, key=int))
-    parser.add_argument("--seconds", type=float, default=None, help="training budget per run (default: the thesis's, from the preset)")
-    parser.add_argument("--frames", type=int, default=None,
-                        help="frame budget per run instead of a wall-clock one (results then do not depend on the machine's load)")
+    parser.add_argument(
+        "--seconds", type=float, default=None, help="training budget per run (default: the thesis's, from the preset)"
+    )
+    parser.add_argument(
+        "--frames",
+        type=int,
+        default=None,
+        help="frame budget per run instead of a wall-clock one (results then do not depend on the machine's load)",
+    )
     parser.add_argument("--seeds", type=int, default=None, help="seeds per algorithm (default: 5 for table 5, else 3)")
-    parser.add_argument("--tuned", action="store_true", help="our presets (thesis_<env>_<algo>_tuned) instead of the thesis's")
-    parser.add_argument("--algos", nargs="+", default=None, help="only these rows of the table (e.g. ppo dqn reinforce_lstm)")
+    parser.add_argument(
+        "--tuned", action="store_true", help="our presets (thesis_<env>_<algo>_tuned) instead of the thesis's"
+    )
+    parser.add_argument(
+        "--algos", nargs="+", default=None, help="only these rows of the table (e.g. ppo dqn reinforce_lstm)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: a fresh one under bench/)")
     parser.add_argument("--extra", nargs="*", default=[], help="more overrides for every run, e.g. device=cuda")
-    parser.add_argument("--eval-every", type=int, default=0, help="eval.every for every run (default 0: no evaluations)")
-    parser.add_argument("--stop-at-max", action="store_true",
-                        help="end each run once a training window reaches the thesis's max reward of its row "
-                             "(train.stop_at_window); the wall-clock budget still caps the runs that never do")
-    parser.add_argument("--jobs", type=int, default=1,
-                        help="seeds of a row trained at once, one process each (default 1; runs use threads=1, so up to one "
-                             "per core: the runs then share the memory bus, and the table says so)")
-    parser.add_argument("--keep-checkpoints", action="store_true", help="keep each run's final checkpoint (and replay buffer)")
-    parser.add_argument("--dataset", type=Path, default=None,
-                        help="imitation rows: the demonstrations (a mode=record dataset folder, or its run folder)")
-    parser.add_argument("--expert", type=Path, default=None,
-                        help="imitation rows: a trained run (or checkpoint) of the table's env to record the demonstrations from")
-    parser.add_argument("--record-frames", type=int, default=THESIS_INTERACTIONS,
-                        help=f"interactions recorded from the expert (default {THESIS_INTERACTIONS}, the thesis's datasets)")
+    parser.add_argument(
+        "--eval-every", type=int, default=0, help="eval.every for every run (default 0: no evaluations)"
+    )
+    parser.add_argument(
+        "--stop-at-max",
+        action="store_true",
+        help="end each run once a training window reaches the thesis's max reward of its row "
+        "(train.stop_at_window); the wall-clock budget still caps the runs that never do",
+    )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="seeds of a row trained at once, one process each (default 1; runs use threads=1, so up to one "
+        "per core: the runs then share the memory bus, and the table says so)",
+    )
+    parser.add_argument(
+        "--keep-checkpoints", action="store_true", help="keep each run's final checkpoint (and replay buffer)"
+    )
+    parser.add_argument(
+        "--dataset",
+        type=Path,
+        default=None,
+        help="imitation rows: the demonstrations (a mode=record dataset folder, or its run folder)",
+    )
+    parser.add_argument(
+        "--expert",
+        type=Path,
+        default=None,
+        help="imitation rows: a trained run (or checkpoint) of the table's env to record the demonstrations from",
+    )
+    parser.add_argument(
+        "--record-frames",
+        type=int,
+        default=THESIS_INTERACTIONS,
+        help=f"interactions recorded from the expert (default {THESIS_INTERACTIONS}, the thesis's datasets)",
+    )
     args = parser.parse_args(argv)
     from unified.common.errors import UserError
 
@@ -422,9 +538,14 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
     if args.algos:
         unknown = set(args.algos) - {r["algorithm"] for r in rows}
         if unknown:
-            parser.error(f"--algos {sorted(unknown)}: not in Table {table} (its rows: {[r['algorithm'] for r in rows]})")
+            parser.error(
+                f"--algos {sorted(unknown)}: not in Table {table} (its rows: {[r['algorithm'] for r in rows]})"
+            )
         rows = [r for r in rows if r["algorithm"] in args.algos]
-    out = args.out or ROOT / "bench" / f"thesis_table{table}{'_tuned' if args.tuned else ''}_{time.strftime('%Y%m%d-%H%M%S')}"
+    out = (
+        args.out
+        or ROOT / "bench" / f"thesis_table{table}{'_tuned' if args.tuned else ''}_{time.strftime('%Y%m%d-%H%M%S')}"
+    )
     if args.frames is not None and (args.frames <= 0 or args.seconds is not None):
         fail(f"--frames {args.frames} must be positive and comes instead of --seconds; pass one of them")
     if args.record_frames <= 0:
@@ -435,7 +556,10 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
 
     # the imitation rows' dataset first: a bad --dataset or --expert fails before any training
     demos = None
-    if any(r["algorithm"] in IMITATION and (PRESETS / f"{preset_name(env, r['algorithm'], args.tuned)}.yaml").is_file() for r in rows):
+    if any(
+        r["algorithm"] in IMITATION and (PRESETS / f"{preset_name(env, r['algorithm'], args.tuned)}.yaml").is_file()
+        for r in rows
+    ):
         demos = demonstrations_for(args, table, env, out)
 
     results: dict[str, dict] = {}
@@ -445,33 +569,73 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
         if not (PRESETS / f"{preset}.yaml").is_file():
             results[algo] = {"status": f"no preset {preset}"}
             continue
-        extra = [*([f"algo.dataset={demos.path.resolve()}"] if algo in IMITATION else []),
-                 *([f"train.stop_at_window={float(row['max_reward'])}"] if args.stop_at_max else []), *args.extra]
+        extra = [
+            *([f"algo.dataset={demos.path.resolve()}"] if algo in IMITATION else []),
+            *([f"train.stop_at_window={float(row['max_reward'])}"] if args.stop_at_max else []),
+            *args.extra,
+        ]
         runs = []
         for seed, (summary, reused) in enumerate(run_seeds(preset, seeds, args, out / algo, extra)):
             run_dir = out / algo / f"seed{seed}"
             curve = read_curve(run_dir)
             reached = first_reaching(curve, float(row["max_reward"]))
-            runs.append({"seed": seed, "run_dir": str(run_dir), "summary": summary, "curve": curve, "reached_thesis_max": reached})
-            print(f"#   {preset} seed {seed}{' (reused)' if reused else ''}: max {fmt(summary['max_reward'], '.1f')} at "
-                  f"{summary['steps_to_max']} frames, {fmt(summary['time_to_max'], '.1f')} s; {summary['frames']} frames in "
-                  f"{summary['seconds']:.1f} s, {fmt(summary['mean_step_ms'], '.3f')} ms/step; thesis max "
-                  f"{row['max_reward']} {'reached at %.1f s' % reached[1] if reached else 'not reached'}"
-                  f"{'; vs demonstrations ' + share_text(summary['demonstrations']) if 'demonstrations' in summary else ''}",
-                  file=sys.stderr, flush=True)
+            runs.append(
+                {
+                    "seed": seed,
+                    "run_dir": str(run_dir),
+                    "summary": summary,
+                    "curve": curve,
+                    "reached_thesis_max": reached,
+                }
+            )
+            print(
+                f"#   {preset} seed {seed}{' (reused)' if reused else ''}: max {fmt(summary['max_reward'], '.1f')} at "
+                f"{summary['steps_to_max']} frames, {fmt(summary['time_to_max'], '.1f')} s; {summary['frames']} frames in "
+                f"{summary['seconds']:.1f} s, {fmt(summary['mean_step_ms'], '.3f')} ms/step; thesis max "
+                f"{row['max_reward']} {'reached at %.1f s' % reached[1] if reached else 'not reached'}"
+                f"{'; vs demonstrations ' + share_text(summary['demonstrations']) if 'demonstrations' in summary else ''}",
+                file=sys.stderr,
+                flush=True,
+            )
         results[algo] = {"preset": preset, "runs": runs, "aggregate": aggregate(runs, row)}
         if algo in IMITATION:
             a = results[algo]["aggregate"]
-            print(f"#   {algo}: median best window {fmt(a['max_reward'], '.1f')} = {share_text(a)} of the demonstrations", file=sys.stderr, flush=True)
+            print(
+                f"#   {algo}: median best window {fmt(a['max_reward'], '.1f')} = {share_text(a)} of the demonstrations",
+                file=sys.stderr,
+                flush=True,
+            )
 
     text = format_rows(table, rows, results, args.tuned, demos, args.jobs)
     print(text, flush=True)
     (out / "table.md").write_text(text + "\n")
-    demonstrations = None if demos is None else {"dataset": str(demos.path), "info": {k: v for k, v in demos.info.items() if k != "fields"},
-                                                  "stats": demos.stats}
-    (out / "results.json").write_text(json.dumps({"table": table, "env": env, "tuned": args.tuned, "seconds": args.seconds, "frames": args.frames,
-                                                  "seeds": seeds, "stop_at_max": args.stop_at_max, "thesis": rows, "demonstrations": demonstrations,
-                                                  "results": results}, indent=1, default=str))
+    demonstrations = (
+        None
+        if demos is None
+        else {
+            "dataset": str(demos.path),
+            "info": {k: v for k, v in demos.info.items() if k != "fields"},
+            "stats": demos.stats,
+        }
+    )
+    (out / "results.json").write_text(
+        json.dumps(
+            {
+                "table": table,
+                "env": env,
+                "tuned": args.tuned,
+                "seconds": args.seconds,
+                "frames": args.frames,
+                "seeds": seeds,
+                "stop_at_max": args.stop_at_max,
+                "thesis": rows,
+                "demonstrations": demonstrations,
+                "results": results,
+            },
+            indent=1,
+            default=str,
+        )
+    )
     png = plot_curves(table, rows, results, out / f"table{table}.png", args.tuned)
     print(f"\nlearning curves: {png}\nrun folders, table.md, results.json: {out}", flush=True)
     return results

@@ -62,13 +62,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # scripts/timing.py
 
 import torch  # noqa: E402
-from timing import interleaved, ratio  # noqa: E402
 from torchrl.objectives import DDPGLoss, SACLoss, TD3Loss  # noqa: E402
+
+from timing import interleaved, ratio  # noqa: E402
 
 REFERENCE = {"ddpg": DDPGLoss, "sac": SACLoss, "td3": TD3Loss}  # the TorchRL loss each of ours rewrites
 
 FAST, STOCK, NO_VMAP = "fast=true", "fast=false", "fast=false + deactivate_vmap"
-STOCK_COMPILED, FAST_COMPILED, CUDAGRAPHS = "fast=false + torch.compile", "fast=true + torch.compile", "fast=false + compile + CudaGraphModule"
+STOCK_COMPILED, FAST_COMPILED, CUDAGRAPHS = (
+    "fast=false + torch.compile",
+    "fast=true + torch.compile",
+    "fast=false + compile + CudaGraphModule",
+)
 VARIANTS = (FAST, STOCK, NO_VMAP, STOCK_COMPILED, FAST_COMPILED, CUDAGRAPHS)
 KEYS = dict(zip(("fast", "stock", "novmap", "compile-stock", "compile-fast", "cudagraphs"), VARIANTS))  # --variants
 
@@ -95,8 +100,14 @@ def fill_buffer(experiment, batches: int = 8, frames: int = 256) -> None:
     from torchrl.collectors import Collector
 
     algo = experiment.algo
-    collector = Collector(experiment.env, algo.collect_policy, frames_per_batch=frames, total_frames=-1, device=algo.device,
-                          auto_register_policy_transforms=False)
+    collector = Collector(
+        experiment.env,
+        algo.collect_policy,
+        frames_per_batch=frames,
+        total_frames=-1,
+        device=algo.device,
+        auto_register_policy_transforms=False,
+    )
     batches_of = iter(collector)
     for _ in range(batches):
         experiment.replay_buffer.extend(next(batches_of).reshape(-1))
@@ -155,6 +166,7 @@ def compiled(variant: Variant, algo, sample: Callable, mode: str, cudagraphs: bo
         if frozen:
             variant.note += f"; WARNING: the compiled update left {', '.join(frozen)} unchanged"
         if cudagraphs:
+
             def step(batch):
                 torch.compiler.cudagraph_mark_step_begin()
                 fn(batch)
@@ -229,7 +241,9 @@ def bench_updates(args, batch_size: int) -> tuple[list[Variant], tuple]:
         assert algo.loss.deactivate_vmap
         variants.append(Variant(NO_VMAP, update_of(algo), f"{reference.__name__}(deactivate_vmap=True)", fast=False))
     else:
-        variants.append(Variant(NO_VMAP, note=f"n/a: TorchRL 0.14.1's {reference.__name__} has no deactivate_vmap (no vmap)"))
+        variants.append(
+            Variant(NO_VMAP, note=f"n/a: TorchRL 0.14.1's {reference.__name__} has no deactivate_vmap (no vmap)")
+        )
     later = []  # (variant, how to compile it): each timed in its own phase
     for label, fast in ((STOCK_COMPILED, False), (FAST_COMPILED, True)):
         variant = Variant(label, fast=fast)
@@ -238,13 +252,20 @@ def bench_updates(args, batch_size: int) -> tuple[list[Variant], tuple]:
         elif not args.compile:
             variant.note = "skipped: --quick or --no-compile (the compilation takes 5-40 s per variant here)"
         else:
-            later.append((variant, functools.partial(compiled, variant, agent(fast), sample, args.compile_mode or "reduce-overhead")))
+            later.append(
+                (
+                    variant,
+                    functools.partial(compiled, variant, agent(fast), sample, args.compile_mode or "reduce-overhead"),
+                )
+            )
         variants.append(variant)
     variant = Variant(CUDAGRAPHS, fast=False)
     if CUDAGRAPHS not in wanted:
         variant.note = "skipped: not in --variants"
     elif not torch.cuda.is_available():
-        variant.note = f"skipped: torch.cuda.is_available() is False (torch {torch.__version__}, no GPU on this machine)"
+        variant.note = (
+            f"skipped: torch.cuda.is_available() is False (torch {torch.__version__}, no GPU on this machine)"
+        )
     elif not cuda:
         variant.note = "skipped: the agent is on the CPU; pass --device cuda"
     elif not args.compile:
@@ -263,7 +284,10 @@ def bench_updates(args, batch_size: int) -> tuple[list[Variant], tuple]:
         recompiled = compile_counters()[1] - graphs
         for variant in members:
             variant.ms = statistics.median(slices[variant.name])
-            variant.vs_stock, variant.vs_fast = ratio(slices[variant.name], slices[STOCK]), ratio(slices[variant.name], slices[FAST])
+            variant.vs_stock, variant.vs_fast = (
+                ratio(slices[variant.name], slices[STOCK]),
+                ratio(slices[variant.name], slices[FAST]),
+            )
             if variant.compile_s is not None and recompiled:  # its steady state included compilation
                 variant.note += f"; WARNING: {recompiled} graph(s) compiled during the timed slices"
         return {name: statistics.median(times) for name, times in slices.items()}
@@ -280,7 +304,9 @@ def bench_updates(args, batch_size: int) -> tuple[list[Variant], tuple]:
             medians = phase([fast_variant, stock_variant, variant])
             variant.note += f"; its phase: fast=true {medians[FAST]:.2f}, fast=false {medians[STOCK]:.2f} ms"
             variant.step = None  # its compiled code goes with the next reset
-        fast_variant.ms, fast_variant.vs_stock, stock_variant.ms, stock_variant.vs_fast = eager_ms  # their rows: the eager phase's
+        fast_variant.ms, fast_variant.vs_stock, stock_variant.ms, stock_variant.vs_fast = (
+            eager_ms  # their rows: the eager phase's
+        )
         fast_variant.vs_fast = stock_variant.vs_stock = 1.0
         soft = bench_soft_update(stock.loss, stock.cfg.tau, args.repeats, args.updates * 5)
     finally:
@@ -302,11 +328,15 @@ def bench_soft_update(loss, tau: float, repeats: int, calls: int) -> tuple[float
 
 def print_update_table(preset: str, batch_size: int, variants: list[Variant], repeats: int, updates: int) -> None:
     print(f"\n### {preset}, batch {batch_size}: ms per update, median of {repeats} slices of {updates} updates\n")
-    print("| variant | ms/update | vs fast=false | vs fast=true | first call (compile) s | how |\n|---|---|---|---|---|---|")
+    print(
+        "| variant | ms/update | vs fast=false | vs fast=true | first call (compile) s | how |\n|---|---|---|---|---|---|"
+    )
     for v in variants:
         if v.ms is not None:
             compile_s = "-" if v.compile_s is None else f"{v.compile_s:.1f}"
-            print(f"| {v.name} | {v.ms:.2f} | {v.vs_stock:.2f}x | {v.vs_fast:.2f}x | {compile_s} | {v.note} |", flush=True)
+            print(
+                f"| {v.name} | {v.ms:.2f} | {v.vs_stock:.2f}x | {v.vs_fast:.2f}x | {compile_s} | {v.note} |", flush=True
+            )
         else:
             print(f"| {v.name} | - | - | - | - | {v.note} |", flush=True)
 
@@ -314,12 +344,16 @@ def print_update_table(preset: str, batch_size: int, variants: list[Variant], re
 def print_soft_update_table(preset: str, soft: tuple[float, float, float, int], repeats: int, calls: int) -> None:
     a, b, r, pairs = soft
     print(f"\n### {preset}: the soft target update alone, ms per step(), median of {repeats} slices of {calls} steps\n")
-    print("| parameter pairs | fast=true: ForeachSoftUpdate (ms) | fast=false: SoftUpdate (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
-          f"| {pairs} | {a:.3f} | {b:.3f} | {r:.2f}x |", flush=True)
+    print(
+        "| parameter pairs | fast=true: ForeachSoftUpdate (ms) | fast=false: SoftUpdate (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
+        f"| {pairs} | {a:.3f} | {b:.3f} | {r:.2f}x |",
+        flush=True,
+    )
 
 
 def interleaved_medians(calls_of: list, repeats: int, calls: int) -> tuple[list[float], list[list[float]]]:
     """ms per call of each function: the median of `repeats` slices of `calls` calls, interleaved; and the slices."""
+
     def slice_of(fn):
         start = time.perf_counter()
         for _ in range(calls):
@@ -350,8 +384,11 @@ def bench_encoder(repeats: int, calls: int = 50) -> None:
         torch.testing.assert_close(ours(frames), theirs(frames))
         (a, b), (sa, sb) = interleaved_medians([lambda: ours(frames), lambda: theirs(frames)], repeats, calls)
     print(f"\n### Catch CNN forward, 128 uint8 frames: ms per call, median of {repeats} slices of {calls} calls\n")
-    print("| network | fast=true: FramePool (ms) | fast=false: nn.AvgPool2d (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
-          f"| nips convs, downsample 2 | {a:.2f} | {b:.2f} | {ratio(sa, sb):.2f}x |", flush=True)
+    print(
+        "| network | fast=true: FramePool (ms) | fast=false: nn.AvgPool2d (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
+        f"| nips convs, downsample 2 | {a:.2f} | {b:.2f} | {ratio(sa, sb):.2f}x |",
+        flush=True,
+    )
 
 
 def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
@@ -373,18 +410,30 @@ def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
     theirs = algo_cls(cfg.algo, cfg.network, (1, 80, 80), Categorical(3), cpu).collect_policy
     theirs.load_state_dict(ours.state_dict())
     lstm = next(m for m in ours.modules() if isinstance(m, StepLSTMModule))
-    assert not any(isinstance(m, StepLSTMModule) for m in theirs.modules()) and any(isinstance(m, LSTMModule) for m in theirs.modules())
+    assert not any(isinstance(m, StepLSTMModule) for m in theirs.modules()) and any(
+        isinstance(m, LSTMModule) for m in theirs.modules()
+    )
     size, layers = cfg.network.hidden_size, cfg.network.num_layers
-    td = TensorDict({"observation": torch.randint(0, 256, (envs, 1, 80, 80), dtype=torch.uint8),
-                     "is_init": torch.arange(envs).unsqueeze(-1) % 3 == 0}, batch_size=[envs])
+    td = TensorDict(
+        {
+            "observation": torch.randint(0, 256, (envs, 1, 80, 80), dtype=torch.uint8),
+            "is_init": torch.arange(envs).unsqueeze(-1) % 3 == 0,
+        },
+        batch_size=[envs],
+    )
     for key in lstm.in_keys[1:3]:  # the recurrent states the collector stored
         td.set(key, torch.randn(envs, layers, size))
     with torch.no_grad():
         torch.testing.assert_close(ours(td.clone())["logits"], theirs(td.clone())["logits"])
         (a, b), (sa, sb) = interleaved_medians([lambda: ours(td.clone()), lambda: theirs(td.clone())], repeats, calls)
-    print(f"\n### Catch REINFORCE+LSTM policy, one collection step of {envs} envs: ms per step, median of {repeats} slices of {calls} steps\n")
-    print("| network | fast=true: StepLSTMModule (ms) | fast=false: LSTMModule (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
-          f"| {cfg.network.encoder} convs, LSTM {size} | {a:.3f} | {b:.3f} | {ratio(sa, sb):.2f}x |", flush=True)
+    print(
+        f"\n### Catch REINFORCE+LSTM policy, one collection step of {envs} envs: ms per step, median of {repeats} slices of {calls} steps\n"
+    )
+    print(
+        "| network | fast=true: StepLSTMModule (ms) | fast=false: LSTMModule (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
+        f"| {cfg.network.encoder} convs, LSTM {size} | {a:.3f} | {b:.3f} | {ratio(sa, sb):.2f}x |",
+        flush=True,
+    )
 
 
 def bench_collection(repeats: int, batches: int = 5, preset: str = "cartpole_ppo") -> None:
@@ -412,29 +461,58 @@ def bench_collection(repeats: int, batches: int = 5, preset: str = "cartpole_ppo
         finally:
             for collector, _ in collectors.values():
                 collector.shutdown()
-    print(f"\n### {preset} collection (Experiment.make_collector(), {cfg.env.num_envs} envs): frames/s, median of {repeats} slices of {batches} batches\n")
+    print(
+        f"\n### {preset} collection (Experiment.make_collector(), {cfg.env.num_envs} envs): frames/s, median of {repeats} slices of {batches} batches\n"
+    )
     print("| policy | frames/s | vs fast=false |\n|---|---|---|")
     for fast in (True, False):
         policy = "fast=true: CategoricalSampler" if fast else "fast=false: ProbabilisticActor"
-        print(f"| {policy} | {statistics.median(rates[fast]):,.0f} | {ratio(rates[fast], rates[False]):.2f}x |", flush=True)
+        print(
+            f"| {policy} | {statistics.median(rates[fast]):,.0f} | {ratio(rates[fast], rates[False]):.2f}x |",
+            flush=True,
+        )
 
 
 def main(argv: Optional[list[str]] = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--preset", default="thesis_halfcheetah_ddpg_tuned", help="a DDPG, TD3 or SAC experiment preset")
+    parser.add_argument(
+        "--preset", default="thesis_halfcheetah_ddpg_tuned", help="a DDPG, TD3 or SAC experiment preset"
+    )
     parser.add_argument("--batch-sizes", type=int, nargs="+", default=[100, 256])
     parser.add_argument("--updates", type=int, default=50, help="updates per timed slice")
     parser.add_argument("--repeats", type=int, default=9, help="timed slices per variant (rounds)")
     parser.add_argument("--warmup", type=int, default=10, help="updates per variant before timing")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (training uses 1)")
-    parser.add_argument("--device", default=None, help="the agent's device (default: the preset's); cuda enables the CUDA graphs row")
-    parser.add_argument("--compile", action=argparse.BooleanOptionalAction, default=None, help="the torch.compile rows (default: on, off with --quick)")
-    parser.add_argument("--compile-mode", default=None, help="torch.compile mode (default reduce-overhead, as TorchRL's sota without CUDA graphs; on a CPU it compiles as default)")
-    parser.add_argument("--variants", nargs="+", choices=list(KEYS), default=list(KEYS),
-                        help="the update variants to time (fast and stock always: the ratios' baselines)")
-    parser.add_argument("--quick", action="store_true", help="a smoke run: 2 repeats of 3 updates, the first batch size, no compile")
-    parser.add_argument("--sections", nargs="+", choices=["updates", "encoder", "lstm", "collection"],
-                        default=["updates", "encoder", "lstm", "collection"])
+    parser.add_argument(
+        "--device", default=None, help="the agent's device (default: the preset's); cuda enables the CUDA graphs row"
+    )
+    parser.add_argument(
+        "--compile",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="the torch.compile rows (default: on, off with --quick)",
+    )
+    parser.add_argument(
+        "--compile-mode",
+        default=None,
+        help="torch.compile mode (default reduce-overhead, as TorchRL's sota without CUDA graphs; on a CPU it compiles as default)",
+    )
+    parser.add_argument(
+        "--variants",
+        nargs="+",
+        choices=list(KEYS),
+        default=list(KEYS),
+        help="the update variants to time (fast and stock always: the ratios' baselines)",
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="a smoke run: 2 repeats of 3 updates, the first batch size, no compile"
+    )
+    parser.add_argument(
+        "--sections",
+        nargs="+",
+        choices=["updates", "encoder", "lstm", "collection"],
+        default=["updates", "encoder", "lstm", "collection"],
+    )
     args = parser.parse_args(argv)
     if args.quick:
         args.updates, args.repeats, args.warmup, args.batch_sizes = 3, 2, 1, args.batch_sizes[:1]
@@ -446,15 +524,22 @@ def main(argv: Optional[list[str]] = None) -> None:
 
     name = compose_config([f"experiment={args.preset}"]).algo.name
     if name not in REFERENCE:
-        raise SystemExit(f"bench_updates.py: error: --preset {args.preset} trains {name}, not ddpg, td3 or sac; pick a *_ddpg, *_td3 or *_sac preset")
-    print(f"# bench_updates.py {' '.join(argv if argv is not None else sys.argv[1:])}\n\n"
-          f"torch {torch.__version__}, torchrl {__import__('torchrl').__version__}, tensordict {__import__('tensordict').__version__}, "
-          f"{torch.get_num_threads()} torch thread(s), CUDA {'available' if torch.cuda.is_available() else 'not available'}", flush=True)
+        raise SystemExit(
+            f"bench_updates.py: error: --preset {args.preset} trains {name}, not ddpg, td3 or sac; pick a *_ddpg, *_td3 or *_sac preset"
+        )
+    print(
+        f"# bench_updates.py {' '.join(argv if argv is not None else sys.argv[1:])}\n\n"
+        f"torch {torch.__version__}, torchrl {__import__('torchrl').__version__}, tensordict {__import__('tensordict').__version__}, "
+        f"{torch.get_num_threads()} torch thread(s), CUDA {'available' if torch.cuda.is_available() else 'not available'}",
+        flush=True,
+    )
     if "updates" in args.sections:
         for batch_size in args.batch_sizes:
             variants, soft = bench_updates(args, batch_size)
             print_update_table(args.preset, batch_size, variants, args.repeats, args.updates)
-        print_soft_update_table(args.preset, soft, args.repeats, args.updates * 5)  # the last batch size's agent: no batch in it
+        print_soft_update_table(
+            args.preset, soft, args.repeats, args.updates * 5
+        )  # the last batch size's agent: no batch in it
     if "encoder" in args.sections:
         bench_encoder(args.repeats, 5 if args.quick else 50)
     if "lstm" in args.sections:

@@ -22,8 +22,14 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dataset", help="a dataset folder written by mode=record, or its run folder")
     parser.add_argument("dataset_id", help='the Minari id, "NAMESPACE/NAME-vVERSION", e.g. cartpole/ppo-expert-v0')
-    parser.add_argument("--out", default=None, help="Minari's datasets root (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
-    parser.add_argument("--env-id", default=None, help="the gymnasium id, when the dataset's env is not env=gym but has exactly its spaces")
+    parser.add_argument(
+        "--out", default=None, help="Minari's datasets root (default: MINARI_DATASETS_PATH or ~/.minari/datasets)"
+    )
+    parser.add_argument(
+        "--env-id",
+        default=None,
+        help="the gymnasium id, when the dataset's env is not env=gym but has exactly its spaces",
+    )
     args = parser.parse_args(argv)
     try:
         path = export_minari(args.dataset, args.dataset_id, args.out, args.env_id)

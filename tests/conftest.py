@@ -15,13 +15,20 @@ import pytest
 os.environ.setdefault("UNIFIED_CACHE_DIR", str(Path(tempfile.gettempdir()) / f"unified-test-cache-{os.getuid()}"))
 
 from unified.config.schemas import compose_config as _compose_config  # noqa: E402
-from unified.config.settings import CONF_DIR as CONF  # noqa: E402
+from unified.config.settings import CONF_DIR as CONF  # noqa: E402, F401  (the tests import it from here)
 
 ROOT = Path(__file__).resolve().parent.parent
 UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")
 
 # Tiny budgets for end-to-end tests: a few batches, small windows, quick evaluations.
-TINY = ["train.frames=512", "metrics.window=16", "eval.every=256", "eval.steps=50", "checkpoint.every=256", "progress=none"]
+TINY = [
+    "train.frames=512",
+    "metrics.window=16",
+    "eval.every=256",
+    "eval.steps=50",
+    "checkpoint.every=256",
+    "progress=none",
+]
 
 # `pytest --fast=false`: every config the tests compose or run gets fast=false (TorchRL's own modules
 # instead of unified's hand-written fast paths), so the whole suite checks both paths.
@@ -29,8 +36,12 @@ SWITCHES: list[str] = []
 
 
 def pytest_addoption(parser):
-    parser.addoption("--fast", choices=["true", "false"], default="true",
-                     help="compose every test config with fast=true (default) or fast=false")
+    parser.addoption(
+        "--fast",
+        choices=["true", "false"],
+        default="true",
+        help="compose every test config with fast=true (default) or fast=false",
+    )
 
 
 def pytest_configure(config):
@@ -80,7 +91,9 @@ def run_config(overrides: list[str], run_dir: Path) -> dict:
 
 def run_cli(*args: str, cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONHASHSEED": "0"}
-    return subprocess.run([UNIFIED_RUN, *with_switches(args)], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env)
+    return subprocess.run(
+        [UNIFIED_RUN, *with_switches(args)], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env
+    )
 
 
 def run_main(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -120,10 +133,18 @@ print("IMPORTED:", ",".join(m for m in watched if m in sys.modules), file=sys.st
 """
 
 
-def run_cli_imports(*args: str, cwd: Path, watched: tuple[str, ...], env: dict | None = None) -> tuple[subprocess.CompletedProcess, set[str]]:
+def run_cli_imports(
+    *args: str, cwd: Path, watched: tuple[str, ...], env: dict | None = None
+) -> tuple[subprocess.CompletedProcess, set[str]]:
     """`unified-run ARGS` as a new process would run it, and which of the `watched` modules it imported."""
-    result = subprocess.run([sys.executable, "-c", _IMPORTS_PROBE, ",".join(watched), *args], cwd=cwd, capture_output=True,
-                            text=True, timeout=300, env=env)
+    result = subprocess.run(
+        [sys.executable, "-c", _IMPORTS_PROBE, ",".join(watched), *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     imported = result.stderr.rsplit("IMPORTED:", 1)[1].strip() if "IMPORTED:" in result.stderr else "?"
     return result, set(filter(None, imported.split(",")))
 

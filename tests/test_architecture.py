@@ -100,15 +100,31 @@ def test_nothing_below_the_consumers_imports_them():
     stand-ins (the loop calls its entry point, unified/fast/__init__.py)."""
     graph = import_graph()
     consumers = ("unified.replay", "unified.report", "unified.sweeps")
-    below = ("unified.algorithms", "unified.networks", "unified.envs", "unified.loop", "unified.episodes", "unified.loggers",
-             "unified.metrics", "unified.common", "unified.config", "unified.datasets", "unified.fast")
+    below = (
+        "unified.algorithms",
+        "unified.networks",
+        "unified.envs",
+        "unified.loop",
+        "unified.episodes",
+        "unified.loggers",
+        "unified.metrics",
+        "unified.common",
+        "unified.config",
+        "unified.datasets",
+        "unified.fast",
+    )
 
     def within(name, prefixes):
         return any(name == p or name.startswith(p + ".") for p in prefixes)
 
-    wrong = sorted((a, b) for a, deps in graph.items() for b in deps
-                   if (within(a, below) and within(b, consumers)) or b == "unified.cli"
-                   or (b.startswith("unified.fast.") and not a.startswith("unified.fast")))
+    wrong = sorted(
+        (a, b)
+        for a, deps in graph.items()
+        for b in deps
+        if (within(a, below) and within(b, consumers))
+        or b == "unified.cli"
+        or (b.startswith("unified.fast.") and not a.startswith("unified.fast"))
+    )
     assert wrong == []
 
 
@@ -119,7 +135,8 @@ def private(name: str) -> bool:
 def _is_dict_of(node) -> bool:
     """`obj.__dict__` or `vars(obj)`."""
     return (isinstance(node, ast.Attribute) and node.attr == "__dict__") or (
-        isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "vars")
+        isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "vars"
+    )
 
 
 def _private_name_read(call: ast.Call):
@@ -153,20 +170,41 @@ def foreign_privates() -> dict[str, set[str]]:
             elif isinstance(node, (ast.Assign, ast.AnnAssign)):
                 for target in node.targets if isinstance(node, ast.Assign) else [node.target]:
                     for part in ast.walk(target):  # `self._a, self._b = ...` too
-                        if isinstance(part, ast.Attribute) and isinstance(part.value, ast.Name) and part.value.id in ("self", "cls"):
+                        if (
+                            isinstance(part, ast.Attribute)
+                            and isinstance(part.value, ast.Name)
+                            and part.value.id in ("self", "cls")
+                        ):
                             defined.add(part.attr)
-            elif isinstance(node, ast.Subscript) and isinstance(node.slice, ast.Constant) and isinstance(node.slice.value, str):
+            elif (
+                isinstance(node, ast.Subscript)
+                and isinstance(node.slice, ast.Constant)
+                and isinstance(node.slice.value, str)
+            ):
                 if isinstance(node.value, ast.Attribute) and node.value.attr == "__dict__":
                     defined.add(node.slice.value)
             if isinstance(node, ast.Attribute) and private(node.attr):
                 on_self = isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")
                 (own_uses if on_self else uses).setdefault(node.attr, set()).add(rel)
-            elif isinstance(node, ast.Call) and (name := _private_name_read(node)):  # getattr(obj, "_name"), vars(obj).get(...)
+            elif isinstance(node, ast.Call) and (
+                name := _private_name_read(node)
+            ):  # getattr(obj, "_name"), vars(obj).get(...)
                 uses.setdefault(name, set()).add(rel)
-            elif (isinstance(node, ast.Compare) and isinstance(node.left, ast.Constant) and isinstance(node.left.value, str)
-                  and private(node.left.value) and isinstance(node.ops[0], ast.In) and _is_dict_of(node.comparators[0])):
+            elif (
+                isinstance(node, ast.Compare)
+                and isinstance(node.left, ast.Constant)
+                and isinstance(node.left.value, str)
+                and private(node.left.value)
+                and isinstance(node.ops[0], ast.In)
+                and _is_dict_of(node.comparators[0])
+            ):
                 uses.setdefault(node.left.value, set()).add(rel)  # "_name" in obj.__dict__
-            elif isinstance(node, ast.ImportFrom) and node.module and not node.module.startswith("unified") and not node.level:
+            elif (
+                isinstance(node, ast.ImportFrom)
+                and node.module
+                and not node.module.startswith("unified")
+                and not node.level
+            ):
                 parts = node.module.split(".")
                 private_module = next((".".join(parts[: i + 1]) for i, p in enumerate(parts) if private(p)), None)
                 if private_module:
@@ -207,7 +245,9 @@ def test_the_scan_sees_a_new_private_use(tmp_path, monkeypatch):
     """The check above can fail: a file that reads `collector._fresh_internal` is reported."""
     pkg = tmp_path / "unified"
     pkg.mkdir()
-    (pkg / "a.py").write_text("class A:\n    def f(self, c):\n        self._mine = 1\n        return c._fresh_internal, self._mine\n"
-                              "from torchrl._utils import x\n")
+    (pkg / "a.py").write_text(
+        "class A:\n    def f(self, c):\n        self._mine = 1\n        return c._fresh_internal, self._mine\n"
+        "from torchrl._utils import x\n"
+    )
     monkeypatch.setattr(sys.modules[__name__], "PACKAGE", pkg)
     assert foreign_privates() == {"_fresh_internal": {"unified/a.py"}, "torchrl._utils": {"unified/a.py"}}

@@ -17,7 +17,9 @@ from omegaconf import DictConfig, OmegaConf
 
 
 class Loaded(NamedTuple):
-    policy: object  # the run's policy, a TorchRL module (run it under set_exploration_type(DETERMINISTIC) to act greedily)
+    policy: (
+        object  # the run's policy, a TorchRL module (run it under set_exploration_type(DETERMINISTIC) to act greedily)
+    )
     env: object  # its evaluation env (TorchRL EnvBase), built from the run's own config
     config: DictConfig  # the run's resolved config
 

@@ -41,8 +41,14 @@ def _task(cfg: DictConfig):
     overrides = list(hydra_cfg.overrides.task)
     try:
         if multirun:  # a sweep's trial (unified.sweeps): its seeds, its row in sweep.csv, its objective
-            trial = sweeps.run_trial(cfg, run_dir, overrides, sweep_dir=Path(str(hydra_cfg.sweep.dir)), job=hydra_cfg.job.num,
-                                     launch_cwd=hydra_cfg.runtime.cwd)
+            trial = sweeps.run_trial(
+                cfg,
+                run_dir,
+                overrides,
+                sweep_dir=Path(str(hydra_cfg.sweep.dir)),
+                job=hydra_cfg.job.num,
+                launch_cwd=hydra_cfg.runtime.cwd,
+            )
         else:
             trial = sweeps.run_single(cfg, run_dir, overrides)
     except UserError as err:
@@ -55,8 +61,13 @@ def _task(cfg: DictConfig):
 
                 # every trial refused: not even sweep.csv stays (then _remove_empty_sweep removes the folder)
                 TrialFailed.cleanup, sweep_dir = True, _CREATED["sweep_dir"]
-                atexit.register(lambda: sweeps.forget_refused(sweep_dir) and _CREATED.get("sweep_dir") == sweep_dir
-                                and _remove_empty_sweep())
+                atexit.register(
+                    lambda: (
+                        sweeps.forget_refused(sweep_dir)
+                        and _CREATED.get("sweep_dir") == sweep_dir
+                        and _remove_empty_sweep()
+                    )
+                )
             raise TrialFailed(err.exit_code) from None
         _fail(str(err), err.exit_code)
     except Interrupted as err:  # SIGINT / SIGTERM during training: a checkpoint was written first
@@ -159,7 +170,9 @@ class RunFolders(Callback):
             return
         _CREATED["sweep"], _CREATED["sweep_dir"] = _first_missing(sweep_dir), sweep_dir
         try:  # each trial checks its own values and folder when it starts; the sweep's folder, here
-            check_run_dir(Path(str(config.hydra.sweep.dir)), "hydra.sweep.dir", is_ours=lambda p: (p / "multirun.yaml").is_file())
+            check_run_dir(
+                Path(str(config.hydra.sweep.dir)), "hydra.sweep.dir", is_ours=lambda p: (p / "multirun.yaml").is_file()
+            )
         except UserError as err:
             _fail(str(err), err.exit_code)
 
@@ -173,8 +186,10 @@ def _override_error(err: BaseException) -> Optional[str]:
         override = err.override
         key, sep, value = override.partition("=")
         if not sep:  # e.g. the second half of hydra.run.dir=my runs/x, split by the shell
-            return (f"cannot read {override!r} as KEY=VALUE (a space split a value in two?); {QUOTE_HINT}, "
-                    """e.g. 'hydra.run.dir="my runs/x"'""")
+            return (
+                f"cannot read {override!r} as KEY=VALUE (a space split a value in two?); {QUOTE_HINT}, "
+                """e.g. 'hydra.run.dir="my runs/x"'"""
+            )
         reason = str(err).strip().splitlines()[0] if str(err).strip() else "unexpected character"
         if reason.startswith("LexerNoViableAltException"):
             reason = "a character the override grammar does not allow unquoted"
@@ -182,8 +197,10 @@ def _override_error(err: BaseException) -> Optional[str]:
     match = re.match(r"Ambiguous value for argument '([^']*)'", str(err))
     if match:
         key, _, value = match.group(1).partition("=")
-        return (f"{match.group(1)!r} holds a ',' (a sweep or a list?); to pass it as one value, {QUOTE_HINT}: {_quoted(key, value)}; "
-                f"a list: {key}=[{value}]; a sweep: add -m")
+        return (
+            f"{match.group(1)!r} holds a ',' (a sweep or a list?); to pass it as one value, {QUOTE_HINT}: {_quoted(key, value)}; "
+            f"a list: {key}=[{value}]; a sweep: add -m"
+        )
     return None
 
 
@@ -196,7 +213,9 @@ def _quoted(key: str, value: str) -> str:
 
 # Hydra's report of a config group option it cannot find: "Could not find 'algo/ppoo'", a blank line,
 # "Available options in 'algo':", then one tab-indented option a line
-_MISSING_OPTION = re.compile(r"Could not find '(?P<missing>[^']+)'\s*Available options in '(?P<group>[^']+)':\n(?P<options>(?:\t[^\n]*(?:\n|$))*)")
+_MISSING_OPTION = re.compile(
+    r"Could not find '(?P<missing>[^']+)'\s*Available options in '(?P<group>[^']+)':\n(?P<options>(?:\t[^\n]*(?:\n|$))*)"
+)
 
 
 def _missing_option_error(err: BaseException) -> Optional[str]:
@@ -206,10 +225,15 @@ def _missing_option_error(err: BaseException) -> Optional[str]:
     if match is None:
         return None
     group, missing = match.group("group"), match.group("missing")
-    name = missing[len(group) + 1:] if missing.startswith(group + "/") else missing
+    name = missing[len(group) + 1 :] if missing.startswith(group + "/") else missing
     # the typed schemas (unified.config.schemas, group schema/...) are no option a user picks
-    options = sorted({o.strip() for o in match.group("options").splitlines()
-                      if o.strip() and "/" not in o.strip() and not o.strip().startswith("schema")})
+    options = sorted(
+        {
+            o.strip()
+            for o in match.group("options").splitlines()
+            if o.strip() and "/" not in o.strip() and not o.strip().startswith("schema")
+        }
+    )
     line = f"unknown {group}={name}"
     return f"{line}; options: {', '.join(options)}" if options else f"{line}; the group has no options"
 
@@ -285,8 +309,11 @@ def _print_help(overrides: list[str]) -> None:
     groups = sorted(d.name for d in conf.iterdir() if d.is_dir() and d.name != "hydra")
     lines = [f"{g}: {', '.join(sorted(p.stem for p in (conf / g).glob('*.yaml')))}" for g in groups]
     shown = OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"])
-    print(f"{help_cfg.header.rstrip()}\n== Groups (pick one option each) ==\n" + "\n".join(lines)
-          + f"\n\n== Config ==\n{OmegaConf.to_yaml(shown).rstrip()}\n\n{help_cfg.footer.rstrip()}")
+    print(
+        f"{help_cfg.header.rstrip()}\n== Groups (pick one option each) ==\n"
+        + "\n".join(lines)
+        + f"\n\n== Config ==\n{OmegaConf.to_yaml(shown).rstrip()}\n\n{help_cfg.footer.rstrip()}"
+    )
 
 
 def main() -> None:
@@ -313,7 +340,10 @@ def main() -> None:
         _remove_empty_sweep()
         _fail(_one_line(err))
     except KeyboardInterrupt:  # a second Ctrl-C, or one outside the training loop
-        print("unified-run: interrupted; continue from the last checkpoint with resume=true hydra.run.dir=RUN_DIR", file=sys.stderr)
+        print(
+            "unified-run: interrupted; continue from the last checkpoint with resume=true hydra.run.dir=RUN_DIR",
+            file=sys.stderr,
+        )
         sys.exit(130)
     finally:
         sys.stderr = stderr._stream

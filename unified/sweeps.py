@@ -53,8 +53,10 @@ KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
 def check_objective(key: Optional[str]) -> None:
     """A dotted key (eval.max_episode_return) or None; anything else is refused before a run starts."""
     if key is not None and not KEY.fullmatch(str(key)):
-        raise UserError(f"objective={key} is not a dotted key of summary.json; pass e.g. objective=eval.max_episode_return "
-                        "(or max_reward, time_to_max)")
+        raise UserError(
+            f"objective={key} is not a dotted key of summary.json; pass e.g. objective=eval.max_episode_return "
+            "(or max_reward, time_to_max)"
+        )
 
 
 def objective_value(summary: dict, key: str, where: str = "summary.json") -> float:
@@ -64,11 +66,15 @@ def objective_value(summary: dict, key: str, where: str = "summary.json") -> flo
     for i, part in enumerate(key.split(".")):
         if not isinstance(node, dict) or part not in node:
             known = ", ".join(numeric_keys(summary)) or "none"
-            raise UserError(f"objective={key}: {where} has no {'.'.join(key.split('.')[:i + 1])}; its numeric keys: {known}")
+            raise UserError(
+                f"objective={key}: {where} has no {'.'.join(key.split('.')[: i + 1])}; its numeric keys: {known}"
+            )
         node = node[part]
     if node is None:
-        raise UserError(f"objective={key} is null in {where} (not measured in this run, e.g. no evaluation or no closed "
-                        "window: raise train.frames, or pick another objective)")
+        raise UserError(
+            f"objective={key} is null in {where} (not measured in this run, e.g. no evaluation or no closed "
+            "window: raise train.frames, or pick another objective)"
+        )
     if isinstance(node, bool) or not isinstance(node, (int, float)) or not math.isfinite(node):
         raise UserError(f"objective={key} is {node!r} in {where}, not a finite number; pick a numeric key")
     return float(node)
@@ -94,7 +100,7 @@ def aggregate(values: Sequence[float], how: str = "mean") -> float:
     if how == "median":
         return ordered[n // 2] if n % 2 else (ordered[n // 2 - 1] + ordered[n // 2]) / 2
     cut = int(0.25 * n) if how == "iqm" else 0
-    kept = ordered[cut:n - cut]
+    kept = ordered[cut : n - cut]
     return sum(kept) / len(kept)
 
 
@@ -124,8 +130,13 @@ class Trial:
         if self.skipped or self.resumed:
             out.append(f"runs already finished, skipped: {self.skipped}; resumed from a checkpoint: {self.resumed}")
         if self.value is not None:
-            how = "" if len(self.values) == 1 else f" ({cfg.trial.aggregate} of {len(self.values)} seeds: " + \
-                ", ".join(f"{v:.6g}" for v in self.values) + ")"
+            how = (
+                ""
+                if len(self.values) == 1
+                else f" ({cfg.trial.aggregate} of {len(self.values)} seeds: "
+                + ", ".join(f"{v:.6g}" for v in self.values)
+                + ")"
+            )
             out.append(f"objective {cfg.objective} = {self.value:.6g}{how}")
         out.append(f"run folder: {self.folder}" if len(self.folders) <= 1 else f"trial folder: {self.folder}")
         return out
@@ -137,8 +148,10 @@ def run_single(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> Tria
 
     check_objective(cfg.objective)
     if cfg.trial.seeds > 1:
-        raise UserError(f"trial.seeds={cfg.trial.seeds} runs several seeds per trial of a sweep: add -m "
-                        "(e.g. unified-run -m trial.seeds=3 ...), or run one seed with seed=N")
+        raise UserError(
+            f"trial.seeds={cfg.trial.seeds} runs several seeds per trial of a sweep: add -m "
+            "(e.g. unified-run -m trial.seeds=3 ...), or run one seed with seed=N"
+        )
     summary = run_experiment(cfg, run_dir, overrides=overrides)
     trial = Trial(folder=run_dir, summaries=[summary], folders=[run_dir])
     if cfg.objective is not None and cfg.mode == "train":
@@ -147,30 +160,46 @@ def run_single(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> Tria
     return trial
 
 
-def run_trial(cfg: DictConfig, trial_dir: Path, overrides: Sequence[str], *, sweep_dir: Path, job: int,
-              launch_cwd: Optional[str] = None) -> Trial:
+def run_trial(
+    cfg: DictConfig,
+    trial_dir: Path,
+    overrides: Sequence[str],
+    *,
+    sweep_dir: Path,
+    job: int,
+    launch_cwd: Optional[str] = None,
+) -> Trial:
     """One trial of a sweep: its seeds' runs in `trial_dir` (skipped when finished, resumed when killed), its
     row in SWEEP/sweep.csv, and its value. A UserError is recorded in the row, then raised (the CLI prints
     its one line); so is an interruption."""
     given = [o for o in overrides if not o.startswith("hydra")]
     if launch_cwd and not Path(sweep_dir).is_absolute() and Path.cwd() != Path(launch_cwd):
         sweep_dir, trial_dir = _from_launch_folder(Path(sweep_dir), Path(trial_dir), Path(launch_cwd))
-    row = {"job": job, "folder": _relative(trial_dir, sweep_dir), "overrides": " ".join(given), "seeds": cfg.trial.seeds}
+    row = {
+        "job": job,
+        "folder": _relative(trial_dir, sweep_dir),
+        "overrides": " ".join(given),
+        "seeds": cfg.trial.seeds,
+    }
     record(sweep_dir, {**row, "status": "running"})
     trial = Trial(folder=trial_dir)
     try:
         check_objective(cfg.objective)
         seeds = [cfg.seed + k for k in range(cfg.trial.seeds)]
         if seeds[-1] > MAX_SEED:
-            raise UserError(f"seed={cfg.seed} with trial.seeds={cfg.trial.seeds} runs seeds up to {seeds[-1]}, above "
-                            f"{MAX_SEED}; pass a lower seed")
+            raise UserError(
+                f"seed={cfg.seed} with trial.seeds={cfg.trial.seeds} runs seeds up to {seeds[-1]}, above "
+                f"{MAX_SEED}; pass a lower seed"
+            )
         for seed in seeds:
             run_dir = trial_dir if len(seeds) == 1 else trial_dir / f"seed_{seed}"
             summary = _run_seed(cfg, seed, run_dir, given, trial)
             trial.summaries.append(summary)
             trial.folders.append(run_dir)
             if cfg.objective is not None:  # after each seed: a key the summary lacks costs one run, not all
-                trial.values.append(objective_value(summary, str(cfg.objective), str(_relative(run_dir / "summary.json", sweep_dir))))
+                trial.values.append(
+                    objective_value(summary, str(cfg.objective), str(_relative(run_dir / "summary.json", sweep_dir)))
+                )
         if trial.values:
             trial.value = aggregate(trial.values, str(cfg.trial.aggregate))
     except UserError as err:
@@ -204,7 +233,10 @@ def _from_launch_folder(sweep_dir: Path, trial_dir: Path, launch_cwd: Path) -> t
 
 
 def _values(trial: Trial) -> dict:
-    return {"objective": "" if trial.value is None else repr(trial.value), "values": ";".join(repr(v) for v in trial.values)}
+    return {
+        "objective": "" if trial.value is None else repr(trial.value),
+        "values": ";".join(repr(v) for v in trial.values),
+    }
 
 
 def _run_seed(cfg: DictConfig, seed: int, run_dir: Path, overrides: list[str], trial: Trial) -> dict:
@@ -213,14 +245,18 @@ def _run_seed(cfg: DictConfig, seed: int, run_dir: Path, overrides: list[str], t
 
     seeded = cfg.copy()
     seeded.seed = seed
-    seed_overrides = [o for o in overrides if override_key(o) != "seed" and not override_key(o).startswith(RESCORED)] + [f"seed={seed}"]
+    seed_overrides = [
+        o for o in overrides if override_key(o) != "seed" and not override_key(o).startswith(RESCORED)
+    ] + [f"seed={seed}"]
     summary_path = run_dir / "summary.json"
     if summary_path.is_file():
         _check_same_run(seeded, run_dir)
         try:  # JSON only: nothing in a run folder is unpickled
             summary = json.loads(summary_path.read_text(encoding="utf-8"))
         except (OSError, ValueError, UnicodeDecodeError) as err:
-            raise UserError(f"unreadable {summary_path} ({type(err).__name__}); delete it to run that seed again") from None
+            raise UserError(
+                f"unreadable {summary_path} ({type(err).__name__}); delete it to run that seed again"
+            ) from None
         if not isinstance(summary, dict):
             raise UserError(f"{summary_path} holds no summary; delete it to run that seed again")
         trial.skipped += 1
@@ -241,11 +277,15 @@ def _run_seed(cfg: DictConfig, seed: int, run_dir: Path, overrides: list[str], t
 def _check_same_run(cfg: DictConfig, run_dir: Path) -> None:
     """A finished run is reused only when it ran this config (budgets, checkpoints and the objective may differ)."""
     now, before = _plain(cfg), _plain(_read_config(run_dir))
-    chooses = {"network"} if now.get("network.name") == "auto" else set()  # network=auto: the run's config.yaml names its pick
+    chooses = (
+        {"network"} if now.get("network.name") == "auto" else set()
+    )  # network=auto: the run's config.yaml names its pick
     for key in sorted(k for k in set(now) & set(before) if k.split(".")[0] not in chooses):
         if now[key] != before[key]:
-            raise UserError(f"{run_dir} holds a finished run with {key}={before[key]!r}, not {now[key]!r}: this sweep folder "
-                            "ran another config; pass a new hydra.sweep.dir, or the overrides of that sweep")
+            raise UserError(
+                f"{run_dir} holds a finished run with {key}={before[key]!r}, not {now[key]!r}: this sweep folder "
+                "ran another config; pass a new hydra.sweep.dir, or the overrides of that sweep"
+            )
 
 
 def _read_config(run_dir: Path) -> DictConfig:
@@ -306,7 +346,9 @@ def read_rows(sweep_dir: Path) -> list[dict]:
 def record(sweep_dir: Path, row: dict) -> None:
     """Writes `row` into SWEEP/sweep.csv: in place of the row of the same folder (a trial run again), else added."""
     sweep_dir = Path(sweep_dir)
-    row = {k: ("" if row.get(k) is None else str(row.get(k))) for k in COLUMNS} | {"updated": time.strftime("%Y-%m-%dT%H:%M:%S")}
+    row = {k: ("" if row.get(k) is None else str(row.get(k))) for k in COLUMNS} | {
+        "updated": time.strftime("%Y-%m-%dT%H:%M:%S")
+    }
     with _locked(sweep_dir):
         rows = [r for r in read_rows(sweep_dir) if r.get("folder") != row["folder"]] + [row]
         rows.sort(key=lambda r: (int(r["job"]) if str(r.get("job", "")).isdigit() else 1 << 30, r.get("folder", "")))
@@ -350,7 +392,9 @@ class OptunaStudy(Callback):
         from hydra.core.plugins import Plugins
 
         sweeper = _optuna_sweeper()
-        module = sys.modules.setdefault(PLUGIN_MODULE, types.ModuleType(PLUGIN_MODULE))  # where Hydra's instantiate finds it
+        module = sys.modules.setdefault(
+            PLUGIN_MODULE, types.ModuleType(PLUGIN_MODULE)
+        )  # where Hydra's instantiate finds it
         module.OptunaSweeper = sweeper
         Plugins.instance().register(sweeper)
 
@@ -396,12 +440,16 @@ def _optuna_sweeper() -> type:
 
             impl, config = self.sweeper, self.sweeper.config
             if config.get("objective") is None:
-                raise UserError("hydra/sweeper=optuna needs a value to optimise: pass objective=KEY (a dotted key of summary.json, "
-                                "e.g. objective=eval.max_episode_return)")
+                raise UserError(
+                    "hydra/sweeper=optuna needs a value to optimise: pass objective=KEY (a dotted key of summary.json, "
+                    "e.g. objective=eval.max_episode_return)"
+                )
             check_objective(config.objective)
             sweep_dir = Path(str(config.hydra.sweep.dir))
             sweep_dir.mkdir(parents=True, exist_ok=True)
-            OmegaConf.save(config, sweep_dir / "multirun.yaml")  # as Hydra's basic sweeper: marks a sweep folder (RunFolders)
+            OmegaConf.save(
+                config, sweep_dir / "multirun.yaml"
+            )  # as Hydra's basic sweeper: marks a sweep folder (RunFolders)
             done = 0
             if impl.storage is not None:
                 try:
@@ -410,17 +458,24 @@ def _optuna_sweeper() -> type:
                     study = None
                 if study is not None:
                     for t in study.get_trials(deepcopy=False):
-                        if t.state == optuna.trial.TrialState.RUNNING:  # killed with the previous run: again, same folder
+                        if (
+                            t.state == optuna.trial.TrialState.RUNNING
+                        ):  # killed with the previous run: again, same folder
                             study._storage.set_trial_user_attr(t._trial_id, KILLED, True)
                             study._storage.set_trial_state(t._trial_id, optuna.trial.TrialState.FAIL)
                             study.enqueue_trial(t.params)
                         elif t.state.is_finished() and not t.user_attrs.get(KILLED):
                             done += 1
                     impl.job_idx = len(study.get_trials(deepcopy=False))  # hydra.job.num is the Optuna trial's number
-                    if hasattr(impl.sampler, "reseed_rng"):  # a seeded sampler would suggest the first run's trials again
+                    if hasattr(
+                        impl.sampler, "reseed_rng"
+                    ):  # a seeded sampler would suggest the first run's trials again
                         impl.sampler.reseed_rng()
-                    print(f"optuna: continuing the study in {impl.storage}: {done} of {impl.n_trials} trials finished",
-                          file=sys.stderr, flush=True)
+                    print(
+                        f"optuna: continuing the study in {impl.storage}: {done} of {impl.n_trials} trials finished",
+                        file=sys.stderr,
+                        flush=True,
+                    )
             impl.n_trials = max(0, impl.n_trials - done)
             launcher = impl.launcher
             try:
@@ -455,7 +510,17 @@ def write_optuna_trials(storage: str, study_name: Optional[str], sweep_dir: Path
         writer.writerow(["number", "state", "value", *names, "folder", "status"])
         for t in trials:
             params = {k: str(v) for k, v in t.params.items()}
-            match = next((r for given, r in parsed if params and all(given.get(k) == v for k, v in params.items())), None)
-            writer.writerow([t.number, t.state.name, "" if t.value is None else repr(t.value),
-                             *(t.params.get(n, "") for n in names), match["folder"] if match else "", match["status"] if match else ""])
+            match = next(
+                (r for given, r in parsed if params and all(given.get(k) == v for k, v in params.items())), None
+            )
+            writer.writerow(
+                [
+                    t.number,
+                    t.state.name,
+                    "" if t.value is None else repr(t.value),
+                    *(t.params.get(n, "") for n in names),
+                    match["folder"] if match else "",
+                    match["status"] if match else "",
+                ]
+            )
     return path

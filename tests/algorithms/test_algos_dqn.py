@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import build_agent, compose_config
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from unified.algorithms import ALGORITHMS
 from unified.envs import make_env
+
+from conftest import build_agent, compose_config
 
 CPU = torch.device("cpu")
 
@@ -17,10 +18,26 @@ CPU = torch.device("cpu")
 def one_step_agent(*overrides: str, fast: bool | None = None):
     """cartpole_dqn learning from the first frame, one gradient step of 32 per update (fast: the
     run's `fast` unless given); its buffer and a batch."""
-    cfg = compose_config(["experiment=cartpole_dqn", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32",
-                          "env.num_envs=2", *overrides])
+    cfg = compose_config(
+        [
+            "experiment=cartpole_dqn",
+            "algo.learning_starts=0",
+            "algo.updates_per_batch=1",
+            "algo.batch_size=32",
+            "env.num_envs=2",
+            *overrides,
+        ]
+    )
     env = make_env(cfg.env, 2, CPU, 0)
-    agent = build_agent(ALGORITHMS["dqn"].target, cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU, fast=cfg.fast if fast is None else fast)
+    agent = build_agent(
+        ALGORITHMS["dqn"].target,
+        cfg.algo,
+        cfg.network,
+        (4,),
+        env.action_spec_unbatched,
+        CPU,
+        fast=cfg.fast if fast is None else fast,
+    )
     buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(1000), batch_size=32)
     return agent, buffer, env.rollout(32, agent.collect_policy)
 
@@ -49,7 +66,9 @@ def test_hard_target_update_copies_every_interval_and_is_frozen_in_between():
 def test_without_a_target_network_the_loss_bootstraps_from_the_online_net():
     cfg = compose_config(["algo=dqn", "algo.target_network=false", "env=cartpole"])
     env = make_env(cfg.env, 1, CPU, 0)
-    agent = build_agent(ALGORITHMS["dqn"].target, cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU, fast=cfg.fast)
+    agent = build_agent(
+        ALGORITHMS["dqn"].target, cfg.algo, cfg.network, (4,), env.action_spec_unbatched, CPU, fast=cfg.fast
+    )
     assert agent.target_updater is None and not agent.loss.delay_value
 
 

@@ -6,16 +6,21 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import build_agent, TINY, compose_config, run_config
 from tensordict import TensorDict
 
 from unified.algorithms import ALGORITHMS
 from unified.envs import make_env
 from unified.envs.base import with_policy_transforms
 
+from conftest import TINY, build_agent, compose_config, run_config
+
 CPU = torch.device("cpu")
 ALGOS = ["ddpg", "td3", "sac"]
-TARGETS = {"ddpg": ["actor_network", "value_network"], "td3": ["actor_network", "qvalue_network"], "sac": ["qvalue_network"]}
+TARGETS = {
+    "ddpg": ["actor_network", "value_network"],
+    "td3": ["actor_network", "qvalue_network"],
+    "sac": ["qvalue_network"],
+}
 
 
 def build(algo: str, *overrides: str, num_envs: int = 1, fast: bool | None = None):
@@ -23,8 +28,15 @@ def build(algo: str, *overrides: str, num_envs: int = 1, fast: bool | None = Non
     transforms the experiment adds."""
     cfg = compose_config([f"experiment=pendulum_{algo}", *overrides])
     env = make_env(cfg.env, num_envs, CPU, cfg.seed)
-    agent = build_agent(ALGORITHMS[algo].target, cfg.algo, cfg.network, (3,), env.action_spec_unbatched, CPU,
-                        fast=cfg.fast if fast is None else fast)
+    agent = build_agent(
+        ALGORITHMS[algo].target,
+        cfg.algo,
+        cfg.network,
+        (3,),
+        env.action_spec_unbatched,
+        CPU,
+        fast=cfg.fast if fast is None else fast,
+    )
     return agent, with_policy_transforms(env, agent.collect_policy)
 
 
@@ -43,9 +55,20 @@ def stock_twin(agent, algo: str, *overrides: str):
 @pytest.mark.learning
 @pytest.mark.parametrize("algo, frames", [("ddpg", 15_000), ("td3", 20_000), ("sac", 15_000)])
 def test_reaches_minus_300_on_pendulum_v1(tmp_path, algo, frames):
-    summary = run_config([f"experiment=pendulum_{algo}", f"train.frames={frames}", "eval.every=1000", "eval.steps=200",
-                          "env.eval_num_envs=5", "train.stop_at_target=eval", "checkpoint.every=1000000", "progress=none",
-                          "seed=0"], tmp_path / "run")
+    summary = run_config(
+        [
+            f"experiment=pendulum_{algo}",
+            f"train.frames={frames}",
+            "eval.every=1000",
+            "eval.steps=200",
+            "env.eval_num_envs=5",
+            "train.stop_at_target=eval",
+            "checkpoint.every=1000000",
+            "progress=none",
+            "seed=0",
+        ],
+        tmp_path / "run",
+    )
     assert summary["eval"]["max_episode_return"] >= -300, summary["eval"]
     assert summary["target_return"]["eval"] is not None and summary["frames"] < frames  # stopped by the target
 
@@ -60,7 +83,9 @@ def test_targets_follow_the_soft_update_rule(algo, fast):
     from unified.fast.losses import ForeachSoftUpdate
 
     tau = 0.1
-    agent, env = build(algo, f"algo.tau={tau}", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32", fast=fast)
+    agent, env = build(
+        algo, f"algo.tau={tau}", "algo.learning_starts=0", "algo.updates_per_batch=1", "algo.batch_size=32", fast=fast
+    )
     assert type(agent.target_updater) is (ForeachSoftUpdate if fast else SoftUpdate)
     batch = env.rollout(64, agent.collect_policy)  # [num_envs, T], as the collector gives it
     buffer = _buffer(agent)
@@ -81,7 +106,9 @@ def test_targets_follow_the_soft_update_rule(algo, fast):
 def _buffer(agent):
     from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
-    return TensorDictReplayBuffer(storage=LazyTensorStorage(agent.replay_buffer_size()), batch_size=agent.cfg.batch_size)
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(agent.replay_buffer_size()), batch_size=agent.cfg.batch_size
+    )
 
 
 # ---------------------------------------------------------------------------------- OU exploration
@@ -113,12 +140,19 @@ def test_ou_noise_restarts_at_each_episode_start():
     # the first noise of an episode is a fresh draw: the same whatever the noise was before
     first = []
     for previous in (0.0, 5.0):
-        td = TensorDict({"observation": torch.zeros(1, 3), "is_init": torch.ones(1, 1, dtype=torch.bool),
-                         "_ou_prev_noise": torch.full((1, 1), previous), "_ou_steps": torch.full((1,), 99)}, [1])
+        td = TensorDict(
+            {
+                "observation": torch.zeros(1, 3),
+                "is_init": torch.ones(1, 1, dtype=torch.bool),
+                "_ou_prev_noise": torch.full((1, 1), previous),
+                "_ou_steps": torch.full((1,), 99),
+            },
+            [1],
+        )
         torch.manual_seed(0)
         first.append(agent.noise(agent.actor(td))["_ou_prev_noise"])
     torch.testing.assert_close(first[0], first[1])
-    assert first[0].abs().item() < 3 * agent.cfg.ou_sigma * agent.cfg.ou_dt ** 0.5  # one step from zero, not 5
+    assert first[0].abs().item() < 3 * agent.cfg.ou_sigma * agent.cfg.ou_dt**0.5  # one step from zero, not 5
 
 
 @pytest.mark.parametrize("fast", [True, False])
@@ -153,8 +187,12 @@ def test_ou_noise_fast_path_matches_torchrl(fast):
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        held = {name: module(state.clone().set("action", torch.full((3, 2), 1.5)).set("is_init", torch.zeros(3, 1, dtype=torch.bool)))
-                for name, module in (("ours", ours), ("theirs", theirs))}
+        held = {
+            name: module(
+                state.clone().set("action", torch.full((3, 2), 1.5)).set("is_init", torch.zeros(3, 1, dtype=torch.bool))
+            )
+            for name, module in (("ours", ours), ("theirs", theirs))
+        }
     assert (held["ours"]["action"] == 1.0).all() and (held["ours"] == held["theirs"]).all()
 
 
@@ -302,7 +340,9 @@ def test_fast_td3_loss_matches_torchrl_td3_loss():
         twin = stock_twin(agent, "td3", *overrides)
         assert type(agent.loss) is FastTD3Loss and type(twin.loss) is TD3Loss
         for value_only in (False, True):
-            grads = assert_same_losses_and_grads(losses_and_grads(agent, value_only), losses_and_grads(twin, value_only))
+            grads = assert_same_losses_and_grads(
+                losses_and_grads(agent, value_only), losses_and_grads(twin, value_only)
+            )
             assert any("qvalue" in n for n in grads) and any("actor" in n for n in grads) != value_only
 
     move_apart(agent.loss.target_actor_network_params, agent.loss.target_qvalue_network_params)

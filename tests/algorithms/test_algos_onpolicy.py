@@ -7,13 +7,14 @@ import math
 
 import pytest
 import torch
-from conftest import build_agent, TINY, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import Categorical
 
 from unified.algorithms.reinforce import Reinforce, monte_carlo_returns
 from unified.common.errors import UserError
 from unified.config.validation import validate
+
+from conftest import TINY, build_agent, compose_config, run_config
 
 STOP_AT_475 = ["train.stop_at_target=eval", "checkpoint.every=1000000", "progress=none", "seed=0"]
 
@@ -24,10 +25,12 @@ def test_monte_carlo_returns_match_a_hand_computation():
     reward = torch.tensor([[1.0, 2.0, 3.0, 4.0], [1.0, 1.0, 1.0, 1.0]]).unsqueeze(-1)
     done = torch.tensor([[False, True, False, False], [False, False, False, True]]).unsqueeze(-1)
     returns, complete = monte_carlo_returns(reward, done, gamma)
-    expected = torch.tensor([
-        [1 + gamma * 2, 2, 3 + gamma * 4, 4],  # the last two: a partial sum of the open episode
-        [1 + gamma + gamma**2 + gamma**3, 1 + gamma + gamma**2, 1 + gamma, 1],
-    ])
+    expected = torch.tensor(
+        [
+            [1 + gamma * 2, 2, 3 + gamma * 4, 4],  # the last two: a partial sum of the open episode
+            [1 + gamma + gamma**2 + gamma**3, 1 + gamma + gamma**2, 1 + gamma, 1],
+        ]
+    )
     torch.testing.assert_close(returns.squeeze(-1), expected)
     assert complete.tolist() == [[True, True, False, False], [True, True, True, True]]
 
@@ -41,8 +44,18 @@ def _batch(algo: Reinforce, dones: list[list[int]], steps: int) -> TensorDict:
     done = torch.zeros(envs, steps, 1, dtype=torch.bool)
     for env, ts in enumerate(dones):
         done[env, ts] = True
-    td.set("next", TensorDict({"observation": torch.randn(envs, steps, 4), "reward": torch.ones(envs, steps, 1),
-                               "done": done, "terminated": done.clone()}, batch_size=[envs, steps]))
+    td.set(
+        "next",
+        TensorDict(
+            {
+                "observation": torch.randn(envs, steps, 4),
+                "reward": torch.ones(envs, steps, 1),
+                "done": done,
+                "terminated": done.clone(),
+            },
+            batch_size=[envs, steps],
+        ),
+    )
     return td
 
 
@@ -72,8 +85,13 @@ def test_reinforce_min_learn_steps_waits_and_minibatches_split_one_pass():
     steps = {int(state["step"]) for state in algo.actor_optimizer.state.values()}
     assert steps == {3}  # one Adam step per minibatch, none for the batch that waited
     with pytest.raises(UserError, match="minibatches"):
-        Reinforce(compose_config(["algo=reinforce", "network=lstm", "algo.minibatches=2"]).algo,
-                  compose_config(["network=lstm"]).network, (4,), Categorical(2), torch.device("cpu"))
+        Reinforce(
+            compose_config(["algo=reinforce", "network=lstm", "algo.minibatches=2"]).algo,
+            compose_config(["network=lstm"]).network,
+            (4,),
+            Categorical(2),
+            torch.device("cpu"),
+        )
 
 
 def test_reinforce_return_horizon_learns_steps_of_open_episodes_once_their_horizon_is_known():
@@ -93,12 +111,16 @@ def test_reinforce_entropy_bonus_keeps_the_policy_stochastic():
     entropies = {}
     for coeff in (0.0, 1.0):
         torch.manual_seed(0)
-        cfg = compose_config(["algo=reinforce", "network=mlp", "algo.return_horizon=1", f"algo.entropy_coeff={coeff}", "algo.lr=1e-2"])
+        cfg = compose_config(
+            ["algo=reinforce", "network=mlp", "algo.return_horizon=1", f"algo.entropy_coeff={coeff}", "algo.lr=1e-2"]
+        )
         algo = build_agent(Reinforce, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
         torch.manual_seed(1)
         batches = [_batch(algo, [[], []], 8) for _ in range(10)]
         for batch in batches:
-            batch["next", "reward"] = batch["action"].unsqueeze(-1).float()  # action 1 pays: the policy grows sure of it
+            batch["next", "reward"] = (
+                batch["action"].unsqueeze(-1).float()
+            )  # action 1 pays: the policy grows sure of it
             logs = algo.update(batch)
         assert ("entropy" in logs) == (coeff > 0)
         with torch.no_grad():
@@ -107,8 +129,17 @@ def test_reinforce_entropy_bonus_keeps_the_policy_stochastic():
 
 
 def test_reinforce_entropy_weight_anneals_linearly_per_frame_and_resumes():
-    cfg = compose_config(["algo=reinforce", "network=mlp", "algo.return_horizon=1", "algo.entropy_coeff=0.02",
-                          "algo.entropy_coeff_final=0.004", "algo.entropy_anneal_start=16", "algo.entropy_anneal_frames=32"])
+    cfg = compose_config(
+        [
+            "algo=reinforce",
+            "network=mlp",
+            "algo.return_horizon=1",
+            "algo.entropy_coeff=0.02",
+            "algo.entropy_coeff_final=0.004",
+            "algo.entropy_anneal_start=16",
+            "algo.entropy_anneal_frames=32",
+        ]
+    )
     algo = build_agent(Reinforce, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
     weights = [algo.update(_batch(algo, [[], []], 8))["entropy_coeff"] for _ in range(5)]  # 16 frames each
     torch.testing.assert_close(weights, [0.02, 0.02, 0.012, 0.004, 0.004])  # the weight each batch was learned with
@@ -144,7 +175,15 @@ def test_lstm_policy_rerun_from_a_stored_state_reproduces_the_rollout():
 
     cfg = compose_config(["algo=reinforce", "network=lstm", "env=cartpole"])
     env = make_env(cfg.env, 2, torch.device("cpu"), 0)
-    agent = build_agent(ALGORITHMS["reinforce"].target, cfg.algo, cfg.network, (4,), env.action_spec_unbatched, torch.device("cpu"), fast=cfg.fast)
+    agent = build_agent(
+        ALGORITHMS["reinforce"].target,
+        cfg.algo,
+        cfg.network,
+        (4,),
+        env.action_spec_unbatched,
+        torch.device("cpu"),
+        fast=cfg.fast,
+    )
     env = with_policy_transforms(env, agent.collect_policy)
     with torch.no_grad():
         rollout = env.rollout(60, agent.collect_policy, break_when_any_done=False)
@@ -164,10 +203,15 @@ def test_a2c_replay_refuses_an_lstm(tmp_path):
         run_config(["algo=a2c", "algo.replay=true", "network=lstm", "env=cartpole", *TINY], tmp_path / "run")
 
 
-@pytest.mark.parametrize("network, env", [("mlp", ["env=cartpole"]), ("cnn", ["env=catch"]),
-                                          ("mlp", ["env=gym", "env.id=Pendulum-v1", "env.num_envs=4"])], ids=["discrete-mlp", "discrete-cnn", "continuous-mlp"])
+@pytest.mark.parametrize(
+    "network, env",
+    [("mlp", ["env=cartpole"]), ("cnn", ["env=catch"]), ("mlp", ["env=gym", "env.id=Pendulum-v1", "env.num_envs=4"])],
+    ids=["discrete-mlp", "discrete-cnn", "continuous-mlp"],
+)
 def test_a2c_replay_tiny_run(tmp_path, network, env):
-    summary = run_config(["algo=a2c", "algo.replay=true", "algo.learning_starts=64", f"network={network}", *env, *TINY], tmp_path / "run")
+    summary = run_config(
+        ["algo=a2c", "algo.replay=true", "algo.learning_starts=64", f"network={network}", *env, *TINY], tmp_path / "run"
+    )
     assert summary["frames"] >= 512
     updates = (tmp_path / "run" / "updates.csv").read_text()
     assert "loss_objective" in updates.splitlines()[0]  # it did learn from its own buffer
@@ -177,7 +221,7 @@ def test_a2c_replay_tiny_run(tmp_path, network, env):
 def test_checkpoint_resume_continues_the_run(tmp_path, algo):
     overrides = [f"algo={algo}", "env=cartpole", *TINY]
     run_config(overrides, tmp_path / "run")
-    summary = run_config([*overrides[:-len(TINY)], *TINY[1:], "train.frames=1024", "resume=true"], tmp_path / "run")
+    summary = run_config([*overrides[: -len(TINY)], *TINY[1:], "train.frames=1024", "resume=true"], tmp_path / "run")
     assert summary["frames"] >= 1024
 
 
@@ -185,7 +229,9 @@ def test_checkpoint_resume_continues_the_run(tmp_path, algo):
 @pytest.mark.parametrize("experiment, frames", [("cartpole_reinforce", 60_000), ("cartpole_a2c", 50_000)])
 def test_reaches_475_on_cartpole_v1(tmp_path, experiment, frames):
     """Budgets ~2x the frames seeds 0-2 needed while tuning (REINFORCE 20-27k, A2C 8-20k)."""
-    summary = run_config([f"experiment={experiment}", f"train.frames={frames}", "eval.every=2048", *STOP_AT_475], tmp_path / "run")
+    summary = run_config(
+        [f"experiment={experiment}", f"train.frames={frames}", "eval.every=2048", *STOP_AT_475], tmp_path / "run"
+    )
     assert summary["eval"]["max_episode_return"] >= 475, summary["eval"]
     assert summary["target_return"]["eval"] is not None and summary["frames"] < frames  # stopped by the target
 
@@ -242,9 +288,16 @@ def test_ppo_shared_network_loss_reads_the_actor_pass_trunk(action):
     td.set("advantage", torch.randn(32, 1))
     td.set("value_target", torch.randn(32, 1))
     td.exclude("trunk", inplace=True)  # as in a collected batch: the sampler never writes it
-    reference = ClipPPOLoss(agent.actor, agent.critic, clip_epsilon=cfg.algo.clip_epsilon, entropy_coeff=0.01,
-                            critic_coeff=cfg.algo.critic_coeff, loss_critic_type="l2", functional=False,
-                            normalize_advantage=cfg.algo.normalize_advantage)
+    reference = ClipPPOLoss(
+        agent.actor,
+        agent.critic,
+        clip_epsilon=cfg.algo.clip_epsilon,
+        entropy_coeff=0.01,
+        critic_coeff=cfg.algo.critic_coeff,
+        loss_critic_type="l2",
+        functional=False,
+        normalize_advantage=cfg.algo.normalize_advantage,
+    )
     trunk = list(agent.critic.trunk.parameters())
     grads = []
     for loss in (agent.loss, reference):
@@ -263,16 +316,23 @@ def test_ppo_shared_network_loss_reads_the_actor_pass_trunk(action):
 
 @pytest.mark.parametrize("algo", ["ppo", "reinforce"])
 def test_shared_network_tiny_runs_and_refusals(tmp_path, algo):
-    for name, overrides in [("cnn", ["network=cnn", "network.encoder=nips", "env=catch"]),
-                            ("lstm", ["network=lstm", "network.hidden=[]", "env=cartpole"]),
-                            ("lstm_hidden", ["network=lstm", "network.hidden=[16]", "env=cartpole"])]:
+    for name, overrides in [
+        ("cnn", ["network=cnn", "network.encoder=nips", "env=catch"]),
+        ("lstm", ["network=lstm", "network.hidden=[]", "env=cartpole"]),
+        ("lstm_hidden", ["network=lstm", "network.hidden=[16]", "env=cartpole"]),
+    ]:
         summary = run_config([f"algo={algo}", "algo.shared_network=true", *overrides, *TINY], tmp_path / name)
         assert summary["frames"] >= 512, name
     with pytest.raises(UserError, match="hidden layer"):
-        run_config([f"algo={algo}", "algo.shared_network=true", "network.hidden=[]", "env=cartpole", *TINY], tmp_path / "flat")
+        run_config(
+            [f"algo={algo}", "algo.shared_network=true", "network.hidden=[]", "env=cartpole", *TINY], tmp_path / "flat"
+        )
     if algo == "reinforce":
         with pytest.raises(UserError, match="baseline=true"):
-            run_config(["algo=reinforce", "algo.shared_network=true", "algo.baseline=false", "env=cartpole", *TINY], tmp_path / "plain")
+            run_config(
+                ["algo=reinforce", "algo.shared_network=true", "algo.baseline=false", "env=cartpole", *TINY],
+                tmp_path / "plain",
+            )
 
 
 @pytest.mark.parametrize("network", ["mlp", "lstm"])
@@ -290,8 +350,13 @@ def test_reinforce_shared_network_loss_reads_the_actor_pass_trunk(network):
     if network == "lstm":
         is_init = torch.zeros(envs, steps, 1, dtype=torch.bool)
         is_init[:, 0] = True
-        td.update({"is_init": is_init, "trunk_h": torch.randn(envs, steps, 1, 128) * 0.1,
-                   "trunk_c": torch.randn(envs, steps, 1, 128) * 0.1})
+        td.update(
+            {
+                "is_init": is_init,
+                "trunk_h": torch.randn(envs, steps, 1, 128) * 0.1,
+                "trunk_c": torch.randn(envs, steps, 1, 128) * 0.1,
+            }
+        )
     with torch.no_grad(), set_recurrent_mode(network == "lstm"):
         agent.actor(td)
     td.set("advantage", torch.randn(envs, steps, 1))
@@ -310,6 +375,7 @@ def test_reinforce_shared_network_loss_reads_the_actor_pass_trunk(network):
     for ours, theirs in zip(results[0][2], results[1][2]):
         torch.testing.assert_close(ours, theirs)
     with set_recurrent_mode(network == "lstm"):
-        value_grad = torch.autograd.grad(agent.loss(td.clone())["loss_value"].mean(), list(agent.critic.trunk.parameters()),
-                                         allow_unused=True)
+        value_grad = torch.autograd.grad(
+            agent.loss(td.clone())["loss_value"].mean(), list(agent.critic.trunk.parameters()), allow_unused=True
+        )
     assert sum(float(g.abs().sum()) for g in value_grad if g is not None) > 0  # the value loss trains the trunk

@@ -17,17 +17,27 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
-from conftest import build_agent, TINY, UNIFIED_RUN, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import Bounded, Categorical
 
 from unified.common.errors import UserError
 from unified.datasets import DatasetWriter, describe_action_spec, describe_observation, load_dataset, statistics
 
+from conftest import TINY, UNIFIED_RUN, build_agent, compose_config, run_config
+
 # its evaluations: 2 envs side by side for 500 steps (2 whole episodes when the pole stays up), not 1 env for 1000
 # steps (twice the policy calls); the expert stops at the same frames (14336), its training rows (losses) the same
-EXPERT = ["experiment=cartpole_ppo", "train.stop_at_target=eval", "train.frames=30000", "eval.every=2048", "eval.steps=500",
-          "env.eval_num_envs=2", "checkpoint.every=1000000", "progress=none", "seed=0"]
+EXPERT = [
+    "experiment=cartpole_ppo",
+    "train.stop_at_target=eval",
+    "train.frames=30000",
+    "eval.every=2048",
+    "eval.steps=500",
+    "env.eval_num_envs=2",
+    "checkpoint.every=1000000",
+    "progress=none",
+    "seed=0",
+]
 RECORD_FRAMES = 8000  # 8 envs x 1000 steps: ~16 complete CartPole-v1 episodes
 IL_ENV = ["env=cartpole", "env.num_envs=8", "metrics.target_return=475", "progress=none"]
 
@@ -37,10 +47,23 @@ def demo(tmp_path_factory):
     root = tmp_path_factory.mktemp("imitation")
     expert = run_config(EXPERT, root / "expert")
     assert expert["eval"]["max_episode_return"] >= 475, expert["eval"]
-    record = ["experiment=cartpole_ppo", "env.num_envs=8", "mode=record", f"checkpoint.load={root / 'expert'}", f"record.frames={RECORD_FRAMES}", "progress=none"]
+    record = [
+        "experiment=cartpole_ppo",
+        "env.num_envs=8",
+        "mode=record",
+        f"checkpoint.load={root / 'expert'}",
+        f"record.frames={RECORD_FRAMES}",
+        "progress=none",
+    ]
     recorded = run_config(record, root / "record")
-    return SimpleNamespace(root=root, expert=root / "expert", run=root / "record", dataset=Path(recorded["dataset"]),
-                           summary=recorded, record=record)
+    return SimpleNamespace(
+        root=root,
+        expert=root / "expert",
+        run=root / "record",
+        dataset=Path(recorded["dataset"]),
+        summary=recorded,
+        record=record,
+    )
 
 
 # ---------------------------------------------------------------------------- record / load
@@ -51,11 +74,25 @@ def test_a_dataset_round_trips_exactly(tmp_path):
     obs = torch.randint(0, 256, (n, t + 1, 2, 5, 5), dtype=torch.uint8, generator=g)
     done = torch.zeros(n, t, 1, dtype=torch.bool)
     done[0, 2] = done[0, 6] = done[2, 4] = True
-    full = TensorDict({"observation": obs[:, :-1], "action": torch.randint(0, 3, (n, t), generator=g),
-                       "next": {"observation": obs[:, 1:], "reward": torch.randn(n, t, 1, generator=g), "done": done,
-                                "terminated": done.clone()}}, batch_size=[n, t])
-    info = {"env": "test", "demonstrator": "hand", "observation": describe_observation((2, 5, 5), torch.uint8),
-            "action": describe_action_spec(Categorical(3))}
+    full = TensorDict(
+        {
+            "observation": obs[:, :-1],
+            "action": torch.randint(0, 3, (n, t), generator=g),
+            "next": {
+                "observation": obs[:, 1:],
+                "reward": torch.randn(n, t, 1, generator=g),
+                "done": done,
+                "terminated": done.clone(),
+            },
+        },
+        batch_size=[n, t],
+    )
+    info = {
+        "env": "test",
+        "demonstrator": "hand",
+        "observation": describe_observation((2, 5, 5), torch.uint8),
+        "action": describe_action_spec(Categorical(3)),
+    }
     writer = DatasetWriter(tmp_path, n, t, full[:, :4], info)
     writer.write(full[:, :4])
     writer.write(full[:, 4:])
@@ -63,9 +100,18 @@ def test_a_dataset_round_trips_exactly(tmp_path):
     assert not list(tmp_path.glob(".dataset.tmp*"))  # the temporary folder was renamed into place
     data = load_dataset(path).data
     flat = full.reshape(-1)  # stream-major: env 0's 7 steps, then env 1's, then env 2's
-    for key in ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated")]:
+    for key in [
+        "observation",
+        "action",
+        ("next", "observation"),
+        ("next", "reward"),
+        ("next", "done"),
+        ("next", "terminated"),
+    ]:
         assert data[key].dtype == flat[key].dtype and torch.equal(torch.as_tensor(data[key]), flat[key]), key
-    assert torch.equal(torch.as_tensor(data["next", "truncated"]), torch.zeros(n * t, 1, dtype=torch.bool))  # filled in: done & ~terminated
+    assert torch.equal(
+        torch.as_tensor(data["next", "truncated"]), torch.zeros(n * t, 1, dtype=torch.bool)
+    )  # filled in: done & ~terminated
     # episodes: env 0 ends two (steps 0-2, 3-6); env 1 none (one open episode); env 2 one (0-4), then an open one
     assert data["episode"].tolist() == [0, 0, 0, 1, 1, 1, 1] + [2] * 7 + [3] * 5 + [4] * 2
     assert stats["episodes"]["count"] == 3 and stats["incomplete_episodes"] == 2
@@ -90,7 +136,9 @@ def test_recording_holds_the_experts_greedy_rollout(demo):
     expert = Experiment(cfg, demo.root / "unused")
     expert.load_weights(str(demo.expert), full=False)
     with torch.no_grad():
-        logits = expert.algo.actor.params_net(TensorDict({"observation": torch.as_tensor(data["observation"])}, [len(data)]))["logits"]
+        logits = expert.algo.actor.params_net(
+            TensorDict({"observation": torch.as_tensor(data["observation"])}, [len(data)])
+        )["logits"]
     assert torch.equal(logits.argmax(-1), torch.as_tensor(data["action"]))
 
 
@@ -112,11 +160,22 @@ def test_statistics_match_a_hand_computation():
     # complete episodes: env 0: 1+2=3, 3+4+5=12 (6 is open); env 1: 10+0+0=10 (1+1+1 is open)
     returns = np.array([3.0, 12.0, 10.0])
     assert s["interactions"] == 12 and s["incomplete_episodes"] == 2
-    assert s["episodes"] == {"count": 3, "average_reward": pytest.approx(25 / 3), "std_dev": pytest.approx(np.sqrt(((returns - 25 / 3) ** 2).mean())),
-                             "max_reward": 12.0, "min_reward": 3.0}
+    assert s["episodes"] == {
+        "count": 3,
+        "average_reward": pytest.approx(25 / 3),
+        "std_dev": pytest.approx(np.sqrt(((returns - 25 / 3) ** 2).mean())),
+        "max_reward": 12.0,
+        "min_reward": 3.0,
+    }
     # 3-step windows per stream: 6, 15, 10, 3
-    assert s["windows"] == {"window": 3, "count": 4, "average_reward": 8.5, "std_dev": pytest.approx(np.std([6, 15, 10, 3])),
-                            "max_reward": 15.0, "min_reward": 3.0}
+    assert s["windows"] == {
+        "window": 3,
+        "count": 4,
+        "average_reward": 8.5,
+        "std_dev": pytest.approx(np.std([6, 15, 10, 3])),
+        "max_reward": 15.0,
+        "min_reward": 3.0,
+    }
 
 
 def test_recorded_statistics_are_the_datasets_and_are_saved_beside_it(demo):
@@ -126,10 +185,14 @@ def test_recorded_statistics_are_the_datasets_and_are_saved_beside_it(demo):
     saved = json.loads((demo.dataset / "stats.json").read_text())
     assert saved == statistics(rewards, dones, window=1000) == demo.summary["statistics"]
     # by hand, from the episode ids: the returns of the episodes whose last row is done
-    episode, reward, done = (torch.as_tensor(data[k]).reshape(-1).numpy() for k in ("episode", ("next", "reward"), ("next", "done")))
+    episode, reward, done = (
+        torch.as_tensor(data[k]).reshape(-1).numpy() for k in ("episode", ("next", "reward"), ("next", "done"))
+    )
     returns = [reward[episode == e].sum() for e in np.unique(episode) if done[episode == e][-1]]
     assert saved["episodes"]["count"] == len(returns) >= 10 and saved["interactions"] == RECORD_FRAMES
-    assert saved["episodes"]["average_reward"] == pytest.approx(np.mean(returns)) and saved["episodes"]["std_dev"] == pytest.approx(np.std(returns))
+    assert saved["episodes"]["average_reward"] == pytest.approx(np.mean(returns)) and saved["episodes"][
+        "std_dev"
+    ] == pytest.approx(np.std(returns))
     assert (saved["episodes"]["max_reward"], saved["episodes"]["min_reward"]) == (max(returns), min(returns))
     assert saved["windows"]["count"] == 8 and saved["windows"]["average_reward"] == 1000.0  # CartPole-v1: +1 per step
     table = (demo.dataset / "stats.md").read_text()
@@ -139,17 +202,34 @@ def test_recorded_statistics_are_the_datasets_and_are_saved_beside_it(demo):
 # ---------------------------------------------------------------------------- BC
 @pytest.mark.learning
 def test_bc_learns_cartpole_from_the_recorded_dataset(demo, tmp_path):
-    summary = run_config([*IL_ENV, "algo=bc", f"algo.dataset={demo.dataset}", "train.stop_at_target=eval", "train.frames=20000",
-                          "eval.every=1024", "checkpoint.every=1000000", "seed=0"], tmp_path / "bc")
+    summary = run_config(
+        [
+            *IL_ENV,
+            "algo=bc",
+            f"algo.dataset={demo.dataset}",
+            "train.stop_at_target=eval",
+            "train.frames=20000",
+            "eval.every=1024",
+            "checkpoint.every=1000000",
+            "seed=0",
+        ],
+        tmp_path / "bc",
+    )
     assert summary["eval"]["max_episode_return"] >= 475, summary["eval"]
     assert summary["frames"] < 20000  # stopped by the target
     demos = summary["demonstrations"]
     assert demos["average_episode_reward"] == demo.summary["statistics"]["episodes"]["average_reward"]
-    assert demos["max_eval_episode_return_share"] == pytest.approx(summary["eval"]["max_episode_return"] / demos["average_episode_reward"])
+    assert demos["max_eval_episode_return_share"] == pytest.approx(
+        summary["eval"]["max_episode_return"] / demos["average_episode_reward"]
+    )
     with open(tmp_path / "bc" / "updates.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert rows[0]["loss_bc"] and any(r["return_vs_demonstrations"] for r in rows)
-    ratios = [(float(r["episode_return"]), float(r["return_vs_demonstrations"])) for r in rows if r["return_vs_demonstrations"]]
+    ratios = [
+        (float(r["episode_return"]), float(r["return_vs_demonstrations"]))
+        for r in rows
+        if r["return_vs_demonstrations"]
+    ]
     assert all(v / demos["average_episode_reward"] == pytest.approx(q) for v, q in ratios)
 
 
@@ -178,21 +258,37 @@ def test_dagger_beta_schedules():
         return out
 
     assert run("geometric") == [0.5, 0.25, 0.125, 0.0625]  # 0.5 ** n
-    assert run("literal") == [0.5, 0.25, 0.25 ** 3, 0.25 ** 12]  # Algorithm 6 as printed: beta <- beta ** n
+    assert run("literal") == [0.5, 0.25, 0.25**3, 0.25**12]  # Algorithm 6 as printed: beta <- beta ** n
 
 
 def _dagger(demo, *overrides):
     from unified.algorithms.dagger import DAgger
 
-    cfg = compose_config(["env=cartpole", "algo=dagger", f"algo.dataset={demo.dataset}", "algo.aggregate_every=64",
-                          "algo.expert_epochs=1", "algo.epochs=0.05", "algo.batch_size=64", *overrides])
+    cfg = compose_config(
+        [
+            "env=cartpole",
+            "algo=dagger",
+            f"algo.dataset={demo.dataset}",
+            "algo.aggregate_every=64",
+            "algo.expert_epochs=1",
+            "algo.epochs=0.05",
+            "algo.batch_size=64",
+            *overrides,
+        ]
+    )
     return build_agent(DAgger, cfg.algo, cfg.network, (4,), Categorical(2), torch.device("cpu"), fast=cfg.fast)
 
 
 def _batch(seed: int, n: int = 4, t: int = 8) -> TensorDict:
     g = torch.Generator().manual_seed(seed)
-    return TensorDict({"observation": torch.randn(n, t, 4, generator=g), "action": torch.randint(0, 2, (n, t), generator=g),
-                       "expert_action": torch.randint(0, 2, (n, t), generator=g)}, [n, t])
+    return TensorDict(
+        {
+            "observation": torch.randn(n, t, 4, generator=g),
+            "action": torch.randint(0, 2, (n, t), generator=g),
+            "expert_action": torch.randint(0, 2, (n, t), generator=g),
+        },
+        [n, t],
+    )
 
 
 @pytest.mark.parametrize("labels", ["expert", "executed"])
@@ -247,8 +343,18 @@ def test_dagger_mixture_acts_with_the_expert_with_probability_beta(demo):
 
 
 def test_dagger_with_a_checkpoint_expert_labels_the_learners_states(demo, tmp_path):
-    summary = run_config([*IL_ENV, "algo=dagger", f"algo.expert={demo.expert}", "algo.aggregate_every=256", "algo.epochs=1",
-                          "algo.batch_size=64", *TINY], tmp_path / "dagger")
+    summary = run_config(
+        [
+            *IL_ENV,
+            "algo=dagger",
+            f"algo.expert={demo.expert}",
+            "algo.aggregate_every=256",
+            "algo.epochs=1",
+            "algo.batch_size=64",
+            *TINY,
+        ],
+        tmp_path / "dagger",
+    )
     assert summary["algo"] == "dagger" and summary["frames"] >= 512 and "demonstrations" not in summary
     with open(tmp_path / "dagger" / "updates.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -283,7 +389,11 @@ def test_gail_discriminator_separates_demonstrations_from_random_pairs_and_rewar
         obs, act = random_pairs(4000)
         d_random = gail.probability(obs, act).squeeze(-1)
         accuracy = ((d_expert > 0.5).float().mean() + (d_random < 0.5).float().mean()) / 2
-        assert accuracy > 0.9 and d_expert.mean() > d_random.mean() + 0.5, (float(accuracy), float(d_expert.mean()), float(d_random.mean()))
+        assert accuracy > 0.9 and d_expert.mean() > d_random.mean() + 0.5, (
+            float(accuracy),
+            float(d_expert.mean()),
+            float(d_random.mean()),
+        )
         for o, a in ((expert_obs, expert_act), (obs, act)):
             assert torch.allclose(gail.reward(o, a), -torch.log(1 - gail.probability(o, a)), rtol=1e-4, atol=1e-5)
 
@@ -296,18 +406,33 @@ def test_gail_learns_on_its_reward_but_the_run_logs_the_envs(demo, tmp_path):
     assert all(0 < float(r["gail_reward"]) for r in rows)
     with open(tmp_path / "gail" / "metrics.csv") as fh:
         windows = [float(r["reward"]) for r in csv.DictReader(fh)]
-    assert windows and all(w == 16.0 for w in windows)  # CartPole pays +1 per step: 16 per 16-step window, not D's reward
+    assert windows and all(
+        w == 16.0 for w in windows
+    )  # CartPole pays +1 per step: 16 per 16-step window, not D's reward
     no_bc = _gail(demo, "algo.bc_warmstart=false")
-    logs = no_bc.update(TensorDict({"observation": torch.randn(2, 8, 4), "action": torch.randint(0, 2, (2, 8)),
-                                    "action_log_prob": torch.full((2, 8), -0.69),
-                                    "next": {"observation": torch.randn(2, 8, 4), "reward": torch.ones(2, 8, 1),
-                                             "done": torch.zeros(2, 8, 1, dtype=torch.bool),
-                                             "terminated": torch.zeros(2, 8, 1, dtype=torch.bool)}}, [2, 8]))
+    logs = no_bc.update(
+        TensorDict(
+            {
+                "observation": torch.randn(2, 8, 4),
+                "action": torch.randint(0, 2, (2, 8)),
+                "action_log_prob": torch.full((2, 8), -0.69),
+                "next": {
+                    "observation": torch.randn(2, 8, 4),
+                    "reward": torch.ones(2, 8, 1),
+                    "done": torch.zeros(2, 8, 1, dtype=torch.bool),
+                    "terminated": torch.zeros(2, 8, 1, dtype=torch.bool),
+                },
+            },
+            [2, 8],
+        )
+    )
     assert "loss_bc" not in logs and "loss_discriminator" in logs  # the thesis's "GAIL w/o BC"
 
 
 @pytest.mark.parametrize("algo", ["gail", "dagger"])
-def test_the_supervised_stage_runs_before_the_first_interaction_on_the_training_clock(demo, tmp_path, monkeypatch, algo):
+def test_the_supervised_stage_runs_before_the_first_interaction_on_the_training_clock(
+    demo, tmp_path, monkeypatch, algo
+):
     """Algorithms 6 and 7 train (the expert network; the initial policy) before their loops: the
     first batch, and so the first window, must be collected by the trained policy, not by the
     untrained one (which dropped the ball in BallBalance's first window), and the supervised
@@ -330,6 +455,7 @@ def test_the_supervised_stage_runs_before_the_first_interaction_on_the_training_
             out = original(*args, **kwargs)
             spent.append(time.perf_counter() - t0)
             return out
+
         monkeypatch.setattr(module, name, wrapper)
 
     def acting(cls):
@@ -338,6 +464,7 @@ def test_the_supervised_stage_runs_before_the_first_interaction_on_the_training_
         def forward(self, *args, **kwargs):
             events.append("act")
             return original(self, *args, **kwargs)
+
         monkeypatch.setattr(cls, "forward", forward)
 
     if algo == "gail":
@@ -367,11 +494,21 @@ def test_bad_datasets_are_one_line_and_exit_2(demo, tmp_path):
     cases = {
         "missing": ([f"algo.dataset={tmp_path / 'nowhere'}"], "no such file or folder"),
         "truncated": ([f"algo.dataset={truncated}"], "truncated"),
-        "shapes": ([f"algo.dataset={demo.dataset}", "env.frame_stack=2"], "observations are float32[4], this env's are float32[8]"),
+        "shapes": (
+            [f"algo.dataset={demo.dataset}", "env.frame_stack=2"],
+            "observations are float32[4], this env's are float32[8]",
+        ),
     }
-    procs = {name: subprocess.Popen([UNIFIED_RUN, "env=cartpole", "algo=bc", *args, "train.frames=64", "progress=none"],
-                                    cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for name, (args, _) in cases.items()}  # in parallel: each pays the interpreter's start-up
+    procs = {
+        name: subprocess.Popen(
+            [UNIFIED_RUN, "env=cartpole", "algo=bc", *args, "train.frames=64", "progress=none"],
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for name, (args, _) in cases.items()
+    }  # in parallel: each pays the interpreter's start-up
     for name, proc in procs.items():
         out, err = proc.communicate(timeout=240)
         lines = err.strip().splitlines()
@@ -398,7 +535,10 @@ def test_a_gymnasium_dataset_exports_to_minari_and_reads_back(tmp_path, monkeypa
 
     gym = ["env=gym", "env.id=CartPole-v1", "env.num_envs=4", "algo=ppo"]
     run_config([*gym, *TINY], tmp_path / "expert")
-    run_config([*gym, "mode=record", f"checkpoint.load={tmp_path / 'expert'}", "record.frames=400", "progress=none"], tmp_path / "record")
+    run_config(
+        [*gym, "mode=record", f"checkpoint.load={tmp_path / 'expert'}", "record.frames=400", "progress=none"],
+        tmp_path / "record",
+    )
     export_minari(tmp_path / "record", "cartpole/unified-test-v0", out_dir=tmp_path / "minari")
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
     episodes = list(minari.load_dataset("cartpole/unified-test-v0", download=False).iterate_episodes())
@@ -416,11 +556,25 @@ def test_a_gymnasium_dataset_exports_to_minari_and_reads_back(tmp_path, monkeypa
 def _cartpole_dataset(tmp_path: Path) -> Path:
     """A tiny dataset of the native (non-gymnasium) cartpole env, written by hand."""
     n, t = 1, 4
-    td = TensorDict({"observation": torch.zeros(n, t, 4), "action": torch.zeros(n, t, dtype=torch.int64),
-                     "next": {"observation": torch.zeros(n, t, 4), "reward": torch.ones(n, t, 1),
-                              "done": torch.zeros(n, t, 1, dtype=torch.bool)}}, [n, t])
-    info = {"env": "cartpole", "demonstrator": "hand", "env_config": {"adapter": "cartpole"},
-            "observation": describe_observation((4,), torch.float32), "action": describe_action_spec(Categorical(2))}
+    td = TensorDict(
+        {
+            "observation": torch.zeros(n, t, 4),
+            "action": torch.zeros(n, t, dtype=torch.int64),
+            "next": {
+                "observation": torch.zeros(n, t, 4),
+                "reward": torch.ones(n, t, 1),
+                "done": torch.zeros(n, t, 1, dtype=torch.bool),
+            },
+        },
+        [n, t],
+    )
+    info = {
+        "env": "cartpole",
+        "demonstrator": "hand",
+        "env_config": {"adapter": "cartpole"},
+        "observation": describe_observation((4,), torch.float32),
+        "action": describe_action_spec(Categorical(2)),
+    }
     writer = DatasetWriter(tmp_path / "native", n, t, td, info)
     writer.write(td)
     return writer.finish(window=2)[0]
@@ -433,17 +587,47 @@ def test_every_il_algorithm_runs_on_continuous_actions(tmp_path):
     g = torch.Generator().manual_seed(0)
     done = torch.zeros(n, t, 1, dtype=torch.bool)
     done[:, -1] = True
-    td = TensorDict({"observation": torch.randn(n, t, 3, generator=g), "action": torch.rand(n, t, 1, generator=g) * 4 - 2,
-                     "next": {"observation": torch.randn(n, t, 3, generator=g), "reward": -torch.rand(n, t, 1, generator=g), "done": done}},
-                    [n, t])
+    td = TensorDict(
+        {
+            "observation": torch.randn(n, t, 3, generator=g),
+            "action": torch.rand(n, t, 1, generator=g) * 4 - 2,
+            "next": {
+                "observation": torch.randn(n, t, 3, generator=g),
+                "reward": -torch.rand(n, t, 1, generator=g),
+                "done": done,
+            },
+        },
+        [n, t],
+    )
     spec = Bounded(-2 * torch.ones(1), 2 * torch.ones(1), (1,))
-    info = {"env": "gym", "demonstrator": "hand", "observation": describe_observation((3,), torch.float32), "action": describe_action_spec(spec)}
+    info = {
+        "env": "gym",
+        "demonstrator": "hand",
+        "observation": describe_observation((3,), torch.float32),
+        "action": describe_action_spec(spec),
+    }
     writer = DatasetWriter(tmp_path / "pendulum", n, t, td, info)
     writer.write(td)
     dataset, _ = writer.finish(window=16)
-    pendulum = ["env=gym", "env.id=Pendulum-v1", "env.num_envs=2", "algo.steps_per_batch=16", "train.frames=64", "metrics.window=16",
-                "eval.every=0", "checkpoint.every=64", "progress=none", f"algo.dataset={dataset}"]
-    for i, algo in enumerate(["algo=bc", "algo=bc algo.loss=mse", "algo=dagger algo.aggregate_every=32 algo.expert_epochs=1 algo.epochs=1",
-                              "algo=gail algo.bc_epochs=1"]):
+    pendulum = [
+        "env=gym",
+        "env.id=Pendulum-v1",
+        "env.num_envs=2",
+        "algo.steps_per_batch=16",
+        "train.frames=64",
+        "metrics.window=16",
+        "eval.every=0",
+        "checkpoint.every=64",
+        "progress=none",
+        f"algo.dataset={dataset}",
+    ]
+    for i, algo in enumerate(
+        [
+            "algo=bc",
+            "algo=bc algo.loss=mse",
+            "algo=dagger algo.aggregate_every=32 algo.expert_epochs=1 algo.epochs=1",
+            "algo=gail algo.bc_epochs=1",
+        ]
+    ):
         summary = run_config([*algo.split(), *pendulum], tmp_path / f"run{i}")
         assert summary["frames"] == 64 and summary["demonstrations"]["average_episode_reward"] < 0, algo

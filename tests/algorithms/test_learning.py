@@ -10,15 +10,30 @@ which made twice the policy calls).
 from __future__ import annotations
 
 import pytest
+
 from conftest import run_config
 
 pytestmark = pytest.mark.learning
 
-STOP_AT_475 = ["eval.steps=500", "env.eval_num_envs=2", "train.stop_at_target=eval", "checkpoint.every=1000000", "progress=none", "seed=0"]
+STOP_AT_475 = [
+    "eval.steps=500",
+    "env.eval_num_envs=2",
+    "train.stop_at_target=eval",
+    "checkpoint.every=1000000",
+    "progress=none",
+    "seed=0",
+]
 
 
-@pytest.mark.parametrize("experiment, frames, eval_every", [("cartpole_ppo", 30_000, 1024), ("cartpole_dqn", 50_000, 2000)])
+@pytest.mark.parametrize(
+    "experiment, frames, eval_every", [("cartpole_ppo", 30_000, 1024), ("cartpole_dqn", 50_000, 2000)]
+)
 def test_reaches_475_on_cartpole_v1(tmp_path, experiment, frames, eval_every):
-    summary = run_config([f"experiment={experiment}", f"train.frames={frames}", f"eval.every={eval_every}", *STOP_AT_475], tmp_path / "run")
+    summary = run_config(
+        [f"experiment={experiment}", f"train.frames={frames}", f"eval.every={eval_every}", *STOP_AT_475],
+        tmp_path / "run",
+    )
     assert summary["eval"]["max_episode_return"] >= 475, summary["eval"]
-    assert summary["target_return"]["eval"] is not None and summary["frames"] < frames  # stopped by the target, not the budget
+    assert (
+        summary["target_return"]["eval"] is not None and summary["frames"] < frames
+    )  # stopped by the target, not the budget

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import compose_config
 from tensordict import TensorDict
 from torch import nn
 from torchrl.modules import LSTMModule
@@ -13,6 +12,8 @@ from torchrl.modules import LSTMModule
 from unified.fast import accelerate_modules
 from unified.fast.acting import FramePool, StepLSTMModule
 from unified.networks import NETWORKS, build_network
+
+from conftest import compose_config
 
 
 def lstm_modules(net) -> list:
@@ -25,14 +26,25 @@ def test_step_lstm_module_steps_as_torchrl_lstm_module(layers, shape):
     """network=lstm, one step (collection) with fast=true (StepLSTMModule) and fast=false (LSTMModule),
     the same weights: the same outputs and next states, episode starts (is_init) zeroing the stored
     states, and zero states when the tensordict has none yet."""
-    cfg = compose_config(["network=lstm", "network.hidden_size=7", f"network.num_layers={layers}", "network.hidden=[6]"])
+    cfg = compose_config(
+        ["network=lstm", "network.hidden_size=7", f"network.num_layers={layers}", "network.hidden=[6]"]
+    )
     torch.manual_seed(0)
     fast, stock = (build_network(cfg.network, (5,), 4, "y") for _ in range(2))
     accelerate_modules(fast)
-    assert [type(m) for m in lstm_modules(fast)] == [StepLSTMModule] and [type(m) for m in lstm_modules(stock)] == [LSTMModule]
+    assert [type(m) for m in lstm_modules(fast)] == [StepLSTMModule] and [type(m) for m in lstm_modules(stock)] == [
+        LSTMModule
+    ]
     stock.load_state_dict(fast.state_dict())
-    td = TensorDict({"observation": torch.randn(*shape, 5), "y_h": torch.randn(*shape, layers, 7), "y_c": torch.randn(*shape, layers, 7),
-                     "is_init": torch.rand(*shape, 1) < 0.5}, batch_size=shape)
+    td = TensorDict(
+        {
+            "observation": torch.randn(*shape, 5),
+            "y_h": torch.randn(*shape, layers, 7),
+            "y_c": torch.randn(*shape, layers, 7),
+            "is_init": torch.rand(*shape, 1) < 0.5,
+        },
+        batch_size=shape,
+    )
     out_keys = ["y", ("next", "y_h"), ("next", "y_c")]
     for inputs in (td, td.exclude("y_h", "y_c")):
         ours, theirs = fast(inputs.clone()), stock(inputs.clone())
@@ -52,7 +64,9 @@ def test_step_lstm_module_steps_as_torchrl_lstm_module(layers, shape):
 def test_frame_pool_encoders_match_avg_pool_encoders(network, k, frame):
     """network.downsample=k with fast=true (FramePool) and fast=false (nn.AvgPool2d on the frames scaled
     to [0, 1]), the same weights: the same outputs for uint8 and float frames."""
-    cfg = compose_config([f"network={network}", "network.encoder=nips", f"network.downsample={k}", "network.hidden=[8]"])
+    cfg = compose_config(
+        [f"network={network}", "network.encoder=nips", f"network.downsample={k}", "network.hidden=[8]"]
+    )
     torch.manual_seed(0)
     fast, stock = (build_network(cfg.network, frame, 3, "y") for _ in range(2))
     accelerate_modules(fast)
@@ -77,10 +91,21 @@ def test_every_network_declares_its_capabilities():
     assert {"base", "heads", "critics"} < modules
     assert all(f"unified.networks.{name}" in sys.modules for name in modules)
     assert set(NETWORKS) == {"auto", "mlp", "cnn", "lstm"}
-    capabilities = {name: (NETWORKS[name].target.recurrent, NETWORKS[name].target.image_input, NETWORKS[name].target.takes_images,
-                           NETWORKS[name].target.chooses) for name in NETWORKS}
-    assert capabilities == {"mlp": (False, False, False, False), "cnn": (False, True, False, False), "lstm": (True, False, True, False),
-                            "auto": (False, False, False, True)}
+    capabilities = {
+        name: (
+            NETWORKS[name].target.recurrent,
+            NETWORKS[name].target.image_input,
+            NETWORKS[name].target.takes_images,
+            NETWORKS[name].target.chooses,
+        )
+        for name in NETWORKS
+    }
+    assert capabilities == {
+        "mlp": (False, False, False, False),
+        "cnn": (False, True, False, False),
+        "lstm": (True, False, True, False),
+        "auto": (False, False, False, True),
+    }
     takes = {name: (NETWORKS[name].target.takes((3, 36, 36)), NETWORKS[name].target.takes((4,))) for name in NETWORKS}
     assert takes == {"mlp": (False, True), "cnn": (True, False), "lstm": (True, True), "auto": (True, True)}
 
@@ -97,16 +122,25 @@ def test_auto_schema_holds_every_field_of_the_networks_it_picks():
         assert {f.name for f in dataclasses.fields(chosen.config)} <= fields
 
 
-@pytest.mark.parametrize("overrides, shape, expected", [
-    ([], (3, 36, 36), {"name": "cnn", "hidden": [512], "activation": "relu", "encoder": "nature", "downsample": 1}),
-    ([], (4,), {"name": "mlp", "hidden": [64, 64], "activation": "tanh"}),
-    (["network.hidden=[32]", "network.encoder=nips"], (3, 36, 36),
-     {"name": "cnn", "hidden": [32], "activation": "relu", "encoder": "nips", "downsample": 1}),
-    (["network.hidden=[32]", "network.encoder=nips"], (4,), {"name": "mlp", "hidden": [32], "activation": "tanh"}),
-    # a value equal to the other candidate's default is still the user's
-    (["network.hidden=[64,64]", "network.activation=tanh"], (3, 36, 36),
-     {"name": "cnn", "hidden": [64, 64], "activation": "tanh", "encoder": "nature", "downsample": 1}),
-])
+@pytest.mark.parametrize(
+    "overrides, shape, expected",
+    [
+        ([], (3, 36, 36), {"name": "cnn", "hidden": [512], "activation": "relu", "encoder": "nature", "downsample": 1}),
+        ([], (4,), {"name": "mlp", "hidden": [64, 64], "activation": "tanh"}),
+        (
+            ["network.hidden=[32]", "network.encoder=nips"],
+            (3, 36, 36),
+            {"name": "cnn", "hidden": [32], "activation": "relu", "encoder": "nips", "downsample": 1},
+        ),
+        (["network.hidden=[32]", "network.encoder=nips"], (4,), {"name": "mlp", "hidden": [32], "activation": "tanh"}),
+        # a value equal to the other candidate's default is still the user's
+        (
+            ["network.hidden=[64,64]", "network.activation=tanh"],
+            (3, 36, 36),
+            {"name": "cnn", "hidden": [64, 64], "activation": "tanh", "encoder": "nature", "downsample": 1},
+        ),
+    ],
+)
 def test_auto_resolves_to_the_concrete_network_with_its_own_defaults(overrides, shape, expected):
     from omegaconf import OmegaConf
 
@@ -121,19 +155,38 @@ def test_auto_resolves_to_the_concrete_network_with_its_own_defaults(overrides, 
     assert resolve_network(explicit, shape) is explicit  # a concrete choice is left as it is
     # building from the auto config builds the chosen network
     net = build_network(cfg.network, shape, 3, "y")
-    td = TensorDict({"observation": torch.zeros(2, *shape, dtype=torch.uint8 if len(shape) == 3 else torch.float32)}, [2])
+    td = TensorDict(
+        {"observation": torch.zeros(2, *shape, dtype=torch.uint8 if len(shape) == 3 else torch.float32)}, [2]
+    )
     assert net(td)["y"].shape == (2, 3)
 
 
-@pytest.mark.parametrize("network, env, message", [
-    ("mlp", ["env=catch", "env.size=36"],
-     "network=mlp cannot take env=catch's image observations [3, 36, 36]; use network=cnn|lstm or network=auto"),
-    ("cnn", ["env=cartpole"], "network=cnn cannot take env=cartpole's vector observations [4]; use network=mlp|lstm or network=auto"),
-])
+@pytest.mark.parametrize(
+    "network, env, message",
+    [
+        (
+            "mlp",
+            ["env=catch", "env.size=36"],
+            "network=mlp cannot take env=catch's image observations [3, 36, 36]; use network=cnn|lstm or network=auto",
+        ),
+        (
+            "cnn",
+            ["env=cartpole"],
+            "network=cnn cannot take env=cartpole's vector observations [4]; use network=mlp|lstm or network=auto",
+        ),
+    ],
+)
 def test_a_network_that_cannot_take_the_observations_is_one_line_exit_2(tmp_path, network, env, message):
     from conftest import run_main
 
-    result = run_main(f"network={network}", *env, "train.frames=64", "progress=none", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    result = run_main(
+        f"network={network}",
+        *env,
+        "train.frames=64",
+        "progress=none",
+        f"hydra.run.dir={tmp_path / 'run'}",
+        cwd=tmp_path,
+    )
     assert result.returncode == 2
     assert result.stderr.strip() == f"unified-run: error: {message}"
     assert not (tmp_path / "run").exists()

@@ -9,8 +9,12 @@ from conftest import ROOT
 
 
 def test_bench_cli_prints_every_row_with_its_ratio():
-    result = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench_cli.py"), "--repeats", "1", "--markdown"],
-                            capture_output=True, text=True, timeout=600)
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "bench_cli.py"), "--repeats", "1", "--markdown"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert result.returncode == 0, result.stderr
     rows = [line for line in result.stdout.splitlines() if line.startswith("| `")]
     assert len(rows) == 9 and sum("baseline" in r for r in rows) == 2

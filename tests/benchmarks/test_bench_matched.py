@@ -9,8 +9,24 @@ from conftest import load_script
 
 def test_quick_run_prints_every_phase_with_a_ratio(capsys):
     bench = load_script("bench_matched")
-    bench.main(["--quick", "--markdown", "--pairs", "1", "--sides", "unified", "CleanRL", "--cases", "ppo_cartpole", "dqn_cartpole"])
-    rows = {tuple(cell.strip() for cell in line.strip("|").split("|")[:2]): line for line in capsys.readouterr().out.splitlines()}
+    bench.main(
+        [
+            "--quick",
+            "--markdown",
+            "--pairs",
+            "1",
+            "--sides",
+            "unified",
+            "CleanRL",
+            "--cases",
+            "ppo_cartpole",
+            "dqn_cartpole",
+        ]
+    )
+    rows = {
+        tuple(cell.strip() for cell in line.strip("|").split("|")[:2]): line
+        for line in capsys.readouterr().out.splitlines()
+    }
     expected = [("ppo_cartpole", phase) for phase in ("collection", "updates", "whole loop")]
     expected += [("dqn_cartpole", phase) for phase in ("random phase", "collection", "updates", "whole loop")]
     for key in expected:
@@ -24,10 +40,25 @@ def test_the_sides_take_the_same_settings():
     from matched_cases import CASES
 
     ppo = " ".join(bench.ours_overrides(CASES["ppo_cartpole"], 0))
-    for needle in ("env.id=CartPole-v1", "env.num_envs=8", "network.hidden=[64,64]", "network.activation=tanh", "algo.lr=0.0003",
-                   "algo.steps_per_batch=32", "algo.epochs=10", "algo.minibatches=4", "algo.lmbda=0.95", "threads=1"):
+    for needle in (
+        "env.id=CartPole-v1",
+        "env.num_envs=8",
+        "network.hidden=[64,64]",
+        "network.activation=tanh",
+        "algo.lr=0.0003",
+        "algo.steps_per_batch=32",
+        "algo.epochs=10",
+        "algo.minibatches=4",
+        "algo.lmbda=0.95",
+        "threads=1",
+    ):
         assert needle in ppo, needle
     dqn = " ".join(bench.ours_overrides(CASES["dqn_cartpole"], 0))
     # SB3 copies the target every 10 env steps during its 256-step collection: 25.6 copies per 128 gradient steps
-    for needle in ("algo.updates_per_batch=128", "algo.steps_per_batch=256", "algo.target_update_interval=5", "algo.batch_size=64"):
+    for needle in (
+        "algo.updates_per_batch=128",
+        "algo.steps_per_batch=256",
+        "algo.target_update_interval=5",
+        "algo.batch_size=64",
+    ):
         assert needle in dqn, needle

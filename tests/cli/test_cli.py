@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import signal
@@ -12,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
+
 from conftest import ROOT, TINY, UNIFIED_RUN, run_cli, run_main
 
 
@@ -32,7 +32,9 @@ def test_defaults_train_and_print_the_thesis_table(tmp_path):
 
 
 def test_overrides_reach_the_run(tmp_path):
-    result = run_cli("algo=dqn", "env=cartpole", "seed=7", "algo.lr=0.01", "algo.learning_starts=64", *TINY, cwd=tmp_path)
+    result = run_cli(
+        "algo=dqn", "env=cartpole", "seed=7", "algo.lr=0.01", "algo.learning_starts=64", *TINY, cwd=tmp_path
+    )
     assert result.returncode == 0, result.stderr
     (run,) = run_dirs(tmp_path / "outputs")
     config = (run / "config.yaml").read_text()
@@ -50,7 +52,9 @@ def test_multirun_over_two_seeds_gives_one_folder_per_run(tmp_path):
 
 
 def test_joblib_launcher_runs_a_sweep_in_parallel_processes(tmp_path):
-    result = run_cli("-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "algo=ppo,dqn", "env=cartpole", *TINY, cwd=tmp_path)
+    result = run_cli(
+        "-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "algo=ppo,dqn", "env=cartpole", *TINY, cwd=tmp_path
+    )
     assert result.returncode == 0, result.stderr
     runs = run_dirs(tmp_path / "multirun")
     assert sorted(json.loads((p / "summary.json").read_text())["algo"] for p in runs) == ["dqn", "ppo"]
@@ -86,7 +90,11 @@ BAD_INPUTS = [
 
 @pytest.mark.parametrize("args,expected", BAD_INPUTS, ids=[" ".join(a) for a, _ in BAD_INPUTS])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, expected):
-    result = run_main(*args, "train.frames=256" if not any(a.startswith("train.frames") for a in args) else "progress=none", cwd=tmp_path)
+    result = run_main(
+        *args,
+        "train.frames=256" if not any(a.startswith("train.frames") for a in args) else "progress=none",
+        cwd=tmp_path,
+    )
     assert result.returncode == 2, (result.stdout, result.stderr)
     lines = [line for line in result.stderr.splitlines() if line.strip()]
     assert len(lines) == 1, result.stderr
@@ -98,7 +106,13 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, expected):
 CONF = ROOT / "conf"
 
 # an unknown option of each group the user picks from: the one line keeps Hydra's list of the options
-UNKNOWN_OPTIONS = [("algo", "ppoo"), ("env", "cartpol"), ("network", "transformer"), ("experiment", "cartpole"), ("logger", "visdom")]
+UNKNOWN_OPTIONS = [
+    ("algo", "ppoo"),
+    ("env", "cartpol"),
+    ("network", "transformer"),
+    ("experiment", "cartpole"),
+    ("logger", "visdom"),
+]
 
 
 @pytest.mark.parametrize("group,name", UNKNOWN_OPTIONS, ids=[g for g, _ in UNKNOWN_OPTIONS])
@@ -115,8 +129,9 @@ def test_an_unknown_option_lists_the_groups_options(tmp_path, group, name):
 def test_an_unknown_algo_names_the_options_in_the_issues_words(tmp_path):
     result = run_main("algo=ppoo", cwd=tmp_path)
     assert result.returncode == 2
-    assert result.stderr.strip() == ("unified-run: error: unknown algo=ppoo; "
-                                     "options: a2c, bc, dagger, ddpg, dqn, gail, ppo, reinforce, sac, td3")
+    assert result.stderr.strip() == (
+        "unified-run: error: unknown algo=ppoo; options: a2c, bc, dagger, ddpg, dqn, gail, ppo, reinforce, sac, td3"
+    )
 
 
 def test_an_unknown_option_in_a_sweep_is_one_line(tmp_path):
@@ -156,13 +171,31 @@ def test_sigkilled_run_resumes_exactly(tmp_path):
     from test_resume import outputs
 
     budget = 20_480  # whole batches of 8 envs x 32 steps
-    args = ["env=cartpole", "algo=dqn", f"train.frames={budget}", "checkpoint.every=2048", "eval.every=4096", "eval.steps=100",
-            "metrics.window=100", "progress=none"]
-    proc = subprocess.Popen([UNIFIED_RUN, *args, "hydra.run.dir=run"], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, env={**os.environ, "PYTHONHASHSEED": "0"})
+    args = [
+        "env=cartpole",
+        "algo=dqn",
+        f"train.frames={budget}",
+        "checkpoint.every=2048",
+        "eval.every=4096",
+        "eval.steps=100",
+        "metrics.window=100",
+        "progress=none",
+    ]
+    proc = subprocess.Popen(
+        [UNIFIED_RUN, *args, "hydra.run.dir=run"],
+        cwd=tmp_path,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONHASHSEED": "0"},
+    )
     latest = tmp_path / "run" / "checkpoints" / "latest"
     deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None and not (latest.exists() and latest.read_text().strip() >= "ckpt_000000004096"):
+    while (
+        time.time() < deadline
+        and proc.poll() is None
+        and not (latest.exists() and latest.read_text().strip() >= "ckpt_000000004096")
+    ):
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     proc.wait()

@@ -13,10 +13,11 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
 
 import unified
 from unified.config.settings import CONF_DIR
+
+from conftest import ROOT
 
 DOC = ROOT / "docs" / "extending.md"
 BLOCK = re.compile(r"^`([\w/.]+\.(?:py|yaml))`:\n\n```(?:python|yaml)\n(.*?)^```", re.MULTILINE | re.DOTALL)
@@ -71,14 +72,26 @@ def copy(tmp_path_factory) -> Path:
 
 def run_in(copy: Path, *args: str, code: str = SCRIPT) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    return subprocess.run([sys.executable, "-c", code, *args], cwd=copy, capture_output=True, text=True, timeout=600, env=env)
+    return subprocess.run(
+        [sys.executable, "-c", code, *args], cwd=copy, capture_output=True, text=True, timeout=600, env=env
+    )
 
 
 def test_the_recipes_train_evaluate_and_replay(copy):
     run = copy / "runs" / "corridor"
-    args = ["env=corridor", "network=linear", "algo=pg", "train.frames=1024", "algo.steps_per_batch=16",
-            "metrics.window=16", "eval.every=512", "eval.steps=32", "checkpoint.every=512", "progress=none",
-            f"hydra.run.dir={run}"]
+    args = [
+        "env=corridor",
+        "network=linear",
+        "algo=pg",
+        "train.frames=1024",
+        "algo.steps_per_batch=16",
+        "metrics.window=16",
+        "eval.every=512",
+        "eval.steps=32",
+        "checkpoint.every=512",
+        "progress=none",
+        f"hydra.run.dir={run}",
+    ]
     trained = run_in(copy, *args)
     assert trained.returncode == 0, trained.stderr[-3000:]
     summary = json.loads((run / "summary.json").read_text())
@@ -92,7 +105,12 @@ def test_the_recipes_train_evaluate_and_replay(copy):
     refused = run_in(copy, "env=corridor", "network=lstm", "algo=pg", f"hydra.run.dir={copy / 'runs' / 'refused'}")
     assert refused.returncode == 2 and "network=" in refused.stderr and "linear" in refused.stderr.splitlines()[-1]
 
-    replay = run_in(copy, str(run), f"out={copy / 'replay.rrd'}", "max_steps=40",
-                    code="import sys; from unified.replay.cli import main; main(sys.argv[1:])")
+    replay = run_in(
+        copy,
+        str(run),
+        f"out={copy / 'replay.rrd'}",
+        "max_steps=40",
+        code="import sys; from unified.replay.cli import main; main(sys.argv[1:])",
+    )
     assert replay.returncode == 0, replay.stderr[-3000:]
     assert (copy / "replay.rrd").stat().st_size > 0

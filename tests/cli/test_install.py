@@ -16,6 +16,7 @@ import pytest
 from unified.config.settings import CONF_DIR
 
 from conftest import ROOT  # noqa: E402
+
 BUILD_INPUTS = ["pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "conf", "unified"]  # what a build reads
 
 
@@ -35,8 +36,23 @@ def wheel(tmp_path_factory) -> Path:
         else:
             src.mkdir(exist_ok=True)
             shutil.copy2(path, src / name)
-    built = subprocess.run([sys.executable, "-m", "pip", "wheel", str(src), "--no-deps", "--no-build-isolation",
-                            "-q", "-w", str(tmp / "dist")], capture_output=True, text=True, timeout=300)
+    built = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            str(src),
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            "-w",
+            str(tmp / "dist"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert built.returncode == 0, built.stderr[-3000:]
     (found,) = (tmp / "dist").glob("unified-*.whl")
     return found
@@ -45,7 +61,10 @@ def wheel(tmp_path_factory) -> Path:
 def test_conf_dir_holds_config_yaml():
     conf = Path(CONF_DIR)
     assert (conf / "config.yaml").is_file(), CONF_DIR
-    assert conf in (ROOT / "unified" / "conf", ROOT / "conf")  # the package's own conf/ (a wheel) or the repo's (editable)
+    assert conf in (
+        ROOT / "unified" / "conf",
+        ROOT / "conf",
+    )  # the package's own conf/ (a wheel) or the repo's (editable)
 
 
 def test_the_wheel_ships_every_yaml_of_conf_and_nothing_stray(wheel):
@@ -62,7 +81,9 @@ def test_an_unpacked_wheel_reads_its_own_conf(wheel, tmp_path):
     zipfile.ZipFile(wheel).extractall(tmp_path)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     code = "import unified, unified.config.settings as c; print(unified.__file__); print(c.CONF_DIR)"
-    shown = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env)
+    shown = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300, env=env
+    )
     assert shown.returncode == 0, shown.stderr[-3000:]
     module, conf = shown.stdout.strip().splitlines()[-2:]
     assert Path(module).resolve() == (tmp_path / "unified" / "__init__.py").resolve()

@@ -5,13 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import CONF, compose_config
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ValidationError
 
 from unified.algorithms import ALGORITHMS
 from unified.envs import ENVS
 from unified.networks import NETWORKS
+
+from conftest import CONF, compose_config
 
 GROUPS = ["env", "algo", "network", "metrics", "logger"]
 
@@ -26,7 +27,9 @@ def test_every_option_composes(group, option):
     assert cfg[group].name, f"{group}={option} has no name"
 
 
-@pytest.mark.parametrize("preset", [o for o in options("experiment") if not o.startswith("thesis_")])  # thesis_*: test_thesis_configs.py
+@pytest.mark.parametrize(
+    "preset", [o for o in options("experiment") if not o.startswith("thesis_")]
+)  # thesis_*: test_thesis_configs.py
 def test_every_experiment_preset_composes_and_sets_its_groups(preset):
     cfg = compose_config([f"experiment={preset}"])
     env, algo = preset.rsplit("_", 1)

@@ -32,13 +32,14 @@ from types import SimpleNamespace
 import pytest
 import torch
 import yaml
-from conftest import ROOT, TINY, UNIFIED_RUN, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
 from unified.common.errors import UserError
 from unified.common.safe_io import read_run_config
 from unified.loop import checkpoint as ckpt
+
+from conftest import ROOT, TINY, UNIFIED_RUN, compose_config, run_config
 
 BIN = Path(sys.executable).parent
 UNIFIED_REPLAY, UNIFIED_REPORT = str(BIN / "unified-replay"), str(BIN / "unified-report")
@@ -92,9 +93,11 @@ def payload_for(path: Path, marker: Path) -> bytes:
 def test_the_payloads_are_live(tmp_path):
     """Each payload does create the marker when loaded the unsafe way: the planting below means something."""
     marker = tmp_path / "marker"
-    unsafe = [lambda: pickle.loads(pickle.dumps(_System(marker))),
-              lambda: torch.load(io.BytesIO(torch_payload(marker)), weights_only=False),
-              lambda: yaml.unsafe_load(yaml_payload(marker).decode())]
+    unsafe = [
+        lambda: pickle.loads(pickle.dumps(_System(marker))),
+        lambda: torch.load(io.BytesIO(torch_payload(marker)), weights_only=False),
+        lambda: yaml.unsafe_load(yaml_payload(marker).decode()),
+    ]
     for load in unsafe:
         load()
         assert marker.exists()
@@ -107,7 +110,14 @@ def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("safe_loading")
     run_config(DQN, root / "dqn")
     run_config(SAC, root / "sac")
-    record = ["env=cartpole", "algo=dqn", "mode=record", f"checkpoint.load={root / 'dqn'}", "record.frames=64", "progress=none"]
+    record = [
+        "env=cartpole",
+        "algo=dqn",
+        "mode=record",
+        f"checkpoint.load={root / 'dqn'}",
+        "record.frames=64",
+        "progress=none",
+    ]
     run_config(record, root / "record")
     specs = {}
     for name, overrides in (("dqn", DQN), ("sac", SAC)):
@@ -154,9 +164,15 @@ def op_expert(run, overrides, scratch, spec):  # DAgger's algo.expert=RUN
 
 
 CHECKPOINT_READERS = (op_eval, op_record, op_replay, op_expert, op_resume)  # resume last: it rewrites the run folder
-READERS = {"latest": CHECKPOINT_READERS, "meta.json": CHECKPOINT_READERS, "state.pt": CHECKPOINT_READERS,
-           "buffer": (op_resume,), "config.yaml": (op_replay, op_report, op_expert, op_resume),
-           "summary.json": (op_report,), "metrics.csv": (op_report,)}
+READERS = {
+    "latest": CHECKPOINT_READERS,
+    "meta.json": CHECKPOINT_READERS,
+    "state.pt": CHECKPOINT_READERS,
+    "buffer": (op_resume,),
+    "config.yaml": (op_replay, op_report, op_expert, op_resume),
+    "summary.json": (op_report,),
+    "metrics.csv": (op_report,),
+}
 
 
 def run_files(run: Path) -> dict[str, tuple]:
@@ -232,11 +248,29 @@ def test_the_command_lines_answer_a_payload_in_one_line(runs, tmp_path):
     record run in-process above: the same code behind the same CLI)."""
     dqn_field = next(p for p in sorted((_newest(runs.dqn) / ckpt.BUFFERS).rglob("*.bin")))
     cases = {  # name: (source, file to plant, command)
-        "resume": (runs.dqn, dqn_field.relative_to(runs.dqn), lambda c: [UNIFIED_RUN, "resume=true", f"hydra.run.dir={c}"]),
+        "resume": (
+            runs.dqn,
+            dqn_field.relative_to(runs.dqn),
+            lambda c: [UNIFIED_RUN, "resume=true", f"hydra.run.dir={c}"],
+        ),
         "replay": (runs.sac, Path("config.yaml"), lambda c: [UNIFIED_REPLAY, str(c), "max_steps=5"]),
-        "report": (runs.dqn, Path("config.yaml"), lambda c: [UNIFIED_REPORT, str(c), "--out", str(c.parent / "report")]),
-        "bc": (runs.record, Path("dataset/data/observation.memmap"),
-               lambda c: [UNIFIED_RUN, "env=cartpole", "algo=bc", f"algo.dataset={c}", *TINY, f"hydra.run.dir={c.parent / 'bc'}"]),
+        "report": (
+            runs.dqn,
+            Path("config.yaml"),
+            lambda c: [UNIFIED_REPORT, str(c), "--out", str(c.parent / "report")],
+        ),
+        "bc": (
+            runs.record,
+            Path("dataset/data/observation.memmap"),
+            lambda c: [
+                UNIFIED_RUN,
+                "env=cartpole",
+                "algo=bc",
+                f"algo.dataset={c}",
+                *TINY,
+                f"hydra.run.dir={c.parent / 'bc'}",
+            ],
+        ),
     }
     started = {}
     for name, (source, relative, command) in cases.items():
@@ -246,8 +280,12 @@ def test_the_command_lines_answer_a_payload_in_one_line(runs, tmp_path):
         COUNTS["payloads"] += 1
         COUNTS["operations"] += 1
         env = {**os.environ, "PYTHONHASHSEED": "0", "OMP_NUM_THREADS": "1"}
-        started[name] = (subprocess.Popen(command(copy), cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                          text=True), marker)
+        started[name] = (
+            subprocess.Popen(
+                command(copy), cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+            ),
+            marker,
+        )
     for name, (proc, marker) in started.items():
         out, err = proc.communicate(timeout=240)
         lines = err.strip().splitlines()
@@ -267,10 +305,18 @@ def _buffer() -> TensorDictReplayBuffer:
 
 def _rows(start: int, n: int) -> TensorDict:
     g = torch.Generator().manual_seed(start)
-    return TensorDict({"observation": torch.randint(0, 256, (n, 3, 4, 4), dtype=torch.uint8, generator=g),
-                       "action": torch.arange(start, start + n),
-                       "next": {"observation": torch.randint(0, 256, (n, 3, 4, 4), dtype=torch.uint8, generator=g),
-                                "reward": torch.randn(n, 1, generator=g), "done": torch.rand(n, 1, generator=g) > 0.5}}, [n])
+    return TensorDict(
+        {
+            "observation": torch.randint(0, 256, (n, 3, 4, 4), dtype=torch.uint8, generator=g),
+            "action": torch.arange(start, start + n),
+            "next": {
+                "observation": torch.randint(0, 256, (n, 3, 4, 4), dtype=torch.uint8, generator=g),
+                "reward": torch.randn(n, 1, generator=g),
+                "done": torch.rand(n, 1, generator=g) > 0.5,
+            },
+        },
+        [n],
+    )
 
 
 def _filled(written: int) -> TensorDictReplayBuffer:
@@ -305,8 +351,14 @@ def test_a_buffer_restores_exactly(tmp_path, written):
     assert {tuple(f["key"]): f["dtype"] for f in info["fields"]}[("observation",)] == "uint8"
 
     fresh = _buffer()
-    assert ckpt.load_replay_buffer(path, {"replay": fresh}, expect={"observation": ((3, 4, 4), torch.uint8)}) == {"replay": length}
-    assert len(fresh) == len(rb) and fresh.writer._cursor == rb.writer._cursor and fresh.writer._write_count == rb.writer._write_count
+    assert ckpt.load_replay_buffer(path, {"replay": fresh}, expect={"observation": ((3, 4, 4), torch.uint8)}) == {
+        "replay": length
+    }
+    assert (
+        len(fresh) == len(rb)
+        and fresh.writer._cursor == rb.writer._cursor
+        and fresh.writer._write_count == rb.writer._write_count
+    )
     original, restored = _future(rb), _future(fresh)
     for a, b in zip(original, restored):
         if isinstance(a, torch.Tensor):
@@ -333,7 +385,14 @@ def test_a2c_replay_buffer_is_in_the_checkpoint(tmp_path):
     """algo.replay=true: the experiment keeps A2C's buffer (wrapped around: 512 frames into 300); it is saved and restored exactly."""
     from unified.loop.experiment import Experiment
 
-    overrides = ["env=cartpole", "algo=a2c", "algo.replay=true", "algo.buffer_size=300", "algo.learning_starts=64", *TINY]
+    overrides = [
+        "env=cartpole",
+        "algo=a2c",
+        "algo.replay=true",
+        "algo.buffer_size=300",
+        "algo.learning_starts=64",
+        *TINY,
+    ]
     run_config(overrides, tmp_path / "run")
     info = json.loads((_newest(tmp_path / "run") / ckpt.BUFFERS / "replay" / ckpt.BUFFER_INFO).read_text())
     assert (info["length"], info["cursor"], info["write_count"]) == (300, 512 % 300, 512)
@@ -384,8 +443,18 @@ def _damage(kind: str, folder: Path, ckpt_dir: Path, marker: Path) -> None:
     info_path.write_text(json.dumps(info))
 
 
-DAMAGE = ["truncated field", "wrong dtype", "wrong shape", "impossible cursor", "other capacity", "not booleans",
-          "planted sampler state", "missing buffer", "TorchRL's old dump", "tampered json"]
+DAMAGE = [
+    "truncated field",
+    "wrong dtype",
+    "wrong shape",
+    "impossible cursor",
+    "other capacity",
+    "not booleans",
+    "planted sampler state",
+    "missing buffer",
+    "TorchRL's old dump",
+    "tampered json",
+]
 
 
 @pytest.mark.parametrize("kind", DAMAGE)
@@ -401,8 +470,16 @@ def test_a_damaged_buffer_is_one_line(tmp_path, kind):
 
 
 # ---------------------------------------------------------------------------- config.yaml and the code itself
-@pytest.mark.parametrize("text", ['env: !!python/object/apply:os.system ["touch MARKER"]\n', "env: [unclosed\n", "- a list\n",
-                                  "a: ${missing}\n", "a: 1\na: 2\n"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        'env: !!python/object/apply:os.system ["touch MARKER"]\n',
+        "env: [unclosed\n",
+        "- a list\n",
+        "a: ${missing}\n",
+        "a: 1\na: 2\n",
+    ],
+)
 def test_the_config_reader_refuses_anything_but_a_plain_mapping(tmp_path, text):
     path = tmp_path / "config.yaml"
     path.write_text(text.replace("MARKER", str(tmp_path / "MARKER")))
@@ -420,8 +497,12 @@ def _plain(tmp_path: Path) -> Path:
 
 def test_no_unsafe_loader_is_left_in_the_code():
     pattern = re.compile(r"pickle\.load|\.loads\(|allow_pickle=True|weights_only=False|yaml\.load\(|yaml\.unsafe_load")
-    hits = [f"{p.relative_to(ROOT)}:{n}" for p in sorted((ROOT / "unified").rglob("*.py"))
-            for n, line in enumerate(p.read_text().splitlines(), 1) if pattern.search(line) and "json.loads" not in line]
+    hits = [
+        f"{p.relative_to(ROOT)}:{n}"
+        for p in sorted((ROOT / "unified").rglob("*.py"))
+        for n, line in enumerate(p.read_text().splitlines(), 1)
+        if pattern.search(line) and "json.loads" not in line
+    ]
     assert not hits, hits
 
 
@@ -429,6 +510,8 @@ def test_counts(capsys):
     """Last in the file: what the planting tests did (docs/reliability.md quotes these numbers)."""
     if COUNTS["payloads"]:
         with capsys.disabled():
-            print(f"\nsafe loading: {COUNTS['payloads']} payloads planted, {COUNTS['operations']} operations run, "
-                  f"{COUNTS['refused']} refused with one line, marker never created")
+            print(
+                f"\nsafe loading: {COUNTS['payloads']} payloads planted, {COUNTS['operations']} operations run, "
+                f"{COUNTS['refused']} refused with one line, marker never created"
+            )
         assert COUNTS["operations"] >= COUNTS["payloads"] > 0

@@ -12,13 +12,14 @@ import typing
 from enum import Enum
 
 import pytest
-from conftest import run_cli_imports
 from omegaconf import OmegaConf
 
 from unified.common.errors import UserError
 from unified.config import schema_cache, schemas
 from unified.config.settings import RANGE
 from unified.config.validation import validate
+
+from conftest import run_cli_imports
 
 
 @pytest.fixture(scope="module")
@@ -70,8 +71,13 @@ def _compose(overrides, options):
         return compose("config", overrides=overrides)
 
 
-OVERRIDES = [[f"{group}={name}"] for group in ("env", "algo", "network") for name in sorted(schemas.registry_schemas()[group])] + [
-    ["experiment=thesis_catch_reinforce_lstm_tuned"], ["experiment=halfcheetah_sac"], ["env=gym", "env.id=Pendulum-v1", "algo=td3"]]
+OVERRIDES = [
+    [f"{group}={name}"] for group in ("env", "algo", "network") for name in sorted(schemas.registry_schemas()[group])
+] + [
+    ["experiment=thesis_catch_reinforce_lstm_tuned"],
+    ["experiment=halfcheetah_sac"],
+    ["env=gym", "env.id=Pendulum-v1", "algo=td3"],
+]
 
 
 @pytest.mark.parametrize("overrides", OVERRIDES, ids=" ".join)
@@ -82,7 +88,9 @@ def test_a_config_composes_the_same_from_the_description(overrides, registry, re
         schemas.store_schemas(registry)
 
 
-@pytest.mark.parametrize("bad", [["algo.lr=-1"], ["algo=dqn", "algo.eps_start=2"], ["env.num_envs=0"], ["network.hidden=[64,-1]"]])
+@pytest.mark.parametrize(
+    "bad", [["algo.lr=-1"], ["algo=dqn", "algo.eps_start=2"], ["env.num_envs=0"], ["network.hidden=[64,-1]"]]
+)
 def test_a_bad_value_gets_the_same_line_from_the_description(bad, registry, rebuilt, monkeypatch):
     lines = []
     for options in (registry, rebuilt):
@@ -114,8 +122,23 @@ def test_a_tampered_or_foreign_cache_file_is_never_used(tmp_path, monkeypatch, r
     path = schema_cache.cache_path(key)
     assert schema_cache.load(key) is not None
     data = json.loads(path.read_text())
-    for tampered in ({**data, "key": "another"}, {"key": key, "schemas": {"algo": {"ppo": {"class": "X", "fields": [
-            {"name": "lr", "type": {"callable": "os.system"}, "default": {"value": 1}, "range": None}]}}}}, "not json"):
+    for tampered in (
+        {**data, "key": "another"},
+        {
+            "key": key,
+            "schemas": {
+                "algo": {
+                    "ppo": {
+                        "class": "X",
+                        "fields": [
+                            {"name": "lr", "type": {"callable": "os.system"}, "default": {"value": 1}, "range": None}
+                        ],
+                    }
+                }
+            },
+        },
+        "not json",
+    ):
         path.write_text(tampered if isinstance(tampered, str) else json.dumps(tampered))
         assert schema_cache.load(key) is None
     path.write_bytes(b"\xff\xfe")
@@ -138,11 +161,20 @@ HEAVY = ("torch", "torchrl", "tensordict")
 
 def test_help_cfg_and_config_mistakes_answer_without_torch(tmp_path):
     env = {**os.environ, "UNIFIED_CACHE_DIR": str(tmp_path / "cache")}
-    first, heavy = run_cli_imports("--help", cwd=tmp_path, watched=HEAVY, env=env)  # the first call after an install or an edit writes the cache
+    first, heavy = run_cli_imports(
+        "--help", cwd=tmp_path, watched=HEAVY, env=env
+    )  # the first call after an install or an edit writes the cache
     assert "algo: a2c" in first.stdout and heavy and list((tmp_path / "cache").glob("schemas-*.json"))
-    cases = [(["--help"], "== Config =="), (["env=catch", "algo=dqn", "--help"], "name: catch"), (["algo=dqn", "--cfg", "job"], "target_network"),
-             (["algo=ppoo"], "unknown algo=ppoo; options: a2c"), (["train.frames=-1"], "train.frames=-1 must be positive"),
-             (["algo.lr=abc"], "algo.lr=abc"), (["algo=dqn", "algo.exploration=nope"], "exploration"), (["nokey=1"], "nokey")]
+    cases = [
+        (["--help"], "== Config =="),
+        (["env=catch", "algo=dqn", "--help"], "name: catch"),
+        (["algo=dqn", "--cfg", "job"], "target_network"),
+        (["algo=ppoo"], "unknown algo=ppoo; options: a2c"),
+        (["train.frames=-1"], "train.frames=-1 must be positive"),
+        (["algo.lr=abc"], "algo.lr=abc"),
+        (["algo=dqn", "algo.exploration=nope"], "exploration"),
+        (["nokey=1"], "nokey"),
+    ]
     for args, expected in cases:
         result, heavy = run_cli_imports(*args, cwd=tmp_path, watched=HEAVY, env=env)
         assert expected in result.stdout + result.stderr, (args, result.stderr)

@@ -11,14 +11,18 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from conftest import CONF, compose_config, load_script
 from omegaconf import OmegaConf
 
 from unified.metrics.thesis import result_rows
 
+from conftest import CONF, compose_config, load_script
+
 IMITATION = {"gail", "gail_without_bc", "dagger", "bc"}  # rows that learn from algo.dataset
 ENVS = ("cartpole_seed", "ballbalance", "halfcheetah", "catch", "driving")
-NETWORK_OF = {"reinforce_lstm": ("reinforce", "lstm"), "gail_without_bc": ("gail", None)}  # a table row that is an algo (+ network)
+NETWORK_OF = {
+    "reinforce_lstm": ("reinforce", "lstm"),
+    "gail_without_bc": ("gail", None),
+}  # a table row that is an algo (+ network)
 
 
 thesis_rows = result_rows  # the thesis's Tables 5-11, in its order
@@ -34,7 +38,7 @@ def parse(preset: str) -> tuple[str, str, bool]:
     tuned = rest.endswith("_tuned")
     rest = rest.removesuffix("_tuned")
     env = next(e for e in ENVS if rest.startswith(e + "_"))
-    return env, rest[len(env) + 1:], tuned
+    return env, rest[len(env) + 1 :], tuned
 
 
 def test_every_row_of_the_thesis_tables_has_both_presets():
@@ -71,12 +75,22 @@ def test_composed_thesis_preset_keeps_its_frame_budget():
 def test_thesis_presets_carry_the_thesis_values():
     """Spot checks against section 4's text."""
     cfg = compose_config(["experiment=thesis_cartpole_seed_dqn"])
-    assert (cfg.algo.lr, cfg.algo.batch_size, cfg.algo.learning_starts, cfg.algo.target_network) == (1e-4, 50, 500, False)
+    assert (cfg.algo.lr, cfg.algo.batch_size, cfg.algo.learning_starts, cfg.algo.target_network) == (
+        1e-4,
+        50,
+        500,
+        False,
+    )
     assert (list(cfg.network.hidden), cfg.network.activation, cfg.env.frame_stack) == ([512], "relu", 3)
     cfg = compose_config(["experiment=thesis_catch_ppo"])
     assert (cfg.algo.lr, cfg.algo.gamma, cfg.algo.clip_epsilon, cfg.algo.steps_per_batch) == (5e-5, 0.995, 0.10, 50)
     cfg = compose_config(["experiment=thesis_halfcheetah_ddpg"])
-    assert (cfg.algo.lr, cfg.algo.critic_lr, cfg.algo.batch_size, list(cfg.network.hidden)) == (1e-4, 1e-3, 128, [128, 200])
+    assert (cfg.algo.lr, cfg.algo.critic_lr, cfg.algo.batch_size, list(cfg.network.hidden)) == (
+        1e-4,
+        1e-3,
+        128,
+        [128, 200],
+    )
     cfg = compose_config(["experiment=thesis_catch_reinforce_lstm"])
     assert (cfg.network.num_layers, cfg.network.hidden_size, cfg.env.frame_stack) == (2, 128, 1)
 
@@ -103,6 +117,9 @@ def test_bench_thesis_budgets_by_the_wall_clock_unless_given_frames():
 
     bench = load_script("bench_thesis")
     # the wall clock binds, never the frames: --seconds, or the preset's thesis budget when neither is given
-    assert bench.budget_overrides(Namespace(frames=None, seconds=1.0)) == [f"train.frames={bench.FRAMES}", "train.seconds=1.0"]
+    assert bench.budget_overrides(Namespace(frames=None, seconds=1.0)) == [
+        f"train.frames={bench.FRAMES}",
+        "train.seconds=1.0",
+    ]
     assert bench.budget_overrides(Namespace(frames=None, seconds=None)) == [f"train.frames={bench.FRAMES}"]
     assert bench.budget_overrides(Namespace(frames=512, seconds=None)) == ["train.frames=512", "train.seconds=null"]

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import CONF, TINY, compose_config, run_cli, run_config, run_main
 
 from unified.common.errors import DiskFullError, NonFiniteError, UserError
 from unified.config.settings import MAX_SEED, RANGE, Config, Range
@@ -24,9 +23,19 @@ from unified.config.validation import _numeric, _type_hints, check_run_dir, nume
 from unified.loop import checkpoint as ckpt
 from unified.loop.nonfinite import check_finite
 
+from conftest import CONF, compose_config, run_cli, run_config, run_main
+
 # a run of a few 64-frame batches: 4 envs x 16 steps, a checkpoint after each
-SMALL = ["env=cartpole", "env.num_envs=4", "algo.steps_per_batch=16", "train.frames=256", "checkpoint.every=64",
-         "eval.every=0", "metrics.window=16", "progress=none"]
+SMALL = [
+    "env=cartpole",
+    "env.num_envs=4",
+    "algo.steps_per_batch=16",
+    "train.frames=256",
+    "checkpoint.every=64",
+    "eval.every=0",
+    "metrics.window=16",
+    "progress=none",
+]
 
 
 def one_line_error(call) -> str:
@@ -88,7 +97,10 @@ BAD_VALUES = [  # (overrides, start of the message); each is refused before any 
     (["algo=td3", "env=pendulum", "algo.noise_clip=-0.5"], "algo.noise_clip=-0.5 must be >= 0"),
     (["algo=ddpg", "env=pendulum", "algo.ou_dt=0"], "algo.ou_dt=0.0 must be positive"),
     (["algo=ddpg", "env=pendulum", "algo.critic_weight_decay=-1"], "algo.critic_weight_decay=-1.0 must be >= 0"),
-    (["network.hidden=[64,0]"], "network.hidden=[64,0]: each value must be in [1, 65536]; pass e.g. network.hidden=[64,64]"),
+    (
+        ["network.hidden=[64,0]"],
+        "network.hidden=[64,0]: each value must be in [1, 65536]; pass e.g. network.hidden=[64,64]",
+    ),
     (["network.hidden=[64,1000000]"], "network.hidden=[64,1000000]: each value must be in [1, 65536]"),
     (["network=cnn", "network.downsample=0"], "network.downsample=0 must be in [1, 1024]"),
     (["network=lstm", "network.hidden_size=0"], "network.hidden_size=0 must be in [1, 65536]"),
@@ -116,7 +128,10 @@ BAD_VALUES = [  # (overrides, start of the message); each is refused before any 
     (["checkpoint.every_seconds=-1"], "checkpoint.every_seconds=-1.0 must be positive"),
     (["record.frames=0"], "record.frames=0 must be positive"),
     (["metrics.window=0"], "metrics.window=0 must be positive"),
-    (["metrics.target_return=nan"], "metrics.target_return=nan must be a finite number; pass e.g. metrics.target_return=475"),
+    (
+        ["metrics.target_return=nan"],
+        "metrics.target_return=nan must be a finite number; pass e.g. metrics.target_return=475",
+    ),
     (["metrics.target_episodes=0"], "metrics.target_episodes=0 must be positive"),
     (["logger.replay_every=-1"], "logger.replay_every=-1 must be >= 0"),
     (["threads=0"], "threads=0 must be in [1, 1024]"),
@@ -132,15 +147,30 @@ CROSS_FIELD = [  # kept from experiment.validate: values that are fine alone, no
 ]
 
 
-@pytest.mark.parametrize("overrides,expected", BAD_VALUES + CROSS_FIELD, ids=[" ".join(o) for o, _ in BAD_VALUES + CROSS_FIELD])
+@pytest.mark.parametrize(
+    "overrides,expected", BAD_VALUES + CROSS_FIELD, ids=[" ".join(o) for o, _ in BAD_VALUES + CROSS_FIELD]
+)
 def test_a_bad_value_is_refused_in_one_line_naming_it_and_a_fix(overrides, expected):
     message = one_line_error(lambda: validate(compose_config(overrides)))
     assert message.startswith(expected) or expected in message, message
 
 
-GOOD_EDGES = [["algo.gamma=0"], ["algo.gamma=1"], ["algo=dqn", "algo.tau=0"], ["algo=dqn", "algo.tau=1"], ["seed=0"], [f"seed={MAX_SEED}"],
-              ["eval.every=0"], ["algo.max_grad_norm=0"], ["algo=sac", "env=pendulum", "algo.tau=1"], ["env.max_steps=null"],
-              ["algo.lr=1e30"], ["metrics.target_return=-1e9"], ["env.end_penalty=-50"], ["network.hidden=[]"]]
+GOOD_EDGES = [
+    ["algo.gamma=0"],
+    ["algo.gamma=1"],
+    ["algo=dqn", "algo.tau=0"],
+    ["algo=dqn", "algo.tau=1"],
+    ["seed=0"],
+    [f"seed={MAX_SEED}"],
+    ["eval.every=0"],
+    ["algo.max_grad_norm=0"],
+    ["algo=sac", "env=pendulum", "algo.tau=1"],
+    ["env.max_steps=null"],
+    ["algo.lr=1e30"],
+    ["metrics.target_return=-1e9"],
+    ["env.end_penalty=-50"],
+    ["network.hidden=[]"],
+]
 
 
 @pytest.mark.parametrize("overrides", GOOD_EDGES, ids=[" ".join(o) for o in GOOD_EDGES])
@@ -157,7 +187,11 @@ def _schema_classes() -> list[type]:
     while todo:
         cls = todo.pop()
         classes.append(cls)
-        todo += [h for h in _type_hints(cls).values() if isinstance(h, type) and dataclasses.is_dataclass(h) and h not in classes]
+        todo += [
+            h
+            for h in _type_hints(cls).values()
+            if isinstance(h, type) and dataclasses.is_dataclass(h) and h not in classes
+        ]
     return classes
 
 
@@ -169,16 +203,20 @@ def test_every_numeric_field_of_every_schema_declares_its_range_and_its_default_
             numeric = _numeric(hints[f.name])
             if numeric is None:
                 continue
-            assert RANGE in f.metadata, f"{cls.__name__}.{f.name}: declare its range (unified.config.settings positive / at_least / ...)"
+            assert RANGE in f.metadata, (
+                f"{cls.__name__}.{f.name}: declare its range (unified.config.settings positive / at_least / ...)"
+            )
             rng: Range = f.metadata[RANGE]
             default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-            for value in (default if isinstance(default, list) else [default]):
+            for value in default if isinstance(default, list) else [default]:
                 if value is not None:
                     assert value in rng, f"{cls.__name__}.{f.name}={value} is outside its own range {rng.describe()}"
             if default is None:
                 example = rng.example
                 assert example is not None, f"{cls.__name__}.{f.name}: an Optional field needs an example"
-                assert all(v in rng for v in (example if isinstance(example, list) else [example])), f"{cls.__name__}.{f.name}"
+                assert all(v in rng for v in (example if isinstance(example, list) else [example])), (
+                    f"{cls.__name__}.{f.name}"
+                )
             checked += 1
     assert checked > 150  # every algorithm, env and network field, and the top-level ones
 
@@ -193,8 +231,17 @@ def test_every_option_and_preset_is_within_its_ranges():
 
 def test_the_walk_reaches_the_chosen_options_fields():
     keys = {f.key for f in numeric_fields(compose_config(["algo=sac", "env=driving", "network=lstm"]))}
-    assert {"algo.alpha_lr", "algo.tau", "env.collision_weight", "env.num_envs", "network.hidden_size", "network.hidden",
-            "train.frames", "seed", "checkpoint.every_seconds"} <= keys
+    assert {
+        "algo.alpha_lr",
+        "algo.tau",
+        "env.collision_weight",
+        "env.num_envs",
+        "network.hidden_size",
+        "network.hidden",
+        "train.frames",
+        "seed",
+        "checkpoint.every_seconds",
+    } <= keys
     assert "algo.epochs" not in keys  # PPO's field, not SAC's
 
 
@@ -302,7 +349,9 @@ def test_a_full_disk_while_checkpointing_keeps_the_last_whole_checkpoint(tmp_pat
     monkeypatch.setattr(torch, "save", save)
     run = tmp_path / "run"
     message = one_line_error(lambda: run_config(SMALL, run))
-    assert message.startswith("disk full while writing") and message.endswith(f"free space, then continue with resume=true hydra.run.dir={run}")
+    assert message.startswith("disk full while writing") and message.endswith(
+        f"free space, then continue with resume=true hydra.run.dir={run}"
+    )
     root = run / "checkpoints"
     assert (root / ckpt.LATEST).read_text() == "ckpt_000000000128"  # the second one: the third failed
     assert not list(root.glob(".*")), "a half-written checkpoint was left behind"
@@ -338,7 +387,9 @@ def test_a_full_disk_while_writing_the_summary_or_the_config(tmp_path, monkeypat
 def test_check_finite():
     layer = torch.nn.Linear(2, 2)
     check_finite({"loss": 0.5, "fps": 1e6, "flag": True}, {"actor": layer}, 64)
-    check_finite({"loss_actor": math.nan, "grad_norm": math.nan}, {"actor": layer}, 64)  # nan alone: an update that learned nothing
+    check_finite(
+        {"loss_actor": math.nan, "grad_norm": math.nan}, {"actor": layer}, 64
+    )  # nan alone: an update that learned nothing
     with pytest.raises(NonFiniteError, match="grad_norm became inf at frame 64"):
         check_finite({"grad_norm": torch.tensor(math.inf)}, {}, 64)
     with torch.no_grad():
@@ -350,7 +401,9 @@ def test_check_finite():
         layer.weight[1, 1] = math.nan
     with pytest.raises(NonFiniteError, match="a parameter of critic became nan"):
         check_finite({"loss": 0.5}, {"critic": layer}, 64)
-    with pytest.raises(NonFiniteError, match=r"^loss_critic became nan at frame 1536; lower algo.lr"):  # the loss that did it
+    with pytest.raises(
+        NonFiniteError, match=r"^loss_critic became nan at frame 1536; lower algo.lr"
+    ):  # the loss that did it
         check_finite({"loss_actor": 0.1, "loss_critic": math.nan}, {"critic": layer}, 1536)
 
 
@@ -450,7 +503,9 @@ def test_cli_refuses_a_sweep_folder_of_other_files(tmp_path):
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "thesis.tex").write_text("x")
     result = run_main("-m", "hydra.sweep.dir=mine", "seed=0,1", *SMALL, cwd=tmp_path)
-    assert result.returncode == 2 and "already holds other files (thesis.tex, ...) and no unified sweep" in stderr_line(result)
+    assert result.returncode == 2 and "already holds other files (thesis.tex, ...) and no unified sweep" in stderr_line(
+        result
+    )
     assert [p.name for p in (tmp_path / "mine").iterdir()] == ["thesis.tex"]
 
 
@@ -480,7 +535,10 @@ def test_cli_sweep_a_failing_trial_is_one_line_and_the_others_finish(tmp_path):
 
 
 PATH_ERRORS = [
-    (["hydra.run.dir=out/a=b"], """quote a value that holds spaces, '=', ',', brackets or non-ASCII letters: 'hydra.run.dir="out/a=b"'"""),
+    (
+        ["hydra.run.dir=out/a=b"],
+        """quote a value that holds spaces, '=', ',', brackets or non-ASCII letters: 'hydra.run.dir="out/a=b"'""",
+    ),
     (["hydra.run.dir=my", "runs/x"], "cannot read 'runs/x' as KEY=VALUE"),  # what an unquoted space in the shell gives
     (["hydra.run.dir=résultats/ü"], """'hydra.run.dir="résultats/ü"'"""),
     (["hydra.run.dir=out/a,b"], """'hydra.run.dir="out/a,b"'"""),

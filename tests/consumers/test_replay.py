@@ -12,11 +12,12 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from conftest import TINY, run_config
 from rerun.chunk import RrdReader
 
 from unified.common.errors import UserError
 from unified.replay.cli import main, replay
+
+from conftest import TINY, run_config
 
 BIN = Path(sys.executable).parent
 UNIFIED_REPLAY, RERUN = str(BIN / "unified-replay"), str(BIN / "rerun")
@@ -66,7 +67,12 @@ def test_cartpole_ppo_replay_holds_observation_scene_action_reward_and_value(car
     assert all(e.end in ("terminated", "truncated") for e in episodes)
     for entity in ("/replay/action", "/replay/reward", "/replay/return", "/replay/value", "/replay/policy"):
         assert rows[entity] == actions, entity
-    for entity in ("/replay/observation/bars", "/replay/observation/values", "/replay/scene/cart", "/replay/scene/pole"):
+    for entity in (
+        "/replay/observation/bars",
+        "/replay/observation/values",
+        "/replay/scene/cart",
+        "/replay/scene/pole",
+    ):
         assert rows[entity] == states, entity
     assert rows["/replay/events"] == 1 + 2 * len(episodes)  # what was replayed, then each episode's start and end
     assert {"step", "episode"} <= timelines["/replay/action"]
@@ -163,7 +169,13 @@ def test_training_replays_sit_on_the_learning_curves_timelines_and_change_nothin
     path = tmp_path / "with" / "recording.rrd"
     rows, timelines, static = read(path)
     assert rows["/replay/events"] == 2 * 2  # replays at 128 and 256 frames: a start and an end each
-    for entity in ("/replay/action", "/replay/observation/bars", "/replay/scene/cart", "/replay/return", "/replay/value"):
+    for entity in (
+        "/replay/action",
+        "/replay/observation/bars",
+        "/replay/scene/cart",
+        "/replay/return",
+        "/replay/value",
+    ):
         assert {"frames", "train_time", "step", "episode"} <= timelines[entity], entity
     assert sorted(set(column(path, "/replay/action", "frames"))) == [128, 256]
     steps = column(path, "/replay/scene/cart", "step")
@@ -205,13 +217,19 @@ def test_cli_mistakes_are_one_line_and_exit_2(cartpole_ppo, tmp_path, case):
     assert set(target.glob("*.rrd")) == before  # nothing written
 
 
-@pytest.mark.parametrize("case", ["no config.yaml", "unreadable config.yaml", "unknown option", "bad episodes", "out exists",
-                                  "no argument"])
+@pytest.mark.parametrize(
+    "case", ["no config.yaml", "unreadable config.yaml", "unknown option", "bad episodes", "out exists", "no argument"]
+)
 def test_more_mistakes_in_process(cartpole_ppo, tmp_path, capsys, case):
     run = tmp_path / "run"
-    args = {"no config.yaml": [str(tmp_path)], "unknown option": [str(cartpole_ppo), "episode=2"],
-            "bad episodes": [str(cartpole_ppo), "episodes=0"], "out exists": [str(cartpole_ppo), f"out={tmp_path / 'x.rrd'}"],
-            "unreadable config.yaml": [str(run)], "no argument": []}[case]
+    args = {
+        "no config.yaml": [str(tmp_path)],
+        "unknown option": [str(cartpole_ppo), "episode=2"],
+        "bad episodes": [str(cartpole_ppo), "episodes=0"],
+        "out exists": [str(cartpole_ppo), f"out={tmp_path / 'x.rrd'}"],
+        "unreadable config.yaml": [str(run)],
+        "no argument": [],
+    }[case]
     (tmp_path / "x.rrd").write_bytes(b"")
     if case == "unreadable config.yaml":
         shutil.copytree(cartpole_ppo, run)

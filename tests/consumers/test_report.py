@@ -32,19 +32,32 @@ def known_summary(env: str, algo: str, seed: int) -> dict:
     """The numbers each fixture run reports: distinct per env, algorithm and seed."""
     e, a = ENVS.index(env), ALGOS.index(algo)
     top = 750.0 if env == "cartpole_seed" else -200.0
-    return {"max_reward": top - 40.0 * a - 25.0 * seed - 10.0 * e * seed, "steps_to_max": 1000 * (10 + 3 * seed + 5 * a),
-            "time_to_max": 2.5 + seed + 4.0 * a + e, "mean_step_ms": 0.2 + 0.05 * seed + 0.1 * a,
-            "frames": WINDOWS * 1000, "seconds": 12.0 + seed + 3 * a}
+    return {
+        "max_reward": top - 40.0 * a - 25.0 * seed - 10.0 * e * seed,
+        "steps_to_max": 1000 * (10 + 3 * seed + 5 * a),
+        "time_to_max": 2.5 + seed + 4.0 * a + e,
+        "mean_step_ms": 0.2 + 0.05 * seed + 0.1 * a,
+        "frames": WINDOWS * 1000,
+        "seconds": 12.0 + seed + 3 * a,
+    }
 
 
-def write_run(folder: Path, env: str, algo: str, seed: int, windows: int = WINDOWS, summary: bool = True,
-              rows: bool = True) -> dict:
+def write_run(
+    folder: Path, env: str, algo: str, seed: int, windows: int = WINDOWS, summary: bool = True, rows: bool = True
+) -> dict:
     """A run folder as unified-run writes it: config.yaml, metrics.csv, summary.json."""
     folder.mkdir(parents=True)
     s = known_summary(env, algo, seed)
-    config = {"env": {"name": env, "num_envs": 1}, "algo": {"name": algo, "lr": 0.001}, "network": {"name": "mlp"},
-              "metrics": {"name": "thesis", "window": 1000}, "train": {"frames": WINDOWS * 1000}, "seed": seed,
-              "device": "cpu", "progress": "none"}
+    config = {
+        "env": {"name": env, "num_envs": 1},
+        "algo": {"name": algo, "lr": 0.001},
+        "network": {"name": "mlp"},
+        "metrics": {"name": "thesis", "window": 1000},
+        "train": {"frames": WINDOWS * 1000},
+        "seed": seed,
+        "device": "cpu",
+        "progress": "none",
+    }
     (folder / "config.yaml").write_text(yaml.safe_dump(config))
     if rows:
         step = s["seconds"] / windows
@@ -54,10 +67,25 @@ def write_run(folder: Path, env: str, algo: str, seed: int, windows: int = WINDO
                 reward = s["max_reward"] * min(1.0, k / 10) - (0 if k < 10 else 5.0 * (k % 3))
                 fh.write(f"{k},{k * 1000},{k * step:.4f},{reward}\n")
     if summary:
-        full = {"env": env, "algo": algo, "network": "mlp", "seed": seed, "episodes": 100, "windows": windows, **s,
-                "eval": {"max_reward": s["max_reward"], "steps_to_max": 1000, "time_to_max": 1.0, "last_reward": 1.0,
-                         "last_episode_return": None, "max_episode_return": 1.0, "evaluations": 3},
-                "target_return": {"target": None, "train": None, "eval": None}}
+        full = {
+            "env": env,
+            "algo": algo,
+            "network": "mlp",
+            "seed": seed,
+            "episodes": 100,
+            "windows": windows,
+            **s,
+            "eval": {
+                "max_reward": s["max_reward"],
+                "steps_to_max": 1000,
+                "time_to_max": 1.0,
+                "last_reward": 1.0,
+                "last_episode_return": None,
+                "max_episode_return": 1.0,
+                "evaluations": 3,
+            },
+            "target_return": {"target": None, "train": None, "eval": None},
+        }
         (folder / "summary.json").write_text(json.dumps(full))
     return s
 
@@ -90,7 +118,9 @@ def run_main(*args: str) -> tuple[int, str, str]:
 def report(tmp_path_factory):
     root = tmp_path_factory.mktemp("report")
     sweeps = make_fixture(root)
-    code, out, err = run_main(*map(str, sweeps), "--out", str(root / "report"), "--rerun", "--reps", str(REPS), "--seed", str(SEED))
+    code, out, err = run_main(
+        *map(str, sweeps), "--out", str(root / "report"), "--rerun", "--reps", str(REPS), "--seed", str(SEED)
+    )
     assert code == 0, err
     return {"root": root, "dir": root / "report", "sweeps": sweeps, "stdout": out, "stderr": err}
 
@@ -112,18 +142,31 @@ def test_table_holds_the_mean_over_seeds_of_each_summary(report):
     assert set(rows) == {(e, a) for e in ENVS for a in ALGOS}
     for (env, algo), row in rows.items():
         assert int(row["seeds"]) == 3 and row["seed_list"] == "0 1 2"
-        for key, column, scale in (("max_reward", "max_reward", 1), ("steps_to_max", "steps_to_max_k", 1e-3),
-                                   ("time_to_max", "time_to_max_s", 1), ("mean_step_ms", "mean_step_ms", 1)):
+        for key, column, scale in (
+            ("max_reward", "max_reward", 1),
+            ("steps_to_max", "steps_to_max_k", 1e-3),
+            ("time_to_max", "time_to_max_s", 1),
+            ("mean_step_ms", "mean_step_ms", 1),
+        ):
             by_hand = sum(known_summary(env, algo, s)[key] * scale for s in SEEDS) / 3
             values = [known_summary(env, algo, s)[key] * scale for s in SEEDS]
             assert float(row[column]) == pytest.approx(by_hand), (env, algo, key)
-            assert min(values) - 1e-9 <= float(row[f"{column}_low"]) <= by_hand <= float(row[f"{column}_high"]) <= max(values) + 1e-9
+            assert (
+                min(values) - 1e-9
+                <= float(row[f"{column}_low"])
+                <= by_hand
+                <= float(row[f"{column}_high"])
+                <= max(values) + 1e-9
+            )
     assert rows[("cartpole_seed", "ppo")]["partial_runs"] == "1"  # the killed seed 3 is not in the mean
     assert rows[("cartpole_seed", "ppo")]["thesis_max_reward"] == "750"  # thesis Table 5 beside ours
     assert rows[("pendulum", "ppo")]["thesis_table"] == ""
     md = (report["dir"] / "table.md").read_text()
     assert "| cartpole_seed | ppo (thesis, Table 5) |" in md
-    assert f"| cartpole_seed | dqn | 3 | {sum(known_summary('cartpole_seed', 'dqn', s)['max_reward'] for s in SEEDS) / 3:.1f} [" in md
+    assert (
+        f"| cartpole_seed | dqn | 3 | {sum(known_summary('cartpole_seed', 'dqn', s)['max_reward'] for s in SEEDS) / 3:.1f} ["
+        in md
+    )
 
 
 def normalised_matrices() -> dict[str, np.ndarray]:
@@ -131,15 +174,26 @@ def normalised_matrices() -> dict[str, np.ndarray]:
     which the thesis lacks, min-max over all its complete runs. Rows: seeds 0-2; columns: envs sorted."""
     pendulum = [known_summary("pendulum", a, s)["max_reward"] for a in ALGOS for s in SEEDS]
     lo, hi = min(pendulum), max(pendulum)
-    return {algo: np.array([[known_summary("cartpole_seed", algo, s)["max_reward"] / 750.0,
-                             (known_summary("pendulum", algo, s)["max_reward"] - lo) / (hi - lo)] for s in SEEDS])
-            for algo in ALGOS}
+    return {
+        algo: np.array(
+            [
+                [
+                    known_summary("cartpole_seed", algo, s)["max_reward"] / 750.0,
+                    (known_summary("pendulum", algo, s)["max_reward"] - lo) / (hi - lo),
+                ]
+                for s in SEEDS
+            ]
+        )
+        for algo in ALGOS
+    }
 
 
 def test_aggregates_are_rliables_on_the_normalised_scores(report):
     matrices = normalised_matrices()
     np.random.seed(SEED)  # rliable 1.2 resamples with numpy's global RNG
-    point, interval = library.get_interval_estimates(matrices, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=REPS)
+    point, interval = library.get_interval_estimates(
+        matrices, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=REPS
+    )
     rows = {r["algo"]: r for r in read_csv(report["dir"] / "aggregates.csv")}
     assert set(rows) == set(ALGOS)
     for algo in ALGOS:
@@ -181,7 +235,7 @@ def test_partial_and_missing_runs_are_named(report):
 def test_html_embeds_every_image(report):
     page = (report["dir"] / "report.html").read_text()
     assert page.count('src="data:image/png;base64,') == 4
-    assert ".png\"" not in page  # nothing links to a file beside it
+    assert '.png"' not in page  # nothing links to a file beside it
     import base64
 
     first = page.split('src="data:image/png;base64,')[1].split('"')[0]
@@ -206,7 +260,7 @@ def test_aggregates_keep_as_many_seeds_on_each_env(tmp_path):
     from unified.report import aggregates, load_runs
 
     for env in ENVS:
-        for seed in (SEEDS if env == "pendulum" else SEEDS[:2]):
+        for seed in SEEDS if env == "pendulum" else SEEDS[:2]:
             write_run(tmp_path / f"{env}_{seed}", env, "ppo", seed)
     agg = aggregates(load_runs([tmp_path]), "max", 50, SEED)
     assert agg.matrices["ppo"].shape == (2, 2) and agg.envs["ppo"] == list(ENVS)
@@ -215,10 +269,15 @@ def test_aggregates_keep_as_many_seeds_on_each_env(tmp_path):
 
 def test_a_single_run_folder_is_a_report(tmp_path):
     write_run(tmp_path / "outputs" / "2026-01-01" / "10-00-00_pendulum_ppo", "pendulum", "ppo", 0)
-    code, out, err = run_main(str(tmp_path / "outputs" / "2026-01-01" / "10-00-00_pendulum_ppo"), "--out",
-                              str(tmp_path / "r"), "--reps", "50")
+    code, out, err = run_main(
+        str(tmp_path / "outputs" / "2026-01-01" / "10-00-00_pendulum_ppo"), "--out", str(tmp_path / "r"), "--reps", "50"
+    )
     assert code == 0, err
-    assert "(1 runs)" in out and (tmp_path / "r" / "report.html").is_file() and not (tmp_path / "r" / "report.rrd").exists()
+    assert (
+        "(1 runs)" in out
+        and (tmp_path / "r" / "report.html").is_file()
+        and not (tmp_path / "r" / "report.rrd").exists()
+    )
     (row,) = read_csv(tmp_path / "r" / "table.csv")
     assert float(row["max_reward"]) == known_summary("pendulum", "ppo", 0)["max_reward"]
 
@@ -245,6 +304,8 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path):
 
 
 def test_console_script_reports_a_mistake_in_one_line(tmp_path):
-    result = subprocess.run([UNIFIED_REPORT, str(tmp_path / "nowhere")], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [UNIFIED_REPORT, str(tmp_path / "nowhere")], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and "no such folder" in result.stderr and "Traceback" not in result.stderr

@@ -11,13 +11,21 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import compose_config, run_cli, run_main
 
 from unified import sweeps
 from unified.common.errors import UserError
 
-TINY = ["train.frames=256", "metrics.window=16", "eval.every=128", "eval.steps=50", "checkpoint.every=128",
-        "checkpoint.every_seconds=null", "progress=none"]
+from conftest import compose_config, run_cli, run_main
+
+TINY = [
+    "train.frames=256",
+    "metrics.window=16",
+    "eval.every=128",
+    "eval.steps=50",
+    "checkpoint.every=128",
+    "checkpoint.every_seconds=null",
+    "progress=none",
+]
 OBJECTIVE = "objective=eval.max_reward"  # measured by every evaluation (an evaluation of 50 steps may end no episode)
 
 
@@ -57,11 +65,18 @@ def one_line(result) -> str:
 
 # ---------------------------------------------------------------------------------------------- the objective
 def test_the_objective_is_a_number_of_summary_json_or_one_line():
-    summary = {"max_reward": 3.5, "time_to_max": 0.2, "eval": {"max_episode_return": -31.5, "last_reward": None}, "env": "x",
-               "solved": True}
+    summary = {
+        "max_reward": 3.5,
+        "time_to_max": 0.2,
+        "eval": {"max_episode_return": -31.5, "last_reward": None},
+        "env": "x",
+        "solved": True,
+    }
     assert sweeps.objective_value(summary, "max_reward") == 3.5
     assert sweeps.objective_value(summary, "eval.max_episode_return") == -31.5
-    with pytest.raises(UserError, match=r"has no eval.nope; its numeric keys: max_reward, time_to_max, eval.max_episode_return"):
+    with pytest.raises(
+        UserError, match=r"has no eval.nope; its numeric keys: max_reward, time_to_max, eval.max_episode_return"
+    ):
         sweeps.objective_value(summary, "eval.nope")
     with pytest.raises(UserError, match="is null"):  # never scored as nan
         sweeps.objective_value(summary, "eval.last_reward")
@@ -88,7 +103,9 @@ def test_sweep_csv_keeps_one_row_per_trial_folder(tmp_path):
     sweeps.record(tmp_path, {"job": 1, "folder": "b", "overrides": "seed=1", "status": "done", "objective": 2.0})
     got = rows(tmp_path)
     assert [(r["job"], r["folder"], r["status"], r["objective"], r["error"]) for r in got] == [
-        ("0", "a", "failed", "", "one line"), ("1", "b", "done", "2.0", "")]
+        ("0", "a", "failed", "", "one line"),
+        ("1", "b", "done", "2.0", ""),
+    ]
 
 
 def test_a_relative_sweep_folder_on_a_worker_is_the_launch_folders(tmp_path, monkeypatch):
@@ -102,13 +119,16 @@ def test_a_relative_sweep_folder_on_a_worker_is_the_launch_folders(tmp_path, mon
 
 
 # ---------------------------------------------------------------------------------------------- bad values
-@pytest.mark.parametrize("args, expected", [
-    (["trial.seeds=0"], "trial.seeds=0 must be in [1, 1000]"),
-    (["trial.seeds=2"], "trial.seeds=2 runs several seeds per trial of a sweep: add -m"),
-    (["objective_direction=up"], "objective_direction"),
-    (["trial.aggregate=max"], "trial.aggregate"),
-    (["objective=eval..max"], "objective=eval..max is not a dotted key of summary.json"),
-])
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["trial.seeds=0"], "trial.seeds=0 must be in [1, 1000]"),
+        (["trial.seeds=2"], "trial.seeds=2 runs several seeds per trial of a sweep: add -m"),
+        (["objective_direction=up"], "objective_direction"),
+        (["trial.aggregate=max"], "trial.aggregate"),
+        (["objective=eval..max"], "objective=eval..max is not a dotted key of summary.json"),
+    ],
+)
 def test_bad_sweep_values_are_one_line_and_exit_2(tmp_path, args, expected):
     result = run_main(*args, *TINY, cwd=tmp_path)
     assert result.returncode == 2
@@ -124,7 +144,9 @@ def test_a_single_run_prints_its_objective(tmp_path):
 
 
 def test_a_missing_objective_fails_the_trial_in_one_line_after_its_first_seed(tmp_path):
-    result = run_main("-m", "seed=0", "trial.seeds=2", "objective=eval.no_such_key", *TINY, "hydra.sweep.dir=sweep", cwd=tmp_path)
+    result = run_main(
+        "-m", "seed=0", "trial.seeds=2", "objective=eval.no_such_key", *TINY, "hydra.sweep.dir=sweep", cwd=tmp_path
+    )
     assert result.returncode == 2
     line = one_line(result)
     assert "trial #0" in line and "objective=eval.no_such_key" in line and "its numeric keys: " in line
@@ -148,9 +170,17 @@ def test_sweep_csv_lists_a_failing_trial_and_the_report_shows_it(tmp_path):
     assert result.returncode == 2
     assert "trial #1 (algo.lr=-1" in one_line(result)
     good, bad = rows(tmp_path / "sweep")
-    assert good["status"] == "done" and float(good["objective"]) == float(good["values"]) and "algo.lr=0.001" in good["overrides"]
+    assert (
+        good["status"] == "done"
+        and float(good["objective"]) == float(good["values"])
+        and "algo.lr=0.001" in good["overrides"]
+    )
     assert (tmp_path / "sweep" / good["folder"] / "summary.json").is_file()
-    assert bad["status"] == "failed" and bad["error"].startswith("algo.lr=-1.0 must be positive") and bad["objective"] == ""
+    assert (
+        bad["status"] == "failed"
+        and bad["error"].startswith("algo.lr=-1.0 must be positive")
+        and bad["objective"] == ""
+    )
     assert not (tmp_path / "sweep" / bad["folder"]).exists()  # a refused trial leaves no folder, only its row
 
     from unified.report.cli import main as report
@@ -189,7 +219,9 @@ def test_a_killed_sweep_continues_skipping_finished_runs_and_resuming_the_killed
     assert float(second["objective"]) == pytest.approx(sum(values) / 2)
     assert json.loads((trial / "seed_11" / "summary.json").read_text())["seed"] == 11
 
-    rescored = run_main(*command[:-len(TINY) - 2], "objective=max_reward", *TINY, "hydra.sweep.dir=sweep", cwd=tmp_path)
+    rescored = run_main(
+        *command[: -len(TINY) - 2], "objective=max_reward", *TINY, "hydra.sweep.dir=sweep", cwd=tmp_path
+    )
     assert rescored.returncode == 0, rescored.stderr  # another objective: the same folders, nothing run again
     assert rescored.stderr.count("skipped") == 4 and len(summaries(sweep)) == 4
     assert all(r["status"] == "done" for r in rows(sweep))
@@ -200,9 +232,18 @@ def test_a_killed_sweep_continues_skipping_finished_runs_and_resuming_the_killed
 def test_an_optuna_study_on_sqlite_is_killed_and_continued(tmp_path, monkeypatch):
     pytest.importorskip("optuna", reason="the Optuna sweeper is the .[hpo] extra: pip install -e '.[hpo]'")
     pytest.importorskip("hydra_plugins.hydra_optuna_sweeper", reason="hydra-optuna-sweeper is the .[hpo] extra")
-    command = ["-m", "hydra/sweeper=optuna_study", "hydra.sweeper.n_trials=3", "hydra.sweeper.sampler.seed=0",
-               "algo.lr=tag(log,interval(1e-4,1e-2))", "algo.epochs=range(2,6)", "trial.seeds=2", OBJECTIVE, *TINY,
-               "hydra.sweep.dir=sweep"]
+    command = [
+        "-m",
+        "hydra/sweeper=optuna_study",
+        "hydra.sweeper.n_trials=3",
+        "hydra.sweeper.sampler.seed=0",
+        "algo.lr=tag(log,interval(1e-4,1e-2))",
+        "algo.epochs=range(2,6)",
+        "trial.seeds=2",
+        OBJECTIVE,
+        *TINY,
+        "hydra.sweep.dir=sweep",
+    ]
     with monkeypatch.context() as m:
         kill_at_finish(m, 4)  # the second trial's second seed dies
         with pytest.raises(Killed):
@@ -220,7 +261,11 @@ def test_an_optuna_study_on_sqlite_is_killed_and_continued(tmp_path, monkeypatch
         trials = list(csv.DictReader(fh))
     assert [t["state"] for t in trials] == ["COMPLETE", "FAIL", "COMPLETE", "COMPLETE"]  # #1 killed, run again as #2
     killed, again = trials[1], trials[2]
-    assert (killed["algo.lr"], killed["algo.epochs"], killed["folder"]) == (again["algo.lr"], again["algo.epochs"], again["folder"])
+    assert (killed["algo.lr"], killed["algo.epochs"], killed["folder"]) == (
+        again["algo.lr"],
+        again["algo.epochs"],
+        again["folder"],
+    )
     for t in (trials[0], *trials[2:]):
         assert t["status"] == "done" and (sweep / t["folder"] / "seed_0" / "summary.json").is_file()
     got = rows(sweep)
@@ -262,8 +307,16 @@ def test_submitit_local_runs_two_trials(tmp_path):
     pytest.importorskip("submitit", reason="submitit is the .[slurm] extra: pip install -e '.[slurm]'")
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="hydra-submitit-launcher is the .[slurm] extra")
     sweep = tmp_path / "sweep"
-    result = run_cli("-m", "hydra/launcher=submitit_local", "seed=0,1", OBJECTIVE, *TINY, f"hydra.sweep.dir={sweep}",
-                     cwd=tmp_path, timeout=400)
+    result = run_cli(
+        "-m",
+        "hydra/launcher=submitit_local",
+        "seed=0,1",
+        OBJECTIVE,
+        *TINY,
+        f"hydra.sweep.dir={sweep}",
+        cwd=tmp_path,
+        timeout=400,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     got = rows(sweep)
     assert [r["status"] for r in got] == ["done", "done"]
@@ -273,12 +326,25 @@ def test_submitit_local_runs_two_trials(tmp_path):
 
 @pytest.mark.scale
 def test_ray_launcher_runs_two_trials_on_an_in_process_ray(tmp_path, monkeypatch):
-    pytest.importorskip("ray", reason="Ray is the .[ray] extra, outside .[test]: `make test-ray` (CI) installs it and runs this test")
+    pytest.importorskip(
+        "ray", reason="Ray is the .[ray] extra, outside .[test]: `make test-ray` (CI) installs it and runs this test"
+    )
     pytest.importorskip("hydra_plugins.hydra_ray_launcher", reason="hydra-ray-launcher is the .[ray] extra")
-    monkeypatch.setenv("RAY_AUTH_TOKEN", os.urandom(16).hex())  # Ray 2.61's token auth, without writing ~/.ray/auth_token
+    monkeypatch.setenv(
+        "RAY_AUTH_TOKEN", os.urandom(16).hex()
+    )  # Ray 2.61's token auth, without writing ~/.ray/auth_token
     sweep = tmp_path / "sweep"
-    result = run_cli("-m", "hydra/launcher=ray_cluster", "hydra.launcher.ray.init.num_cpus=2", "seed=0,1", OBJECTIVE, *TINY,
-                     f"hydra.sweep.dir={sweep}", cwd=tmp_path, timeout=400)
+    result = run_cli(
+        "-m",
+        "hydra/launcher=ray_cluster",
+        "hydra.launcher.ray.init.num_cpus=2",
+        "seed=0,1",
+        OBJECTIVE,
+        *TINY,
+        f"hydra.sweep.dir={sweep}",
+        cwd=tmp_path,
+        timeout=400,
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     got = rows(sweep)
     assert [r["status"] for r in got] == ["done", "done"]

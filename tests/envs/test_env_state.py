@@ -9,13 +9,14 @@ import io
 
 import pytest
 import torch
-from conftest import compose_config
 from tensordict import TensorDictBase
 from torchrl.data import Unbounded
 from torchrl.envs import Compose, InitTracker, TensorDictPrimer, TransformedEnv
 
 from unified.envs import make_env
 from unified.envs.base import decode, encode, env_state, env_state_exact, innermost_env, load_env_state
+
+from conftest import compose_config
 
 CPU = torch.device("cpu")
 PIXELS = "needs headless EGL rendering"
@@ -26,21 +27,52 @@ CASES = {
     "cartpole": (["env=cartpole", "env.max_steps=12"], 30, 40),
     "cartpole_seed": (["env=cartpole_seed", "env.max_steps=12"], 30, 40),
     "cartpole_stack2": (["env=cartpole", "env.max_steps=12", "env.frame_stack=2"], 30, 40),
-    "catch": (["env=catch", "env.size=24", "env.ball_size=2", "env.bar_height=6", "env.end_score=2", "env.max_steps=20"], 30, 40),
-    "catch_stack2": (["env=catch", "env.size=24", "env.ball_size=2", "env.bar_height=6", "env.max_steps=9", "env.frame_stack=2"], 20, 30),
+    "catch": (
+        ["env=catch", "env.size=24", "env.ball_size=2", "env.bar_height=6", "env.end_score=2", "env.max_steps=20"],
+        30,
+        40,
+    ),
+    "catch_stack2": (
+        ["env=catch", "env.size=24", "env.ball_size=2", "env.bar_height=6", "env.max_steps=9", "env.frame_stack=2"],
+        20,
+        30,
+    ),
     "ballbalance": (["env=ballbalance", "env.max_steps=8"], 20, 25),
     "driving": (["env=driving", "env.max_steps=10"], 25, 30),
     "gym": (["env=gym", "env.max_steps=12"], 30, 40),
     "gym_pendulum": (["env=gym", "env.id=Pendulum-v1", "env.max_steps=6"], 15, 20),
     "gym_stack2": (["env=gym", "env.max_steps=12", "env.frame_stack=2"], 30, 40),
     "halfcheetah": (["env=halfcheetah", "env.max_steps=6"], 15, 20),
-    "gym_ant": (["env=gym", "env.id=Ant-v5", "env.max_steps=6"], 15, 20),  # its step reads xpos, computed before the save
-    "halfcheetah_pixels_stack2": (["env=halfcheetah", "env.max_steps=5", "env.pixels=true", "env.image_size=24", "env.frame_stack=2"], 12, 14),
+    "gym_ant": (
+        ["env=gym", "env.id=Ant-v5", "env.max_steps=6"],
+        15,
+        20,
+    ),  # its step reads xpos, computed before the save
+    "halfcheetah_pixels_stack2": (
+        ["env=halfcheetah", "env.max_steps=5", "env.pixels=true", "env.image_size=24", "env.frame_stack=2"],
+        12,
+        14,
+    ),
     "pendulum": (["env=pendulum", "env.max_steps=6"], 15, 20),
     "dmc": (["env=dmc", "env.max_steps=6"], 15, 20),
-    "dmc_reacher": (["env=dmc", "env.domain=reacher", "env.task=easy", "env.max_steps=6"], 15, 20),  # its reset moves a model geom
-    "dmc_pixels_stack2": (["env=dmc", "env.domain=cartpole", "env.task=swingup", "env.max_steps=5", "env.pixels=true",
-                           "env.image_size=24", "env.frame_stack=2"], 12, 14),
+    "dmc_reacher": (
+        ["env=dmc", "env.domain=reacher", "env.task=easy", "env.max_steps=6"],
+        15,
+        20,
+    ),  # its reset moves a model geom
+    "dmc_pixels_stack2": (
+        [
+            "env=dmc",
+            "env.domain=cartpole",
+            "env.task=swingup",
+            "env.max_steps=5",
+            "env.pixels=true",
+            "env.image_size=24",
+            "env.frame_stack=2",
+        ],
+        12,
+        14,
+    ),
     "robotics": (["env=robotics", "env.max_steps=6"], 15, 20),
 }
 
@@ -161,7 +193,10 @@ def test_driving_resumes_mid_contact():
     """
     overrides = ["env=driving", "env.crash_impulse=1e9", "env.max_steps=60"]  # contacts do not end episodes
     generator = torch.Generator().manual_seed(1)
-    actions = [torch.multinomial(torch.tensor([0.5, 0.2, 0.2, 0.1]), 2, replacement=True, generator=generator) for _ in range(97)]
+    actions = [
+        torch.multinomial(torch.tensor([0.5, 0.2, 0.2, 0.1]), 2, replacement=True, generator=generator)
+        for _ in range(97)
+    ]
 
     a = build(overrides, 1)
     rollout(a, a.reset(), actions[:57])
@@ -176,10 +211,23 @@ def test_plain_data_roundtrip():
     import numpy as np
 
     generator, legacy = np.random.default_rng(7), np.random.RandomState(7)
-    value = {"f": np.float64(0.1), "i": np.int32(-3), "b": np.bool_(True), "array": np.arange(6, dtype=np.uint8).reshape(2, 3),
-             "big": 2**127 + 1, "items": (1, [2.5, None, "x"]), "rng": generator, "legacy": legacy}
+    value = {
+        "f": np.float64(0.1),
+        "i": np.int32(-3),
+        "b": np.bool_(True),
+        "array": np.arange(6, dtype=np.uint8).reshape(2, 3),
+        "big": 2**127 + 1,
+        "items": (1, [2.5, None, "x"]),
+        "rng": generator,
+        "legacy": legacy,
+    }
     back = decode(roundtrip(encode(value)))
-    assert type(back["f"]) is np.float64 and back["f"] == 0.1 and type(back["i"]) is np.int32 and type(back["b"]) is np.bool_
+    assert (
+        type(back["f"]) is np.float64
+        and back["f"] == 0.1
+        and type(back["i"]) is np.int32
+        and type(back["b"]) is np.bool_
+    )
     assert back["array"].dtype == np.uint8 and (back["array"] == value["array"]).all()
     assert back["big"] == 2**127 + 1 and back["items"] == (1, [2.5, None, "x"])
     assert back["rng"].random() == generator.random() and back["legacy"].random_sample() == legacy.random_sample()

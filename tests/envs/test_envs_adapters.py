@@ -7,7 +7,6 @@ import importlib.util
 
 import pytest
 import torch
-from conftest import TINY, compose_config, run_config
 from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.envs.utils import check_env_specs
@@ -17,6 +16,8 @@ from unified.envs import ENVS, make_env
 from unified.envs.dmc import DMCConfig
 from unified.envs.gym import GymConfig, ResizeImage
 from unified.envs.robotics import RoboticsConfig
+
+from conftest import TINY, compose_config, run_config
 
 CPU = torch.device("cpu")
 
@@ -58,7 +59,9 @@ def same_seed_same_trajectory(make, num_envs: int = 2, steps: int = 12):
         env.set_seed(seed)
         it = iter(actions)
         try:
-            return env.rollout(steps, policy=lambda td: td.set("action", next(it)), break_when_any_done=False)["next", "observation"]
+            return env.rollout(steps, policy=lambda td: td.set("action", next(it)), break_when_any_done=False)[
+                "next", "observation"
+            ]
         finally:
             env.close(raise_if_closed=False)
 
@@ -98,7 +101,9 @@ def test_gym_pixels_gray(num_envs):
 
 def test_gym_pixels_rgb_other_size_and_frame_stack():
     egl_or_skip()
-    cfg = compose_config(["env=halfcheetah", "env.pixels=true", "env.grayscale=false", "env.image_size=48", "env.frame_stack=2"]).env
+    cfg = compose_config(
+        ["env=halfcheetah", "env.pixels=true", "env.grayscale=false", "env.image_size=48", "env.frame_stack=2"]
+    ).env
     check(make_env(cfg, 2, CPU, seed=0), 2, (6, 48, 48), dtype=torch.uint8, steps=2)
 
 
@@ -175,7 +180,9 @@ ROBOTICS = [
 
 
 @pytest.mark.parametrize("num_envs", [1, 3])
-@pytest.mark.parametrize("env_id,achieved,shape", ROBOTICS, ids=[f"{i}{'+achieved' if a else ''}" for i, a, _ in ROBOTICS])
+@pytest.mark.parametrize(
+    "env_id,achieved,shape", ROBOTICS, ids=[f"{i}{'+achieved' if a else ''}" for i, a, _ in ROBOTICS]
+)
 def test_robotics(env_id, achieved, shape, num_envs):
     cfg = compose_config(["env=robotics", f"env.id={env_id}", f"env.achieved_goal={str(achieved).lower()}"]).env
     assert cfg.name == env_id
@@ -203,16 +210,30 @@ def test_robotics_needs_a_goal_env():
 
 
 # ---------------------------------------------------------------------------------------- runs
-@pytest.mark.parametrize("env", [["env=dmc", "env.domain=cartpole", "env.task=balance"], ["env=robotics", "env.id=FetchReach-v4"]],
-                         ids=["dmc", "robotics"])
+@pytest.mark.parametrize(
+    "env",
+    [["env=dmc", "env.domain=cartpole", "env.task=balance"], ["env=robotics", "env.id=FetchReach-v4"]],
+    ids=["dmc", "robotics"],
+)
 def test_tiny_ppo_run(tmp_path, env):
-    summary = run_config(["algo=ppo", *env, "env.num_envs=2", *TINY, "train.frames=128", "eval.steps=20"], tmp_path / "run")
+    summary = run_config(
+        ["algo=ppo", *env, "env.num_envs=2", *TINY, "train.frames=128", "eval.steps=20"], tmp_path / "run"
+    )
     assert summary["frames"] >= 128
 
 
 def test_tiny_pixel_run_with_cnn(tmp_path):
     egl_or_skip()
-    overrides = ["algo=ppo", "network=cnn", "env=halfcheetah", "env.pixels=true", "env.num_envs=2", *TINY,
-                 "train.frames=32", "algo.steps_per_batch=16", "eval.steps=8"]
+    overrides = [
+        "algo=ppo",
+        "network=cnn",
+        "env=halfcheetah",
+        "env.pixels=true",
+        "env.num_envs=2",
+        *TINY,
+        "train.frames=32",
+        "algo.steps_per_batch=16",
+        "eval.steps=8",
+    ]
     summary = run_config(overrides, tmp_path / "run")
     assert summary["frames"] >= 32

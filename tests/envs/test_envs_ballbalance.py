@@ -7,13 +7,14 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from conftest import compose_config, run_config
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from unified.envs import make_env
 from unified.envs.ballbalance import BALL_RADIUS, PLATFORM_HALF, STATE_SPEC, BallBalanceConfig, BallBalanceEnv
 from unified.loop.experiment import EVAL_SEED_OFFSET
+
+from conftest import compose_config, run_config
 
 CENTRED = dict(init_tilt=0.0, init_offset=0.0, init_speed=0.0)  # level platform, ball at rest in the middle
 
@@ -174,8 +175,18 @@ def random_window_reward(cfg, seed: int, steps: int) -> float:
 
 @pytest.mark.learning
 def test_ppo_keeps_the_ball_up_longer_than_a_random_policy(tmp_path):
-    overrides = ["env=ballbalance", "algo=ppo", "env.num_envs=16", "train.frames=20000", "eval.every=20000",
-                 "eval.steps=1000", "metrics.window=250", "checkpoint.every=100000", "progress=none", "seed=0"]
+    overrides = [
+        "env=ballbalance",
+        "algo=ppo",
+        "env.num_envs=16",
+        "train.frames=20000",
+        "eval.every=20000",
+        "eval.steps=1000",
+        "metrics.window=250",
+        "checkpoint.every=100000",
+        "progress=none",
+        "seed=0",
+    ]
     random_reward = random_window_reward(compose_config(overrides), seed=0, steps=1000)
     summary = run_config(overrides, tmp_path / "run")
     trained = summary["eval"]["last_reward"]

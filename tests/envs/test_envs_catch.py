@@ -7,8 +7,6 @@ import csv
 
 import pytest
 import torch
-from conftest import TINY, compose_config, run_config
-from conftest import step_envs as step  # one step of every env
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
@@ -16,6 +14,9 @@ from unified.common.errors import UserError
 from unified.envs import make_env
 from unified.envs.catch import CatchEnv
 from unified.networks.cnn import CNNNetwork as CNN
+
+from conftest import TINY, compose_config, run_config
+from conftest import step_envs as step  # one step of every env
 
 SMALL = dict(size=20, ball_size=2, ball_speed=2, bar_height=6, bar_width=2, bar_speed=2, end_score=3)
 
@@ -59,7 +60,7 @@ def test_caught_ball_scores_plus_one_missed_ball_minus_one_then_respawns():
     assert reward.tolist() == [1.0, -1.0] and not terminated.any()
     assert env.score.tolist() == [1, -1]
     # the ball is drawn touching the bar on the frame of the catch
-    assert obs[0, 0, 8:10, env.bar_width:env.bar_width + 2].eq(255).all()
+    assert obs[0, 0, 8:10, env.bar_width : env.bar_width + 2].eq(255).all()
     reward, _, _, _ = step(env, 0, 0)
     assert reward.tolist() == [0.0, 0.0]
     assert env.ball_x.tolist() == [env.spawn_x, env.spawn_x]  # new balls at the right edge
@@ -149,8 +150,15 @@ def test_runs_on_cuda():
 
 
 # --------------------------------------------------------------------------- learning
-LEARN_ENV = ["env=catch", "env.size=36", "env.ball_size=3", "env.bar_height=8", "env.bar_speed=3", "env.frame_stack=1",
-             "env.num_envs=16"]
+LEARN_ENV = [
+    "env=catch",
+    "env.size=36",
+    "env.ball_size=3",
+    "env.bar_height=8",
+    "env.bar_speed=3",
+    "env.frame_stack=1",
+    "env.num_envs=16",
+]
 WINDOW = 200
 
 
@@ -171,8 +179,19 @@ def test_ppo_cnn_learns_catch(tmp_path):
     scores about -5 per 200-step window (a ball every 17 steps, ~30% caught); a perfect one about
     +12. The mean of the last three windows must beat the random level by 6 or more: seed 0
     reaches +6.0 (seeds 1 and 2, tried while tuning, +10.6 and +10.5)."""
-    overrides = [*LEARN_ENV, "algo=ppo", "algo.lr=1e-3", "network=cnn", "network.hidden=[256]", "train.frames=32000",
-                 f"metrics.window={WINDOW}", "eval.every=0", "checkpoint.every=1000000", "progress=none", "seed=0"]
+    overrides = [
+        *LEARN_ENV,
+        "algo=ppo",
+        "algo.lr=1e-3",
+        "network=cnn",
+        "network.hidden=[256]",
+        "train.frames=32000",
+        f"metrics.window={WINDOW}",
+        "eval.every=0",
+        "checkpoint.every=1000000",
+        "progress=none",
+        "seed=0",
+    ]
     run_config(overrides, tmp_path / "run")
     with open(tmp_path / "run" / "metrics.csv") as fh:
         rewards = [float(r["reward"]) for r in csv.DictReader(fh)]
@@ -184,8 +203,20 @@ def test_ppo_cnn_learns_catch(tmp_path):
 
 def test_tiny_dqn_run_on_catch(tmp_path):
     """The whole platform on Catch: frame stacking, collector, replay of uint8 frames, CNN."""
-    summary = run_config(["env=catch", "env.size=36", "env.num_envs=4", "algo=dqn", "algo.learning_starts=64",
-                          "algo.batch_size=32", "network=cnn", "network.hidden=[64]", *TINY], tmp_path / "run")
+    summary = run_config(
+        [
+            "env=catch",
+            "env.size=36",
+            "env.num_envs=4",
+            "algo=dqn",
+            "algo.learning_starts=64",
+            "algo.batch_size=32",
+            "network=cnn",
+            "network.hidden=[64]",
+            *TINY,
+        ],
+        tmp_path / "run",
+    )
     assert summary["frames"] >= 512 and summary["windows"] > 0
 
 
@@ -236,10 +267,14 @@ def test_cnn_encoders_and_downsampling_on_catch_frames():
 
     nature = compose_config(["env=catch", "network=cnn"]).network
     assert (nature.encoder, nature.downsample) == ("nature", 1)  # the default stays the Nature stack
-    obs = make_env(compose_config(["env=catch", "env.frame_stack=1"]).env, 2, torch.device("cpu"), seed=0).reset()["observation"]
+    obs = make_env(compose_config(["env=catch", "env.frame_stack=1"]).env, 2, torch.device("cpu"), seed=0).reset()[
+        "observation"
+    ]
     sizes = {}
     for encoder, downsample in (("nature", 1), ("nips", 1), ("nips", 2), ("nature", 2)):
-        cfg = compose_config(["env=catch", "network=cnn", f"network.encoder={encoder}", f"network.downsample={downsample}"]).network
+        cfg = compose_config(
+            ["env=catch", "network=cnn", f"network.encoder={encoder}", f"network.downsample={downsample}"]
+        ).network
         module = CNN.build(cfg, (1, 80, 80), 3, "logits")
         assert module(TensorDict({"observation": obs}, batch_size=[2]))["logits"].shape == (2, 3)
         sizes[encoder, downsample] = sum(p.numel() for p in module.parameters())
@@ -267,8 +302,11 @@ def test_frame_pool_is_average_pooling():
 
 
 def test_bad_encoder_settings_are_user_errors():
-    for override, shape in (("network.encoder=resnet", (1, 80, 80)), ("network.downsample=0", (1, 80, 80)),
-                            ("network.downsample=8", (1, 80, 80))):
+    for override, shape in (
+        ("network.encoder=resnet", (1, 80, 80)),
+        ("network.downsample=0", (1, 80, 80)),
+        ("network.downsample=8", (1, 80, 80)),
+    ):
         cfg = compose_config(["env=catch", "network=cnn", override]).network
         with pytest.raises(UserError):
             CNN.build(cfg, shape, 3, "logits")

@@ -7,14 +7,15 @@ import math
 
 import pytest
 import torch
-from conftest import TINY, compose_config, run_config
-from conftest import step_envs as step  # one step of every env
 from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from unified.common.errors import UserError
 from unified.envs import make_env
 from unified.envs.driving import CAR, GREY, DrivingConfig, DrivingEnv
+
+from conftest import TINY, compose_config, run_config
+from conftest import step_envs as step  # one step of every env
 
 ACCELERATE, LEFT, RIGHT, BRAKE = range(4)
 
@@ -56,7 +57,9 @@ def test_layout_one_parked_car_per_stretch_at_a_kerb_and_partial_reset_redraws_o
     x, y = env.obstacles[..., 0], env.obstacles[..., 1]
     assert (x[:, 1:] - x[:, :-1] > env.car_length).all()  # never two side by side: a way past exists
     assert (x > env.obstacle_zone[0]).all() and (x < env.cfg.street_length - env.obstacle_zone[1]).all()
-    assert ((y.abs() > env.cfg.lane_width - env.car_width / 2 - 0.5) & (y.abs() < env.cfg.lane_width - env.car_width / 2)).all()
+    assert (
+        (y.abs() > env.cfg.lane_width - env.car_width / 2 - 0.5) & (y.abs() < env.cfg.lane_width - env.car_width / 2)
+    ).all()
     before = env.obstacles.clone()
     env.reset(TensorDict({"_reset": torch.tensor([[False], [True], [False]])}, batch_size=[3]))
     assert torch.equal(env.obstacles[[0, 2]], before[[0, 2]]) and not torch.equal(env.obstacles[1], before[1])
@@ -77,8 +80,12 @@ def test_crashing_does_not_pay():
     score below standing still (0): otherwise the crash-and-restart loop beats learned driving."""
     env = DrivingEnv(4)
     env.set_seed(0)
-    out = env.rollout(300, policy=lambda td: td.set("action", torch.full((4,), ACCELERATE)), break_when_any_done=False,
-                      auto_reset=True)
+    out = env.rollout(
+        300,
+        policy=lambda td: td.set("action", torch.full((4,), ACCELERATE)),
+        break_when_any_done=False,
+        auto_reset=True,
+    )
     assert out["next", "terminated"].sum() >= 4  # it does crash (or reach the goal) repeatedly
     assert out["next", "reward"].sum() < 0.0
 
@@ -196,6 +203,16 @@ def test_runs_on_cuda():
 
 def test_tiny_ppo_run_on_driving(tmp_path):
     """The whole platform on Driving: 3 stacked 84x84 frames, collector, CNN, evaluation."""
-    summary = run_config(["env=driving", "env.num_envs=4", "algo=ppo", "algo.steps_per_batch=16", "network=cnn",
-                          "network.hidden=[64]", *TINY], tmp_path / "run")
+    summary = run_config(
+        [
+            "env=driving",
+            "env.num_envs=4",
+            "algo=ppo",
+            "algo.steps_per_batch=16",
+            "network=cnn",
+            "network.hidden=[64]",
+            *TINY,
+        ],
+        tmp_path / "run",
+    )
     assert summary["frames"] >= 512 and summary["eval"]["evaluations"] > 0

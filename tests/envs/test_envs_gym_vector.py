@@ -14,7 +14,15 @@ from unified.envs import make_env
 from unified.envs.base import innermost_env
 
 CPU = torch.device("cpu")
-KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"), ("next", "truncated")]
+KEYS = [
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+    ("next", "truncated"),
+]
 
 
 def build(overrides, num_envs: int, lean: bool, monkeypatch):

@@ -18,7 +18,11 @@ import unified.envs  # noqa: F401  (registers the gymnasium ids)
 from unified.common.errors import UserError
 from unified.envs.gymnasium_api import GYMNASIUM_IDS, adapter_available, spec_to_space
 
-NATIVE = {"unified/Catch-v0": ((1, 80, 80), 3), "unified/Driving-v0": ((1, 84, 84), 4), "unified/CartPole-v0": ((4,), 2)}
+NATIVE = {
+    "unified/Catch-v0": ((1, 80, 80), 3),
+    "unified/Driving-v0": ((1, 84, 84), 4),
+    "unified/CartPole-v0": ((4,), 2),
+}
 
 
 def test_ids_are_registered_on_import():
@@ -81,14 +85,21 @@ def test_ballbalance_form_passes_the_checker():
     torchrl imported it before MUJOCO_GL=egl (headless rendering through Mesa's EGL) could be set."""
     if not adapter_available("ballbalance"):
         pytest.skip("adapter 'ballbalance' is not registered (unified/envs/ballbalance.py not written yet)")
-    code = ("import gymnasium, unified.envs\n"
-            "from gymnasium.utils.env_checker import check_env\n"
-            "env = gymnasium.make('unified/BallBalance-v0', render_mode='rgb_array')\n"
-            "check_env(env.unwrapped)\n"
-            "env.reset(seed=0)\n"
-            "image = env.render()\n"
-            "assert image.ndim == 3 and image.shape[-1] == 3 and image.dtype.name == 'uint8', image.shape\n"
-            "print('CHECKED')\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                          env={**os.environ, "MUJOCO_GL": "egl"})
+    code = (
+        "import gymnasium, unified.envs\n"
+        "from gymnasium.utils.env_checker import check_env\n"
+        "env = gymnasium.make('unified/BallBalance-v0', render_mode='rgb_array')\n"
+        "check_env(env.unwrapped)\n"
+        "env.reset(seed=0)\n"
+        "image = env.render()\n"
+        "assert image.ndim == 3 and image.shape[-1] == 3 and image.dtype.name == 'uint8', image.shape\n"
+        "print('CHECKED')\n"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "MUJOCO_GL": "egl"},
+    )
     assert "CHECKED" in done.stdout, done.stderr[-3000:]

@@ -13,12 +13,13 @@ import torch
 from tensordict import TensorDict
 from torchrl.collectors import Collector
 
-from conftest import compose_config
-from unified.loop import checkpoint as ckpt
-from unified.loop.experiment import Experiment
 from unified.fast import collector as lean
 from unified.fast.collector import LeanCollector
+from unified.loop import checkpoint as ckpt
+from unified.loop.experiment import Experiment
 from unified.loop.state import rng_states, set_rng_states
+
+from conftest import compose_config
 
 STEPS = 8  # steps per env in a batch
 BATCHES = 4  # batches compared per case: two of random actions (off-policy algorithms), then two of the policy's
@@ -97,8 +98,17 @@ def test_pixel_batches_have_torchrl_collectors_layout(tmp_path, monkeypatch):
     """Rendered frames (ToTensorImage, GrayScale, ResizeImage on the env): MuJoCo's offscreen frames differ between two
     env instances in one process (two TorchRL Collectors' batches differ too), so only the layout is compared, and each
     step's observation is the previous step's next observation wherever no episode ended."""
-    overrides = ["env=halfcheetah", "env.pixels=true", "env.image_size=36", "algo=ppo", "network=cnn",
-                 "env.max_steps=6", "env.num_envs=2", f"algo.steps_per_batch={STEPS}", "progress=none"]
+    overrides = [
+        "env=halfcheetah",
+        "env.pixels=true",
+        "env.image_size=36",
+        "algo=ppo",
+        "network=cnn",
+        "env.max_steps=6",
+        "env.num_envs=2",
+        f"algo.steps_per_batch={STEPS}",
+        "progress=none",
+    ]
     theirs, their_carrier, _ = collect(overrides, tmp_path / "torchrl", monkeypatch, False, 2)
     ours, our_carrier, _ = collect(overrides, tmp_path / "lean", monkeypatch, True, 2)
     for a, b in [*zip(ours, theirs), (our_carrier, their_carrier)]:
@@ -178,21 +188,49 @@ def train(overrides, run_dir, monkeypatch, use_lean: bool):
 
 RANDOM_PHASE = {
     # one frame per batch (steps_per_batch=1), as SAC and TD3 train; evaluations and checkpoints inside the random phase
-    "sac-pendulum-2": ["algo=sac", "env=pendulum", "env.num_envs=2", "algo.learning_starts=300", "train.frames=360",
-                       "eval.every=128", "checkpoint.every=200"],
+    "sac-pendulum-2": [
+        "algo=sac",
+        "env=pendulum",
+        "env.num_envs=2",
+        "algo.learning_starts=300",
+        "train.frames=360",
+        "eval.every=128",
+        "checkpoint.every=200",
+    ],
     # DQN anneals epsilon by its first learning batch's size: the last random batch must have the normal size
-    "dqn-cartpole-4": ["algo=dqn", "env=cartpole", "env.num_envs=4", "algo.learning_starts=302", "train.frames=400",
-                       "eval.every=0", "algo.eps_frames=200"],
+    "dqn-cartpole-4": [
+        "algo=dqn",
+        "env=cartpole",
+        "env.num_envs=4",
+        "algo.learning_starts=302",
+        "train.frames=400",
+        "eval.every=0",
+        "algo.eps_frames=200",
+    ],
     # the budget ends inside the random phase
-    "td3-halfcheetah-1-budget": ["algo=td3", "env=halfcheetah", "env.num_envs=1", "algo.learning_starts=500",
-                                 "train.frames=250", "eval.every=100"],
+    "td3-halfcheetah-1-budget": [
+        "algo=td3",
+        "env=halfcheetah",
+        "env.num_envs=1",
+        "algo.learning_starts=500",
+        "train.frames=250",
+        "eval.every=100",
+    ],
 }
 
 
 @pytest.mark.parametrize("name", list(RANDOM_PHASE))
 def test_random_phase_in_large_batches_learns_what_one_batch_at_a_time_learns(name, tmp_path, monkeypatch):
-    overrides = [*RANDOM_PHASE[name], "algo.steps_per_batch=1", "algo.batch_size=32", "metrics.window=16",
-                 "eval.steps=20", "checkpoint.keep=100", "checkpoint.every_seconds=null", "progress=none"]
+    overrides = [
+        *RANDOM_PHASE[name],
+        "algo.steps_per_batch=1",
+        "algo.batch_size=32",
+        "metrics.window=16",
+        "eval.steps=20",
+        "checkpoint.keep=100",
+        "checkpoint.every_seconds=null",
+        "progress=none",
+    ]
     one, one_sizes, one_saves = train(overrides, tmp_path / "torchrl", monkeypatch, use_lean=False)
     big, big_sizes, big_saves = train(overrides, tmp_path / "lean", monkeypatch, use_lean=True)
     assert set(one_sizes) == {1} and max(big_sizes) > 20 and len(big_sizes) < len(one_sizes) / 3
@@ -207,18 +245,36 @@ def test_random_phase_in_large_batches_learns_what_one_batch_at_a_time_learns(na
     assert ours["extra"] == theirs["extra"]
     assert rows(tmp_path / "lean" / "eval.csv") == rows(tmp_path / "torchrl" / "eval.csv")
     windows = ("window", "frames", "reward")
-    assert [{k: r[k] for k in windows} for r in rows(tmp_path / "lean" / "metrics.csv")] == \
-           [{k: r[k] for k in windows} for r in rows(tmp_path / "torchrl" / "metrics.csv")]
+    assert [{k: r[k] for k in windows} for r in rows(tmp_path / "lean" / "metrics.csv")] == [
+        {k: r[k] for k in windows} for r in rows(tmp_path / "torchrl" / "metrics.csv")
+    ]
 
 
 def test_random_phase_batches_stop_where_the_loop_must_look(tmp_path):
     """LeanCollector._batch_steps: never past random_phase_limit() (rounded up to whole batches), never more than
     random_phase_frames, and the last random batch of the normal size."""
-    experiment = Experiment(compose_config(["env=cartpole", "algo=dqn", "env.num_envs=2", "algo.steps_per_batch=2",
-                                            "algo.learning_starts=100", "progress=none"]), tmp_path)
+    experiment = Experiment(
+        compose_config(
+            [
+                "env=cartpole",
+                "algo=dqn",
+                "env.num_envs=2",
+                "algo.steps_per_batch=2",
+                "algo.learning_starts=100",
+                "progress=none",
+            ]
+        ),
+        tmp_path,
+    )
     limits = iter([30, 1, 10**6, 10**6, 10**6, 10**6])
-    collector = LeanCollector(experiment.env, experiment.algo.collect_policy, frames_per_batch=4,
-                              init_random_frames=100, random_phase_frames=40, random_phase_limit=lambda: next(limits))
+    collector = LeanCollector(
+        experiment.env,
+        experiment.algo.collect_policy,
+        frames_per_batch=4,
+        init_random_frames=100,
+        random_phase_frames=40,
+        random_phase_limit=lambda: next(limits),
+    )
     frames = [batch.numel() for _, batch in zip(range(6), collector)]
     assert frames == [32, 4, 40, 20, 4, 4]  # 30 -> 32; 1 -> one batch; 40 at most; 76 + 20 leaves one random batch
     collector.shutdown()
@@ -252,8 +308,10 @@ def test_takes_only_envs_it_knows(tmp_path, monkeypatch):
 
 
 def test_collector_api(tmp_path):
-    experiment = Experiment(compose_config(["env=cartpole", "algo=ppo", "env.num_envs=2", "algo.steps_per_batch=4",
-                                            "progress=none"]), tmp_path)
+    experiment = Experiment(
+        compose_config(["env=cartpole", "algo=ppo", "env.num_envs=2", "algo.steps_per_batch=4", "progress=none"]),
+        tmp_path,
+    )
     collector = LeanCollector(experiment.env, experiment.algo.collect_policy, frames_per_batch=8, total_frames=20)
     assert len(collector) == 3  # as Collector: whole batches, the last one past total_frames
     assert sum(batch.numel() for batch in collector) == 24 and experiment.env.is_closed
@@ -299,10 +357,19 @@ def test_internals_it_relies_on_exist():
         "torchrl.envs.EnvBase._torchrl_native_autoreset": lambda: '"_torchrl_native_autoreset"' in common,
         "torchrl.envs.EnvBase._compiled_step_and_maybe_reset": lambda: '"_compiled_step_and_maybe_reset"' in common,
     }
-    paths = ["torchrl.envs.EnvBase._step", "torchrl.envs.EnvBase._reset", "torchrl.envs.TransformedEnv._step",
-             "torchrl.envs.TransformedEnv._reset", "torchrl.envs.EnvBase._step_mdp", "torchrl.envs.EnvBase._supports_set_state",
-             "torchrl.envs.Transform._post_step_mdp_hooks", "torchrl.data.Categorical._undefined_n",
-             "tensordict.TensorDict._new_unsafe", "tensordict.TensorDict._set_str", *on_instances]
+    paths = [
+        "torchrl.envs.EnvBase._step",
+        "torchrl.envs.EnvBase._reset",
+        "torchrl.envs.TransformedEnv._step",
+        "torchrl.envs.TransformedEnv._reset",
+        "torchrl.envs.EnvBase._step_mdp",
+        "torchrl.envs.EnvBase._supports_set_state",
+        "torchrl.envs.Transform._post_step_mdp_hooks",
+        "torchrl.data.Categorical._undefined_n",
+        "tensordict.TensorDict._new_unsafe",
+        "tensordict.TensorDict._set_str",
+        *on_instances,
+    ]
     listed = {e.name for e in INTERNALS if "unified/fast/collector.py" in e.used_in}
     assert listed <= {path.rsplit(".", 1)[1] for path in paths}  # every listed one is checked here
     for path in paths:

@@ -8,8 +8,9 @@ import warnings
 import pytest
 from torchrl.objectives import SACLoss
 
-from conftest import TINY, compose_config
 from unified.fast import internals
+
+from conftest import TINY, compose_config
 
 
 @pytest.fixture
@@ -32,13 +33,17 @@ def test_another_torchrl_turns_the_fast_paths_off_with_one_warning(fresh_warning
         assert not internals.fast_paths_supported(versions)  # warned once per process
     lines = [str(w.message) for w in caught]
     assert len(lines) == 1 and "\n" not in lines[0] and "torchrl 0.15.0" in lines[0] and "stock" in lines[0]
-    assert internals.fast_paths_supported({**internals.TESTED, "torch": "2.13.0+cpu"})  # a local build tag is the same version
+    assert internals.fast_paths_supported(
+        {**internals.TESTED, "torch": "2.13.0+cpu"}
+    )  # a local build tag is the same version
 
 
 def test_a_run_under_another_version_builds_torchrl_stock_modules(tmp_path, monkeypatch, fresh_warnings):
     from unified.loop.experiment import Experiment
 
-    monkeypatch.setattr(internals, "installed_versions", lambda libraries=(): {**internals.TESTED, "tensordict": "0.15.1"})
+    monkeypatch.setattr(
+        internals, "installed_versions", lambda libraries=(): {**internals.TESTED, "tensordict": "0.15.1"}
+    )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         experiment = Experiment(compose_config(["experiment=pendulum_sac", *TINY, "fast=true"]), tmp_path)

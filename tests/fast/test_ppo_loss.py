@@ -60,8 +60,16 @@ def networks(action: str, shared: bool, network_cfg=None):
 
 def ppo_loss(actor, critic, entropy_coeff: float = 0.01, normalize: bool = True, **changes) -> ClipPPOLoss:
     """ClipPPOLoss with unified.algorithms.ppo's arguments (and `changes`)."""
-    kwargs = dict(clip_epsilon=0.2, entropy_bonus=entropy_coeff > 0, entropy_coeff=entropy_coeff, critic_coeff=0.5,
-                  normalize_advantage=normalize, loss_critic_type="l2", functional=False, log_explained_variance=False)
+    kwargs = dict(
+        clip_epsilon=0.2,
+        entropy_bonus=entropy_coeff > 0,
+        entropy_coeff=entropy_coeff,
+        critic_coeff=0.5,
+        normalize_advantage=normalize,
+        loss_critic_type="l2",
+        functional=False,
+        log_explained_variance=False,
+    )
     return ClipPPOLoss(actor, critic, **{**kwargs, **changes})
 
 
@@ -73,8 +81,15 @@ def collected(actor, critic, envs: int = 4, steps: int = 32) -> TensorDict:
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
         actor(batch)
     done = torch.rand(envs, steps, 1) < 0.1
-    batch["next"] = TensorDict({"observation": observations[:, 1:], "reward": torch.randn(envs, steps, 1), "done": done,
-                                "terminated": done & (torch.rand(envs, steps, 1) < 0.5)}, [envs, steps])
+    batch["next"] = TensorDict(
+        {
+            "observation": observations[:, 1:],
+            "reward": torch.randn(envs, steps, 1),
+            "done": done,
+            "terminated": done & (torch.rand(envs, steps, 1) < 0.5),
+        },
+        [envs, steps],
+    )
     with torch.no_grad():
         GAE(gamma=0.99, lmbda=0.95, value_network=critic, average_gae=False)(batch)
     return batch
@@ -116,8 +131,9 @@ def total_loss(out: TensorDict) -> torch.Tensor:
 def assert_same_outputs(stock_out: TensorDict, fast_out: TensorDict) -> None:
     assert set(fast_out.keys()) == set(stock_out.keys())
     for key in stock_out.keys():
-        torch.testing.assert_close(fast_out[key], stock_out[key], rtol=1e-6, atol=1e-7,
-                                   msg=lambda m, key=key: f"{key}: {m}")
+        torch.testing.assert_close(
+            fast_out[key], stock_out[key], rtol=1e-6, atol=1e-7, msg=lambda m, key=key: f"{key}: {m}"
+        )
 
 
 def assert_same_tensors(stock_tensors, fast_tensors, what: str) -> None:
@@ -132,8 +148,9 @@ def assert_same_tensors(stock_tensors, fast_tensors, what: str) -> None:
 
 
 def assert_same_gradients(stock, fast) -> None:
-    assert_same_tensors([p.grad for p in stock.parameters()], [p.grad for p in fast.parameters()],
-                        "gradient of parameter")
+    assert_same_tensors(
+        [p.grad for p in stock.parameters()], [p.grad for p in fast.parameters()], "gradient of parameter"
+    )
 
 
 def compare_one_minibatch(stock, fast, minibatch) -> TensorDict:
@@ -177,12 +194,16 @@ def test_fast_loss_matches_stock_outputs_gradients_and_training(action, shared, 
     assert_same_tensors(stock.parameters(), fast.parameters(), "parameter after training")
 
 
-@pytest.mark.parametrize("changes", [
-    dict(clip_epsilon=(0.1, 0.3)),  # asymmetric clipping
-    dict(loss_critic_type="smooth_l1", log_explained_variance=True),
-    dict(samples_mc_entropy=3),
-    dict(critic_coeff=0.0),  # no critic loss
-], ids=["asymmetric_clip", "smooth_l1_explained_variance", "three_entropy_samples", "no_critic"])
+@pytest.mark.parametrize(
+    "changes",
+    [
+        dict(clip_epsilon=(0.1, 0.3)),  # asymmetric clipping
+        dict(loss_critic_type="smooth_l1", log_explained_variance=True),
+        dict(samples_mc_entropy=3),
+        dict(critic_coeff=0.0),  # no critic loss
+    ],
+    ids=["asymmetric_clip", "smooth_l1_explained_variance", "three_entropy_samples", "no_critic"],
+)
 def test_fast_loss_matches_stock_in_other_configurations(changes):
     stock, fast, batch = stock_and_fast("tanh_normal_bounds", True, **changes)
     torch.manual_seed(3)
@@ -294,17 +315,29 @@ def test_takes_refuses_what_the_fast_forward_does_not_reproduce():
         assert not FastClipPPOLoss.takes(ppo_loss(actor, loss_critic))
     actor, critic, _ = networks("tanh_normal", False)
     assert FastClipPPOLoss.takes(ppo_loss(actor, critic))
-    for changes in (dict(functional=True), dict(clip_value=0.2), dict(separate_losses=True), dict(reduction="sum"),
-                    dict(entropy_coeff=0.01, samples_mc_entropy=0)):
+    for changes in (
+        dict(functional=True),
+        dict(clip_value=0.2),
+        dict(separate_losses=True),
+        dict(reduction="sum"),
+        dict(entropy_coeff=0.01, samples_mc_entropy=0),
+    ):
         assert not FastClipPPOLoss.takes(ppo_loss(actor, critic, **changes)), changes
     # a part that is not an nn.Module in a TensorDictModule, and a distribution other than Categorical / TanhNormal
-    lambda_critic = TensorDictModule(lambda obs: obs.sum(-1, keepdim=True), in_keys=["observation"],
-                                     out_keys=["state_value"])
+    lambda_critic = TensorDictModule(
+        lambda obs: obs.sum(-1, keepdim=True), in_keys=["observation"], out_keys=["state_value"]
+    )
     assert not FastClipPPOLoss.takes(ppo_loss(actor, lambda_critic))
     normal_actor = ProbabilisticActor(
-        TensorDictModule(torch.nn.Sequential(torch.nn.Linear(4, 12), NormalParamExtractor()), in_keys=["observation"],
-                         out_keys=["loc", "scale"]),
-        in_keys=["loc", "scale"], distribution_class=IndependentNormal, return_log_prob=True)
+        TensorDictModule(
+            torch.nn.Sequential(torch.nn.Linear(4, 12), NormalParamExtractor()),
+            in_keys=["observation"],
+            out_keys=["loc", "scale"],
+        ),
+        in_keys=["loc", "scale"],
+        distribution_class=IndependentNormal,
+        return_log_prob=True,
+    )
     assert not FastClipPPOLoss.takes(ppo_loss(normal_actor, critic))
     refused = ppo_loss(normal_actor, critic)
     with pytest.raises(ValueError, match="takes"):

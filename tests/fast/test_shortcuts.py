@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import run_cli_imports
 from tensordict import TensorDict
 
 from unified.fast import shortcuts as tensordict_shortcuts
+
+from conftest import run_cli_imports
 
 
 @pytest.fixture
@@ -32,7 +33,15 @@ def test_from_any_gives_what_tensordicts_own_gives(shortcut):
 
 @pytest.mark.parametrize("fast", ["true", "false"])
 def test_a_run_imports_pandas_only_on_tensordicts_own_path(tmp_path, fast):
-    args = ["env=cartpole", "env.num_envs=2", "algo.steps_per_batch=16", "train.frames=32", "eval.every=0", "progress=none", f"fast={fast}"]
+    args = [
+        "env=cartpole",
+        "env.num_envs=2",
+        "algo.steps_per_batch=16",
+        "train.frames=32",
+        "eval.every=0",
+        "progress=none",
+        f"fast={fast}",
+    ]
     result, imported = run_cli_imports(*args, cwd=tmp_path, watched=("pandas",))
     assert "| cartpole | ppo |" in result.stdout, result.stderr
     assert imported == (set() if fast == "true" else {"pandas"})

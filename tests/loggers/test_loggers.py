@@ -14,8 +14,9 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, TINY, run_config, run_main
 from rerun.chunk import RrdReader
+
+from conftest import ROOT, TINY, run_config, run_main
 
 
 def test_rerun_recording_holds_the_learning_curves_on_both_timelines(tmp_path):
@@ -48,22 +49,28 @@ def test_updates_csv_gains_the_loss_columns_once_an_off_policy_learner_starts(tm
 
 # ---------------------------------------------------------------------------------------------- TensorBoard, W&B, MLflow
 
+
 def need(*engines: str) -> None:
     for engine in engines:
-        pytest.importorskip(engine, reason=f"{engine} is not installed: pip install 'unified[{engine}]' (the test extra has it)")
+        pytest.importorskip(
+            engine, reason=f"{engine} is not installed: pip install 'unified[{engine}]' (the test extra has it)"
+        )
 
 
 def csv_steps(run_dir: Path) -> dict[str, list]:
     """What the CSV files hold, as the (step, value) series the other engines should hold too."""
+
     def rows(name):
         with open(run_dir / name) as fh:
             return list(csv.DictReader(fh))
 
     updates = rows("updates.csv")
-    return {"train/reward": [(int(r["frames"]), float(r["reward"])) for r in rows("metrics.csv")],
-            "eval/reward": [(int(r["frames"]), float(r["reward"])) for r in rows("eval.csv")],
-            "train/loss_objective": [(int(r["frames"]), float(r["loss_objective"])) for r in updates],
-            "train/fps": [(int(r["frames"]), None) for r in updates]}
+    return {
+        "train/reward": [(int(r["frames"]), float(r["reward"])) for r in rows("metrics.csv")],
+        "eval/reward": [(int(r["frames"]), float(r["reward"])) for r in rows("eval.csv")],
+        "train/loss_objective": [(int(r["frames"]), float(r["loss_objective"])) for r in updates],
+        "train/fps": [(int(r["frames"]), None) for r in updates],
+    }
 
 
 def tensorboard_series(folder: Path) -> dict[str, list]:
@@ -88,11 +95,11 @@ def wandb_records(path: Path):
         if block - pos % block < 7:  # a block's tail too short for a header is padding
             pos += block - pos % block
             continue
-        _, length, kind = struct.unpack("<IHB", data[pos:pos + 7])
+        _, length, kind = struct.unpack("<IHB", data[pos : pos + 7])
         if kind == 0:  # zero padding to the block's end
             pos += block - pos % block
             continue
-        pending += data[pos + 7:pos + 7 + length]
+        pending += data[pos + 7 : pos + 7 + length]
         pos += 7 + length
         if kind in (1, 4):  # a full record, or the last part of one
             record = wandb_internal_pb2.Record()
@@ -123,8 +130,13 @@ def wandb_parts(run_dir: Path) -> list[Path]:
 def mlflow_series(run_dir: Path) -> dict[str, list]:
     """The run's metric files in the file store: one `timestamp value step` line per point."""
     [metrics] = list((run_dir / "mlruns").glob("*/*/metrics"))
-    return {str(p.relative_to(metrics)): [(int(line.split()[2]), float(line.split()[1])) for line in p.read_text().splitlines()]
-            for p in metrics.rglob("*") if p.is_file()}
+    return {
+        str(p.relative_to(metrics)): [
+            (int(line.split()[2]), float(line.split()[1])) for line in p.read_text().splitlines()
+        ]
+        for p in metrics.rglob("*")
+        if p.is_file()
+    }
 
 
 def assert_holds(series: dict[str, list], expected: dict[str, list], engine: str) -> None:
@@ -142,7 +154,11 @@ def test_several_loggers_at_once_from_the_command_line(tmp_path, monkeypatch):
     assert result.returncode == 0, result.stderr[-2000:]
     run = tmp_path / "run"
     expected = csv_steps(run)
-    assert len(expected["train/reward"]) > 0 and len(expected["eval/reward"]) > 0 and len(expected["train/loss_objective"]) > 0
+    assert (
+        len(expected["train/reward"]) > 0
+        and len(expected["eval/reward"]) > 0
+        and len(expected["train/loss_objective"]) > 0
+    )
     assert (run / "recording.rrd").is_file()
     assert_holds(tensorboard_series(run / "tensorboard"), expected, "tensorboard")
     [part] = wandb_parts(run)
@@ -151,8 +167,17 @@ def test_several_loggers_at_once_from_the_command_line(tmp_path, monkeypatch):
 
 
 # 16 batches of 64 frames, a checkpoint every 4 batches (test_resume.py's BASE)
-RESUMED = ["train.frames=1024", "env.num_envs=4", "algo.steps_per_batch=16", "checkpoint.every=256", "checkpoint.every_seconds=null",
-           "eval.every=192", "eval.steps=40", "metrics.window=16", "progress=none"]
+RESUMED = [
+    "train.frames=1024",
+    "env.num_envs=4",
+    "algo.steps_per_batch=16",
+    "checkpoint.every=256",
+    "checkpoint.every_seconds=null",
+    "eval.every=192",
+    "eval.steps=40",
+    "metrics.window=16",
+    "progress=none",
+]
 
 
 class Killed(BaseException):
@@ -166,7 +191,9 @@ def test_a_resumed_run_shows_each_point_once(tmp_path, monkeypatch):
     cls, calls = ALGORITHMS["ppo"].target, [0]
     update = cls.update
 
-    def dying(self, *args, **kwargs):  # dies as its 7th update starts: batches 5 and 6 were logged after the checkpoint at 256
+    def dying(
+        self, *args, **kwargs
+    ):  # dies as its 7th update starts: batches 5 and 6 were logged after the checkpoint at 256
         calls[0] += 1
         if calls[0] == 7:
             raise Killed
@@ -178,15 +205,21 @@ def test_a_resumed_run_shows_each_point_once(tmp_path, monkeypatch):
         with pytest.raises(Killed):
             run_config(["logger=[tensorboard,wandb,mlflow]", "algo=ppo", *RESUMED], run)
     killed = tensorboard_series(run / "tensorboard")["train/fps"]
-    assert [s for s, _ in killed] == [64 * i for i in range(1, 7)]  # what the kill left: two batches past the checkpoint
+    assert [s for s, _ in killed] == [
+        64 * i for i in range(1, 7)
+    ]  # what the kill left: two batches past the checkpoint
     run_config(["resume=true"], run)
 
     expected = csv_steps(run)
     assert [s for s, _ in expected["train/fps"]] == [64 * i for i in range(1, 17)]
-    assert_holds(tensorboard_series(run / "tensorboard"), expected, "tensorboard")  # purge_step hid the killed run's 320, 384
+    assert_holds(
+        tensorboard_series(run / "tensorboard"), expected, "tensorboard"
+    )  # purge_step hid the killed run's 320, 384
     assert_holds(mlflow_series(run), expected, "mlflow")  # the file store's lines cut back to the checkpoint
     parts = wandb_parts(run)
-    assert len({p.parent.name.rsplit("-", 1)[1] for p in parts}) == 1  # offline-run-DATE-ID: the same W&B run, continued
+    assert (
+        len({p.parent.name.rsplit("-", 1)[1] for p in parts}) == 1
+    )  # offline-run-DATE-ID: the same W&B run, continued
     (_, first), (_, second) = [wandb_series(p) for p in parts]
     steps = lambda series: [s for s, _ in series["train/fps"]]  # noqa: E731
     assert steps(second) == [64 * i for i in range(5, 17)]  # the resumed part starts after the checkpoint
@@ -195,23 +228,34 @@ def test_a_resumed_run_shows_each_point_once(tmp_path, monkeypatch):
     assert set(steps(first)) & set(steps(second)) == {320, 384}
 
 
-@pytest.mark.parametrize("engine,override", [("wandb", "logger=wandb"), ("tensorboard", "logger=[csv,tensorboard]"),
-                                             ("mlflow", "logger=mlflow"), ("imageio_ffmpeg", "logger.video_every=64")])
+@pytest.mark.parametrize(
+    "engine,override",
+    [
+        ("wandb", "logger=wandb"),
+        ("tensorboard", "logger=[csv,tensorboard]"),
+        ("mlflow", "logger=mlflow"),
+        ("imageio_ffmpeg", "logger.video_every=64"),
+    ],
+)
 def test_a_missing_engine_is_one_line_before_any_work(tmp_path, monkeypatch, engine, override):
     monkeypatch.setitem(sys.modules, engine, None)  # as if not installed: importlib finds no spec
     result = run_main(override, "env=catch", "train.frames=256", cwd=tmp_path)
     assert result.returncode == 2, (result.stdout, result.stderr)
     assert "Traceback" not in result.stderr
     name = {"imageio_ffmpeg": "video"}.get(engine, engine)
-    what = "logger.video_every needs imageio-ffmpeg" if engine == "imageio_ffmpeg" else f"logger={engine} needs {engine}"
+    what = (
+        "logger.video_every needs imageio-ffmpeg" if engine == "imageio_ffmpeg" else f"logger={engine} needs {engine}"
+    )
     assert result.stderr.strip() == f"unified-run: error: {what}: pip install 'unified[{name}]'"
     assert not list(tmp_path.glob("outputs/*/*"))  # refused before the run folder
 
 
 def test_composing_and_validating_imports_no_logger_engine():
-    code = ("import sys\nfrom unified.config.schemas import compose_config\nfrom unified.config.validation import validate\n"
-            "cfg = compose_config(['logger=[csv,rerun,tensorboard,wandb,mlflow]', 'logger.video_every=64', 'env=catch'])\n"
-            "validate(cfg)\nprint(sorted(m for m in ('tensorboard', 'wandb', 'mlflow', 'rerun', 'imageio_ffmpeg') if m in sys.modules))")
+    code = (
+        "import sys\nfrom unified.config.schemas import compose_config\nfrom unified.config.validation import validate\n"
+        "cfg = compose_config(['logger=[csv,rerun,tensorboard,wandb,mlflow]', 'logger.video_every=64', 'env=catch'])\n"
+        "validate(cfg)\nprint(sorted(m for m in ('tensorboard', 'wandb', 'mlflow', 'rerun', 'imageio_ffmpeg') if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
@@ -257,14 +301,25 @@ def test_rerun_analytics_are_off_by_default_and_the_user_can_turn_them_on():
 
 
 def test_each_logger_option_turns_on_its_own_logger_and_a_list_turns_on_each():
-    from conftest import compose_config
-
     from unified.loggers import LOGGERS, wanted
+
+    from conftest import compose_config
 
     options = sorted(p.stem for p in (ROOT / "conf" / "logger").glob("*.yaml"))
     assert set(options) == set(LOGGERS) - {"video"}  # video has no option: logger.video_every
     for name in options:
         assert wanted(compose_config([f"logger={name}"]).logger) == sorted({"csv", name}, key=lambda n: n != "csv")
     everything = compose_config(["logger=[csv,rerun,tensorboard,wandb,mlflow]", "logger.video_every=100"]).logger
-    assert wanted(everything) == ["csv", "video", "mlflow", "rerun", "tensorboard", "wandb"]  # the files first, then by name
-    assert wanted(compose_config(["logger=[rerun,tensorboard]"]).logger) == ["csv", "rerun", "tensorboard"]  # CSV always
+    assert wanted(everything) == [
+        "csv",
+        "video",
+        "mlflow",
+        "rerun",
+        "tensorboard",
+        "wandb",
+    ]  # the files first, then by name
+    assert wanted(compose_config(["logger=[rerun,tensorboard]"]).logger) == [
+        "csv",
+        "rerun",
+        "tensorboard",
+    ]  # CSV always

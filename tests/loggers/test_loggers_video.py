@@ -8,11 +8,14 @@ import csv
 
 import numpy as np
 import pytest
-from conftest import TINY, run_config
 
 from unified.common.errors import UserError
 
-imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg", reason="imageio-ffmpeg is not installed: pip install 'unified[video]' (the test extra has it)")
+from conftest import TINY, run_config
+
+imageio_ffmpeg = pytest.importorskip(
+    "imageio_ffmpeg", reason="imageio-ffmpeg is not installed: pip install 'unified[video]' (the test extra has it)"
+)
 
 TIMING = {"seconds", "fps"}
 
@@ -46,9 +49,14 @@ def test_a_mujoco_env_is_rendered_offscreen_and_tensorboard_gets_the_video(tmp_p
     pytest.importorskip("tensorboard", reason="tensorboard is not installed: pip install 'unified[tensorboard]'")
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    run_config(["env=ballbalance", "algo=ppo", "logger=tensorboard", "logger.video_every=512", *TINY, "eval.steps=20"], tmp_path / "run")
+    run_config(
+        ["env=ballbalance", "algo=ppo", "logger=tensorboard", "logger.video_every=512", *TINY, "eval.steps=20"],
+        tmp_path / "run",
+    )
     video = frames_of(tmp_path / "run" / "videos" / "512.mp4")
-    assert video.shape[1] == 240 and video.shape[3] == 3 and len(video) >= 2  # 240 high (at most 320 wide: the model's offscreen buffer)
+    assert (
+        video.shape[1] == 240 and video.shape[3] == 3 and len(video) >= 2
+    )  # 240 high (at most 320 wide: the model's offscreen buffer)
     assert video.std() > 10  # a rendered scene, not a blank frame
     events = EventAccumulator(str(tmp_path / "run" / "tensorboard"), size_guidance={"images": 0})
     events.Reload()
@@ -60,7 +68,9 @@ def test_an_env_that_draws_no_picture_is_refused_in_one_line(tmp_path):
     with pytest.raises(UserError, match="env=cartpole_seed draws no picture") as err:
         run_config(["env=cartpole_seed", "logger.video_every=64", *TINY], tmp_path / "run")
     assert "\n" not in str(err.value)
-    assert not (tmp_path / "run" / "updates.csv").exists() or rows(tmp_path / "run" / "updates.csv") == []  # before any training
+    assert (
+        not (tmp_path / "run" / "updates.csv").exists() or rows(tmp_path / "run" / "updates.csv") == []
+    )  # before any training
 
 
 def test_a_resume_drops_the_videos_written_after_its_checkpoint(tmp_path):

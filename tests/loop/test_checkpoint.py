@@ -6,12 +6,13 @@ import pickle
 
 import pytest
 import torch
-from conftest import TINY, compose_config, run_config
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from unified.common.errors import UserError
 from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
+
+from conftest import TINY, compose_config, run_config
 
 
 def actions(experiment: Experiment, observations: torch.Tensor) -> torch.Tensor:
@@ -36,12 +37,17 @@ def test_loaded_policy_chooses_the_same_actions(tmp_path, algo):
     assert torch.equal(actions(trained, obs), actions(fresh, obs))
     untrained = Experiment(compose_config(overrides + ["seed=123"]), tmp_path / "c")
     # the loaded weights are really the trained ones, not a fresh init of the same seed
-    assert any(not torch.equal(p, q) for p, q in zip(untrained.algo.collect_policy.parameters(), fresh.algo.collect_policy.parameters()))
+    assert any(
+        not torch.equal(p, q)
+        for p, q in zip(untrained.algo.collect_policy.parameters(), fresh.algo.collect_policy.parameters())
+    )
 
 
 def test_eval_mode_runs_the_loaded_policy(tmp_path):
     run_config(["env=cartpole", *TINY], tmp_path / "train")
-    summary = run_config(["env=cartpole", "mode=eval", f"checkpoint.load={tmp_path / 'train'}", *TINY], tmp_path / "eval")
+    summary = run_config(
+        ["env=cartpole", "mode=eval", f"checkpoint.load={tmp_path / 'train'}", *TINY], tmp_path / "eval"
+    )
     assert summary["eval"]["evaluations"] == 1 and summary["frames"] == 0
     assert summary["eval"]["last_reward"] is not None
 
@@ -49,9 +55,13 @@ def test_eval_mode_runs_the_loaded_policy(tmp_path):
 def test_checkpoint_from_another_env_or_algo_is_refused(tmp_path):
     run_config(["env=cartpole", *TINY], tmp_path / "run")
     with pytest.raises(UserError, match="algo=ppo"):
-        run_config(["env=cartpole", "algo=dqn", "mode=eval", f"checkpoint.load={tmp_path / 'run'}", *TINY], tmp_path / "x")
+        run_config(
+            ["env=cartpole", "algo=dqn", "mode=eval", f"checkpoint.load={tmp_path / 'run'}", *TINY], tmp_path / "x"
+        )
     with pytest.raises(UserError, match="env"):
-        run_config(["env=gym", "env.id=Acrobot-v1", "mode=eval", f"checkpoint.load={tmp_path / 'run'}", *TINY], tmp_path / "y")
+        run_config(
+            ["env=gym", "env.id=Acrobot-v1", "mode=eval", f"checkpoint.load={tmp_path / 'run'}", *TINY], tmp_path / "y"
+        )
 
 
 def test_missing_and_corrupt_checkpoints_are_user_errors(tmp_path):
@@ -108,4 +118,7 @@ def test_a_failed_save_leaves_the_previous_checkpoint_whole(tmp_path, monkeypatc
 def test_only_the_newest_checkpoints_are_kept(tmp_path):
     for frames in (1, 2, 3, 4):
         ckpt.save_checkpoint(tmp_path, frames, {}, {"f": frames}, keep=2)
-    assert sorted(p.name for p in (tmp_path / "checkpoints").glob("ckpt_*")) == ["ckpt_000000000003", "ckpt_000000000004"]
+    assert sorted(p.name for p in (tmp_path / "checkpoints").glob("ckpt_*")) == [
+        "ckpt_000000000003",
+        "ckpt_000000000004",
+    ]

@@ -10,14 +10,23 @@ import csv
 
 import pytest
 import torch
-from conftest import TINY, compose_config, load_script, run_config, run_main
 
 from unified.common.errors import UserError
 from unified.loop.experiment import Experiment
 
+from conftest import TINY, compose_config, load_script, run_config, run_main
+
 # 4 envs x 8 steps: 32-frame batches, 2 envs per worker
-DQN = ["algo=dqn", "env=cartpole", "env.num_envs=4", "algo.steps_per_batch=8", "algo.learning_starts=64", "algo.eps_start=0",
-       "algo.eps_end=0", "progress=none"]
+DQN = [
+    "algo=dqn",
+    "env=cartpole",
+    "env.num_envs=4",
+    "algo.steps_per_batch=8",
+    "algo.learning_starts=64",
+    "algo.eps_start=0",
+    "algo.eps_end=0",
+    "progress=none",
+]
 
 
 def rows(run_dir, name: str, column: str) -> list[str]:
@@ -80,21 +89,42 @@ def test_same_seed_same_results_with_workers(tmp_path):
     assert a != rows(tmp_path / "c", "metrics.csv", "reward")
 
 
-@pytest.mark.parametrize("overrides", [
-    ["algo=ppo", "env=cartpole"],
-    ["algo=reinforce", "env=cartpole", "network=lstm"],  # the workers' envs get the LSTM's primer and InitTracker
-    ["algo=sac", "env=pendulum", "algo.learning_starts=128", "algo.updates_per_batch=2"],  # a random phase, then the policy
-], ids=["ppo", "reinforce-lstm", "sac"])
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        ["algo=ppo", "env=cartpole"],
+        ["algo=reinforce", "env=cartpole", "network=lstm"],  # the workers' envs get the LSTM's primer and InitTracker
+        [
+            "algo=sac",
+            "env=pendulum",
+            "algo.learning_starts=128",
+            "algo.updates_per_batch=2",
+        ],  # a random phase, then the policy
+    ],
+    ids=["ppo", "reinforce-lstm", "sac"],
+)
 def test_trains_with_two_workers(tmp_path, overrides):
-    summary = run_config([*overrides, "env.num_envs=4", "algo.steps_per_batch=16", "collector.workers=2", *TINY], tmp_path / "run")
+    summary = run_config(
+        [*overrides, "env.num_envs=4", "algo.steps_per_batch=16", "collector.workers=2", *TINY], tmp_path / "run"
+    )
     assert summary["frames"] == 512
     assert len(rows(tmp_path / "run", "updates.csv", "frames")) == 512 // 64
 
 
 def test_resume_with_workers_is_refused_in_one_line(tmp_path):
     run_dir = tmp_path / "run"
-    run_config(["algo=ppo", "env=cartpole", "env.num_envs=2", "algo.steps_per_batch=16", "collector.workers=2", *TINY, "train.frames=64"],
-               run_dir)
+    run_config(
+        [
+            "algo=ppo",
+            "env=cartpole",
+            "env.num_envs=2",
+            "algo.steps_per_batch=16",
+            "collector.workers=2",
+            *TINY,
+            "train.frames=64",
+        ],
+        run_dir,
+    )
     with pytest.raises(UserError) as info:
         run_config(["resume=true", "train.frames=128"], run_dir)
     message = str(info.value)
@@ -102,12 +132,19 @@ def test_resume_with_workers_is_refused_in_one_line(tmp_path):
     assert f"checkpoint.load={run_dir}" in message
 
 
-@pytest.mark.parametrize("overrides, expected", [
-    (["collector.workers=0"], "collector.workers=0 must be in [1, 64]"),
-    (["collector.workers=-2"], "collector.workers=-2 must be in [1, 64]"),
-    (["collector.workers=1000"], "collector.workers=1000 must be in [1, 64]"),
-    (["env.num_envs=4", "collector.workers=3"], "collector.workers=3 cannot be used here: it must divide env.num_envs=4"),
-], ids=["zero", "negative", "huge", "not-a-divisor"])
+@pytest.mark.parametrize(
+    "overrides, expected",
+    [
+        (["collector.workers=0"], "collector.workers=0 must be in [1, 64]"),
+        (["collector.workers=-2"], "collector.workers=-2 must be in [1, 64]"),
+        (["collector.workers=1000"], "collector.workers=1000 must be in [1, 64]"),
+        (
+            ["env.num_envs=4", "collector.workers=3"],
+            "collector.workers=3 cannot be used here: it must divide env.num_envs=4",
+        ),
+    ],
+    ids=["zero", "negative", "huge", "not-a-divisor"],
+)
 def test_bad_values_are_refused_in_one_line_exit_2(tmp_path, overrides, expected):
     result = run_main("env=cartpole", "train.frames=64", "progress=none", *overrides, cwd=tmp_path)
     lines = [line for line in result.stderr.splitlines() if line.strip()]
@@ -119,14 +156,20 @@ def test_an_algorithm_that_declares_it_cannot_is_refused(tmp_path, monkeypatch):
     from unified.algorithms import ALGORITHMS
 
     monkeypatch.setattr(ALGORITHMS["ppo"].target, "collects_in_workers", False)
-    with pytest.raises(UserError, match=r"^collector.workers=2 cannot be used here: algo=ppo changes its collection policy"):
-        Experiment(compose_config(["algo=ppo", "env=cartpole", "env.num_envs=4", "collector.workers=2"]), tmp_path / "run")
+    with pytest.raises(
+        UserError, match=r"^collector.workers=2 cannot be used here: algo=ppo changes its collection policy"
+    ):
+        Experiment(
+            compose_config(["algo=ppo", "env=cartpole", "env.num_envs=4", "collector.workers=2"]), tmp_path / "run"
+        )
 
 
 def test_only_dagger_declares_it_cannot():
     from unified.algorithms import ALGORITHMS
 
-    assert [name for name in ALGORITHMS if not ALGORITHMS[name].target.collects_in_workers] == ["dagger"]  # its beta is a plain attribute
+    assert [name for name in ALGORITHMS if not ALGORITHMS[name].target.collects_in_workers] == [
+        "dagger"
+    ]  # its beta is a plain attribute
 
 
 def test_bench_collectors_quick_prints_the_table(capsys):

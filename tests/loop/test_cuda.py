@@ -8,16 +8,33 @@ import json
 
 import pytest
 import torch
+
 from conftest import TINY, run_config
 
-pytestmark = [pytest.mark.cuda,
-              pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine (scripts/gpu_check.sh runs these)")]
+pytestmark = [
+    pytest.mark.cuda,
+    pytest.mark.skipif(
+        not torch.cuda.is_available(), reason="no CUDA device on this machine (scripts/gpu_check.sh runs these)"
+    ),
+]
 
 RUNS = {
     "catch_ppo_cnn": ["env=catch", "algo=ppo", "env.num_envs=8", "algo.steps_per_batch=16"],
     "cartpole_dqn": ["env=cartpole", "algo=dqn", "algo.learning_starts=64"],
-    "pendulum_td3": ["env=pendulum", "algo=td3", "env.num_envs=2", "algo.learning_starts=64", "algo.steps_per_batch=16"],
-    "halfcheetah_sac": ["env=halfcheetah", "algo=sac", "env.num_envs=2", "algo.learning_starts=64", "algo.steps_per_batch=16"],
+    "pendulum_td3": [
+        "env=pendulum",
+        "algo=td3",
+        "env.num_envs=2",
+        "algo.learning_starts=64",
+        "algo.steps_per_batch=16",
+    ],
+    "halfcheetah_sac": [
+        "env=halfcheetah",
+        "algo=sac",
+        "env.num_envs=2",
+        "algo.learning_starts=64",
+        "algo.steps_per_batch=16",
+    ],
     "catch_reinforce_lstm": ["env=catch", "algo=reinforce", "network=lstm", "env.num_envs=4"],
 }
 
@@ -34,6 +51,8 @@ def test_a_cuda_checkpoint_resumes_on_cuda_and_evaluates_on_the_cpu(tmp_path):
     run_config(train, tmp_path / "run")
     resumed = run_config(["resume=true", "train.frames=768"], tmp_path / "run")
     assert resumed["frames"] >= 768
-    evaluated = run_config(["mode=eval", f"checkpoint.load={tmp_path / 'run'}", "eval.steps=50", "progress=none", "device=cpu"],
-                           tmp_path / "eval")
+    evaluated = run_config(
+        ["mode=eval", f"checkpoint.load={tmp_path / 'run'}", "eval.steps=50", "progress=none", "device=cpu"],
+        tmp_path / "eval",
+    )
     assert json.loads((tmp_path / "eval" / "summary.json").read_text())["frames"] == evaluated["frames"]

@@ -7,17 +7,20 @@ import csv
 import json
 
 import pytest
-from conftest import TINY, run_config
 
 from unified.algorithms import ALGORITHMS
 from unified.algorithms.base import accepted_networks
 from unified.networks import NETWORKS
 
+from conftest import TINY, run_config
+
 # One small env per action type, and a pixel one for networks that need images (Catch at the Nature
 # CNN's smallest screen; Pendulum rendered to 36x36 grey frames).
 ENVS = {"discrete": ["env=cartpole"], "continuous": ["env=gym", "env.id=Pendulum-v1", "env.num_envs=4"]}
-PIXEL_ENVS = {"discrete": ["env=catch", "env.size=36", "env.num_envs=4"],
-              "continuous": ["env=gym", "env.id=Pendulum-v1", "env.num_envs=2", "env.pixels=true", "env.image_size=36"]}
+PIXEL_ENVS = {
+    "discrete": ["env=catch", "env.size=36", "env.num_envs=4"],
+    "continuous": ["env=gym", "env.id=Pendulum-v1", "env.num_envs=2", "env.pixels=true", "env.image_size=36"],
+}
 
 
 def cases():
@@ -31,7 +34,9 @@ def cases():
                 continue
             for network in accepted_networks(cls):
                 pixels = NETWORKS[network].target.image_input
-                yield pytest.param(entry.name, PIXEL_ENVS[action] if pixels else env, network, id=f"{entry.name}-{action}-{network}")
+                yield pytest.param(
+                    entry.name, PIXEL_ENVS[action] if pixels else env, network, id=f"{entry.name}-{action}-{network}"
+                )
 
 
 @pytest.mark.parametrize("algo,env,network", list(cases()))

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import compose_config, run_config
 
 from unified.algorithms import ALGORITHMS
 from unified.algorithms.base import accepted_networks, check_supported
@@ -24,15 +23,37 @@ from unified.envs import make_env
 from unified.envs.base import observation_shape
 from unified.networks import NETWORKS
 
+from conftest import compose_config, run_config
+
 ENV_OPTIONS = sorted(p.stem for p in (Path(CONF_DIR) / "env").glob("*.yaml"))
 ALGOS = list(ALGORITHMS)
 
 # a few batches of 2 envs, no evaluations or checkpoints on the way, small networks (network=auto keeps them)
-BUDGET = ["train.frames=64", "env.num_envs=2", "eval.every=0", "eval.steps=8", "checkpoint.every=1000000", "metrics.window=16",
-          "progress=none", "network.hidden=[16,16]", "network.encoder=nips"]
+BUDGET = [
+    "train.frames=64",
+    "env.num_envs=2",
+    "eval.every=0",
+    "eval.steps=8",
+    "checkpoint.every=1000000",
+    "metrics.window=16",
+    "progress=none",
+    "network.hidden=[16,16]",
+    "network.encoder=nips",
+]
 # the algorithms' own knobs, set where the algorithm's schema has them: every stage reached within 64 frames
-TINY_ALGO = {"steps_per_batch": 16, "batch_size": 16, "bc_batch_size": 16, "updates_per_batch": 1, "learning_starts": 32,
-             "buffer_size": 256, "epochs": 1, "minibatches": 1, "bc_epochs": 1, "expert_epochs": 1, "aggregate_every": 32}
+TINY_ALGO = {
+    "steps_per_batch": 16,
+    "batch_size": 16,
+    "bc_batch_size": 16,
+    "updates_per_batch": 1,
+    "learning_starts": 32,
+    "buffer_size": 256,
+    "epochs": 1,
+    "minibatches": 1,
+    "bc_epochs": 1,
+    "expert_epochs": 1,
+    "aggregate_every": 32,
+}
 # envs drawn smaller where their schema allows it (Catch's screen)
 TINY_ENV = {"size": 36}
 
@@ -85,8 +106,16 @@ def datasets(tmp_path_factory):
         if env not in made:
             overrides = facts_or_skip(env)[0]
             run_config([*overrides, *algo_overrides("ppo"), *BUDGET], root / env / "expert")
-            run_config([*overrides, "mode=record", f"checkpoint.load={root / env / 'expert'}", "record.frames=64", "progress=none"],
-                       root / env / "record")
+            run_config(
+                [
+                    *overrides,
+                    "mode=record",
+                    f"checkpoint.load={root / env / 'expert'}",
+                    "record.frames=64",
+                    "progress=none",
+                ],
+                root / env / "record",
+            )
             made[env] = str(root / env / "record")
         return made[env]
 

@@ -4,13 +4,26 @@ unless the command line names them; a named one that does not fit the checkpoint
 from __future__ import annotations
 
 import pytest
-from conftest import run_config, run_main
 
 from unified.config.run_folder import load_run_config
 from unified.config.schemas import compose_config as _compose_config
 
-TRAIN = ["env=pendulum", "algo=ddpg", "env.num_envs=2", "train.frames=64", "algo.learning_starts=32", "algo.steps_per_batch=16",
-         "eval.every=0", "eval.steps=8", "checkpoint.every=1000000", "metrics.window=16", "progress=none", "network.hidden=[16,16]"]
+from conftest import run_config, run_main
+
+TRAIN = [
+    "env=pendulum",
+    "algo=ddpg",
+    "env.num_envs=2",
+    "train.frames=64",
+    "algo.learning_starts=32",
+    "algo.steps_per_batch=16",
+    "eval.every=0",
+    "eval.steps=8",
+    "checkpoint.every=1000000",
+    "metrics.window=16",
+    "progress=none",
+    "network.hidden=[16,16]",
+]
 
 
 @pytest.fixture(scope="module")
@@ -23,11 +36,19 @@ def trained(tmp_path_factory):
 
 def test_eval_takes_env_algo_and_network_from_the_run(trained, tmp_path):
     out = tmp_path / "eval"
-    result = run_main("mode=eval", f"checkpoint.load={trained}", "eval.steps=8", "progress=none", f"hydra.run.dir={out}", cwd=tmp_path)
+    result = run_main(
+        "mode=eval", f"checkpoint.load={trained}", "eval.steps=8", "progress=none", f"hydra.run.dir={out}", cwd=tmp_path
+    )
     assert result.returncode == 0, result.stderr
     assert "| pendulum | ddpg |" in result.stdout
     cfg = load_run_config(out)
-    assert (cfg.env.name, cfg.env.id, cfg.algo.name, cfg.network.name, list(cfg.network.hidden)) == ("pendulum", "Pendulum-v1", "ddpg", "mlp", [16, 16])
+    assert (cfg.env.name, cfg.env.id, cfg.algo.name, cfg.network.name, list(cfg.network.hidden)) == (
+        "pendulum",
+        "Pendulum-v1",
+        "ddpg",
+        "mlp",
+        [16, 16],
+    )
 
 
 def test_the_eval_folder_is_named_by_the_run_it_evaluates(trained, tmp_path):
@@ -42,8 +63,15 @@ def test_the_eval_folder_is_named_by_the_run_it_evaluates(trained, tmp_path):
 
 def test_keys_inside_a_taken_group_apply_on_top_of_the_run(trained, tmp_path):
     out = tmp_path / "eval"
-    result = run_main("mode=eval", f"checkpoint.load={trained}", "env.eval_num_envs=2", "eval.steps=8", "progress=none",
-                      f"hydra.run.dir={out}", cwd=tmp_path)
+    result = run_main(
+        "mode=eval",
+        f"checkpoint.load={trained}",
+        "env.eval_num_envs=2",
+        "eval.steps=8",
+        "progress=none",
+        f"hydra.run.dir={out}",
+        cwd=tmp_path,
+    )
     assert result.returncode == 0, result.stderr
     cfg = load_run_config(out)
     assert (cfg.env.name, cfg.env.eval_num_envs) == ("pendulum", 2)
@@ -51,28 +79,48 @@ def test_keys_inside_a_taken_group_apply_on_top_of_the_run(trained, tmp_path):
 
 def test_record_takes_them_too(trained, tmp_path):
     out = tmp_path / "record"
-    result = run_main("mode=record", f"checkpoint.load={trained}", "record.frames=16", "progress=none", f"hydra.run.dir={out}", cwd=tmp_path)
+    result = run_main(
+        "mode=record",
+        f"checkpoint.load={trained}",
+        "record.frames=16",
+        "progress=none",
+        f"hydra.run.dir={out}",
+        cwd=tmp_path,
+    )
     assert result.returncode == 0, result.stderr
     assert (out / "dataset").is_dir() and load_run_config(out).env.name == "pendulum"
 
 
 def test_a_named_env_that_does_not_fit_the_checkpoint_is_one_line(trained, tmp_path):
     out = tmp_path / "eval"
-    result = run_main("mode=eval", f"checkpoint.load={trained}", "env=cartpole", "progress=none", f"hydra.run.dir={out}", cwd=tmp_path)
+    result = run_main(
+        "mode=eval", f"checkpoint.load={trained}", "env=cartpole", "progress=none", f"hydra.run.dir={out}", cwd=tmp_path
+    )
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
-    assert lines[0] == (f"unified-run: error: checkpoint.load={trained} was trained with env=pendulum algo=ddpg network=mlp, which "
-                        "does not fit env=cartpole (algo=ddpg needs continuous actions, env=cartpole has discrete ones); "
-                        "drop env=cartpole to eval it as trained")
+    assert lines[0] == (
+        f"unified-run: error: checkpoint.load={trained} was trained with env=pendulum algo=ddpg network=mlp, which "
+        "does not fit env=cartpole (algo=ddpg needs continuous actions, env=cartpole has discrete ones); "
+        "drop env=cartpole to eval it as trained"
+    )
     assert not out.exists()
 
 
 def test_a_named_env_of_another_shape_is_refused_by_the_checkpoint(trained, tmp_path):
-    result = run_main("mode=eval", f"checkpoint.load={trained}", "env=halfcheetah", "progress=none", f"hydra.run.dir={tmp_path / 'e'}",
-                      cwd=tmp_path)
+    result = run_main(
+        "mode=eval",
+        f"checkpoint.load={trained}",
+        "env=halfcheetah",
+        "progress=none",
+        f"hydra.run.dir={tmp_path / 'e'}",
+        cwd=tmp_path,
+    )
     assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1, result.stderr
-    assert "was made with env=pendulum, this run has env=halfcheetah; run with env=pendulum algo=ddpg network=mlp" in result.stderr
+    assert (
+        "was made with env=pendulum, this run has env=halfcheetah; run with env=pendulum algo=ddpg network=mlp"
+        in result.stderr
+    )
 
 
 def test_replay_reads_the_concrete_network_from_the_run(trained, tmp_path):

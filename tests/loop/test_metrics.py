@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from conftest import run_config
 
 from unified.metrics import BestWindow, ReturnTarget, RewardWindows, mean_step_ms
+
+from conftest import run_config
 
 
 def seconds(steps, start=0.0, dt=0.5):
@@ -63,7 +64,9 @@ def test_state_round_trip_continues_identically():
     first = a.add(rewards[:, :4], seconds(4))
     b = RewardWindows(2, 3)
     b.load_state_dict(a.state_dict())
-    assert [c.reward for c in a.add(rewards[:, 4:], seconds(6))] == [c.reward for c in b.add(rewards[:, 4:], seconds(6))]
+    assert [c.reward for c in a.add(rewards[:, 4:], seconds(6))] == [
+        c.reward for c in b.add(rewards[:, 4:], seconds(6))
+    ]
     assert first[0].reward == ((0 + 1 + 2) + (10 + 11 + 12)) / 2
 
 
@@ -118,7 +121,9 @@ def test_eta_comes_from_whichever_budget_binds_first():
     # 1000 of 100k frames in 10 s: the frames alone would take 990 s more; a 60 s budget binds at 50 s left
     assert eta_seconds(1000, 10.0, 5, {"frames": 100_000, "seconds": 60.0, "episodes": None}) == 50.0
     assert eta_seconds(1000, 10.0, 5, {"frames": 100_000, "seconds": None, "episodes": None}) == 990.0
-    assert eta_seconds(1000, 10.0, 5, {"frames": 100_000, "seconds": None, "episodes": 10}) == 10.0  # 5 more episodes at 0.5/s
+    assert (
+        eta_seconds(1000, 10.0, 5, {"frames": 100_000, "seconds": None, "episodes": 10}) == 10.0
+    )  # 5 more episodes at 0.5/s
     assert eta_seconds(1000, 70.0, 5, {"frames": 100_000, "seconds": 60.0, "episodes": None}) == 0.0
     assert math.isnan(eta_seconds(0, 0.0, 0, {"frames": 100}))
 
@@ -129,10 +134,14 @@ def test_short_runs_report_the_recent_episodes_return(tmp_path):
 
     from unified.loop.progress import Progress
 
-    summary = run_config(["env=cartpole", "algo=ppo", "train.frames=1024", "eval.every=0", "progress=none"], tmp_path / "run")
+    summary = run_config(
+        ["env=cartpole", "algo=ppo", "train.frames=1024", "eval.every=0", "progress=none"], tmp_path / "run"
+    )
     assert summary["windows"] == 0 and summary["episodes"] > 0
     assert summary["recent_episode_return"] is not None and summary["recent_episode_return"] > 0
     stream = io.StringIO()
-    progress = Progress("log", 100_000, "ppo cartpole", stream=stream, budget={"frames": 100_000, "seconds": 60.0, "episodes": None})
+    progress = Progress(
+        "log", 100_000, "ppo cartpole", stream=stream, budget={"frames": 100_000, "seconds": 60.0, "episodes": None}
+    )
     progress.update(1000, 10.0, None, 21.5, 40)
     assert "recent episode return 21.5" in stream.getvalue() and "ETA 50s" in stream.getvalue()

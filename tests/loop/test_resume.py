@@ -16,15 +16,25 @@ from pathlib import Path
 
 import pytest
 import torch
-from conftest import UNIFIED_RUN, run_cli, run_config
 
 from unified.algorithms import ALGORITHMS
 from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
 
+from conftest import UNIFIED_RUN, run_cli, run_config
+
 # 16 batches of 64 frames; a checkpoint every 4 batches, an evaluation every 3
-BASE = ["train.frames=1024", "env.num_envs=4", "algo.steps_per_batch=16", "checkpoint.every=256", "checkpoint.every_seconds=null", "eval.every=192",
-        "eval.steps=40", "metrics.window=16", "progress=none"]
+BASE = [
+    "train.frames=1024",
+    "env.num_envs=4",
+    "algo.steps_per_batch=16",
+    "checkpoint.every=256",
+    "checkpoint.every_seconds=null",
+    "eval.every=192",
+    "eval.steps=40",
+    "metrics.window=16",
+    "progress=none",
+]
 TIMING = {"seconds", "fps"}  # the only columns that may differ
 
 
@@ -39,9 +49,16 @@ def outputs(run_dir: Path) -> dict:
 
     state = torch.load(ckpt.find_checkpoint(run_dir) / "state.pt", weights_only=True)
     summary = json.loads((run_dir / "summary.json").read_text())
-    return {"metrics": rows("metrics.csv"), "eval": rows("eval.csv"), "updates": rows("updates.csv"),
-            "weights": state["algorithm"]["modules"], "frames": summary["frames"], "windows": summary["windows"],
-            "max_reward": summary["max_reward"], "steps_to_max": summary["steps_to_max"]}
+    return {
+        "metrics": rows("metrics.csv"),
+        "eval": rows("eval.csv"),
+        "updates": rows("updates.csv"),
+        "weights": state["algorithm"]["modules"],
+        "frames": summary["frames"],
+        "windows": summary["windows"],
+        "max_reward": summary["max_reward"],
+        "steps_to_max": summary["steps_to_max"],
+    }
 
 
 def assert_same(a: dict, b: dict) -> None:
@@ -131,9 +148,16 @@ MAIN = {
 
 
 # PPO at every kill point; the others where their own state matters most (a buffer, a write, the end)
-@pytest.mark.parametrize("name,kill", [("ppo", kill) for kill in KILLS] +
-                         [(name, kill) for name in MAIN if name != "ppo"
-                          for kill in ("between_checkpoints", "in_a_checkpoint_write", "after_the_last_checkpoint")])
+@pytest.mark.parametrize(
+    "name,kill",
+    [("ppo", kill) for kill in KILLS]
+    + [
+        (name, kill)
+        for name in MAIN
+        if name != "ppo"
+        for kill in ("between_checkpoints", "in_a_checkpoint_write", "after_the_last_checkpoint")
+    ],
+)
 def test_killed_run_resumes_exactly(tmp_path, monkeypatch, uninterrupted, name, kill):
     overrides = [*BASE, *MAIN[name]]
     algo = MAIN[name][0].split("=")[1]
@@ -147,9 +171,22 @@ OTHERS = {
     "ddpg": ["algo=ddpg", "env=pendulum", "algo.learning_starts=128", "algo.batch_size=32"],
     "td3": ["algo=td3", "env=pendulum", "algo.learning_starts=128", "algo.batch_size=32"],
     "sac_gymnasium": ["algo=sac", "env=pendulum", "algo.learning_starts=128", "algo.batch_size=32"],
-    "dqn_pixels": ["algo=dqn", "env=catch", "network=cnn", "algo.learning_starts=128", "algo.buffer_size=2000",
-                   "algo.batch_size=16"],
-    "ppo_driving": ["algo=ppo", "env=driving", "network=cnn", "env.num_envs=2", "algo.steps_per_batch=32", "algo.epochs=1"],
+    "dqn_pixels": [
+        "algo=dqn",
+        "env=catch",
+        "network=cnn",
+        "algo.learning_starts=128",
+        "algo.buffer_size=2000",
+        "algo.batch_size=16",
+    ],
+    "ppo_driving": [
+        "algo=ppo",
+        "env=driving",
+        "network=cnn",
+        "env.num_envs=2",
+        "algo.steps_per_batch=32",
+        "algo.epochs=1",
+    ],
     "ppo_frame_stack": ["algo=ppo", "env=cartpole_seed", "env.frame_stack=3"],
 }
 
@@ -159,8 +196,10 @@ def dataset(tmp_path_factory) -> Path:
     """A tiny PPO expert's demonstrations on CartPole (the imitation algorithms learn from it)."""
     root = tmp_path_factory.mktemp("demos")
     run_config(["env=cartpole", "algo=ppo", "train.frames=512", "eval.every=0", "progress=none"], root / "expert")
-    recorded = run_config(["env=cartpole", "mode=record", f"checkpoint.load={root / 'expert'}", "record.frames=512", "progress=none"],
-                          root / "record")
+    recorded = run_config(
+        ["env=cartpole", "mode=record", f"checkpoint.load={root / 'expert'}", "record.frames=512", "progress=none"],
+        root / "record",
+    )
     return Path(recorded["dataset"])
 
 
@@ -172,8 +211,16 @@ IMITATION = {
 }
 
 
-@pytest.mark.parametrize("name,kill", [("gail", kill) for kill in KILLS] +
-                         [(name, kill) for name in IMITATION if name != "gail" for kill in ("between_checkpoints", "in_a_checkpoint_write")])
+@pytest.mark.parametrize(
+    "name,kill",
+    [("gail", kill) for kill in KILLS]
+    + [
+        (name, kill)
+        for name in IMITATION
+        if name != "gail"
+        for kill in ("between_checkpoints", "in_a_checkpoint_write")
+    ],
+)
 def test_imitation_runs_resume_exactly(tmp_path, monkeypatch, uninterrupted, dataset, name, kill):
     overrides = [*BASE, *IMITATION[name], f"algo.dataset={dataset}"]
     algo = IMITATION[name][0].split("=")[1]
@@ -192,15 +239,24 @@ def test_other_algorithms_and_envs_resume_exactly(tmp_path, monkeypatch, uninter
 # SAC one frame per batch with 600 random frames first, collected by unified.fast.collector in batches that end
 # where an evaluation (every 192) or a checkpoint (every 256) is due: [0, 192], [192, 256], [256, 384], [384, 512],
 # [512, 576], [576, 596], then [596, 600] and 42 one-frame batches of 4 envs
-RANDOM_PHASE = [*(o for o in BASE if not o.startswith("algo.steps_per_batch")), "train.frames=768", "algo=sac",
-                "env=pendulum", "algo.steps_per_batch=1", "algo.learning_starts=600", "algo.batch_size=32"]
+RANDOM_PHASE = [
+    *(o for o in BASE if not o.startswith("algo.steps_per_batch")),
+    "train.frames=768",
+    "algo=sac",
+    "env=pendulum",
+    "algo.steps_per_batch=1",
+    "algo.learning_starts=600",
+    "algo.batch_size=32",
+]
 
 
 @pytest.mark.parametrize("kill", ["in_the_random_phase", "after_it", "in_a_checkpoint_write"])
 def test_a_run_killed_in_or_after_its_random_phase_resumes_exactly(tmp_path, monkeypatch, uninterrupted, kill):
-    how = {"in_the_random_phase": lambda m: kill_at_update(m, "sac", 3),  # resumes from the checkpoint at 256
-           "after_it": lambda m: kill_at_update(m, "sac", 20),  # from the one at 512
-           "in_a_checkpoint_write": lambda m: kill_in_checkpoint_write(m, 2)}[kill]
+    how = {
+        "in_the_random_phase": lambda m: kill_at_update(m, "sac", 3),  # resumes from the checkpoint at 256
+        "after_it": lambda m: kill_at_update(m, "sac", 20),  # from the one at 512
+        "in_a_checkpoint_write": lambda m: kill_in_checkpoint_write(m, 2),
+    }[kill]
     resumed = killed_and_resumed(tmp_path, monkeypatch, RANDOM_PHASE, how)
     assert_same(outputs(resumed), uninterrupted(tuple(RANDOM_PHASE)))
 
@@ -241,8 +297,13 @@ def test_checkpoints_also_come_by_wall_clock(tmp_path, monkeypatch):
     monkeypatch.setattr(Experiment, "train", train)
     saves = []
     save = ckpt.save_checkpoint
-    monkeypatch.setattr(ckpt, "save_checkpoint", lambda run_dir, frames, *a, **k: saves.append(frames) or save(run_dir, frames, *a, **k))
-    run_config([*BASE, "env=cartpole", "checkpoint.every=1000000", "checkpoint.every_seconds=250", "checkpoint.keep=100"], tmp_path / "run")
+    monkeypatch.setattr(
+        ckpt, "save_checkpoint", lambda run_dir, frames, *a, **k: saves.append(frames) or save(run_dir, frames, *a, **k)
+    )
+    run_config(
+        [*BASE, "env=cartpole", "checkpoint.every=1000000", "checkpoint.every_seconds=250", "checkpoint.keep=100"],
+        tmp_path / "run",
+    )
     assert saves == [192, 384, 576, 768, 960, 1024]  # every third batch (300 s >= 250 s), and at the end
 
 
@@ -268,13 +329,30 @@ def test_the_final_evaluation_is_logged_once(tmp_path):
 
 
 def test_sigterm_writes_a_checkpoint_and_names_the_run_folder(tmp_path):
-    args = ["env=cartpole", "algo=dqn", "train.frames=10000000", "checkpoint.every=100000000", "eval.every=0", "progress=none",
-            "hydra.run.dir=run"]
-    proc = subprocess.Popen([UNIFIED_RUN, *args], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONHASHSEED": "0"})
+    args = [
+        "env=cartpole",
+        "algo=dqn",
+        "train.frames=10000000",
+        "checkpoint.every=100000000",
+        "eval.every=0",
+        "progress=none",
+        "hydra.run.dir=run",
+    ]
+    proc = subprocess.Popen(
+        [UNIFIED_RUN, *args],
+        cwd=tmp_path,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONHASHSEED": "0"},
+    )
     updates = tmp_path / "run" / "updates.csv"
     deadline = time.time() + 240
-    while time.time() < deadline and proc.poll() is None and not (updates.exists() and updates.read_text().count("\n") > 3):
+    while (
+        time.time() < deadline
+        and proc.poll() is None
+        and not (updates.exists() and updates.read_text().count("\n") > 3)
+    ):
         time.sleep(0.1)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)

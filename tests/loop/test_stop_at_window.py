@@ -7,11 +7,22 @@ from __future__ import annotations
 import csv
 import json
 
-from conftest import load_script, run_config
 from omegaconf import OmegaConf
 
-BASE = ["env=cartpole", "algo=ppo", "env.num_envs=4", "algo.steps_per_batch=32", "metrics.window=16", "train.frames=2048",
-        "eval.every=0", "checkpoint.every=1000000", "progress=none", "seed=0"]
+from conftest import load_script, run_config
+
+BASE = [
+    "env=cartpole",
+    "algo=ppo",
+    "env.num_envs=4",
+    "algo.steps_per_batch=32",
+    "metrics.window=16",
+    "train.frames=2048",
+    "eval.every=0",
+    "checkpoint.every=1000000",
+    "progress=none",
+    "seed=0",
+]
 
 
 def windows(run_dir) -> list[float]:
@@ -42,7 +53,9 @@ def test_stop_at_window_is_checked_against_the_best_window_within_the_tie_tolera
 def test_bench_stop_at_max_passes_the_rows_max_reward(tmp_path, capsys):
     bench = load_script("bench_thesis")
     # Table 5's PPO row: max 750 (a 1000-step window); a 1024-frame budget stops well before that
-    bench.main(["--table", "5", "--frames", "1024", "--seeds", "1", "--algos", "ppo", "--stop-at-max", "--out", str(tmp_path)])
+    bench.main(
+        ["--table", "5", "--frames", "1024", "--seeds", "1", "--algos", "ppo", "--stop-at-max", "--out", str(tmp_path)]
+    )
     capsys.readouterr()
     cfg = OmegaConf.load(tmp_path / "ppo" / "seed0" / "config.yaml")
     assert cfg.train.stop_at_window == 750.0 and cfg.train.frames == 1024 and cfg.train.seconds is None

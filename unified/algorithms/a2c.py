@@ -39,7 +39,14 @@ from unified.config.settings import at_least, positive, unit_interval
 from unified.networks import build_network
 from unified.networks.heads import make_actor
 
-REPLAY_KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"), ("next", "done"), ("next", "terminated"))
+REPLAY_KEYS = (
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+)
 
 
 @dataclass
@@ -68,7 +75,9 @@ class A2C(Algorithm):
     def __init__(self, cfg: A2CConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         if cfg.replay and self.recurrent:
-            raise UserError("algo=a2c algo.replay=true samples single transitions, which an LSTM cannot use; use network=mlp|cnn or algo.replay=false")
+            raise UserError(
+                "algo=a2c algo.replay=true samples single transitions, which an LSTM cannot use; use network=mlp|cnn or algo.replay=false"
+            )
         self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
         self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
         self.collect_policy = self.actor
@@ -76,9 +85,20 @@ class A2C(Algorithm):
             self.advantage = TD0Estimator(gamma=cfg.gamma, value_network=self.critic)
         else:
             # as in PPO: a recurrent critic's values come from whole sequences first (sequence_values)
-            self.advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None if self.recurrent else self.critic, average_gae=False)
-        self.loss = A2CLoss(self.actor, self.critic, entropy_bonus=cfg.entropy_coeff > 0, entropy_coeff=cfg.entropy_coeff,
-                            critic_coeff=cfg.critic_coeff, loss_critic_type="l2")
+            self.advantage = GAE(
+                gamma=cfg.gamma,
+                lmbda=cfg.lmbda,
+                value_network=None if self.recurrent else self.critic,
+                average_gae=False,
+            )
+        self.loss = A2CLoss(
+            self.actor,
+            self.critic,
+            entropy_bonus=cfg.entropy_coeff > 0,
+            entropy_coeff=cfg.entropy_coeff,
+            critic_coeff=cfg.critic_coeff,
+            loss_critic_type="l2",
+        )
         self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
         self.loss_keys = ["loss_objective", "loss_critic", *(["loss_entropy"] if cfg.entropy_coeff > 0 else [])]
 

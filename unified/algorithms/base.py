@@ -114,8 +114,10 @@ class Algorithm(ABC):
     def make_replay_buffer(self, device: torch.device) -> TensorDictReplayBuffer:
         """The replay buffer the experiment keeps (when `replay_buffer_size()` > 0) and passes to
         `update`: TorchRL's, on `device`, sampling `algo.batch_size` transitions by default."""
-        return TensorDictReplayBuffer(storage=LazyTensorStorage(self.replay_buffer_size(), device=device),
-                                      batch_size=getattr(self.cfg, "batch_size", 1))
+        return TensorDictReplayBuffer(
+            storage=LazyTensorStorage(self.replay_buffer_size(), device=device),
+            batch_size=getattr(self.cfg, "batch_size", 1),
+        )
 
     def store_batch(self, batch: TensorDictBase, replay_buffer: ReplayBuffer, keys: Optional[tuple] = None) -> bool:
         """The replay learners' first step in `update`: the batch's transitions (only `keys`, if given)
@@ -205,7 +207,9 @@ def _network_order(entry) -> tuple:
 
 def accepts(algo_cls: type[Algorithm], network_cls: type) -> bool:
     """Whether the algorithm accepts every capability the network kind has."""
-    return (algo_cls.accepts_recurrent or not network_cls.recurrent) and (algo_cls.accepts_image_input or not network_cls.image_input)
+    return (algo_cls.accepts_recurrent or not network_cls.recurrent) and (
+        algo_cls.accepts_image_input or not network_cls.image_input
+    )
 
 
 def concrete_networks() -> list:
@@ -217,37 +221,67 @@ def concrete_networks() -> list:
 def accepted_networks(algo_cls: type[Algorithm], obs_shape=None) -> list[str]:
     """The registered network kinds the algorithm can use (plain, image, recurrent ones in that order);
     with `obs_shape`, only those that can take such observations."""
-    return [entry.name for entry in concrete_networks()
-            if accepts(algo_cls, entry.target) and (obs_shape is None or entry.target.takes(obs_shape))]
+    return [
+        entry.name
+        for entry in concrete_networks()
+        if accepts(algo_cls, entry.target) and (obs_shape is None or entry.target.takes(obs_shape))
+    ]
 
 
-def check_supported(algo_cls: type[Algorithm], algo_name: str, network_name: str, env_name: str, action_spec,
-                    observation_shape=None, requested: Optional[str] = None) -> None:
+def check_supported(
+    algo_cls: type[Algorithm],
+    algo_name: str,
+    network_name: str,
+    env_name: str,
+    action_spec,
+    observation_shape=None,
+    requested: Optional[str] = None,
+) -> None:
     """An algorithm or network asked to act where it cannot is a user mistake: one line saying what it
     takes. `network_name`: the network that will be built; `requested`: the one asked for, when it chose
     that one (network=auto); `observation_shape`: one env's, checked against what the network takes."""
     from unified.networks.base import describe_observations
 
     if is_discrete(action_spec) and not algo_cls.supports_discrete():
-        raise UserError(f"algo={algo_name} needs continuous actions, env={env_name} has discrete ones; pick another algo or env")
+        raise UserError(
+            f"algo={algo_name} needs continuous actions, env={env_name} has discrete ones; pick another algo or env"
+        )
     if not is_discrete(action_spec) and not algo_cls.supports_continuous():
-        raise UserError(f"algo={algo_name} needs discrete actions, env={env_name} has continuous ones; pick an algo such as ppo, or another env")
+        raise UserError(
+            f"algo={algo_name} needs discrete actions, env={env_name} has continuous ones; pick an algo such as ppo, or another env"
+        )
     network = NETWORKS[network_name].target
     fitting = accepted_networks(algo_cls, observation_shape)
     if observation_shape is not None and not network.takes(observation_shape):
         obs = describe_observations(observation_shape)
         if not fitting:
-            raise UserError(f"network={network_name} cannot take env={env_name}'s {obs}, nor can any network algo={algo_name} works with "
-                            f"(network={'|'.join(accepted_networks(algo_cls))}); pick another algo or env")
-        auto = [e.name for e in NETWORKS.entries() if e.target.chooses and e.target.choose(tuple(observation_shape)) in fitting]
-        raise UserError(f"network={network_name} cannot take env={env_name}'s {obs}; use " + " or ".join(
-            f"network={name}" for name in ["|".join(fitting), *auto]))
+            raise UserError(
+                f"network={network_name} cannot take env={env_name}'s {obs}, nor can any network algo={algo_name} works with "
+                f"(network={'|'.join(accepted_networks(algo_cls))}); pick another algo or env"
+            )
+        auto = [
+            e.name
+            for e in NETWORKS.entries()
+            if e.target.chooses and e.target.choose(tuple(observation_shape)) in fitting
+        ]
+        raise UserError(
+            f"network={network_name} cannot take env={env_name}'s {obs}; use "
+            + " or ".join(f"network={name}" for name in ["|".join(fitting), *auto])
+        )
     if not accepts(algo_cls, network):
-        chose = f"network={requested} picked network={network_name} for env={env_name}, and " if requested and requested != network_name else ""
+        chose = (
+            f"network={requested} picked network={network_name} for env={env_name}, and "
+            if requested and requested != network_name
+            else ""
+        )
         if observation_shape is not None and not fitting:
-            raise UserError(f"{chose}algo={algo_name} works only with network={'|'.join(accepted_networks(algo_cls))}, which cannot take "
-                            f"env={env_name}'s {describe_observations(observation_shape)}; pick another algo or env")
-        raise UserError(f"{chose}algo={algo_name} does not work with network={network_name}; use network={'|'.join(fitting or accepted_networks(algo_cls))}")
+            raise UserError(
+                f"{chose}algo={algo_name} works only with network={'|'.join(accepted_networks(algo_cls))}, which cannot take "
+                f"env={env_name}'s {describe_observations(observation_shape)}; pick another algo or env"
+            )
+        raise UserError(
+            f"{chose}algo={algo_name} does not work with network={network_name}; use network={'|'.join(fitting or accepted_networks(algo_cls))}"
+        )
 
 
 def support_table(registry: Registry = ALGORITHMS) -> str:
@@ -263,11 +297,21 @@ def support_table(registry: Registry = ALGORITHMS) -> str:
         return f"{kind} ({entry.name})"
 
     networks = concrete_networks()  # network=auto is one of these, picked per env
-    lines = ["| algorithm | discrete actions | continuous actions | " + " | ".join(label(n) for n in networks) + " | learns from |",
-             "|---|---|---|" + "---|" * len(networks) + "---|"]
+    lines = [
+        "| algorithm | discrete actions | continuous actions | "
+        + " | ".join(label(n) for n in networks)
+        + " | learns from |",
+        "|---|---|---|" + "---|" * len(networks) + "---|",
+    ]
     for entry in sorted(registry.entries(), key=lambda e: e.name):
         cls = entry.target
-        source = "demonstrations" if cls.needs_demonstrations else ("its own batches (on-policy)" if cls.on_policy() else "a replay buffer (off-policy)")
+        source = (
+            "demonstrations"
+            if cls.needs_demonstrations
+            else ("its own batches (on-policy)" if cls.on_policy() else "a replay buffer (off-policy)")
+        )
         marks = " | ".join(mark(accepts(cls, n.target)) for n in networks)
-        lines.append(f"| `{entry.name}` | {mark(cls.supports_discrete())} | {mark(cls.supports_continuous())} | {marks} | {source} |")
+        lines.append(
+            f"| `{entry.name}` | {mark(cls.supports_discrete())} | {mark(cls.supports_continuous())} | {marks} | {source} |"
+        )
     return "\n".join(lines) + "\n"

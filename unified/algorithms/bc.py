@@ -49,7 +49,6 @@ class BCConfig(AlgoConfig):
 
 @ALGORITHMS.register("bc", config=BCConfig)
 class BC(SupervisedImitation):
-
     def __init__(self, cfg: BCConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.demonstrations = require_demonstrations(cfg, observation_shape, action_spec, "bc")
@@ -67,6 +66,13 @@ class BC(SupervisedImitation):
         return {"optimizer": self.optimizer}
 
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
-        loss = bc_steps(self.sampler, self.loss, self.params, self.optimizer, self.cfg.updates_per_batch, self.cfg.batch_size,
-                        self.cfg.max_grad_norm)
+        loss = bc_steps(
+            self.sampler,
+            self.loss,
+            self.params,
+            self.optimizer,
+            self.cfg.updates_per_batch,
+            self.cfg.batch_size,
+            self.cfg.max_grad_norm,
+        )
         return {"loss_bc": loss}

@@ -67,12 +67,18 @@ class Labels(Choice):
 class DAggerConfig(AlgoConfig):
     name: str = "dagger"
     dataset: Optional[str] = None  # demonstrations (thesis variant: what the expert network learns from)
-    expert: Optional[str] = None  # standard variant: a trained run folder or checkpoint that labels the learner's states
+    expert: Optional[str] = (
+        None  # standard variant: a trained run folder or checkpoint that labels the learner's states
+    )
     lr: float = positive(1e-3)  # thesis (3DBall): 1e-4
     steps_per_batch: int = positive(32)
     batch_size: int = positive(32)  # thesis: 32
-    expert_epochs: float = positive(20.0)  # thesis variant: supervised epochs of the expert network on the dataset, once
-    aggregate_every: int = positive(10_000)  # interactions in the buffer before each aggregation and learner update (thesis: 10000)
+    expert_epochs: float = positive(
+        20.0
+    )  # thesis variant: supervised epochs of the expert network on the dataset, once
+    aggregate_every: int = positive(
+        10_000
+    )  # interactions in the buffer before each aggregation and learner update (thesis: 10000)
     epochs: float = positive(2.0)  # learner epochs on the aggregate at each update (thesis: 100)
     beta: float = unit_interval(0.5)  # the schedule's base (thesis: 0.5)
     beta_schedule: BetaSchedule = BetaSchedule.geometric
@@ -84,10 +90,10 @@ class DAggerConfig(AlgoConfig):
 def next_beta(beta: float, updates: int, base: float, schedule: BetaSchedule | str) -> float:
     """beta after the `updates`-th learner update (beta is 1 before the first)."""
     if BetaSchedule(schedule) == BetaSchedule.geometric:
-        return base ** updates
+        return base**updates
     if beta == 1.0:  # Algorithm 6: "if beta = 1 then beta = 0.5"; then "beta = beta ^ n_of_updates"
         beta = base
-    return beta ** updates
+    return beta**updates
 
 
 class MixturePolicy(TensorDictModuleBase):
@@ -130,10 +136,14 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
         raise UserError(str(err).replace("checkpoint.load=", "algo.expert=", 1)) from None
     want_spec = action_spec_label(action_spec)
     if meta.get("observation_shape") != list(observation_shape) or meta.get("action_spec") != want_spec:
-        raise UserError(f"algo.expert={path} acts on observations {meta.get('observation_shape')} with actions {meta.get('action_spec')}, "
-                        f"this env has {list(observation_shape)} and {want_spec}; pass an expert trained on this env")
+        raise UserError(
+            f"algo.expert={path} acts on observations {meta.get('observation_shape')} with actions {meta.get('action_spec')}, "
+            f"this env has {list(observation_shape)} and {want_spec}; pass an expert trained on this env"
+        )
     config = found.parent.parent / "config.yaml"
-    run_cfg = read_run_config(config, fix="pass as algo.expert a checkpoint inside its run folder, as unified-run wrote it")
+    run_cfg = read_run_config(
+        config, fix="pass as algo.expert a checkpoint inside its run folder, as unified-run wrote it"
+    )
     try:
         entry = ALGORITHMS[meta["algo"]]
         algo_cfg = OmegaConf.merge(OmegaConf.structured(entry.config), run_cfg.algo)
@@ -141,15 +151,21 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
     except UserError:
         raise
     except Exception as err:  # missing or damaged config.yaml
-        raise UserError(f"algo.expert={path}: cannot rebuild the expert from {config} ({type(err).__name__}); "
-                        "pass a checkpoint inside its run folder, as unified-run wrote it") from None
+        raise UserError(
+            f"algo.expert={path}: cannot rebuild the expert from {config} ({type(err).__name__}); "
+            "pass a checkpoint inside its run folder, as unified-run wrote it"
+        ) from None
     if is_recurrent(net_cfg):
-        raise UserError(f"algo.expert={path} is a recurrent ({net_cfg.name}) policy; DAgger needs a feed-forward expert (mlp or cnn)")
+        raise UserError(
+            f"algo.expert={path} is a recurrent ({net_cfg.name}) policy; DAgger needs a feed-forward expert (mlp or cnn)"
+        )
     expert = entry.target(algo_cfg, net_cfg, observation_shape, action_spec, device)
     try:
         expert.load_state_dict(state["algorithm"])
     except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as err:
-        raise UserError(f"algo.expert={path} does not fit its own config ({type(err).__name__}); pass an intact checkpoint") from None
+        raise UserError(
+            f"algo.expert={path} does not fit its own config ({type(err).__name__}); pass an intact checkpoint"
+        ) from None
     policy = expert.collect_policy
     for p in policy.parameters():
         p.requires_grad_(False)
@@ -158,7 +174,9 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
 
 @ALGORITHMS.register("dagger", config=DAggerConfig)
 class DAgger(SupervisedImitation):
-    collects_in_workers = False  # beta, the expert's share of the collection policy, is a plain attribute the workers never receive
+    collects_in_workers = (
+        False  # beta, the expert's share of the collection policy, is a plain attribute the workers never receive
+    )
 
     def __init__(self, cfg: DAggerConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
@@ -202,11 +220,15 @@ class DAgger(SupervisedImitation):
     def extra_state(self) -> dict:
         agg_obs, agg_act = self.sampler.aggregated()
         buf = self._buffer_tensors()
-        return {"beta": self.beta, "updates": self.updates, "started": self.started,
-                "aggregated": {"observation": agg_obs.cpu(), "action": agg_act.cpu()},
-                # the sampler gathers a minibatch part by part: the same parts keep its order exactly
-                "aggregated_parts": [len(o) for o, _ in self.sampler.parts[1:]],
-                "buffer": {"observation": buf[0].cpu(), "action": buf[1].cpu()}}
+        return {
+            "beta": self.beta,
+            "updates": self.updates,
+            "started": self.started,
+            "aggregated": {"observation": agg_obs.cpu(), "action": agg_act.cpu()},
+            # the sampler gathers a minibatch part by part: the same parts keep its order exactly
+            "aggregated_parts": [len(o) for o, _ in self.sampler.parts[1:]],
+            "buffer": {"observation": buf[0].cpu(), "action": buf[1].cpu()},
+        }
 
     def load_extra_state(self, state: dict) -> None:
         if not state:
@@ -214,13 +236,18 @@ class DAgger(SupervisedImitation):
         self.beta, self.updates, self.started = float(state["beta"]), int(state["updates"]), bool(state["started"])
         self.collect_policy.beta = self.beta
         self.sampler.parts = self.sampler.parts[:1]
-        observations, actions = state["aggregated"]["observation"].to(self.device), state["aggregated"]["action"].to(self.device)
+        observations, actions = (
+            state["aggregated"]["observation"].to(self.device),
+            state["aggregated"]["action"].to(self.device),
+        )
         sizes = state.get("aggregated_parts", [len(observations)])
         for part in zip(observations.split(sizes), actions.split(sizes)):
             self.sampler.add(*part)
         self.buffer = []
         if len(state["buffer"]["observation"]):
-            self.buffer.append((state["buffer"]["observation"].to(self.device), state["buffer"]["action"].to(self.device)))
+            self.buffer.append(
+                (state["buffer"]["observation"].to(self.device), state["buffer"]["action"].to(self.device))
+            )
 
     def _buffer_tensors(self) -> tuple[torch.Tensor, torch.Tensor]:
         if not self.buffer:
@@ -240,13 +267,17 @@ class DAgger(SupervisedImitation):
             expert_loss = make_bc_loss(self.expert_net, self.action_spec, cfg.loss)
             params = list(self.expert_net.parameters())
             steps = epoch_steps(len(self.sampler), cfg.batch_size, cfg.expert_epochs)
-            logs["loss_expert"] = bc_steps(self.sampler, expert_loss, params, make_adam(params, cfg.lr), steps, cfg.batch_size, cfg.max_grad_norm)
+            logs["loss_expert"] = bc_steps(
+                self.sampler, expert_loss, params, make_adam(params, cfg.lr), steps, cfg.batch_size, cfg.max_grad_norm
+            )
             self.expert_net.eval()
             if cfg.learner_from_expert:  # pi_0 = pi_E
                 self.learner.load_state_dict(copy.deepcopy(self.expert_net.state_dict()))
         if len(self.sampler) and not (self.expert_net is not None and cfg.learner_from_expert):
             steps = epoch_steps(len(self.sampler), cfg.batch_size, cfg.epochs)
-            logs["loss_bc"] = bc_steps(self.sampler, self.loss, self.params, self.optimizer, steps, cfg.batch_size, cfg.max_grad_norm)
+            logs["loss_bc"] = bc_steps(
+                self.sampler, self.loss, self.params, self.optimizer, steps, cfg.batch_size, cfg.max_grad_norm
+            )
         self.started = True
         return logs
 
@@ -261,7 +292,9 @@ class DAgger(SupervisedImitation):
             self.sampler.add(*self._buffer_tensors())  # tau_E <- tau_E U tau_b
             self.buffer = []
             steps = epoch_steps(len(self.sampler), cfg.batch_size, cfg.epochs)
-            logs["loss_bc"] = bc_steps(self.sampler, self.loss, self.params, self.optimizer, steps, cfg.batch_size, cfg.max_grad_norm)
+            logs["loss_bc"] = bc_steps(
+                self.sampler, self.loss, self.params, self.optimizer, steps, cfg.batch_size, cfg.max_grad_norm
+            )
             self.updates += 1
             self.beta = next_beta(self.beta, self.updates, cfg.beta, cfg.beta_schedule)
             self.collect_policy.beta = self.beta

@@ -54,8 +54,10 @@ class EpisodicOUNoise(OrnsteinUhlenbeckProcessModule):
     def make_tensordict_primer(self) -> TensorDictPrimer:
         action = self.spec[self.ou.key]
         return TensorDictPrimer(
-            {self.ou.noise_key: Unbounded(action.shape, device=action.device),
-             self.ou.steps_key: Unbounded((), dtype=torch.int64, device=action.device)},
+            {
+                self.ou.noise_key: Unbounded(action.shape, device=action.device),
+                self.ou.steps_key: Unbounded((), dtype=torch.int64, device=action.device),
+            },
             expand_specs=True,  # the env's batch dims are added in front
         )
 
@@ -76,8 +78,9 @@ class DDPG(OffPolicyActorCritic):
     def __init__(self, cfg: DDPGConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.actor, critic = self._deterministic_actor(), self._critic()
-        self.noise = EpisodicOUNoise(action_spec, eps_init=1.0, eps_end=1.0, theta=cfg.ou_theta, sigma=cfg.ou_sigma,
-                                     dt=cfg.ou_dt, device=device)  # eps fixed at 1: no annealing
+        self.noise = EpisodicOUNoise(
+            action_spec, eps_init=1.0, eps_end=1.0, theta=cfg.ou_theta, sigma=cfg.ou_sigma, dt=cfg.ou_dt, device=device
+        )  # eps fixed at 1: no annealing
         self.collect_policy = TensorDictSequential(self.actor, self.noise)
         loss = DDPGLoss(self.actor, critic, delay_actor=True, delay_value=True, loss_function=cfg.loss_function)
         self._setup(loss, loss.value_network_params)

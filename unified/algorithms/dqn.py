@@ -66,20 +66,30 @@ class DQN(Algorithm):
         net = build_network(network_cfg, observation_shape, int(action_spec.space.n), "action_value", dropout=dropout)
         self.qnet = QValueActor(net, in_keys=["observation"], spec=action_spec).to(device)
         if cfg.exploration == Exploration.egreedy:
-            self.egreedy = EGreedyModule(action_spec, eps_init=cfg.eps_start, eps_end=cfg.eps_end, annealing_num_steps=cfg.eps_frames).to(device)
+            self.egreedy = EGreedyModule(
+                action_spec, eps_init=cfg.eps_start, eps_end=cfg.eps_end, annealing_num_steps=cfg.eps_frames
+            ).to(device)
             self.collect_policy = TensorDictSequential(self.qnet, self.egreedy)
         else:
             self.egreedy = None
             self.collect_policy = self.qnet  # greedy; dropout active in train mode explores
-        self.loss = DQNLoss(self.qnet, action_space=action_spec, delay_value=cfg.target_network,
-                            double_dqn=cfg.double_dqn and cfg.target_network, loss_function=cfg.loss_function)
+        self.loss = DQNLoss(
+            self.qnet,
+            action_space=action_spec,
+            delay_value=cfg.target_network,
+            double_dqn=cfg.double_dqn and cfg.target_network,
+            loss_function=cfg.loss_function,
+        )
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
         self.target_updater = None
         if cfg.target_network:
             # HardUpdate copies on the call *after* its counter reaches the interval (every
             # interval + 1 calls; tests/algorithms/test_algos_dqn.py), hence the - 1
-            self.target_updater = (SoftUpdate(self.loss, tau=cfg.tau) if cfg.tau > 0 else
-                                   HardUpdate(self.loss, value_network_update_interval=max(0, cfg.target_update_interval - 1)))
+            self.target_updater = (
+                SoftUpdate(self.loss, tau=cfg.tau)
+                if cfg.tau > 0
+                else HardUpdate(self.loss, value_network_update_interval=max(0, cfg.target_update_interval - 1))
+            )
         self.optimizer = make_adam(self.loss.parameters(), cfg.lr)
 
     def modules(self):
@@ -91,8 +101,11 @@ class DQN(Algorithm):
     def extra_state(self):
         # HardUpdate's step counter is no module state: without it a resumed run copies the target at other steps
         counter = getattr(self.target_updater, "counter", None)
-        return {"frames_seen": self.frames_seen, "eps": None if self.egreedy is None else self.egreedy.eps.clone(),
-                "target_update_counter": counter}
+        return {
+            "frames_seen": self.frames_seen,
+            "eps": None if self.egreedy is None else self.egreedy.eps.clone(),
+            "target_update_counter": counter,
+        }
 
     def load_extra_state(self, state):
         self.frames_seen = state["frames_seen"]

@@ -50,8 +50,12 @@ class GAILConfig(PPOConfig):
     name: str = "gail"
     dataset: Optional[str] = None  # the demonstrations: a dataset folder written by mode=record, or its run folder
     disc_lr: float = positive(3e-4)  # discriminator Adam learning rate (thesis CartPole: 3e-4)
-    disc_updates: int = positive(1)  # discriminator steps per collected batch (each: the batch vs as many demonstrations)
-    disc_hidden: Optional[list[int]] = positive(None, high=65536, example=[64, 64])  # discriminator hidden widths; None: network.hidden
+    disc_updates: int = positive(
+        1
+    )  # discriminator steps per collected batch (each: the batch vs as many demonstrations)
+    disc_hidden: Optional[list[int]] = positive(
+        None, high=65536, example=[64, 64]
+    )  # discriminator hidden widths; None: network.hidden
     grad_penalty: bool = False  # GAILLoss's gradient penalty on mixed (state, action) pairs
     bc_warmstart: bool = True  # behaviour cloning of the actor first (false: the thesis's "GAIL w/o BC")
     bc_epochs: float = at_least(0, 10.0)  # warm start epochs over the dataset (thesis: 100)
@@ -65,7 +69,12 @@ class Discriminator(nn.Module):
 
     def __init__(self, obs_features: int, action_features: int, hidden: list[int], activation: type[nn.Module]):
         super().__init__()
-        self.mlp = MLP(in_features=obs_features + action_features, out_features=1, num_cells=list(hidden), activation_class=activation)
+        self.mlp = MLP(
+            in_features=obs_features + action_features,
+            out_features=1,
+            num_cells=list(hidden),
+            activation_class=activation,
+        )
 
     def logits(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
         return self.mlp(torch.cat([observation, action], dim=-1))
@@ -89,8 +98,9 @@ class GAIL(PPO):
         self.n_actions = num_actions(action_spec)
         network_cfg = resolve_network(network_cfg, observation_shape)  # network=auto: the network it picks
         hidden = list(cfg.disc_hidden) if cfg.disc_hidden else list(network_cfg.hidden)
-        self.discriminator = Discriminator(math.prod(observation_shape), self.n_actions, hidden,
-                                           activation_class(network_cfg.activation)).to(device)
+        self.discriminator = Discriminator(
+            math.prod(observation_shape), self.n_actions, hidden, activation_class(network_cfg.activation)
+        ).to(device)
         d_module = TensorDictModule(self.discriminator, in_keys=["observation", "action"], out_keys=["d_logits"])
         self.disc_loss = GAILLoss(d_module, use_grad_penalty=cfg.grad_penalty)
         self.disc_params = list(self.discriminator.parameters())
@@ -115,7 +125,11 @@ class GAIL(PPO):
         """(flat float observation, float action: one-hot when discrete) as the discriminator reads them."""
         obs = observation.reshape(*observation.shape[: observation.ndim - len(self.observation_shape)], -1).float()
         if self.discrete:
-            act = action if action.shape[-1:] == (self.n_actions,) and action.ndim == obs.ndim else F.one_hot(action.long(), self.n_actions)
+            act = (
+                action
+                if action.shape[-1:] == (self.n_actions,) and action.ndim == obs.ndim
+                else F.one_hot(action.long(), self.n_actions)
+            )
             return obs, act.float()
         return obs, action.float()
 
@@ -132,8 +146,11 @@ class GAIL(PPO):
         expert = self.sampler.sample(observation.shape[0])
         e_obs, e_act = self.features(expert["observation"], expert["action"])
         p_obs, p_act = self.features(observation, action)
-        td = TensorDict({"observation": e_obs, "action": e_act, "collector_observation": p_obs, "collector_action": p_act},
-                        batch_size=[observation.shape[0]], device=self.device)
+        td = TensorDict(
+            {"observation": e_obs, "action": e_act, "collector_observation": p_obs, "collector_action": p_act},
+            batch_size=[observation.shape[0]],
+            device=self.device,
+        )
         loss = self.disc_loss(td)["loss"]
         clip_and_step(loss, self.disc_params, self.disc_optimizer, self.cfg.max_grad_norm)
         return float(loss.detach())
@@ -143,8 +160,15 @@ class GAIL(PPO):
         cfg = self.cfg
         params = list(self.actor.parameters())
         steps = epoch_steps(len(self.sampler), cfg.bc_batch_size, cfg.bc_epochs)
-        loss = bc_steps(self.sampler, make_bc_loss(self.actor, self.action_spec, cfg.bc_loss), params, make_adam(params, cfg.bc_lr),
-                        steps, cfg.bc_batch_size, cfg.max_grad_norm)
+        loss = bc_steps(
+            self.sampler,
+            make_bc_loss(self.actor, self.action_spec, cfg.bc_loss),
+            params,
+            make_adam(params, cfg.bc_lr),
+            steps,
+            cfg.bc_batch_size,
+            cfg.max_grad_norm,
+        )
         self.warm_started = True
         return loss
 
@@ -159,7 +183,9 @@ class GAIL(PPO):
         logs = self.start()
         flat = batch.reshape(-1)
         obs, act = flat["observation"], flat["action"]
-        logs["loss_discriminator"] = sum(self.discriminator_step(obs, act) for _ in range(self.cfg.disc_updates)) / self.cfg.disc_updates
+        logs["loss_discriminator"] = (
+            sum(self.discriminator_step(obs, act) for _ in range(self.cfg.disc_updates)) / self.cfg.disc_updates
+        )
         with torch.no_grad():
             reward = self.reward(batch["observation"], batch["action"])  # [num_envs, T, 1]
             expert = self.sampler.sample(min(len(self.sampler), flat.shape[0]))

@@ -1,12 +1,12 @@
 """What the imitation-learning algorithms (BC, DAgger, GAIL) share: the demonstrations and supervised learning.
 
-  - `require_demonstrations`: the dataset of `algo.dataset`, checked against the env's specs;
-  - `DemonstrationSampler`: uniform minibatches over the dataset and whatever is aggregated later
-    (DAgger's tau_E U tau_b);
-  - `BCLossKind`, `make_bc_loss`: TorchRL's `BCLoss` on a `make_actor` policy (cross-entropy on
-    the logits for discrete actions; the TanhNormal's negative log-likelihood or, `loss=mse`, the
-    squared error of the deterministic action for continuous ones);
-  - `bc_steps`, `epoch_steps`: a run of supervised gradient steps, and how many make an epoch.
+- `require_demonstrations`: the dataset of `algo.dataset`, checked against the env's specs;
+- `DemonstrationSampler`: uniform minibatches over the dataset and whatever is aggregated later
+  (DAgger's tau_E U tau_b);
+- `BCLossKind`, `make_bc_loss`: TorchRL's `BCLoss` on a `make_actor` policy (cross-entropy on
+  the logits for discrete actions; the TanhNormal's negative log-likelihood or, `loss=mse`, the
+  squared error of the deterministic action for continuous ones);
+- `bc_steps`, `epoch_steps`: a run of supervised gradient steps, and how many make an epoch.
 """
 
 from __future__ import annotations
@@ -45,8 +45,10 @@ class SupervisedImitation(Algorithm):
 def require_demonstrations(cfg, observation_shape, action_spec, name: str) -> Demonstrations:
     """The dataset of `algo.dataset`, checked against the env's specs (a mismatch is a user mistake)."""
     if not cfg.dataset:
-        raise UserError(f"algo={name} learns from demonstrations: pass algo.dataset=PATH "
-                        "(a dataset written by `unified-run mode=record checkpoint.load=RUN_DIR`)")
+        raise UserError(
+            f"algo={name} learns from demonstrations: pass algo.dataset=PATH "
+            "(a dataset written by `unified-run mode=record checkpoint.load=RUN_DIR`)"
+        )
     demos = load_dataset(cfg.dataset)
     demos.check(observation_shape, action_spec)
     return demos
@@ -87,7 +89,9 @@ class DemonstrationSampler:
                 obs.append(o[mine.to(o.device)].to(self.device))
                 act.append(a[mine.to(a.device)].to(self.device))
             start += len(o)
-        return TensorDict({"observation": torch.cat(obs), "action": torch.cat(act)}, batch_size=[batch_size], device=self.device)
+        return TensorDict(
+            {"observation": torch.cat(obs), "action": torch.cat(act)}, batch_size=[batch_size], device=self.device
+        )
 
 
 def _bc_loss(actor, **kwargs) -> BCLoss:
@@ -96,7 +100,9 @@ def _bc_loss(actor, **kwargs) -> BCLoss:
         return BCLoss(actor, **kwargs)
 
 
-def make_bc_loss(actor, action_spec, kind: BCLossKind | str = BCLossKind.auto) -> Callable[[TensorDictBase], torch.Tensor]:
+def make_bc_loss(
+    actor, action_spec, kind: BCLossKind | str = BCLossKind.auto
+) -> Callable[[TensorDictBase], torch.Tensor]:
     """TorchRL's BCLoss on a `make_actor` policy (unified.networks.heads): a function minibatch -> scalar loss.
 
     Discrete: BCLoss's cross-entropy needs the logits at the action key, so the loss sees the
@@ -124,12 +130,15 @@ def make_bc_loss(actor, action_spec, kind: BCLossKind | str = BCLossKind.auto) -
         def mse(td):
             with set_exploration_type(ExplorationType.DETERMINISTIC):  # the action the policy takes in evaluation
                 return loss(inside(td.clone(False)))["loss_bc"]
+
         return mse
     loss = _bc_loss(actor)  # float actions + a loc/scale actor: BCLoss's distribution (NLL) path
     return lambda td: loss(inside(td.clone(False)))["loss_bc"]
 
 
-def bc_steps(sampler: DemonstrationSampler, loss_fn, params, optimizer, steps: int, batch_size: int, max_grad_norm: float) -> float:
+def bc_steps(
+    sampler: DemonstrationSampler, loss_fn, params, optimizer, steps: int, batch_size: int, max_grad_norm: float
+) -> float:
     """`steps` gradient steps of supervised learning; returns the mean loss."""
     total = 0.0
     for _ in range(steps):

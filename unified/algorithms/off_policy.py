@@ -34,8 +34,12 @@ class ActorCriticConfig(AlgoConfig):
     buffer_size: int = positive(100_000)  # replay buffer capacity (transitions)
     learning_starts: int = at_least(0, 1_000)  # frames of uniformly random actions before learning starts
     tau: float = unit_interval(0.001, low_open=True)  # soft target update rate: target <- (1 - tau) target + tau online
-    critic_weight_decay: float = at_least(0, 0.0)  # L2 penalty on the critic's parameters (Adam weight_decay, its optimiser only)
-    critic_action_layer: int = at_least(0, 1)  # hidden layer whose input the action joins (0: with the observation; 1: thesis)
+    critic_weight_decay: float = at_least(
+        0, 0.0
+    )  # L2 penalty on the critic's parameters (Adam weight_decay, its optimiser only)
+    critic_action_layer: int = at_least(
+        0, 1
+    )  # hidden layer whose input the action joins (0: with the observation; 1: thesis)
     loss_function: str = "l2"  # critic regression loss: l2 | smooth_l1
 
 
@@ -64,24 +68,33 @@ class OffPolicyActorCritic(Algorithm):
 
     def _critic(self):
         """Q(s, a): the network config's MLP on the observation, the action joining at `critic_action_layer`."""
-        return make_qvalue(self.network_cfg, self.observation_shape, self.action_spec, self.cfg.critic_action_layer).to(self.device)
+        return make_qvalue(self.network_cfg, self.observation_shape, self.action_spec, self.cfg.critic_action_layer).to(
+            self.device
+        )
 
     def _deterministic_actor(self):
         """a(s) within the action bounds (DDPG's and TD3's)."""
         return make_deterministic_actor(self.network_cfg, self.observation_shape, self.action_spec).to(self.device)
 
-    def _setup(self, loss: LossModule, critic_params, extra: Optional[dict[str, tuple[list, float, float]]] = None) -> None:
+    def _setup(
+        self, loss: LossModule, critic_params, extra: Optional[dict[str, tuple[list, float, float]]] = None
+    ) -> None:
         """Two optimisers, the actor's (algo.lr) and the critic's (critic_lr, critic_weight_decay: `critic_params`,
         the loss's critic parameter set), and `extra` ones: optimiser name -> (parameters, learning rate, weight decay)."""
         cfg = self.cfg
-        groups = {"actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
-                  "critic": (critic_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay), **(extra or {})}
+        groups = {
+            "actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),
+            "critic": (critic_params.values(True, True), cfg.critic_lr, cfg.critic_weight_decay),
+            **(extra or {}),
+        }
         self.loss = loss.to(self.device)
         self.loss.make_value_estimator(ValueEstimators.TD0, gamma=self.cfg.gamma)
         self.target_updater = SoftUpdate(self.loss, tau=self.cfg.tau)
         self.params = {name: list(params) for name, (params, _, _) in groups.items()}
-        self._optimizers = {name: torch.optim.Adam(self.params[name], lr=lr, weight_decay=wd, fused=True)
-                            for name, (_, lr, wd) in groups.items()}
+        self._optimizers = {
+            name: torch.optim.Adam(self.params[name], lr=lr, weight_decay=wd, fused=True)
+            for name, (_, lr, wd) in groups.items()
+        }
         self.gradient_steps = 0
 
     @property

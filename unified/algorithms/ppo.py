@@ -43,19 +43,23 @@ class PPOConfig(AlgoConfig):
 
 @ALGORITHMS.register("ppo", config=PPOConfig)
 class PPO(Algorithm):
-
     def __init__(self, cfg: PPOConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         if cfg.shared_network:
-            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device)
+            self.actor, self.critic, loss_critic = make_shared_actor_critic(
+                network_cfg, observation_shape, action_spec, device
+            )
         else:
             self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
-            self.critic = loss_critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)
+            self.critic = loss_critic = build_network(network_cfg, observation_shape, 1, "state_value").to(
+                device
+            )  # V(s)
         self.collect_policy = self.actor
         # A recurrent critic's values are computed on whole sequences first (GAE's vmap over
         # (state, next state) cannot run an LSTM); GAE without a value network then reads them.
-        self.advantage = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None if self.recurrent else self.critic,
-                             average_gae=False)
+        self.advantage = GAE(
+            gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None if self.recurrent else self.critic, average_gae=False
+        )
         self.loss = ClipPPOLoss(
             self.actor,
             loss_critic,
@@ -92,7 +96,11 @@ class PPO(Algorithm):
             for minibatch in self._minibatches(batch):
                 with set_recurrent_mode(self.recurrent):
                     out = self.loss(minibatch)
-                loss = out["loss_objective"] + out["loss_critic"] + out.get("loss_entropy", torch.zeros((), device=self.device))
+                loss = (
+                    out["loss_objective"]
+                    + out["loss_critic"]
+                    + out.get("loss_entropy", torch.zeros((), device=self.device))
+                )
                 clip_and_step(loss, params, self.optimizer, cfg.max_grad_norm)
                 for k in logs:
                     if k in out.keys():
@@ -104,8 +112,18 @@ class PPO(Algorithm):
         """The batch entries ClipPPOLoss reads: the actor's and the critic's inputs, the action, its log-prob, the
         advantage and the value target."""
         keys = self.loss.tensor_keys
-        return list(dict.fromkeys([*self.actor.in_keys, *self.critic.in_keys, keys.action, keys.sample_log_prob,
-                                   keys.advantage, keys.value_target]))
+        return list(
+            dict.fromkeys(
+                [
+                    *self.actor.in_keys,
+                    *self.critic.in_keys,
+                    keys.action,
+                    keys.sample_log_prob,
+                    keys.advantage,
+                    keys.value_target,
+                ]
+            )
+        )
 
     def _minibatches(self, batch: TensorDictBase):
         """Random minibatches; sequences (the env dim) are kept whole for a recurrent net."""

@@ -56,7 +56,9 @@ class ReinforceConfig(AlgoConfig):
     steps_per_batch: int = positive(64)  # env steps per env between updates; open episodes wait for the next ones
     baseline: bool = True  # subtract a learned V(s) from the return; false: the thesis's plain REINFORCE
     normalize_advantage: bool = True  # standardize the advantages over each update's steps
-    max_carry: int = positive(4096)  # steps per env kept while their episode is open; older ones are dropped (no time limit)
+    max_carry: int = positive(
+        4096
+    )  # steps per env kept while their episode is open; older ones are dropped (no time limit)
     # 0: learn a step only once its episode has ended (the exact Monte Carlo return). H > 0: also once
     # H later steps of its still-open episode are known, at the first update that has them, from the
     # return summed over the later steps known then (H to H + steps_per_batch - 1 of them; the rewards
@@ -113,22 +115,29 @@ class ZeroValue(nn.Module):
 
 @ALGORITHMS.register("reinforce", config=ReinforceConfig)
 class Reinforce(Algorithm):
-
     def __init__(self, cfg: ReinforceConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         if cfg.minibatches > 1 and self.recurrent:
-            raise UserError("algo.minibatches > 1 splits an update's steps, which an LSTM learns as sequences; use algo.minibatches=1 with network=lstm")
+            raise UserError(
+                "algo.minibatches > 1 splits an update's steps, which an LSTM learns as sequences; use algo.minibatches=1 with network=lstm"
+            )
         if cfg.shared_network:
             if not cfg.baseline:
-                raise UserError("algo.shared_network=true shares the policy's network with the learned baseline; it needs algo.baseline=true")
-            self.actor, self.critic, loss_critic = make_shared_actor_critic(network_cfg, observation_shape, action_spec, device)
+                raise UserError(
+                    "algo.shared_network=true shares the policy's network with the learned baseline; it needs algo.baseline=true"
+                )
+            self.actor, self.critic, loss_critic = make_shared_actor_critic(
+                network_cfg, observation_shape, action_spec, device
+            )
             self.learned = list(self.actor.parameters()) + list(loss_critic.parameters())
         else:
             self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
             if cfg.baseline:
                 self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)
             else:
-                self.critic = TensorDictModule(ZeroValue(len(observation_shape)), in_keys=["observation"], out_keys=["state_value"])
+                self.critic = TensorDictModule(
+                    ZeroValue(len(observation_shape)), in_keys=["observation"], out_keys=["state_value"]
+                )
             loss_critic = self.critic
             self.learned = list(self.actor.parameters())  # the policy's; a baseline has its own optimizer
         self.collect_policy = self.actor
@@ -136,7 +145,9 @@ class Reinforce(Algorithm):
         self.actor_optimizer = make_adam(self.learned, cfg.lr)
         separate = cfg.baseline and not cfg.shared_network
         self.critic_optimizer = make_adam(self.critic.parameters(), cfg.lr) if separate else None
-        self.carry: Optional[TensorDictBase] = None  # [envs, L] steps of still-open episodes (and learned ones before them)
+        self.carry: Optional[TensorDictBase] = (
+            None  # [envs, L] steps of still-open episodes (and learned ones before them)
+        )
         self.carry_learned: Optional[torch.Tensor] = None  # [envs, L] which of those were learned already
         self.frames_seen = 0  # for the entropy weight's schedule
 
@@ -144,12 +155,22 @@ class Reinforce(Algorithm):
         return {"actor": self.actor, "critic": self.critic}
 
     def optimizers(self):
-        return {"actor": self.actor_optimizer, **({"critic": self.critic_optimizer} if self.critic_optimizer is not None else {})}
+        return {
+            "actor": self.actor_optimizer,
+            **({"critic": self.critic_optimizer} if self.critic_optimizer is not None else {}),
+        }
 
     def extra_state(self):
         # the open episodes' steps carried to the next update: without them a resumed run learns otherwise
-        carry = None if self.carry is None else {"steps": tensordict_items(self.carry), "shape": list(self.carry.shape),
-                                                 "learned": self.carry_learned.cpu()}
+        carry = (
+            None
+            if self.carry is None
+            else {
+                "steps": tensordict_items(self.carry),
+                "shape": list(self.carry.shape),
+                "learned": self.carry_learned.cpu(),
+            }
+        )
         return {"frames_seen": self.frames_seen, "carry": carry}
 
     def load_extra_state(self, state):
@@ -187,8 +208,13 @@ class Reinforce(Algorithm):
         if n < max(1, cfg.min_learn_steps):  # nothing learned now: the learnable steps wait with the open ones
             self._keep_open(data, learned)
             # the same columns as a learning step (updates.csv takes its header from the first row)
-            return {"loss_actor": NAN, "loss_value": NAN, "learned_steps": 0.0, "grad_norm": NAN,
-                    **self._entropy_columns(NAN, entropy_weight)}
+            return {
+                "loss_actor": NAN,
+                "loss_value": NAN,
+                "learned_steps": 0.0,
+                "grad_norm": NAN,
+                **self._entropy_columns(NAN, entropy_weight),
+            }
         self._keep_open(data, complete)
 
         data.set("value_target", returns)
@@ -198,11 +224,11 @@ class Reinforce(Algorithm):
         if self.recurrent:
             span = learn.any(0).nonzero().squeeze(-1)
             first, last = int(span[0]), int(span[-1])
-            td, mask = data[:, first:last + 1], learn[:, first:last + 1]
+            td, mask = data[:, first : last + 1], learn[:, first : last + 1]
             if cfg.bptt_steps > 0:  # LSTMModule cuts its sequences at is_init and starts each from its stored state
                 td = td.clone(False)
                 is_init = td["is_init"].clone()
-                is_init[:, ::cfg.bptt_steps] = True
+                is_init[:, :: cfg.bptt_steps] = True
                 td.set("is_init", is_init)
         else:
             td, mask = data[learn], None
@@ -215,9 +241,19 @@ class Reinforce(Algorithm):
         if cfg.minibatches == 1:
             logs = self._learn(td, mask, entropy_weight)
         else:  # feed-forward: td is [n] steps; a random split, each share one gradient step
-            logs = mean_logs([self._learn(td[i], None, entropy_weight) for i in torch.randperm(n, device=td.device).chunk(cfg.minibatches)])
-        return {"loss_actor": logs.pop("loss_actor"), "loss_value": logs.pop("loss_value"), "learned_steps": float(n),
-                "grad_norm": logs.pop("grad_norm"), **logs}  # grad_norm: the policy's (and a shared baseline's)
+            logs = mean_logs(
+                [
+                    self._learn(td[i], None, entropy_weight)
+                    for i in torch.randperm(n, device=td.device).chunk(cfg.minibatches)
+                ]
+            )
+        return {
+            "loss_actor": logs.pop("loss_actor"),
+            "loss_value": logs.pop("loss_value"),
+            "learned_steps": float(n),
+            "grad_norm": logs.pop("grad_norm"),
+            **logs,
+        }  # grad_norm: the policy's (and a shared baseline's)
 
     def _learn(self, td: TensorDictBase, mask: Optional[torch.Tensor], entropy_weight: float) -> dict[str, float]:
         """One gradient step on the steps of td (those of mask, for sequences) with their advantages."""
@@ -237,7 +273,12 @@ class Reinforce(Algorithm):
         grad_norm = clip_and_step(objective, self.learned, self.actor_optimizer, cfg.max_grad_norm)
         if self.critic_optimizer is not None:
             clip_and_step(loss_value, list(self.critic.parameters()), self.critic_optimizer, cfg.max_grad_norm)
-        return {"loss_actor": float(loss_actor.detach()), "loss_value": float(loss_value.detach()), "grad_norm": grad_norm, **logs}
+        return {
+            "loss_actor": float(loss_actor.detach()),
+            "loss_value": float(loss_value.detach()),
+            "grad_norm": grad_norm,
+            **logs,
+        }
 
     def _uses_entropy(self) -> bool:
         return self.cfg.entropy_coeff > 0 or (self.cfg.entropy_anneal_frames > 0 and self.cfg.entropy_coeff_final > 0)

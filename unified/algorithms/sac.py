@@ -42,8 +42,15 @@ class SAC(OffPolicyActorCritic):
         self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
         critic = self._critic()
         self.collect_policy = self.actor  # acts; the loss trains self.actor
-        loss = SACLoss(self.actor, critic, num_qvalue_nets=2, alpha_init=cfg.alpha_init, action_spec=action_spec,
-                                                  target_entropy=-float(num_actions(action_spec)), loss_function=cfg.loss_function)
+        loss = SACLoss(
+            self.actor,
+            critic,
+            num_qvalue_nets=2,
+            alpha_init=cfg.alpha_init,
+            action_spec=action_spec,
+            target_entropy=-float(num_actions(action_spec)),
+            loss_function=cfg.loss_function,
+        )
         self._setup(loss, loss.qvalue_network_params, {"alpha": ([loss.log_alpha], cfg.alpha_lr, 0.0)})
 
     def update(self, batch, replay_buffer):

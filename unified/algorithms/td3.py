@@ -38,11 +38,19 @@ class TD3(OffPolicyActorCritic):
     def __init__(self, cfg: TD3Config, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.actor, critic = self._deterministic_actor(), self._critic()
-        noise = AdditiveGaussianModule(action_spec, sigma_init=cfg.exploration_noise, sigma_end=cfg.exploration_noise,
-                                       device=device)  # fixed sigma; projects the noisy action into the bounds
+        noise = AdditiveGaussianModule(
+            action_spec, sigma_init=cfg.exploration_noise, sigma_end=cfg.exploration_noise, device=device
+        )  # fixed sigma; projects the noisy action into the bounds
         self.collect_policy = TensorDictSequential(self.actor, noise)
-        loss = TD3Loss(self.actor, critic, action_spec=action_spec, num_qvalue_nets=2,
-                                                  policy_noise=cfg.policy_noise, noise_clip=cfg.noise_clip, loss_function=cfg.loss_function)
+        loss = TD3Loss(
+            self.actor,
+            critic,
+            action_spec=action_spec,
+            num_qvalue_nets=2,
+            policy_noise=cfg.policy_noise,
+            noise_clip=cfg.noise_clip,
+            loss_function=cfg.loss_function,
+        )
         self._setup(loss, loss.qvalue_network_params)
 
     @property

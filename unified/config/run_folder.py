@@ -34,7 +34,9 @@ def locate(source: str | Path) -> tuple[Path, Path]:
     if not (run_dir / "config.yaml").is_file():
         raise UserError(f"{run_dir} holds no config.yaml, so it is not a unified run; {fix}")
     if not (path / "meta.json").is_file() and not (run_dir / "checkpoints" / ckpt.LATEST).is_file():
-        raise UserError(f"{run_dir} holds no checkpoint (checkpoints/latest is missing); train it first, or pass a checkpoints/ckpt_* folder")
+        raise UserError(
+            f"{run_dir} holds no checkpoint (checkpoints/latest is missing); train it first, or pass a checkpoints/ckpt_* folder"
+        )
     return run_dir, ckpt.find_checkpoint(path)
 
 
@@ -48,16 +50,24 @@ def load_run_config(run_dir: Path) -> DictConfig:
 
     path = run_dir / "config.yaml"
     raw = read_run_config(path, fix="pass a run folder with an intact config.yaml")  # plain YAML only: no tag runs code
-    if not isinstance(raw, DictConfig) or any(not isinstance(raw.get(k), DictConfig) for k in ("env", "algo", "network")):
-        raise UserError(f"{path} is not a unified run config (no env, algo and network sections); pass a folder unified-run wrote")
+    if not isinstance(raw, DictConfig) or any(
+        not isinstance(raw.get(k), DictConfig) for k in ("env", "algo", "network")
+    ):
+        raise UserError(
+            f"{path} is not a unified run config (no env, algo and network sections); pass a folder unified-run wrote"
+        )
     try:
-        typed = {"env": OmegaConf.merge(OmegaConf.structured(ENVS[raw.env.adapter].config), raw.env),
-                 "algo": OmegaConf.merge(OmegaConf.structured(ALGORITHMS[raw.algo.name].config), raw.algo),
-                 "network": OmegaConf.merge(OmegaConf.structured(NETWORKS[raw.network.name].config), raw.network)}
+        typed = {
+            "env": OmegaConf.merge(OmegaConf.structured(ENVS[raw.env.adapter].config), raw.env),
+            "algo": OmegaConf.merge(OmegaConf.structured(ALGORITHMS[raw.algo.name].config), raw.algo),
+            "network": OmegaConf.merge(OmegaConf.structured(NETWORKS[raw.network.name].config), raw.network),
+        }
         cfg = OmegaConf.merge(OmegaConf.structured(Config), {k: v for k, v in raw.items() if k not in typed})
         for key, value in typed.items():
             cfg[key] = value
     except (OmegaConfBaseException, TypeError, ValueError) as err:  # TypeError: e.g. a list where a name belongs
         line = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise UserError(f"{path} does not fit this version of unified ({line}); replay it with the version that trained it") from None
+        raise UserError(
+            f"{path} does not fit this version of unified ({line}); replay it with the version that trained it"
+        ) from None
     return cfg

@@ -27,7 +27,9 @@ from unified.config.settings import RANGE, Choice, Range
 
 FORMAT = 1  # bump when the description's layout changes
 PACKAGE = Path(__file__).resolve().parent.parent  # unified/: every source file is hashed
-PRUNE_AFTER_DAYS = 7  # descriptions of other source versions (other installs, earlier edits) older than this are removed
+PRUNE_AFTER_DAYS = (
+    7  # descriptions of other source versions (other installs, earlier edits) older than this are removed
+)
 _SCALARS = {int: "int", float: "float", bool: "bool", str: "str"}
 
 
@@ -68,8 +70,14 @@ def _describe_class(cls: type) -> dict:
         if set(f.metadata) - {RANGE}:
             raise Undescribable(f"{cls.__name__}.{f.name}: metadata {sorted(f.metadata)}")
         rng = f.metadata.get(RANGE)
-        fields.append({"name": f.name, "type": _describe_type(hints[f.name]), "default": _describe_default(f),
-                       "range": None if rng is None else dataclasses.asdict(rng)})
+        fields.append(
+            {
+                "name": f.name,
+                "type": _describe_type(hints[f.name]),
+                "default": _describe_default(f),
+                "range": None if rng is None else dataclasses.asdict(rng),
+            }
+        )
     return {"class": cls.__name__, "fields": fields}
 
 
@@ -113,7 +121,9 @@ def _json_value(value):
 # ---------------------------------------------------------------------------------------------- rebuild
 def rebuild(description: dict) -> dict[str, dict[str, type]]:
     """The dataclasses `describe` described: same names, fields, types, defaults and ranges."""
-    return {group: {name: _rebuild_class(spec) for name, spec in options.items()} for group, options in description.items()}
+    return {
+        group: {name: _rebuild_class(spec) for name, spec in options.items()} for group, options in description.items()
+    }
 
 
 def _rebuild_class(spec: dict) -> type:

@@ -19,8 +19,11 @@ from unified.config.run_folder import checkpoint_run_folder
 from unified.config.settings import CONF_DIR, Config, MetricsConfig
 
 # the config groups whose schema is the chosen option's dataclass: group -> (module, registry, the key naming the option)
-COMPONENTS = {"env": ("unified.envs", "ENVS", "adapter"), "algo": ("unified.algorithms", "ALGORITHMS", "name"),
-              "network": ("unified.networks", "NETWORKS", "name")}
+COMPONENTS = {
+    "env": ("unified.envs", "ENVS", "adapter"),
+    "algo": ("unified.algorithms", "ALGORITHMS", "name"),
+    "network": ("unified.networks", "NETWORKS", "name"),
+}
 
 _schemas: dict[str, dict[str, type]] = {}  # component_schemas' answer for this process
 
@@ -58,12 +61,18 @@ def with_registry_types(cfg: DictConfig) -> DictConfig:
         name = OmegaConf.select(cfg, f"{group}.{name_key}", default=None)
         cls = registry[group].get(name) if isinstance(name, str) else None
         if cls is not None and OmegaConf.get_type(cfg[group]) is not cls:
-            plain = OmegaConf.to_container(cfg[group], enum_to_str=True)  # values only (interpolations kept): a look-alike class does not merge
+            plain = OmegaConf.to_container(
+                cfg[group], enum_to_str=True
+            )  # values only (interpolations kept): a look-alike class does not merge
             cfg[group] = OmegaConf.merge(OmegaConf.structured(cls), plain)
     return cfg
 
 
-RUN_GROUPS = ("env", "algo", "network")  # mode=eval / record take these from the checkpoint's run unless the command line names them
+RUN_GROUPS = (
+    "env",
+    "algo",
+    "network",
+)  # mode=eval / record take these from the checkpoint's run unless the command line names them
 
 
 def override_key(override: str) -> str:
@@ -83,7 +92,11 @@ def run_name(*, _root_: DictConfig) -> str:
     import yaml
 
     names = {"env": _root_.env.name, "algo": _root_.algo.name}
-    source = checkpoint_run_folder(_root_.checkpoint.load) if _root_.mode in ("eval", "record") and _root_.checkpoint.load else None
+    source = (
+        checkpoint_run_folder(_root_.checkpoint.load)
+        if _root_.mode in ("eval", "record") and _root_.checkpoint.load
+        else None
+    )
     if source is not None and not _root_.resume:
         named = named_groups(OmegaConf.select(_root_, "hydra.overrides.task", default=[]))
         try:
@@ -91,7 +104,9 @@ def run_name(*, _root_: DictConfig) -> str:
         except (OSError, UnicodeDecodeError, yaml.YAMLError):
             run = None  # the run itself refuses it, in its own line
         for group in names:
-            name = run.get(group, {}).get("name") if isinstance(run, dict) and isinstance(run.get(group), dict) else None
+            name = (
+                run.get(group, {}).get("name") if isinstance(run, dict) and isinstance(run.get(group), dict) else None
+            )
             if group not in named and isinstance(name, str):
                 names[group] = name
     return f"{names['env']}_{names['algo']}"

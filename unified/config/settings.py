@@ -81,8 +81,17 @@ def _number(value) -> str:
     return str(int(value)) if isinstance(value, float) and value.is_integer() and abs(value) < 1e16 else str(value)
 
 
-def between(low: Optional[float], high: Optional[float], default: Any = None, *, factory: Optional[Callable[[], Any]] = None,
-            low_open: bool = False, high_open: bool = False, example: Any = None, nonfinite: bool = False):
+def between(
+    low: Optional[float],
+    high: Optional[float],
+    default: Any = None,
+    *,
+    factory: Optional[Callable[[], Any]] = None,
+    low_open: bool = False,
+    high_open: bool = False,
+    example: Any = None,
+    nonfinite: bool = False,
+):
     """A dataclass field (default or factory) whose values must lie between low and high (None: unbounded)."""
     metadata = {RANGE: Range(low, high, low_open, high_open, nonfinite, example)}
     if factory is not None:
@@ -175,7 +184,9 @@ class CheckpointConfig:
 
 @dataclass
 class RecordConfig:
-    frames: int = positive(100_000)  # mode=record: env interactions to record (all envs together; rounded up to a multiple of env.num_envs)
+    frames: int = positive(
+        100_000
+    )  # mode=record: env interactions to record (all envs together; rounded up to a multiple of env.num_envs)
 
 
 @dataclass
@@ -192,7 +203,9 @@ class MetricsConfig:
 @dataclass
 class TensorboardConfig:
     engine: ClassVar[str] = "tensorboard"  # the module it needs: pip install 'unified[tensorboard]'
-    enabled: bool = False  # logger=tensorboard: event files in RUN/tensorboard/ (`tensorboard --logdir RUN/tensorboard`)
+    enabled: bool = (
+        False  # logger=tensorboard: event files in RUN/tensorboard/ (`tensorboard --logdir RUN/tensorboard`)
+    )
 
 
 class WandbMode(Choice):
@@ -227,8 +240,12 @@ class LoggerConfig:
     name: str = "csv"  # the option named last on the command line (the switches below decide what runs)
     rerun: bool = False  # write a Rerun recording (recording.rrd) of the learning curves
     spawn: bool = False  # also open a live Rerun viewer (never in tests or CI)
-    replay_every: int = at_least(0, 0)  # frames between greedy replay episodes drawn into recording.rrd (needs rerun); 0: none
-    rerun_analytics: bool = False  # let the Rerun viewer (spawn=true) send Rerun its usage analytics; false: it runs with them off
+    replay_every: int = at_least(
+        0, 0
+    )  # frames between greedy replay episodes drawn into recording.rrd (needs rerun); 0: none
+    rerun_analytics: bool = (
+        False  # let the Rerun viewer (spawn=true) send Rerun its usage analytics; false: it runs with them off
+    )
     # frames between videos of a greedy episode, RUN/videos/<frames>.mp4 (also sent to TensorBoard / W&B when on); 0: none
     video_every: int = at_least(0, 0)
     tensorboard: TensorboardConfig = field(default_factory=TensorboardConfig)

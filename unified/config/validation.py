@@ -96,8 +96,11 @@ def _walk(schema: type, node: DictConfig, prefix: str) -> Iterator[NumericField]
         if value is None:  # Optional: unset
             continue
         rng = f.metadata.get(RANGE, ANY_NUMBER)
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        default = (
+            f.default
+            if f.default is not dataclasses.MISSING
+            else (f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        )
         example = default if default is not None and not isinstance(default, str) else rng.example
         value = list(value) if numeric[1] and OmegaConf.is_list(value) else value
         yield NumericField(key, value, numeric[0], numeric[1], rng, example)
@@ -150,14 +153,18 @@ def validate(cfg: DictConfig, run_dir: Optional[Path] = None) -> None:
     check_ranges(cfg)
     replay_every = cfg.logger.replay_every
     if replay_every > 0 and not cfg.logger.rerun:
-        raise UserError(f"logger.replay_every={replay_every} needs logger=rerun (0: no replays); "
-                        "pass logger=rerun logger.replay_every=FRAMES")
+        raise UserError(
+            f"logger.replay_every={replay_every} needs logger=rerun (0: no replays); "
+            "pass logger=rerun logger.replay_every=FRAMES"
+        )
     missing_engine = missing_logger_engine(cfg.logger)  # logger=wandb without wandb installed, ...
     if missing_engine:
         raise UserError(missing_engine)
     stop_at = cfg.train.stop_at_target
     if stop_at != "none" and cfg.metrics.target_return is None:
-        raise UserError(f"train.stop_at_target={stop_at} needs a target: pass metrics.target_return=VALUE (e.g. 475 on CartPole-v1)")
+        raise UserError(
+            f"train.stop_at_target={stop_at} needs a target: pass metrics.target_return=VALUE (e.g. 475 on CartPole-v1)"
+        )
     if stop_at in ("eval", "both") and cfg.eval.every == 0:
         raise UserError("train.stop_at_target=eval needs evaluations: pass eval.every=FRAMES above 0")
     mode = cfg.mode
@@ -195,8 +202,10 @@ def check_run_dir(run_dir: Path, key: str = "hydra.run.dir", is_ours=is_run_fold
     path = Path(run_dir).expanduser()
     resolved = path.resolve()
     if resolved == Path(resolved.anchor) or resolved == Path.home():
-        raise UserError(f"{key}={run_dir} is {'the filesystem root' if resolved == Path(resolved.anchor) else 'your home folder'}; "
-                        f"pass a folder of the run's own, e.g. {key}=runs/NAME")
+        raise UserError(
+            f"{key}={run_dir} is {'the filesystem root' if resolved == Path(resolved.anchor) else 'your home folder'}; "
+            f"pass a folder of the run's own, e.g. {key}=runs/NAME"
+        )
     if not path.exists():
         return
     if not path.is_dir():
@@ -205,8 +214,10 @@ def check_run_dir(run_dir: Path, key: str = "hydra.run.dir", is_ours=is_run_fold
         return
     for entry in path.iterdir():
         if entry.name not in IGNORED_IN_RUN_DIR and not entry.name.endswith(".log"):  # *.log: Hydra's job log
-            raise UserError(f"{run_dir} already holds other files ({entry.name}, ...) and no unified {'sweep' if 'sweep' in key else 'run'}; "
-                            f"pass a new or empty folder, e.g. {key}={Path(run_dir) / 'run'}")
+            raise UserError(
+                f"{run_dir} already holds other files ({entry.name}, ...) and no unified {'sweep' if 'sweep' in key else 'run'}; "
+                f"pass a new or empty folder, e.g. {key}={Path(run_dir) / 'run'}"
+            )
 
 
 # ---------------------------------------------------------------------------------------------- full disk
@@ -229,7 +240,9 @@ def disk_full_error(run_dir: Path, what: Optional[str] = None, resumable: bool =
     if not resumable:  # mode=record: a dataset is written in one go
         return DiskFullError(f"disk full while writing {what}; free space, then record again into a new hydra.run.dir")
     if (run_dir / "config.yaml").is_file():
-        return DiskFullError(f"disk full while writing {what}; free space, then continue with resume=true hydra.run.dir={run_dir}")
+        return DiskFullError(
+            f"disk full while writing {what}; free space, then continue with resume=true hydra.run.dir={run_dir}"
+        )
     return DiskFullError(f"disk full while writing {what}; free space, then run the command again")
 
 

@@ -21,24 +21,44 @@ Modules: format (the format's names and the statistics), writer (`record_demonst
 """
 
 from unified.datasets.format import (
-                                     DATA,
-                                     DATASET_DIR,
-                                     EPISODE_KEY,
-                                     FORMAT,
-                                     INFO,
-                                     STATS_JSON,
-                                     STATS_MD,
-                                     TRANSITION_KEYS,
-                                     VERSION,
-                                     describe_action_spec,
-                                     describe_observation,
-                                     statistics,
-                                     statistics_table,
+    DATA,
+    DATASET_DIR,
+    EPISODE_KEY,
+    FORMAT,
+    INFO,
+    STATS_JSON,
+    STATS_MD,
+    TRANSITION_KEYS,
+    VERSION,
+    describe_action_spec,
+    describe_observation,
+    statistics,
+    statistics_table,
 )
 from unified.datasets.loader import IN_MEMORY_BYTES, Demonstrations, find_dataset, load_dataset
 from unified.datasets.minari import export_minari
 from unified.datasets.writer import CHUNK_BYTES, DatasetWriter, record_demonstrations
 
-__all__ = ["FORMAT", "VERSION", "DATASET_DIR", "INFO", "STATS_JSON", "STATS_MD", "DATA", "TRANSITION_KEYS", "EPISODE_KEY",
-           "describe_action_spec", "describe_observation", "statistics", "statistics_table", "DatasetWriter", "CHUNK_BYTES",
-           "record_demonstrations", "IN_MEMORY_BYTES", "Demonstrations", "find_dataset", "load_dataset", "export_minari"]
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "DATASET_DIR",
+    "INFO",
+    "STATS_JSON",
+    "STATS_MD",
+    "DATA",
+    "TRANSITION_KEYS",
+    "EPISODE_KEY",
+    "describe_action_spec",
+    "describe_observation",
+    "statistics",
+    "statistics_table",
+    "DatasetWriter",
+    "CHUNK_BYTES",
+    "record_demonstrations",
+    "IN_MEMORY_BYTES",
+    "Demonstrations",
+    "find_dataset",
+    "load_dataset",
+    "export_minari",
+]

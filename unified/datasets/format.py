@@ -17,8 +17,15 @@ INFO, STATS_JSON, STATS_MD, DATA = "dataset.json", "stats.json", "stats.md", "da
 
 # (key in the collector's batch, key in the dataset). Everything a TorchRL collector yields for a
 # transition, so TorchRL losses (including offline-RL ones) can read a dataset as it is.
-TRANSITION_KEYS = ["observation", "action", ("next", "observation"), ("next", "reward"),
-                   ("next", "done"), ("next", "terminated"), ("next", "truncated")]
+TRANSITION_KEYS = [
+    "observation",
+    "action",
+    ("next", "observation"),
+    ("next", "reward"),
+    ("next", "done"),
+    ("next", "terminated"),
+    ("next", "truncated"),
+]
 EPISODE_KEY = "episode"  # int64 episode id per row, increasing along the rows
 
 
@@ -61,16 +68,26 @@ def statistics(rewards: np.ndarray, dones: np.ndarray, window: int = 1000) -> di
     incomplete = int((~dones[:, -1]).sum()) if t else 0  # each stream's last episode, when it is still open
     full = t // window
     sums = rewards[:, : full * window].reshape(n, full, window).sum(-1).ravel() if full else np.zeros(0)
-    return {"interactions": int(n * t), "streams": int(n), "incomplete_episodes": incomplete,
-            "episodes": _summary(returns.tolist()), "windows": {"window": int(window), **_summary(sums.tolist())}}
+    return {
+        "interactions": int(n * t),
+        "streams": int(n),
+        "incomplete_episodes": incomplete,
+        "episodes": _summary(returns.tolist()),
+        "windows": {"window": int(window), **_summary(sums.tolist())},
+    }
 
 
 def _summary(values: list[float]) -> dict:
     if not values:
         return {"count": 0, "average_reward": None, "std_dev": None, "max_reward": None, "min_reward": None}
     a = np.asarray(values, dtype=np.float64)
-    return {"count": int(a.size), "average_reward": float(a.mean()), "std_dev": float(a.std()),
-            "max_reward": float(a.max()), "min_reward": float(a.min())}
+    return {
+        "count": int(a.size),
+        "average_reward": float(a.mean()),
+        "std_dev": float(a.std()),
+        "max_reward": float(a.max()),
+        "min_reward": float(a.min()),
+    }
 
 
 def statistics_table(stats: dict, demonstrator: str, env: str) -> str:
@@ -79,13 +96,19 @@ def statistics_table(stats: dict, demonstrator: str, env: str) -> str:
     def fmt(v):
         return "-" if v is None else f"{v:.1f}" if abs(v) >= 100 else f"{v:.3g}"
 
-    lines = ["| demonstrator | env | per | environment interactions | count | average reward | std. dev. | maximal reward | minimal reward |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| demonstrator | env | per | environment interactions | count | average reward | std. dev. | maximal reward | minimal reward |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for per, s in (("episode", stats["episodes"]), (f"{stats['windows']['window']} steps", stats["windows"])):
-        lines.append(f"| {demonstrator} | {env} | {per} | {stats['interactions']} | {s['count']} | {fmt(s['average_reward'])} "
-                     f"| {fmt(s['std_dev'])} | {fmt(s['max_reward'])} | {fmt(s['min_reward'])} |")
+        lines.append(
+            f"| {demonstrator} | {env} | {per} | {stats['interactions']} | {s['count']} | {fmt(s['average_reward'])} "
+            f"| {fmt(s['std_dev'])} | {fmt(s['max_reward'])} | {fmt(s['min_reward'])} |"
+        )
     row = thesis_datasets().get(env)
     if row:
-        lines.append(f"| {row['demonstrator']} (thesis, Table {row['table']}) | {env} | 1000 steps | {row['interactions']} | - "
-                     f"| {row['average_reward']} | {row['std_dev']} | {row['max_reward']} | {row['min_reward']} |")
+        lines.append(
+            f"| {row['demonstrator']} (thesis, Table {row['table']}) | {env} | 1000 steps | {row['interactions']} | - "
+            f"| {row['average_reward']} | {row['std_dev']} | {row['max_reward']} | {row['min_reward']} |"
+        )
     return "\n".join(lines)

@@ -25,7 +25,9 @@ from unified.datasets.format import (
     describe_observation,
 )
 
-IN_MEMORY_BYTES = 1 << 30  # datasets up to this size are copied to the device to train on; larger ones stay memory-mapped
+IN_MEMORY_BYTES = (
+    1 << 30
+)  # datasets up to this size are copied to the device to train on; larger ones stay memory-mapped
 
 
 class Demonstrations:
@@ -46,8 +48,10 @@ class Demonstrations:
         obs, act = self.info["observation"], self.info["action"]
         want_obs = describe_observation(observation_shape, observation_dtype or obs["dtype"])
         if obs != want_obs:
-            raise UserError(f"algo.dataset={self.path}: its observations are {obs['dtype']}{obs['shape']}, this env's are "
-                            f"{want_obs['dtype']}{want_obs['shape']}; record a dataset on this env (same env options, frame_stack) or pick its env")
+            raise UserError(
+                f"algo.dataset={self.path}: its observations are {obs['dtype']}{obs['shape']}, this env's are "
+                f"{want_obs['dtype']}{want_obs['shape']}; record a dataset on this env (same env options, frame_stack) or pick its env"
+            )
         want = describe_action_spec(action_spec)
         keys = ("kind", "shape", "dtype", "n") if want["kind"] == "discrete" else ("kind", "shape", "dtype")
         differs = [k for k in keys if act.get(k) != want.get(k)]
@@ -58,8 +62,10 @@ class Demonstrations:
                 same = False
             differs = [] if same else ["bounds"]
         if differs:
-            raise UserError(f"algo.dataset={self.path}: its actions are {_action_text(act)}, this env's are {_action_text(want)}; "
-                            f"record a dataset on this env or pick its env")
+            raise UserError(
+                f"algo.dataset={self.path}: its actions are {_action_text(act)}, this env's are {_action_text(want)}; "
+                f"record a dataset on this env or pick its env"
+            )
 
     def pairs(self, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
         """(observations, actions) to train on: on `device` when small, memory-mapped otherwise."""
@@ -83,8 +89,12 @@ def find_dataset(path: str | Path, option: str = "algo.dataset") -> Path:
     if (p / DATASET_DIR / INFO).is_file():
         return p / DATASET_DIR
     if not p.exists():
-        raise UserError(f"{option}={path}: no such file or folder; pass the dataset folder a mode=record run wrote (RUN_DIR/{DATASET_DIR}) or that run folder")
-    raise UserError(f"{option}={path}: no dataset there (no {INFO}); pass the dataset folder a mode=record run wrote (RUN_DIR/{DATASET_DIR}) or that run folder")
+        raise UserError(
+            f"{option}={path}: no such file or folder; pass the dataset folder a mode=record run wrote (RUN_DIR/{DATASET_DIR}) or that run folder"
+        )
+    raise UserError(
+        f"{option}={path}: no dataset there (no {INFO}); pass the dataset folder a mode=record run wrote (RUN_DIR/{DATASET_DIR}) or that run folder"
+    )
 
 
 def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstrations:
@@ -98,7 +108,9 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
     if not isinstance(info, dict) or info.get("format") != FORMAT:
         raise UserError(f"{bad}: {INFO} is not a unified dataset description; pass a folder written by mode=record")
     if info.get("version") != VERSION:
-        raise UserError(f"{bad}: dataset format version {info.get('version')}, this unified reads version {VERSION}; record it again")
+        raise UserError(
+            f"{bad}: dataset format version {info.get('version')}, this unified reads version {VERSION}; record it again"
+        )
     try:
         frames, fields = int(info["frames"]), dict(info["fields"])
         for key in ("observation", "action"):
@@ -115,7 +127,9 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
         if not file.is_file():
             raise UserError(f"{bad}: {DATA}/{name}.memmap is missing; the dataset is incomplete, record it again")
         if file.stat().st_size != size:
-            raise UserError(f"{bad}: {DATA}/{name}.memmap has {file.stat().st_size} bytes, {size} expected: the dataset is truncated or damaged; record it again")
+            raise UserError(
+                f"{bad}: {DATA}/{name}.memmap has {file.stat().st_size} bytes, {size} expected: the dataset is truncated or damaged; record it again"
+            )
     try:
         data = TensorDict.load_memmap(root / DATA, allow_pickle=False)  # raw arrays only: no code from the folder runs
     except Exception as err:  # tensordict raises many types for a damaged folder
@@ -134,8 +148,10 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
                 if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
                     raise TypeError(f"{per}.average_reward is not a number")
         except (OSError, ValueError, RecursionError, KeyError, TypeError) as err:
-            raise UserError(f"{bad}: {STATS_JSON} is damaged ({type(err).__name__}); delete it (the dataset is then used without "
-                            "its statistics) or record the dataset again") from None
+            raise UserError(
+                f"{bad}: {STATS_JSON} is damaged ({type(err).__name__}); delete it (the dataset is then used without "
+                "its statistics) or record the dataset again"
+            ) from None
     return Demonstrations(root, info, data, stats)
 
 

@@ -14,7 +14,9 @@ from unified.common.errors import UserError
 from unified.datasets.loader import load_dataset
 
 
-def export_minari(path: str | Path, dataset_id: str, out_dir: Optional[str | Path] = None, env_id: Optional[str] = None) -> Path:
+def export_minari(
+    path: str | Path, dataset_id: str, out_dir: Optional[str | Path] = None, env_id: Optional[str] = None
+) -> Path:
     """Writes a dataset recorded on a gymnasium env (`env=gym env.id=ID`, no pixels, no frame
     stacking) as a Minari dataset `dataset_id` (e.g. "cartpole/ppo-expert-v0") under `out_dir`
     (default: Minari's own root, MINARI_DATASETS_PATH or ~/.minari/datasets). Needs the optional
@@ -29,21 +31,30 @@ def export_minari(path: str | Path, dataset_id: str, out_dir: Optional[str | Pat
     import re
 
     if not re.fullmatch(r"([\w.-]+/)*[\w.]+(-[\w.]+)*-v\d+", dataset_id):
-        raise UserError(f"Minari dataset id {dataset_id!r} must look like NAMESPACE/NAME-vVERSION, e.g. cartpole/ppo-expert-v0")
+        raise UserError(
+            f"Minari dataset id {dataset_id!r} must look like NAMESPACE/NAME-vVERSION, e.g. cartpole/ppo-expert-v0"
+        )
     demos = load_dataset(path, option="dataset")
     info, env_cfg = demos.info, demos.info.get("env_config", {})
     env_cfg = env_cfg if isinstance(env_cfg, dict) else {}
     gym_id = env_id or (env_cfg.get("id") if env_cfg.get("adapter") == "gym" else None)
     if gym_id is None:
-        raise UserError(f"dataset {path} was recorded on env={info.get('env')}, not a gymnasium env (env=gym env.id=ID); "
-                        "pass its gymnasium id (--env-id ID) only if its observations and actions are exactly that env's")
+        raise UserError(
+            f"dataset {path} was recorded on env={info.get('env')}, not a gymnasium env (env=gym env.id=ID); "
+            "pass its gymnasium id (--env-id ID) only if its observations and actions are exactly that env's"
+        )
     if env_cfg.get("frame_stack", 1) > 1 or env_cfg.get("pixels"):
-        raise UserError(f"dataset {path} holds stacked or rendered observations, not {gym_id}'s own: Minari datasets keep the env's observation space")
+        raise UserError(
+            f"dataset {path} holds stacked or rendered observations, not {gym_id}'s own: Minari datasets keep the env's observation space"
+        )
     env = gymnasium.make(gym_id)
     obs_space, act_space = env.observation_space, env.action_space
-    if tuple(obs_space.shape or ()) != tuple(info["observation"]["shape"]) or \
-            (info["action"]["kind"] == "discrete") != isinstance(act_space, gymnasium.spaces.Discrete):
-        raise UserError(f"dataset {path}'s observations/actions do not have {gym_id}'s spaces ({obs_space}, {act_space})")
+    if tuple(obs_space.shape or ()) != tuple(info["observation"]["shape"]) or (
+        info["action"]["kind"] == "discrete"
+    ) != isinstance(act_space, gymnasium.spaces.Discrete):
+        raise UserError(
+            f"dataset {path}'s observations/actions do not have {gym_id}'s spaces ({obs_space}, {act_space})"
+        )
     data = demos.data
     episode = torch.as_tensor(data["episode"]).numpy()
     starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
@@ -58,22 +69,39 @@ def export_minari(path: str | Path, dataset_id: str, out_dir: Optional[str | Pat
     for i, (a, b) in enumerate(zip(starts, ends)):
         if not done[b - 1]:
             trunc[b - 1] = True  # cut by the end of the recording
-        buffers.append(EpisodeBuffer(id=i, observations=np.concatenate([obs[a:b], nxt[b - 1:b]]).astype(obs_space.dtype),
-                                     actions=act[a:b].astype(act_space.dtype), rewards=rew[a:b].astype(np.float64).tolist(),
-                                     terminations=term[a:b].tolist(), truncations=trunc[a:b].tolist()))
+        buffers.append(
+            EpisodeBuffer(
+                id=i,
+                observations=np.concatenate([obs[a:b], nxt[b - 1 : b]]).astype(obs_space.dtype),
+                actions=act[a:b].astype(act_space.dtype),
+                rewards=rew[a:b].astype(np.float64).tolist(),
+                terminations=term[a:b].tolist(),
+                truncations=trunc[a:b].tolist(),
+            )
+        )
     previous = os.environ.get("MINARI_DATASETS_PATH")
     if out_dir is not None:
         os.environ["MINARI_DATASETS_PATH"] = str(Path(out_dir).resolve())
     try:
         with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", category=UserWarning, module="minari")  # its advice to add an e-mail, permalink, eval env
+            warnings.filterwarnings(
+                "ignore", category=UserWarning, module="minari"
+            )  # its advice to add an e-mail, permalink, eval env
             made = minari.create_dataset_from_buffers(
-                dataset_id, buffers, env=gym_id, algorithm_name=str(info.get("demonstrator")), author="unified (mode=record)",
+                dataset_id,
+                buffers,
+                env=gym_id,
+                algorithm_name=str(info.get("demonstrator")),
+                author="unified (mode=record)",
                 description=f"Recorded by unified from {info.get('checkpoint')} on {gym_id}, seed {info.get('seed')}, {len(demos)} interactions",
-                data_format="hdf5", jpeg_encoding=False)  # no JPEG: Minari's default encoding of images is lossy
+                data_format="hdf5",
+                jpeg_encoding=False,
+            )  # no JPEG: Minari's default encoding of images is lossy
         return Path(made.spec.data_path).parent
     except ValueError as err:  # e.g. the id is malformed or already taken (Minari never overwrites either)
-        raise UserError(f"Minari refused {dataset_id!r}: {str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
+        raise UserError(
+            f"Minari refused {dataset_id!r}: {str(err).splitlines()[0] if str(err) else type(err).__name__}"
+        ) from None
     finally:
         if out_dir is not None:
             if previous is None:

@@ -38,7 +38,9 @@ class DatasetWriter:
     def __init__(self, parent: Path, num_envs: int, steps: int, first_chunk: TensorDictBase, info: dict):
         self.final = Path(parent) / DATASET_DIR
         if self.final.exists():
-            raise UserError(f"{self.final} already exists; record into another run folder (datasets are never overwritten)")
+            raise UserError(
+                f"{self.final} already exists; record into another run folder (datasets are never overwritten)"
+            )
         self.num_envs, self.steps, self.info = num_envs, steps, dict(info)
         self.tmp = Path(parent) / f".{DATASET_DIR}.tmp{os.getpid()}"
         shutil.rmtree(self.tmp, ignore_errors=True)
@@ -55,7 +57,7 @@ class DatasetWriter:
         t = min(chunk.shape[-1], self.steps - self.written)
         if t <= 0:
             return
-        self._grid[:, self.written:self.written + t].update_(_transitions(chunk)[:, :t])
+        self._grid[:, self.written : self.written + t].update_(_transitions(chunk)[:, :t])
         self.written += t
 
     def finish(self, window: int) -> tuple[Path, dict]:
@@ -73,14 +75,27 @@ class DatasetWriter:
             offset = int(ids[k, -1]) + 1
         grid[EPISODE_KEY].copy_(torch.from_numpy(ids))
         stats = statistics(rewards, dones, window)
-        fields = {_key_name(k): {"shape": list(v.shape), "dtype": str(v.dtype).replace("torch.", "")}
-                  for k, v in self.data.items(include_nested=True, leaves_only=True)}
-        info = {"format": FORMAT, "version": VERSION, **self.info, "frames": self.num_envs * self.steps,
-                "num_envs": self.num_envs, "steps_per_env": self.steps, "episodes": offset,
-                "complete_episodes": stats["episodes"]["count"], "fields": fields, "layout": "stream-major"}
+        fields = {
+            _key_name(k): {"shape": list(v.shape), "dtype": str(v.dtype).replace("torch.", "")}
+            for k, v in self.data.items(include_nested=True, leaves_only=True)
+        }
+        info = {
+            "format": FORMAT,
+            "version": VERSION,
+            **self.info,
+            "frames": self.num_envs * self.steps,
+            "num_envs": self.num_envs,
+            "steps_per_env": self.steps,
+            "episodes": offset,
+            "complete_episodes": stats["episodes"]["count"],
+            "fields": fields,
+            "layout": "stream-major",
+        }
         table = statistics_table(stats, info.get("demonstrator", "?"), info.get("env", "?"))
         (self.tmp / STATS_JSON).write_text(json.dumps(stats, indent=2))
-        (self.tmp / STATS_MD).write_text(f"# Demonstrations: {info.get('env')} by {info.get('demonstrator')}\n\n{table}\n")
+        (self.tmp / STATS_MD).write_text(
+            f"# Demonstrations: {info.get('env')} by {info.get('demonstrator')}\n\n{table}\n"
+        )
         (self.tmp / INFO).write_text(json.dumps(info, indent=2))  # last: a folder without it is no dataset
         del self._grid, self.data  # release the memory maps before the rename
         _fsync_tree(self.tmp)
@@ -124,8 +139,9 @@ def _fsync_tree(root: Path) -> None:
 CHUNK_BYTES = 64 << 20  # about this much of the dataset is held in memory at once while recording
 
 
-def record_demonstrations(env, policy, frames: int, run_dir: Path, info: dict, window: int, device: torch.device,
-                          progress=None) -> dict:
+def record_demonstrations(
+    env, policy, frames: int, run_dir: Path, info: dict, window: int, device: torch.device, progress=None
+) -> dict:
     """Rolls `policy` out greedily (as in evaluation: deterministic actions, dropout off) on
     `env` (N copies, auto-reset) for ceil(frames / N) steps per copy, into RUN_DIR/dataset."""
     from torchrl.collectors import Collector
@@ -134,13 +150,21 @@ def record_demonstrations(env, policy, frames: int, run_dir: Path, info: dict, w
     n = env.batch_size.numel()
     steps = -(-frames // n)
     obs_spec = env.observation_spec["observation"]
-    row_bytes = 2 * math.prod(obs_spec.shape[len(env.batch_size):]) * obs_spec.dtype.itemsize + 64
+    row_bytes = 2 * math.prod(obs_spec.shape[len(env.batch_size) :]) * obs_spec.dtype.itemsize + 64
     chunk = max(1, min(steps, CHUNK_BYTES // (n * row_bytes)))
     was_training = policy.training
     policy.eval()
-    collector = Collector(env, policy, frames_per_batch=n * chunk, total_frames=-1, device=device,
-                          exploration_type=ExplorationType.DETERMINISTIC, auto_register_policy_transforms=False,
-                          trust_policy=True, track_traj_ids=False)
+    collector = Collector(
+        env,
+        policy,
+        frames_per_batch=n * chunk,
+        total_frames=-1,
+        device=device,
+        exploration_type=ExplorationType.DETERMINISTIC,
+        auto_register_policy_transforms=False,
+        trust_policy=True,
+        track_traj_ids=False,
+    )
     writer = None
     try:
         with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -161,5 +185,10 @@ def record_demonstrations(env, policy, frames: int, run_dir: Path, info: dict, w
     finally:
         collector.shutdown()
         policy.train(was_training)
-    return {"mode": "record", "dataset": str(path), "frames": n * steps, "statistics": {k: v for k, v in stats.items() if k != "table"},
-            "table": stats["table"]}
+    return {
+        "mode": "record",
+        "dataset": str(path),
+        "frames": n * steps,
+        "statistics": {k: v for k, v in stats.items() if k != "table"},
+        "table": stats["table"],
+    }

@@ -89,7 +89,9 @@ class BallBalanceConfig(EnvConfig):
     max_tilt: float = positive(0.5)  # hinge range (rad) on each axis (Unity: quaternion component 0.25, ~0.5 rad)
     frame_skip: int = positive(5, high=10_000)  # 0.02 s physics steps per action (Unity 3DBall decides every 5: 0.1 s)
     init_tilt: float = at_least(0, 0.17)  # initial platform angles drawn uniformly in +-this (rad; Unity: +-10 degrees)
-    init_offset: float = at_least(0, 1.5)  # initial ball offset from the centre, uniform in +-this per axis (m; Unity: 1.5)
+    init_offset: float = at_least(
+        0, 1.5
+    )  # initial ball offset from the centre, uniform in +-this per axis (m; Unity: 1.5)
     init_speed: float = at_least(0, 0.5)  # initial ball velocity along the platform, uniform in +-this per axis (m/s)
     step_reward: float = finite(0.1)  # reward of each step the ball stays on the platform
     fall_reward: float = finite(-1.0)  # reward of the step the ball falls (the episode then terminates)
@@ -109,14 +111,25 @@ class BallBalanceEnv(EnvBase):
     """Unity 3DBall on MuJoCo: batch_size [num_envs], actions [num_envs, 2] in [-1, 1]."""
 
     _has_dynamic_specs = False
-    observation_names = ("tilt_x", "tilt_y", "ball_x", "ball_y", "ball_z", "ball_vx", "ball_vy", "ball_vz")  # replays' names
+    observation_names = (
+        "tilt_x",
+        "tilt_y",
+        "ball_x",
+        "ball_y",
+        "ball_z",
+        "ball_vx",
+        "ball_vy",
+        "ball_vz",
+    )  # replays' names
 
     def __init__(self, num_envs: int = 1, cfg: Optional[BallBalanceConfig] = None, device="cpu"):
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.cfg = cfg = cfg or BallBalanceConfig()
         if cfg.frame_skip < 1 or cfg.max_rate <= 0 or cfg.max_tilt <= 0 or cfg.render_size < 1:
-            raise UserError(f"env: ballbalance needs frame_skip >= 1 and max_rate, max_tilt, render_size > 0 (got frame_skip="
-                            f"{cfg.frame_skip}, max_rate={cfg.max_rate}, max_tilt={cfg.max_tilt}, render_size={cfg.render_size})")
+            raise UserError(
+                f"env: ballbalance needs frame_skip >= 1 and max_rate, max_tilt, render_size > 0 (got frame_skip="
+                f"{cfg.frame_skip}, max_rate={cfg.max_rate}, max_tilt={cfg.max_tilt}, render_size={cfg.render_size})"
+            )
         self.num_envs = num_envs
         self.model = mujoco.MjModel.from_xml_string(MJCF)
         self.model.jnt_range[:] = [-cfg.max_tilt, cfg.max_tilt]
@@ -158,8 +171,11 @@ class BallBalanceEnv(EnvBase):
         That is all: each rollout call starts from `self.state` alone (no solver warmstart carries
         over from the scratch MjData), so there is no hidden MuJoCo state between steps.
         """
-        return {"state": torch.from_numpy(self.state.copy()), "steps": torch.from_numpy(self.steps.copy()),
-                "rngs": [numpy_rng_state(rng) for rng in self.rngs]}
+        return {
+            "state": torch.from_numpy(self.state.copy()),
+            "steps": torch.from_numpy(self.steps.copy()),
+            "rngs": [numpy_rng_state(rng) for rng in self.rngs],
+        }
 
     def load_sim_state(self, state: dict) -> None:
         if len(state["rngs"]) != self.num_envs:
@@ -177,7 +193,8 @@ class BallBalanceEnv(EnvBase):
         done = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
         return TensorDict(
             {"observation": self._observation(), "done": done, "terminated": done.clone(), "truncated": done.clone()},
-            batch_size=self.batch_size, device=self.device,
+            batch_size=self.batch_size,
+            device=self.device,
         )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -185,13 +202,23 @@ class BallBalanceEnv(EnvBase):
         rates = np.clip(action, -1.0, 1.0) * self.cfg.max_rate
         control = np.repeat(rates[:, None, :], self.cfg.frame_skip, axis=1)  # held for the whole decision
         # skip_checks: the arrays are ours, float64, C-contiguous and of the right shapes, so rollout's checks are pure per-call cost
-        self._runner.rollout(self._models, [self._data], self.state, control, nstep=self.cfg.frame_skip, state=self._out,
-                             sensordata=self._sensordata, skip_checks=True)
+        self._runner.rollout(
+            self._models,
+            [self._data],
+            self.state,
+            control,
+            nstep=self.cfg.frame_skip,
+            state=self._out,
+            sensordata=self._sensordata,
+            skip_checks=True,
+        )
         self.state[:] = self._out[:, -1]
         self.steps += 1
 
         terminated = self._fallen()
-        truncated = ~terminated & (self.steps >= self.cfg.max_steps) if self.cfg.max_steps else np.zeros_like(terminated)
+        truncated = (
+            ~terminated & (self.steps >= self.cfg.max_steps) if self.cfg.max_steps else np.zeros_like(terminated)
+        )
         reward = np.where(terminated, self.cfg.fall_reward, self.cfg.step_reward)
         as_flag = lambda x: torch.from_numpy(x).to(self.device).unsqueeze(-1)  # noqa: E731
         return TensorDict(
@@ -202,7 +229,8 @@ class BallBalanceEnv(EnvBase):
                 "terminated": as_flag(terminated),
                 "truncated": as_flag(truncated),
             },
-            batch_size=self.batch_size, device=self.device,
+            batch_size=self.batch_size,
+            device=self.device,
         )
 
     # ------------------------------------------------------------------ the task
@@ -236,7 +264,9 @@ class BallBalanceEnv(EnvBase):
         # the ball in the platform's frame: Ry^T Rx^T p, written out (cheaper than matrices per step)
         qy, qz = cx * py + sx * pz, -sx * py + cx * pz
         local_x, local_y, local_z = cy * px - sy * qz, qy, sy * px + cy * qz
-        off_edge = (np.abs(local_x) > PLATFORM_HALF[0] + BALL_RADIUS) | (np.abs(local_y) > PLATFORM_HALF[1] + BALL_RADIUS)
+        off_edge = (np.abs(local_x) > PLATFORM_HALF[0] + BALL_RADIUS) | (
+            np.abs(local_y) > PLATFORM_HALF[1] + BALL_RADIUS
+        )
         return off_edge | (local_z < PLATFORM_HALF[2])
 
     def _observation(self) -> torch.Tensor:
@@ -255,7 +285,10 @@ class BallBalanceEnv(EnvBase):
         platform_quat = np.stack([cx * cy, sx * cy, cx * sy, sx * sy], -1)  # q_x(tilt_x) * q_y(tilt_y)
         return {
             "platform": {"position": np.zeros((self.num_envs, 3)), "quaternion": platform_quat},
-            "ball": {"position": self.state[:, QPOS + 2 : QPOS + 5].copy(), "quaternion": self.state[:, QPOS + 5 : QPOS + 9].copy()},
+            "ball": {
+                "position": self.state[:, QPOS + 2 : QPOS + 5].copy(),
+                "quaternion": self.state[:, QPOS + 5 : QPOS + 9].copy(),
+            },
         }
 
     def render(self, env_index: int = 0) -> np.ndarray:

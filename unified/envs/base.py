@@ -57,7 +57,7 @@ def is_pixel_env(env: EnvBase) -> bool:
 
 def observation_shape(env: EnvBase) -> tuple[int, ...]:
     """One env's observation shape (the batch dims left out)."""
-    return tuple(env.observation_spec["observation"].shape[len(env.batch_size):])
+    return tuple(env.observation_spec["observation"].shape[len(env.batch_size) :])
 
 
 def with_policy_transforms(env: EnvBase, policy) -> EnvBase:
@@ -83,6 +83,7 @@ def innermost_env(env: EnvBase) -> EnvBase:
 # GymWrapper, in unified/envs/gym.py); an env with neither but a `render(env_index)` method is drawn
 # as that image. Class attributes `observation_names` / `action_names` name the entries (others are
 # numbered). unified.episodes.scenes turns a spec into a Rerun drawing; nothing here imports unified.replay.
+
 
 @dataclass(frozen=True)
 class ImageSceneSpec:
@@ -207,8 +208,14 @@ def env_state(env: EnvBase) -> dict:
         sim = save(base)
     except InexactState as err:
         return {"format": STATE_FORMAT, "exact": False, "reason": f"{type(base).__name__}: {err}"}
-    return {"format": STATE_FORMAT, "exact": True, "reason": "", "env": type(base).__name__,
-            "transforms": [_transform_state(t) for t in transforms], "sim": sim}
+    return {
+        "format": STATE_FORMAT,
+        "exact": True,
+        "reason": "",
+        "env": type(base).__name__,
+        "transforms": [_transform_state(t) for t in transforms],
+        "sim": sim,
+    }
 
 
 def load_env_state(env: EnvBase, state: dict) -> None:
@@ -220,8 +227,10 @@ def load_env_state(env: EnvBase, state: dict) -> None:
         raise ValueError(f"env state format {state.get('format')!r}; this version reads {STATE_FORMAT}")
     transforms, base = _levels(env)
     if type(base).__name__ != state["env"] or len(transforms) != len(state["transforms"]):
-        raise ValueError(f"env state of a {state['env']} under {len(state['transforms'])} transform level(s); "
-                         f"this env is a {type(base).__name__} under {len(transforms)}")
+        raise ValueError(
+            f"env state of a {state['env']} under {len(state['transforms'])} transform level(s); "
+            f"this env is a {type(base).__name__} under {len(transforms)}"
+        )
     for transform, saved in zip(transforms, state["transforms"]):
         _load_transform_state(transform, saved, base.device)
     _, load = _state_methods(base)
@@ -239,8 +248,11 @@ def _transform_state(transform: torch.nn.Module) -> dict:
 
     out = {}
     for name, module in transform.named_modules():
-        buffers = {key: None if isinstance(buf, UninitializedBuffer) else buf.detach().cpu().clone()
-                   for key, buf in module._buffers.items() if buf is not None}
+        buffers = {
+            key: None if isinstance(buf, UninitializedBuffer) else buf.detach().cpu().clone()
+            for key, buf in module._buffers.items()
+            if buf is not None
+        }
         entry = {"type": type(module).__name__, "buffers": buffers}
         if isinstance(module, VecGymEnvTransform):
             # the reset observations of the envs that ended last step, swapped back in by the next reset
@@ -254,8 +266,10 @@ def _load_transform_state(transform: torch.nn.Module, state: dict, device) -> No
 
     modules = dict(transform.named_modules())
     if [(n, type(m).__name__) for n, m in modules.items()] != [(n, s["type"]) for n, s in state.items()]:
-        raise ValueError(f"env state of transforms {[s['type'] for s in state.values()]}; this env has "
-                         f"{[type(m).__name__ for m in modules.values()]}")
+        raise ValueError(
+            f"env state of transforms {[s['type'] for s in state.values()]}; this env has "
+            f"{[type(m).__name__ for m in modules.values()]}"
+        )
     for name, module in modules.items():
         for key, saved in state[name]["buffers"].items():
             current = module._buffers.get(key)
@@ -296,7 +310,10 @@ def load_tensors_state(obj, state: dict, names) -> None:
         getattr(obj, name).copy_(state[name])  # in place: views of these tensors (numpy, slices) stay valid
 
 
-BIT_GENERATORS = {cls.__name__: cls for cls in (np.random.PCG64, np.random.PCG64DXSM, np.random.MT19937, np.random.Philox, np.random.SFC64)}
+BIT_GENERATORS = {
+    cls.__name__: cls
+    for cls in (np.random.PCG64, np.random.PCG64DXSM, np.random.MT19937, np.random.Philox, np.random.SFC64)
+}
 
 
 class _Unsaved(Exception):
@@ -334,7 +351,7 @@ def decode(saved, current=None):
     (other references to them, such as views into a simulator, stay valid)."""
     if not isinstance(saved, dict):
         return saved
-    (tag, value), = saved.items()
+    ((tag, value),) = saved.items()
     if tag == "ndarray":
         array = value.numpy()
         fits = isinstance(current, np.ndarray) and (current.shape, current.dtype) == (array.shape, array.dtype)
@@ -346,8 +363,12 @@ def decode(saved, current=None):
         return value.numpy()[()]
     if tag == "generator":
         state = decode(value)
-        if not (isinstance(current, np.random.Generator) and type(current.bit_generator).__name__ == state["bit_generator"]):
-            current = np.random.Generator(BIT_GENERATORS[state["bit_generator"]]())  # a name from the file picks no other class
+        if not (
+            isinstance(current, np.random.Generator) and type(current.bit_generator).__name__ == state["bit_generator"]
+        ):
+            current = np.random.Generator(
+                BIT_GENERATORS[state["bit_generator"]]()
+            )  # a name from the file picks no other class
         current.bit_generator.state = state
         return current
     if tag == "random_state":
@@ -392,17 +413,54 @@ def load_object_state(obj, state: dict) -> None:
 
 def is_stateless(value) -> bool:
     """Functions, classes, modules, enums and locks: attributes that hold no simulation state."""
-    return isinstance(value, (types.FunctionType, types.BuiltinFunctionType, types.MethodType, functools.partial,
-                              type, types.ModuleType, enum.Enum, type(threading.Lock())))
+    return isinstance(
+        value,
+        (
+            types.FunctionType,
+            types.BuiltinFunctionType,
+            types.MethodType,
+            functools.partial,
+            type,
+            types.ModuleType,
+            enum.Enum,
+            type(threading.Lock()),
+        ),
+    )
 
 
 # MjModel arrays a task may change while it runs (targets moved at reset, terrain redrawn, colours):
 # the model's element properties; meshes, textures and compiled sparsity never change
-MUJOCO_MODEL_PREFIXES = ("body_", "geom_", "site_", "cam_", "light_", "mat_", "jnt_", "dof_", "actuator_", "tendon_",
-                         "eq_", "sensor_", "hfield_data", "qpos0", "qpos_spring")
+MUJOCO_MODEL_PREFIXES = (
+    "body_",
+    "geom_",
+    "site_",
+    "cam_",
+    "light_",
+    "mat_",
+    "jnt_",
+    "dof_",
+    "actuator_",
+    "tendon_",
+    "eq_",
+    "sensor_",
+    "hfield_data",
+    "qpos0",
+    "qpos_spring",
+)
 # MjData arrays left out: those of the current contacts, constraints and their islands (iacc, ifrc:
 # per island dof; mj_forward remakes them on loading, sized to match), and plugin_data (pointers)
-MUJOCO_DATA_UNSAVED = ("efc_", "iefc_", "efm_", "island_", "map_", "dof_island", "tree_island", "iacc", "ifrc", "plugin_data")
+MUJOCO_DATA_UNSAVED = (
+    "efc_",
+    "iefc_",
+    "efm_",
+    "island_",
+    "map_",
+    "dof_island",
+    "tree_island",
+    "iacc",
+    "ifrc",
+    "plugin_data",
+)
 
 
 def mujoco_state(model, data) -> dict:
@@ -417,11 +475,18 @@ def mujoco_state(model, data) -> dict:
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     state = np.empty(mujoco.mj_stateSize(model, spec))
     mujoco.mj_getState(model, data, state, spec)
-    options = {name: encode(getattr(model.opt, name)) for name in dir(model.opt)
-               if not name.startswith("_") and isinstance(getattr(model.opt, name), (int, float, np.ndarray))}
-    return {"spec": int(spec), "state": torch.from_numpy(state), "opt": options,
-            "model": _numeric_arrays(model, lambda name: name.startswith(MUJOCO_MODEL_PREFIXES)),
-            "data": _numeric_arrays(data, lambda name: not name.startswith(("_", *MUJOCO_DATA_UNSAVED)))}
+    options = {
+        name: encode(getattr(model.opt, name))
+        for name in dir(model.opt)
+        if not name.startswith("_") and isinstance(getattr(model.opt, name), (int, float, np.ndarray))
+    }
+    return {
+        "spec": int(spec),
+        "state": torch.from_numpy(state),
+        "opt": options,
+        "model": _numeric_arrays(model, lambda name: name.startswith(MUJOCO_MODEL_PREFIXES)),
+        "data": _numeric_arrays(data, lambda name: not name.startswith(("_", *MUJOCO_DATA_UNSAVED))),
+    }
 
 
 def load_mujoco_state(model, data, state: dict) -> None:

@@ -48,9 +48,18 @@ class CartPoleEnv(EnvBase):
         self.num_envs, self.max_steps, self.end_penalty = num_envs, max_steps, end_penalty
         self.total_mass = self.masspole + self.masscart
         self.polemass_length = self.masspole * self.length
-        high = torch.tensor([self.x_threshold * 2, torch.finfo(torch.float32).max, self.theta_threshold * 2, torch.finfo(torch.float32).max])
+        high = torch.tensor(
+            [
+                self.x_threshold * 2,
+                torch.finfo(torch.float32).max,
+                self.theta_threshold * 2,
+                torch.finfo(torch.float32).max,
+            ]
+        )
         self.observation_spec = Composite(
-            observation=Bounded(-high.expand(num_envs, 4), high.expand(num_envs, 4), shape=(num_envs, 4), device=device),
+            observation=Bounded(
+                -high.expand(num_envs, 4), high.expand(num_envs, 4), shape=(num_envs, 4), device=device
+            ),
             shape=(num_envs,),
         )
         self.action_spec = Categorical(2, shape=(num_envs,), device=device)

@@ -53,14 +53,29 @@ class CatchEnv(EnvBase):
     _has_dynamic_specs = False
     action_names = ("stay", "up", "down")  # replays' names; a replay draws its render(0) image
 
-    def __init__(self, num_envs: int = 1, size: int = 80, ball_size: int = 4, ball_speed: int = 2, bar_height: int = 16,
-                 bar_width: int = 2, bar_speed: int = 4, end_score: int = 25, max_steps: Optional[int] = None, device="cpu"):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        size: int = 80,
+        ball_size: int = 4,
+        ball_speed: int = 2,
+        bar_height: int = 16,
+        bar_width: int = 2,
+        bar_speed: int = 4,
+        end_score: int = 25,
+        max_steps: Optional[int] = None,
+        device="cpu",
+    ):
         if not (1 <= ball_size and 1 <= bar_width and ball_size + bar_width < size and 1 <= bar_height <= size):
-            raise UserError(f"env: catch needs 1 <= ball_size, bar_width and ball_size + bar_width < size, 1 <= bar_height <= size "
-                            f"(got size={size}, ball_size={ball_size}, bar_width={bar_width}, bar_height={bar_height})")
+            raise UserError(
+                f"env: catch needs 1 <= ball_size, bar_width and ball_size + bar_width < size, 1 <= bar_height <= size "
+                f"(got size={size}, ball_size={ball_size}, bar_width={bar_width}, bar_height={bar_height})"
+            )
         if ball_speed < 1 or bar_speed < 0 or end_score < 1:
-            raise UserError(f"env: catch needs ball_speed >= 1, bar_speed >= 0, end_score >= 1 "
-                            f"(got {ball_speed}, {bar_speed}, {end_score})")
+            raise UserError(
+                f"env: catch needs ball_speed >= 1, bar_speed >= 0, end_score >= 1 "
+                f"(got {ball_speed}, {bar_speed}, {end_score})"
+            )
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.num_envs, self.size, self.ball_size, self.ball_speed = num_envs, size, ball_size, ball_speed
         self.bar_height, self.bar_width, self.bar_speed = bar_height, bar_width, bar_speed
@@ -79,8 +94,9 @@ class CatchEnv(EnvBase):
         # corner: drawing is one scatter of these into zeroed frames.
         r = torch.arange(ball_size, device=device)
         self._ball_offsets = (r[:, None] * size + r[None, :]).reshape(-1)
-        self._bar_offsets = (torch.arange(bar_height, device=device)[:, None] * size
-                             + torch.arange(bar_width, device=device)[None, :]).reshape(-1)
+        self._bar_offsets = (
+            torch.arange(bar_height, device=device)[:, None] * size + torch.arange(bar_width, device=device)[None, :]
+        ).reshape(-1)
         self._move = torch.tensor([0, -bar_speed, bar_speed], device=device)  # bar row change per action
 
         long = dict(dtype=torch.long, device=device)
@@ -110,11 +126,17 @@ class CatchEnv(EnvBase):
         self.rng.set_state(state["rng"])
 
     def _random_rows(self) -> torch.Tensor:
-        return torch.randint(0, self.size - self.ball_size + 1, (self.num_envs,), generator=self.rng, device=self.device)
+        return torch.randint(
+            0, self.size - self.ball_size + 1, (self.num_envs,), generator=self.rng, device=self.device
+        )
 
     def _reset(self, tensordict: Optional[TensorDictBase]) -> TensorDictBase:
         reset = None if tensordict is None else tensordict.get("_reset", None)
-        mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device) if reset is None else reset.reshape(self.num_envs)
+        mask = (
+            torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
+            if reset is None
+            else reset.reshape(self.num_envs)
+        )
         rows = self._random_rows()
         self.ball_x = torch.where(mask, self.spawn_x, self.ball_x)
         self.ball_y = torch.where(mask, rows, self.ball_y)
@@ -171,6 +193,15 @@ class CatchEnv(EnvBase):
 
 @ENVS.register("catch", config=CatchConfig)
 def build_catch(cfg: CatchConfig, num_envs: int, device: torch.device) -> EnvBase:
-    return CatchEnv(num_envs, size=cfg.size, ball_size=cfg.ball_size, ball_speed=cfg.ball_speed, bar_height=cfg.bar_height,
-                    bar_width=cfg.bar_width, bar_speed=cfg.bar_speed, end_score=cfg.end_score, max_steps=cfg.max_steps,
-                    device=device)
+    return CatchEnv(
+        num_envs,
+        size=cfg.size,
+        ball_size=cfg.ball_size,
+        ball_speed=cfg.ball_speed,
+        bar_height=cfg.bar_height,
+        bar_width=cfg.bar_width,
+        bar_speed=cfg.bar_speed,
+        end_score=cfg.end_score,
+        max_steps=cfg.max_steps,
+        device=device,
+    )

@@ -64,7 +64,9 @@ def load_task(domain: str, task: str):
 
     if (domain, task) not in suite.ALL_TASKS:
         tasks = ", ".join(t for d, t in suite.ALL_TASKS if d == domain)
-        hint = f"tasks of {domain}: {tasks}" if tasks else f"domains: {', '.join(sorted({d for d, _ in suite.ALL_TASKS}))}"
+        hint = (
+            f"tasks of {domain}: {tasks}" if tasks else f"domains: {', '.join(sorted({d for d, _ in suite.ALL_TASKS}))}"
+        )
         raise UserError(f"dm_control has no task {domain}-{task}; {hint}")
     return suite.load(domain, task)
 
@@ -88,8 +90,12 @@ class DMControlBatch(EnvBase):
         spec = self.envs[0].action_spec()
         low = torch.tensor(np.broadcast_to(spec.minimum, spec.shape), dtype=torch.float32)
         high = torch.tensor(np.broadcast_to(spec.maximum, spec.shape), dtype=torch.float32)
-        self.action_spec = Bounded(low.expand(num_envs, *spec.shape), high.expand(num_envs, *spec.shape),
-                                   shape=(num_envs, *spec.shape), device=device)
+        self.action_spec = Bounded(
+            low.expand(num_envs, *spec.shape),
+            high.expand(num_envs, *spec.shape),
+            shape=(num_envs, *spec.shape),
+            device=device,
+        )
         if cfg.pixels:
             size = cfg.image_size
             observation = Bounded(0, 255, shape=(num_envs, size, size, 3), dtype=torch.uint8, device=device)
@@ -123,9 +129,14 @@ class DMControlBatch(EnvBase):
             self.steps[i] = 0
         done = torch.zeros(self.num_envs, 1, dtype=torch.bool, device=self.device)
         return TensorDict(
-            {"observation": torch.from_numpy(self._obs.copy()).to(self.device), "done": done,
-             "terminated": done.clone(), "truncated": done.clone()},
-            batch_size=self.batch_size, device=self.device,
+            {
+                "observation": torch.from_numpy(self._obs.copy()).to(self.device),
+                "done": done,
+                "terminated": done.clone(),
+                "truncated": done.clone(),
+            },
+            batch_size=self.batch_size,
+            device=self.device,
         )
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -148,9 +159,15 @@ class DMControlBatch(EnvBase):
             truncated |= ~terminated & (self.steps >= self.cfg.max_steps)
         flag = lambda x: torch.from_numpy(x).to(self.device).unsqueeze(-1)  # noqa: E731
         return TensorDict(
-            {"observation": torch.from_numpy(self._obs.copy()).to(self.device), "reward": flag(reward),
-             "done": flag(terminated | truncated), "terminated": flag(terminated), "truncated": flag(truncated)},
-            batch_size=self.batch_size, device=self.device,
+            {
+                "observation": torch.from_numpy(self._obs.copy()).to(self.device),
+                "reward": flag(reward),
+                "done": flag(terminated | truncated),
+                "terminated": flag(terminated),
+                "truncated": flag(truncated),
+            },
+            batch_size=self.batch_size,
+            device=self.device,
         )
 
     # ------------------------------------------------------------------ exact resume
@@ -165,11 +182,16 @@ class DMControlBatch(EnvBase):
                 copy[key], objects = object_state(obj, skip)
                 unsaved = [name for name, value in objects.items() if not is_stateless(value)]
                 if unsaved:
-                    raise InexactState(f"{where}: {type(obj).__name__}.{unsaved[0]} is a {type(objects[unsaved[0]]).__qualname__}, "
-                                       "whose state cannot be saved")
+                    raise InexactState(
+                        f"{where}: {type(obj).__name__}.{unsaved[0]} is a {type(objects[unsaved[0]]).__qualname__}, "
+                        "whose state cannot be saved"
+                    )
             copies.append(copy)
-        return {"steps": torch.from_numpy(self.steps.copy()), "obs": None if self._obs is None else torch.from_numpy(self._obs.copy()),
-                "copies": copies}
+        return {
+            "steps": torch.from_numpy(self.steps.copy()),
+            "obs": None if self._obs is None else torch.from_numpy(self._obs.copy()),
+            "copies": copies,
+        }
 
     def load_sim_state(self, state: dict) -> None:
         if len(state["copies"]) != self.num_envs:
@@ -180,7 +202,9 @@ class DMControlBatch(EnvBase):
             physics = env.physics
             load_mujoco_state(physics.model.ptr, physics.data.ptr, copy["physics"])
             contexts = getattr(physics, "_contexts", None)
-            if contexts is not None and physics.model.nhfield:  # a redrawn terrain (quadruped escape) goes to the GPU too
+            if (
+                contexts is not None and physics.model.nhfield
+            ):  # a redrawn terrain (quadruped escape) goes to the GPU too
                 with contexts.gl.make_current() as ctx:
                     for i in range(physics.model.nhfield):
                         ctx.call(mujoco.mjr_uploadHField, physics.model.ptr, contexts.mujoco.ptr, i)

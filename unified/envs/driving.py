@@ -111,12 +111,23 @@ class DrivingEnv(EnvBase):
         cfg = cfg if cfg is not None else DrivingConfig(name="driving")
         zone = cfg.street_length - sum(self.obstacle_zone)
         if cfg.num_obstacles < 0 or (cfg.num_obstacles > 0 and zone / cfg.num_obstacles < 2 * self.car_length):
-            raise UserError(f"env: driving fits at most {int(zone // (2 * self.car_length))} obstacles in a "
-                            f"{cfg.street_length} m street (got num_obstacles={cfg.num_obstacles}); lengthen the street or use fewer")
-        if (cfg.lane_width <= self.car_width or cfg.sidewalk_width <= 0 or cfg.dt <= 0 or cfg.max_speed <= 0
-                or cfg.turn_radius <= 0 or cfg.view_length <= 0 or cfg.view_width <= 0):
-            raise UserError("env: driving needs lane_width > 2 m (the car's width) and positive sidewalk_width, dt, "
-                            "max_speed, turn_radius, view_length and view_width")
+            raise UserError(
+                f"env: driving fits at most {int(zone // (2 * self.car_length))} obstacles in a "
+                f"{cfg.street_length} m street (got num_obstacles={cfg.num_obstacles}); lengthen the street or use fewer"
+            )
+        if (
+            cfg.lane_width <= self.car_width
+            or cfg.sidewalk_width <= 0
+            or cfg.dt <= 0
+            or cfg.max_speed <= 0
+            or cfg.turn_radius <= 0
+            or cfg.view_length <= 0
+            or cfg.view_width <= 0
+        ):
+            raise UserError(
+                "env: driving needs lane_width > 2 m (the car's width) and positive sidewalk_width, dt, "
+                "max_speed, turn_radius, view_length and view_width"
+            )
         super().__init__(batch_size=torch.Size([num_envs]), device=device)
         self.cfg, self.num_envs = cfg, num_envs
         self.max_steps = cfg.max_steps
@@ -137,7 +148,9 @@ class DrivingEnv(EnvBase):
         self.strip_x0 = self.back_wall - self.camera_lead * cfg.view_length
         strip_width = math.ceil((self.end_wall + cfg.view_length - self.strip_x0) / self.res_x)
         xs = self.strip_x0 + (torch.arange(strip_width, device=device) + 0.5) * self.res_x  # pixel-centre x
-        ys = cfg.view_width / 2 - (torch.arange(self.frame, device=device) + 0.5) * self.res_y  # pixel-centre y (row 0 on top)
+        ys = (
+            cfg.view_width / 2 - (torch.arange(self.frame, device=device) + 0.5) * self.res_y
+        )  # pixel-centre y (row 0 on top)
         self._strip_x, self._frame_y = xs, ys
         self._base = self._base_layout(xs, ys)  # [84, W] the same for every env: street, markings, goal
         self._grey = torch.tensor(GREY, dtype=torch.uint8, device=device)
@@ -213,11 +226,20 @@ class DrivingEnv(EnvBase):
         space = pymunk.Space()
         static = space.static_body
         e, x0, x1 = self.edge, self.back_wall, self.end_wall
-        walls = [pymunk.Segment(static, a, b, 0.3) for a, b in
-                 (((x0, -e - 0.3), (x1, -e - 0.3)), ((x0, e + 0.3), (x1, e + 0.3)), ((x0 - 0.3, -e), (x0 - 0.3, e)), ((x1 + 0.3, -e), (x1 + 0.3, e)))]
+        walls = [
+            pymunk.Segment(static, a, b, 0.3)
+            for a, b in (
+                ((x0, -e - 0.3), (x1, -e - 0.3)),
+                ((x0, e + 0.3), (x1, e + 0.3)),
+                ((x0 - 0.3, -e), (x0 - 0.3, e)),
+                ((x1 + 0.3, -e), (x1 + 0.3, e)),
+            )
+        ]
         hl, hw = self.car_length / 2, self.car_width / 2
-        parked = [pymunk.Poly(static, [(ox - hl, oy - hw), (ox + hl, oy - hw), (ox + hl, oy + hw), (ox - hl, oy + hw)])
-                  for ox, oy in obstacles.tolist()]
+        parked = [
+            pymunk.Poly(static, [(ox - hl, oy - hw), (ox + hl, oy - hw), (ox + hl, oy + hw), (ox - hl, oy + hw)])
+            for ox, oy in obstacles.tolist()
+        ]
         for shape in walls + parked:
             shape.friction, shape.elasticity = 0.5, 0.0
         body = pymunk.Body(1.0, pymunk.moment_for_box(1.0, (self.car_length, self.car_width)))
@@ -304,8 +326,14 @@ class DrivingEnv(EnvBase):
         self.opposite = ((corners > 0) & (corners <= cfg.lane_width)).float().mean(-1)
         at_goal = self.pose[:, 0] >= cfg.street_length
         crashed = self.impulse > cfg.crash_impulse
-        reward = (cfg.progress_weight * progress + cfg.speed_weight * self.speed - cfg.collision_weight * self.impulse
-                  - cfg.sidewalk_weight * self.sidewalk - cfg.opposite_weight * self.opposite + cfg.goal_reward * at_goal.float())
+        reward = (
+            cfg.progress_weight * progress
+            + cfg.speed_weight * self.speed
+            - cfg.collision_weight * self.impulse
+            - cfg.sidewalk_weight * self.sidewalk
+            - cfg.opposite_weight * self.opposite
+            + cfg.goal_reward * at_goal.float()
+        )
         terminated = at_goal | crashed
         truncated = ~terminated & (self.steps >= self.max_steps) if self.max_steps else torch.zeros_like(terminated)
         done = terminated | truncated
@@ -344,12 +372,20 @@ class DrivingEnv(EnvBase):
         than reach into that, each Space is rebuilt as it was made, from the episode's parked cars,
         and its episode's commands are replayed: the same operations give the same floats.
         """
-        bodies = [None if car is None else [*car.position, car.angle, *car.velocity, car.angular_velocity] for car in self.bodies]
-        return {**tensors_state(self, self.STATE), "rng": numpy_rng_state(self.np_rng),
-                "layouts": torch.from_numpy(self._layouts.copy()),
-                "history": [None if body is None else torch.tensor(ops, dtype=torch.float64).reshape(-1, 5)
-                            for body, ops in zip(self.bodies, self._history)],
-                "bodies": bodies}
+        bodies = [
+            None if car is None else [*car.position, car.angle, *car.velocity, car.angular_velocity]
+            for car in self.bodies
+        ]
+        return {
+            **tensors_state(self, self.STATE),
+            "rng": numpy_rng_state(self.np_rng),
+            "layouts": torch.from_numpy(self._layouts.copy()),
+            "history": [
+                None if body is None else torch.tensor(ops, dtype=torch.float64).reshape(-1, 5)
+                for body, ops in zip(self.bodies, self._history)
+            ],
+            "bodies": bodies,
+        }
 
     def load_sim_state(self, state: dict) -> None:
         if len(state["history"]) != self.num_envs:
@@ -373,7 +409,9 @@ class DrivingEnv(EnvBase):
             self.spaces[i], self.bodies[i] = space, body
             replayed = [*body.position, body.angle, *body.velocity, body.angular_velocity]
             if replayed != saved:
-                raise RuntimeError(f"driving env {i}: replaying its episode gave the car {replayed}, not the saved {saved}")
+                raise RuntimeError(
+                    f"driving env {i}: replaying its episode gave the car {replayed}, not the saved {saved}"
+                )
 
     # ------------------------------------------------------------------ rendering
     def _view(self, strips: torch.Tensor, car_value: int, envs: slice = slice(None)) -> torch.Tensor:

@@ -78,7 +78,9 @@ class GymConfig(EnvConfig):
     pixels: bool = False  # observe rendered frames (render_mode="rgb_array") instead of the state
     image_size: int = positive(84, high=8192)  # pixels: height and width of the observed image
     grayscale: bool = True  # pixels: one luminance channel; false keeps 3 (RGB)
-    render_shadows: bool = False  # pixels, MuJoCo envs: keep shadows and reflections (much slower frames with software GL)
+    render_shadows: bool = (
+        False  # pixels, MuJoCo envs: keep shadows and reflections (much slower frames with software GL)
+    )
 
 
 class ResizeImage(ObservationTransform):
@@ -180,23 +182,33 @@ class VectorGymEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([vec.num_envs]))
         self._env = vec  # the name GymWrapper gives it: the state and scene handlers below read both
         n = vec.num_envs
-        obs = _gym_to_torchrl_spec_transform(vec.single_observation_space, device=device, categorical_action_encoding=True)
+        obs = _gym_to_torchrl_spec_transform(
+            vec.single_observation_space, device=device, categorical_action_encoding=True
+        )
         if obs.dtype == torch.float64:
             obs = obs.to(torch.float32)  # networks are float32
-        action = _gym_to_torchrl_spec_transform(vec.single_action_space, device=device, categorical_action_encoding=True)
+        action = _gym_to_torchrl_spec_transform(
+            vec.single_action_space, device=device, categorical_action_encoding=True
+        )
         self.observation_spec = Composite(observation=obs.expand(n, *obs.shape), shape=(n,), device=device)
         self.action_spec = action.expand(n, *action.shape)
         self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=device)
         flag = Categorical(2, shape=(n, 1), dtype=torch.bool, device=device)
-        self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(n,), device=device)
+        self.done_spec = Composite(
+            done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(n,), device=device
+        )
         self._obs_dtype = obs.dtype
         self._pending: Optional[np.ndarray] = None  # the step's observations, episodes begun inside it included
 
     def _tensor(self, array: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
-        return torch.from_numpy(np.asarray(array)).to(device=self.device, dtype=dtype)  # the vector env hands out copies
+        return torch.from_numpy(np.asarray(array)).to(
+            device=self.device, dtype=dtype
+        )  # the vector env hands out copies
 
     def _out(self, values: dict) -> TensorDictBase:
-        return TensorDict._new_unsafe(values, batch_size=self.batch_size, device=self.device)  # the specs' shapes and dtypes
+        return TensorDict._new_unsafe(
+            values, batch_size=self.batch_size, device=self.device
+        )  # the specs' shapes and dtypes
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").detach().cpu().numpy()
@@ -209,15 +221,28 @@ class VectorGymEnv(EnvBase):
             for i in np.flatnonzero(done):
                 obs[i] = final[i]
         n = self.batch_size[0]
-        return self._out({"observation": self._tensor(obs, self._obs_dtype), "reward": self._tensor(reward, torch.float32).view(n, 1),
-                          "done": self._tensor(done, torch.bool).view(n, 1), "terminated": self._tensor(terminated, torch.bool).view(n, 1),
-                          "truncated": self._tensor(truncated, torch.bool).view(n, 1)})
+        return self._out(
+            {
+                "observation": self._tensor(obs, self._obs_dtype),
+                "reward": self._tensor(reward, torch.float32).view(n, 1),
+                "done": self._tensor(done, torch.bool).view(n, 1),
+                "terminated": self._tensor(terminated, torch.bool).view(n, 1),
+                "truncated": self._tensor(truncated, torch.bool).view(n, 1),
+            }
+        )
 
     def _reset(self, tensordict: Optional[TensorDictBase] = None, **kwargs) -> TensorDictBase:
         partial = tensordict is not None and "_reset" in tensordict.keys() and self._pending is not None
         obs, self._pending = (self._pending, None) if partial else (self._env.reset(**kwargs)[0], None)
         zeros = torch.zeros(self.batch_size[0], 1, dtype=torch.bool, device=self.device)
-        return self._out({"observation": self._tensor(obs, self._obs_dtype), "done": zeros, "terminated": zeros.clone(), "truncated": zeros.clone()})
+        return self._out(
+            {
+                "observation": self._tensor(obs, self._obs_dtype),
+                "done": zeros,
+                "terminated": zeros.clone(),
+                "truncated": zeros.clone(),
+            }
+        )
 
     def _set_seed(self, seed: Optional[int]) -> None:
         self._pending = None
@@ -227,8 +252,12 @@ class VectorGymEnv(EnvBase):
 def lean_vector_env(vec: gymnasium.vector.VectorEnv) -> bool:
     """Whether `VectorGymEnv` takes this vector env (else GymWrapper does)."""
     spaces = gymnasium.spaces
-    return (isinstance(vec, gymnasium.vector.SyncVectorEnv) and vec.autoreset_mode == gymnasium.vector.AutoresetMode.SAME_STEP
-            and type(vec.single_observation_space) is spaces.Box and type(vec.single_action_space) in (spaces.Box, spaces.Discrete))
+    return (
+        isinstance(vec, gymnasium.vector.SyncVectorEnv)
+        and vec.autoreset_mode == gymnasium.vector.AutoresetMode.SAME_STEP
+        and type(vec.single_observation_space) is spaces.Box
+        and type(vec.single_action_space) in (spaces.Box, spaces.Discrete)
+    )
 
 
 def wrap_vector_env(vec: gymnasium.vector.VectorEnv, device: torch.device) -> EnvBase:
@@ -264,8 +293,13 @@ def build_gym(cfg: GymConfig, num_envs: int, device: torch.device) -> EnvBase:
 # ------------------------------------------------------------------ exact resume (unified.envs.base.env_state)
 # modules whose objects, found as attributes of a gymnasium env, hold no simulation state: spaces,
 # specs, a maze's fixed layout, MuJoCo name tables
-STATELESS_MODULES = ("gymnasium.spaces", "gymnasium.envs.registration", "gymnasium_robotics.envs.maze.maze",
-                     "gymnasium_robotics.utils.mujoco_utils", "pygame")
+STATELESS_MODULES = (
+    "gymnasium.spaces",
+    "gymnasium.envs.registration",
+    "gymnasium_robotics.envs.maze.maze",
+    "gymnasium_robotics.utils.mujoco_utils",
+    "pygame",
+)
 
 
 def _layers(env: gymnasium.Env) -> list[gymnasium.Env]:
@@ -291,8 +325,9 @@ def _gym_object_state(obj, where: str, skip=()) -> dict:
         elif type(value).__name__ == "MujocoRenderer" and type(value).__module__.startswith("gymnasium.envs.mujoco"):
             state.setdefault("renderers", {})[name] = _renderer_state(value)
         elif not (is_stateless(value) or type(value).__module__.startswith(STATELESS_MODULES)):
-            raise InexactState(f"{where}.{name} is a {type(value).__module__}.{type(value).__qualname__}, "
-                               "whose state cannot be saved")
+            raise InexactState(
+                f"{where}.{name} is a {type(value).__module__}.{type(value).__qualname__}, whose state cannot be saved"
+            )
     return state
 
 
@@ -310,9 +345,14 @@ def _load_gym_object_state(obj, state: dict) -> None:
 
 def _renderer_state(renderer) -> dict:
     """Each viewer's camera: a free camera looks at where the bodies were when it was first made."""
-    return {mode: {name: encode(getattr(viewer.cam, name)) for name in dir(viewer.cam)
-                   if not name.startswith("_") and isinstance(getattr(viewer.cam, name), (int, float, np.ndarray))}
-            for mode, viewer in renderer._viewers.items()}
+    return {
+        mode: {
+            name: encode(getattr(viewer.cam, name))
+            for name in dir(viewer.cam)
+            if not name.startswith("_") and isinstance(getattr(viewer.cam, name), (int, float, np.ndarray))
+        }
+        for mode, viewer in renderer._viewers.items()
+    }
 
 
 def _load_renderer_state(renderer, state: dict) -> None:
@@ -331,8 +371,13 @@ def _gym_wrapper_state(env: GymWrapper) -> dict:
     vec = env._env
     if not isinstance(vec, gymnasium.vector.SyncVectorEnv):
         raise InexactState(f"a {type(vec).__name__} runs its envs where their state cannot be read")
-    copies = [[_gym_object_state(layer, f"{_env_id(sub)} copy {i} {type(layer).__name__}", skip=("env",)) for layer in _layers(sub)]
-              for i, sub in enumerate(vec.envs)]
+    copies = [
+        [
+            _gym_object_state(layer, f"{_env_id(sub)} copy {i} {type(layer).__name__}", skip=("env",))
+            for layer in _layers(sub)
+        ]
+        for i, sub in enumerate(vec.envs)
+    ]
     return {"vector": _gym_object_state(vec, f"{vec}", skip=("envs", "env_fns")), "envs": copies}
 
 
@@ -344,7 +389,9 @@ def _load_gym_wrapper_state(env: GymWrapper, state: dict) -> None:
     for sub, saved in zip(vec.envs, state["envs"]):
         layers = _layers(sub)
         if len(layers) != len(saved):
-            raise ValueError(f"env state of {[s['type'] for s in saved]}; this env has {[type(l).__name__ for l in layers]}")
+            raise ValueError(
+                f"env state of {[s['type'] for s in saved]}; this env has {[type(l).__name__ for l in layers]}"
+            )
         for layer, layer_state in zip(layers, saved):
             _load_gym_object_state(layer, layer_state)
 
@@ -364,10 +411,14 @@ def _gym_wrapper_scene(env: GymWrapper) -> Optional[SceneSpec]:
 
     single = env._env.envs[0].unwrapped if hasattr(env._env, "envs") else env._env.unwrapped
     # after a step that ends an episode the vector env has already reset this copy (SAME_STEP autoreset)
-    if isinstance(getattr(single, "model", None), mujoco.MjModel) and isinstance(getattr(single, "data", None), mujoco.MjData):
+    if isinstance(getattr(single, "model", None), mujoco.MjModel) and isinstance(
+        getattr(single, "data", None), mujoco.MjData
+    ):
         return MujocoSceneSpec(single.model, copy_mujoco_positions(single.data), survives_done=False)
     if isinstance(single, GymCartPole):
-        return CartPoleSceneSpec(lambda: (single.state[0], single.state[2]), single.length, single.x_threshold, survives_done=False)
+        return CartPoleSceneSpec(
+            lambda: (single.state[0], single.state[2]), single.length, single.x_threshold, survives_done=False
+        )
     return None
 
 

@@ -66,10 +66,14 @@ def spec_to_space(spec: TensorSpec) -> spaces.Space:
         n = int(spec.space.n)
         return spaces.Discrete(n) if spec.shape == () else spaces.MultiDiscrete(np.full(tuple(spec.shape), n))
     if isinstance(spec, Bounded):
-        return spaces.Box(spec.space.low.cpu().numpy(), spec.space.high.cpu().numpy(), shape=tuple(spec.shape), dtype=dtype)
+        return spaces.Box(
+            spec.space.low.cpu().numpy(), spec.space.high.cpu().numpy(), shape=tuple(spec.shape), dtype=dtype
+        )
     if isinstance(spec, Unbounded):
         return spaces.Box(-np.inf, np.inf, shape=tuple(spec.shape), dtype=dtype)
-    raise UserError(f"no gymnasium space for a {type(spec).__name__} spec; the gymnasium form supports Bounded, Unbounded and Categorical")
+    raise UserError(
+        f"no gymnasium space for a {type(spec).__name__} spec; the gymnasium form supports Bounded, Unbounded and Categorical"
+    )
 
 
 def render_cartpole(env: CartPoleEnv, env_index: int = 0) -> np.ndarray:
@@ -113,7 +117,9 @@ class UnifiedGymEnv(gymnasium.Env):
 
     def __init__(self, adapter: str, render_mode: Optional[str] = None, device: str = "cpu", **config: Any):
         if not adapter_available(adapter):
-            raise UserError(f"env adapter {adapter!r} is not registered (no unified/envs/{adapter}.py); known: {', '.join(ENVS)}")
+            raise UserError(
+                f"env adapter {adapter!r} is not registered (no unified/envs/{adapter}.py); known: {', '.join(ENVS)}"
+            )
         entry = ENVS[adapter]
         fields = {f.name for f in dataclasses.fields(entry.config)}
         unknown = sorted(set(config) - fields)
@@ -125,10 +131,15 @@ class UnifiedGymEnv(gymnasium.Env):
         # an env that cannot draw itself declares no render mode (check_env reads this); replays
         # play at the env's own pace where it has one (Driving's dt, CartPole's tau)
         step_seconds = getattr(self.config, "dt", None) or getattr(self.native, "tau", None)
-        self.metadata = {**type(self).metadata, "render_modes": ["rgb_array"] if self._renderer else [],
-                         "render_fps": round(1 / step_seconds) if step_seconds else type(self).metadata["render_fps"]}
+        self.metadata = {
+            **type(self).metadata,
+            "render_modes": ["rgb_array"] if self._renderer else [],
+            "render_fps": round(1 / step_seconds) if step_seconds else type(self).metadata["render_fps"],
+        }
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise UserError(f"{adapter}: render_mode={render_mode!r} is not supported; use one of {self.metadata['render_modes']} or None")
+            raise UserError(
+                f"{adapter}: render_mode={render_mode!r} is not supported; use one of {self.metadata['render_modes']} or None"
+            )
         self.render_mode = render_mode
         self.observation_space = spec_to_space(self.native.observation_spec_unbatched["observation"])
         self.action_space = spec_to_space(self.native.action_spec_unbatched)
@@ -147,9 +158,16 @@ class UnifiedGymEnv(gymnasium.Env):
     def step(self, action):
         spec = self.native.action_spec
         act = torch.as_tensor(np.asarray(action), dtype=spec.dtype, device=self.native.device).reshape(spec.shape)
-        out = self.native.step(TensorDict({"action": act}, batch_size=self.native.batch_size, device=self.native.device))["next"]
-        return (self._observation(out), float(out["reward"].item()), bool(out["terminated"].item()),
-                bool(out["truncated"].item()), {})
+        out = self.native.step(
+            TensorDict({"action": act}, batch_size=self.native.batch_size, device=self.native.device)
+        )["next"]
+        return (
+            self._observation(out),
+            float(out["reward"].item()),
+            bool(out["terminated"].item()),
+            bool(out["truncated"].item()),
+            {},
+        )
 
     def render(self) -> Optional[np.ndarray]:
         if self.render_mode != "rgb_array":
@@ -165,7 +183,9 @@ def register_gymnasium_ids() -> None:
     """Registers every id of `GYMNASIUM_IDS` (once; the env is built only by gymnasium.make)."""
     for env_id, adapter in GYMNASIUM_IDS.items():
         if env_id not in gymnasium.registry:
-            gymnasium.register(id=env_id, entry_point="unified.envs.gymnasium_api:UnifiedGymEnv", kwargs={"adapter": adapter})
+            gymnasium.register(
+                id=env_id, entry_point="unified.envs.gymnasium_api:UnifiedGymEnv", kwargs={"adapter": adapter}
+            )
 
 
 register_gymnasium_ids()

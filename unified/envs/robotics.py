@@ -47,11 +47,15 @@ def flatten_goal(env: gymnasium.Env, keys: tuple[str, ...]) -> gymnasium.Env:
     """One copy's dict observation -> one float32 vector of `keys`, in that order."""
     spaces = env.observation_space
     if not isinstance(spaces, gymnasium.spaces.Dict) or any(k not in spaces.spaces for k in keys):
-        raise UserError(f"env.id={env.spec.id if env.spec else env!r} does not observe {list(keys)}; "
-                        "the robotics adapter is for goal-conditioned tasks (PointMaze_*, AntMaze_*, Fetch*)")
+        raise UserError(
+            f"env.id={env.spec.id if env.spec else env!r} does not observe {list(keys)}; "
+            "the robotics adapter is for goal-conditioned tasks (PointMaze_*, AntMaze_*, Fetch*)"
+        )
     dim = sum(int(np.prod(spaces[k].shape)) for k in keys)
     space = gymnasium.spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
-    return TransformObservation(env, lambda obs: np.concatenate([np.asarray(obs[k], dtype=np.float32).ravel() for k in keys]), space)
+    return TransformObservation(
+        env, lambda obs: np.concatenate([np.asarray(obs[k], dtype=np.float32).ravel() for k in keys]), space
+    )
 
 
 @ENVS.register("robotics", config=RoboticsConfig)

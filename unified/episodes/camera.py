@@ -30,8 +30,10 @@ class MujocoCamera:
         try:
             self.renderer = mujoco.Renderer(model, height, width)
         except Exception as err:  # no OpenGL for MUJOCO_GL here
-            raise UserError(f"logger.video_every: MuJoCo cannot render offscreen with MUJOCO_GL={os.environ.get('MUJOCO_GL')} "
-                            f"({type(err).__name__}: {err}); try MUJOCO_GL=egl or osmesa, or logger.video_every=0") from None
+            raise UserError(
+                f"logger.video_every: MuJoCo cannot render offscreen with MUJOCO_GL={os.environ.get('MUJOCO_GL')} "
+                f"({type(err).__name__}: {err}); try MUJOCO_GL=egl or osmesa, or logger.video_every=0"
+            ) from None
         self.camera = mujoco.MjvCamera()
         mujoco.mjv_defaultFreeCamera(model, self.camera)
         mujoco.mj_kinematics(model, self.data)  # the reference pose: how large the moving part is

@@ -23,7 +23,9 @@ def observation_image(observation: np.ndarray, frame_stack: int) -> np.ndarray:
         per = 1  # channels that are not grey or RGB frames: each channel on its own
     frames = [observation[i : i + per].transpose(1, 2, 0) for i in range(0, c, per)]
     if len(frames) > 1:
-        gap = np.full((frames[0].shape[0], 2, per), 128 if observation.dtype == np.uint8 else 0.5, dtype=observation.dtype)
+        gap = np.full(
+            (frames[0].shape[0], 2, per), 128 if observation.dtype == np.uint8 else 0.5, dtype=observation.dtype
+        )
         frames = [part for f in frames for part in (f, gap)][:-1]
     image = np.concatenate(frames, axis=1)
     return image[..., 0] if per == 1 else image
@@ -42,7 +44,9 @@ def log_static(rec: rr.RecordingStream, layout: Layout) -> None:
         layout.scene.log_static(rec, f"{ROOT}/scene")
 
 
-def draw_episode(rec: rr.RecordingStream, episode: Episode, first_step: int = 0, times: Optional[dict[str, float]] = None) -> int:
+def draw_episode(
+    rec: rr.RecordingStream, episode: Episode, first_step: int = 0, times: Optional[dict[str, float]] = None
+) -> int:
     """Logs `episode` on the `step` timeline from `first_step` on (its T actions at first_step ..
     first_step + T - 1, the state it ended in at first_step + T) and on `episode` (its index);
     `times` adds fixed points on other timelines (training: frames, train_time). Returns the next
@@ -71,7 +75,9 @@ def draw_episode(rec: rr.RecordingStream, episode: Episode, first_step: int = 0,
     where = "".join(f", {k}={v:.1f}" if k == "train_time" else f", {k}={int(v)}" for k, v in fixed.items())
     at(first_step)
     start = f"env seeded with {episode.seed}" if episode.seed is not None else "where the previous one left the env"
-    rec.log(f"{ROOT}/events", rr.TextLog(f"episode {episode.index} starts ({start}{where})", level=rr.TextLogLevel.INFO))
+    rec.log(
+        f"{ROOT}/events", rr.TextLog(f"episode {episode.index} starts ({start}{where})", level=rr.TextLogLevel.INFO)
+    )
     running = 0.0
     for t, step in enumerate(episode.steps):
         at(first_step + t)
@@ -91,8 +97,14 @@ def draw_episode(rec: rr.RecordingStream, episode: Episode, first_step: int = 0,
     at(end)
     state(episode.final_observation, episode.final_scene)
     level = rr.TextLogLevel.WARN if episode.end.startswith("cut") else rr.TextLogLevel.INFO
-    rec.log(f"{ROOT}/events", rr.TextLog(f"episode {episode.index} ends ({episode.end}) after {len(episode.steps)} steps: "
-                                         f"return {episode.episode_return:.3f}", level=level))
+    rec.log(
+        f"{ROOT}/events",
+        rr.TextLog(
+            f"episode {episode.index} ends ({episode.end}) after {len(episode.steps)} steps: "
+            f"return {episode.episode_return:.3f}",
+            level=level,
+        ),
+    )
     rec.reset_time()
     return end + 1
 
@@ -106,13 +118,23 @@ def replay_views(layout: Layout) -> rrb.Container:
         frames = " (stacked frames, oldest left)" if layout.frame_stack > 1 else ""
         left.append(rrb.Spatial2DView(origin=f"/{ROOT}/observation", name=f"Observation{frames}"))
     else:
-        left.append(rrb.Vertical(rrb.BarChartView(origin=f"/{ROOT}/observation/bars", name="Observation"),
-                                 rrb.TimeSeriesView(origin=f"/{ROOT}/observation/values", name="Observation over time")))
-    right = [rrb.TimeSeriesView(origin=f"/{ROOT}/return", name="Return so far"),
-             rrb.TimeSeriesView(origin=f"/{ROOT}/reward", name="Reward")]
+        left.append(
+            rrb.Vertical(
+                rrb.BarChartView(origin=f"/{ROOT}/observation/bars", name="Observation"),
+                rrb.TimeSeriesView(origin=f"/{ROOT}/observation/values", name="Observation over time"),
+            )
+        )
+    right = [
+        rrb.TimeSeriesView(origin=f"/{ROOT}/return", name="Return so far"),
+        rrb.TimeSeriesView(origin=f"/{ROOT}/reward", name="Reward"),
+    ]
     if layout.value_label:
         right.append(rrb.TimeSeriesView(origin=f"/{ROOT}/value", name=f"Value estimate: {layout.value_label}"))
-    action = "Action (" + ", ".join(f"{i} {n}" for i, n in enumerate(layout.action_names)) + ")" if layout.discrete else "Action"
+    action = (
+        "Action (" + ", ".join(f"{i} {n}" for i, n in enumerate(layout.action_names)) + ")"
+        if layout.discrete
+        else "Action"
+    )
     right.append(rrb.TimeSeriesView(origin=f"/{ROOT}/action", name=action))
     if layout.q_values:
         right.append(rrb.BarChartView(origin=f"/{ROOT}/q_values", name="Q(s, a) per action"))

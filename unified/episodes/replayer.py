@@ -23,8 +23,10 @@ DEFAULT_MAX_STEPS = 10_000  # an episode still running after this many steps is 
 def steps_per_second(env: EnvBase) -> float:
     """The env's own pace (for playback), 30 where it has none."""
     base = innermost_env(env)
-    for seconds in (getattr(getattr(base, "cfg", None), "dt", None),  # Driving
-                    getattr(base, "tau", None)):  # CartPole
+    for seconds in (
+        getattr(getattr(base, "cfg", None), "dt", None),  # Driving
+        getattr(base, "tau", None),
+    ):  # CartPole
         if isinstance(seconds, (int, float)) and seconds > 0:
             return 1.0 / seconds
     cfg = getattr(base, "cfg", None)
@@ -89,15 +91,21 @@ class ValueProbe:
 
         self.state_value = None
         critic = getattr(algo, "critic", None)
-        if (critic is not None and "state_value" in getattr(critic, "out_keys", ()) and not is_recurrent(network_cfg)
-                and any(True for _ in critic.parameters())):  # a recurrent critic would need its own hidden state
+        if (
+            critic is not None
+            and "state_value" in getattr(critic, "out_keys", ())
+            and not is_recurrent(network_cfg)
+            and any(True for _ in critic.parameters())
+        ):  # a recurrent critic would need its own hidden state
             self.state_value = critic
         self.q_nets = []  # (module, params): DDPG's critic, TD3's / SAC's twin critics (their minimum is used)
         loss = getattr(algo, "loss", None)
         for name in ("value_network", "qvalue_network"):
             net, params = getattr(loss, name, None), getattr(loss, f"{name}_params", None)
             if net is not None and params is not None and "state_action_value" in net.out_keys:
-                self.q_nets = [(net, params[i]) for i in range(params.batch_size[0])] if params.batch_size else [(net, params)]
+                self.q_nets = (
+                    [(net, params[i]) for i in range(params.batch_size[0])] if params.batch_size else [(net, params)]
+                )
 
     def __call__(self, td: TensorDictBase) -> tuple[Optional[float], Optional[np.ndarray], Optional[np.ndarray]]:
         """(value, Q-values, action probabilities) of copy 0, after the policy wrote its action."""
@@ -170,14 +178,30 @@ class Replayer:
         if image or names is None or size != len(names) * self.frame_stack:
             names = [f"obs[{i}]" for i in range(size)] if not image else []
         elif self.frame_stack > 1:  # CatFrames: oldest first
-            names = [f"{n}[t-{self.frame_stack - 1 - k}]" if k < self.frame_stack - 1 else n
-                     for k in range(self.frame_stack) for n in names]
+            names = [
+                f"{n}[t-{self.frame_stack - 1 - k}]" if k < self.frame_stack - 1 else n
+                for k in range(self.frame_stack)
+                for n in names
+            ]
         actions = self.action_names
         if not self.discrete or actions is None or len(actions) != self.n_actions:
-            actions = [f"action {i}" for i in range(self.n_actions)] if self.discrete else [f"a[{i}]" for i in range(self.n_actions)]
-        return Layout(scene=self.scene, image_observation=image, frame_stack=self.frame_stack, observation_names=names,
-                      action_names=actions, discrete=self.discrete, value_label=self.probe.label(td),
-                      q_values="action_value" in td.keys(), action_probs="logits" in td.keys(), fps=steps_per_second(self.env))
+            actions = (
+                [f"action {i}" for i in range(self.n_actions)]
+                if self.discrete
+                else [f"a[{i}]" for i in range(self.n_actions)]
+            )
+        return Layout(
+            scene=self.scene,
+            image_observation=image,
+            frame_stack=self.frame_stack,
+            observation_names=names,
+            action_names=actions,
+            discrete=self.discrete,
+            value_label=self.probe.label(td),
+            q_values="action_value" in td.keys(),
+            action_probs="logits" in td.keys(),
+            fps=steps_per_second(self.env),
+        )
 
     def episode(self, index: int = 0, max_steps: int = DEFAULT_MAX_STEPS) -> Episode:
         """Plays one episode greedily (dropout off), from wherever the env's generator stands."""
@@ -202,9 +226,13 @@ class Replayer:
                         action = np.asarray(action.argmax(-1))
                     td = self.env.step(td)
                     nxt = td.get("next")
-                    episode.steps.append(Step(observation, snapshot, action, float(nxt.get("reward")[0].sum()), value, q_values, probs))
+                    episode.steps.append(
+                        Step(observation, snapshot, action, float(nxt.get("reward")[0].sum()), value, q_values, probs)
+                    )
                     if bool(nxt.get("done")[0].any()):
-                        episode.end = "terminated" if bool(nxt.get("terminated", nxt.get("done"))[0].any()) else "truncated"
+                        episode.end = (
+                            "terminated" if bool(nxt.get("terminated", nxt.get("done"))[0].any()) else "truncated"
+                        )
                         break
                     td = step_mdp(td)
                 else:
@@ -216,5 +244,3 @@ class Replayer:
         finally:
             policy.train(was_training)
         return episode
-
-

@@ -53,7 +53,13 @@ class CartPoleScene(Scene):
 
     CART_HALF = (0.25, 0.125)
 
-    def __init__(self, state: Callable[[], tuple[float, float]], half_length: float, x_threshold: float, survives_done: bool = True):
+    def __init__(
+        self,
+        state: Callable[[], tuple[float, float]],
+        half_length: float,
+        x_threshold: float,
+        survives_done: bool = True,
+    ):
         self.state, self.pole = state, 2 * half_length
         self.x_threshold, self.survives_done = x_threshold, survives_done
 
@@ -63,10 +69,21 @@ class CartPoleScene(Scene):
 
     def log_static(self, rec, path) -> None:
         ground, edge = self.CART_HALF[1], self.x_threshold
-        rec.log(f"{path}/track", rr.LineStrips2D([[[-edge - 0.5, ground], [edge + 0.5, ground]]], radii=0.01,
-                                                 colors=[(90, 90, 90)]), static=True)
-        rec.log(f"{path}/limits", rr.LineStrips2D([[[-edge, ground], [-edge, ground - 0.3]], [[edge, ground], [edge, ground - 0.3]]],
-                                                  radii=0.01, colors=[(200, 60, 50)], labels=["x limit", "x limit"]), static=True)
+        rec.log(
+            f"{path}/track",
+            rr.LineStrips2D([[[-edge - 0.5, ground], [edge + 0.5, ground]]], radii=0.01, colors=[(90, 90, 90)]),
+            static=True,
+        )
+        rec.log(
+            f"{path}/limits",
+            rr.LineStrips2D(
+                [[[-edge, ground], [-edge, ground - 0.3]], [[edge, ground], [edge, ground - 0.3]]],
+                radii=0.01,
+                colors=[(200, 60, 50)],
+                labels=["x limit", "x limit"],
+            ),
+            static=True,
+        )
 
     def draw(self, rec, path, snapshot) -> None:
         x, theta = snapshot
@@ -107,7 +124,9 @@ class MujocoScene(Scene):
         rgba = m.mat_rgba[material] if material >= 0 else m.geom_rgba[g]
         if rgba[3] <= 0:
             return None
-        if material >= 0 and (np.asarray(m.mat_texid[material]) >= 0).any():  # a texture (floors' checkers): its mean, roughly
+        if (
+            material >= 0 and (np.asarray(m.mat_texid[material]) >= 0).any()
+        ):  # a texture (floors' checkers): its mean, roughly
             rgba = np.array([0.45, 0.5, 0.55, rgba[3]]) * np.array([*rgba[:3], 1.0])
         color = [np.round(np.clip(rgba, 0, 1) * 255).astype(np.uint8)]
         size, kind, solid = m.geom_size[g], m.geom_type[g], rr.components.FillMode.Solid
@@ -120,15 +139,19 @@ class MujocoScene(Scene):
         if kind == mj.mjtGeom.mjGEOM_ELLIPSOID:
             return rr.Ellipsoids3D(half_sizes=[size], colors=color, fill_mode=solid)
         if kind == mj.mjtGeom.mjGEOM_CAPSULE:  # Rerun's capsule starts at its translation and runs along +z
-            return rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]], colors=color,
-                                 fill_mode=solid)
+            return rr.Capsules3D(
+                lengths=[2 * size[1]], radii=[size[0]], translations=[[0, 0, -size[1]]], colors=color, fill_mode=solid
+            )
         if kind == mj.mjtGeom.mjGEOM_CYLINDER:
             return rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], colors=color, fill_mode=solid)
         if kind == mj.mjtGeom.mjGEOM_MESH and m.geom_dataid[g] >= 0:
             mesh = m.geom_dataid[g]
             v0, nv, f0, nf = m.mesh_vertadr[mesh], m.mesh_vertnum[mesh], m.mesh_faceadr[mesh], m.mesh_facenum[mesh]
-            return rr.Mesh3D(vertex_positions=m.mesh_vert[v0 : v0 + nv], triangle_indices=m.mesh_face[f0 : f0 + nf],
-                             albedo_factor=color[0])
+            return rr.Mesh3D(
+                vertex_positions=m.mesh_vert[v0 : v0 + nv],
+                triangle_indices=m.mesh_face[f0 : f0 + nf],
+                albedo_factor=color[0],
+            )
         return None
 
     def _poses(self, bodies: list[int]) -> tuple[np.ndarray, np.ndarray]:
@@ -144,12 +167,17 @@ class MujocoScene(Scene):
         rec.log(path, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # MuJoCo is z-up
         for g in self.geoms:
             entity = f"{path}/{self.names[int(m.geom_bodyid[g])]}/{rr.escape_entity_path_part(m.geom(g).name or f'geom_{g}')}"
-            rec.log(entity, rr.Transform3D(translation=m.geom_pos[g], quaternion=rr.Quaternion(xyzw=m.geom_quat[g][[1, 2, 3, 0]])),
-                    static=True)
+            rec.log(
+                entity,
+                rr.Transform3D(translation=m.geom_pos[g], quaternion=rr.Quaternion(xyzw=m.geom_quat[g][[1, 2, 3, 0]])),
+                static=True,
+            )
             rec.log(entity, self._primitive(g), static=True)
         positions, quaternions = self._poses(self.fixed)
         for b, p, q in zip(self.fixed, positions, quaternions):
-            rec.log(f"{path}/{self.names[b]}", rr.Transform3D(translation=p, quaternion=rr.Quaternion(xyzw=q)), static=True)
+            rec.log(
+                f"{path}/{self.names[b]}", rr.Transform3D(translation=p, quaternion=rr.Quaternion(xyzw=q)), static=True
+            )
 
     def draw(self, rec, path, snapshot) -> None:
         for b, p, q in zip(self.moving, *snapshot):
@@ -167,8 +195,12 @@ class MujocoScene(Scene):
         low, high = (centres - reach).min(0), (centres + reach).max(0)
         centre, radius = (low + high) / 2, max(float(np.linalg.norm(high - low)) / 2, 0.1)
         root = self._tracked_root()
-        eye = rrb.EyeControls3D(position=centre + radius * np.array([0.0, -2.5, 1.0]), look_target=centre, eye_up=[0.0, 0.0, 1.0],
-                                tracking_entity=None if root is None else f"{path}/{self.names[root]}")
+        eye = rrb.EyeControls3D(
+            position=centre + radius * np.array([0.0, -2.5, 1.0]),
+            look_target=centre,
+            eye_up=[0.0, 0.0, 1.0],
+            tracking_entity=None if root is None else f"{path}/{self.names[root]}",
+        )
         return rrb.Spatial3DView(origin=path, name="Scene (3D: drag to orbit)", eye_controls=eye)
 
     def _tracked_root(self) -> Optional[int]:

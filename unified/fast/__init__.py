@@ -66,8 +66,15 @@ def _stand_ins() -> dict[type, type]:
     from unified.fast.losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
     from unified.fast.ppo_loss import FastClipPPOLoss
 
-    table = {DQNLoss: FastDQNLoss, DDPGLoss: FastDDPGLoss, TD3Loss: FastTD3Loss, SACLoss: FastSACLoss,
-             SoftUpdate: ForeachSoftUpdate, LSTMModule: StepLSTMModule, EpisodicOUNoise: OUNoiseStep}
+    table = {
+        DQNLoss: FastDQNLoss,
+        DDPGLoss: FastDDPGLoss,
+        TD3Loss: FastTD3Loss,
+        SACLoss: FastSACLoss,
+        SoftUpdate: ForeachSoftUpdate,
+        LSTMModule: StepLSTMModule,
+        EpisodicOUNoise: OUNoiseStep,
+    }
     table[ClipPPOLoss] = FastClipPPOLoss
     return table
 
@@ -92,7 +99,9 @@ def _pool_frames(modules, applied: list[str]) -> None:
     for module in modules:
         if isinstance(module, ConvEncoder) and len(module.convs) and type(module.convs[0]) is nn.AvgPool2d:
             pool = module.convs[0]
-            module.convs[0] = FramePool(int(pool.kernel_size if isinstance(pool.kernel_size, int) else pool.kernel_size[0]))
+            module.convs[0] = FramePool(
+                int(pool.kernel_size if isinstance(pool.kernel_size, int) else pool.kernel_size[0])
+            )
             module.pooled = True
             applied.append("FramePool")
 
@@ -114,8 +123,13 @@ def _collection_policy(policy) -> tuple[object, str]:
             space = policy.spec["action"].space if "action" in policy.spec.keys() else policy.spec.space
             return TanhNormalSampler(policy, space.low, space.high), "TanhNormalSampler"
         return policy, ""
-    if (type(policy) is TensorDictSequential and len(policy.module) == 2 and isinstance(policy.module[0], QValueActor)
-            and type(policy.module[1]) is EGreedyModule and policy.module[1].action_key == "action"):
+    if (
+        type(policy) is TensorDictSequential
+        and len(policy.module) == 2
+        and isinstance(policy.module[0], QValueActor)
+        and type(policy.module[1]) is EGreedyModule
+        and policy.module[1].action_key == "action"
+    ):
         return EGreedyQPolicy(policy.module[0], policy.module[1]), "EGreedyQPolicy"
     if GaussianNoisePolicy.takes(policy):
         return GaussianNoisePolicy(*policy.module), "GaussianNoisePolicy"
@@ -153,5 +167,7 @@ def make_collector(env, policy, *, random_phase_limit: Optional[Callable[[], int
     from unified.fast.collector import RANDOM_PHASE_FRAMES, LeanCollector
 
     if LeanCollector.takes(env, policy):
-        return LeanCollector(env, policy, random_phase_frames=RANDOM_PHASE_FRAMES, random_phase_limit=random_phase_limit, **kwargs)
+        return LeanCollector(
+            env, policy, random_phase_frames=RANDOM_PHASE_FRAMES, random_phase_limit=random_phase_limit, **kwargs
+        )
     return Collector(env, policy, **kwargs)

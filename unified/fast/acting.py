@@ -94,8 +94,11 @@ def categorical_policy(actor) -> TensorDictModule:
     """A Categorical actor's acting as one CategoricalSampler over its logits network (one network, or a trunk
     and a head): shared parameters, so training the actor trains it too."""
     net = actor.params_net
-    return TensorDictModule(CategoricalSampler(_plain_module(net)), in_keys=list(net.in_keys),
-                            out_keys=["logits", "action", "action_log_prob"])
+    return TensorDictModule(
+        CategoricalSampler(_plain_module(net)),
+        in_keys=list(net.in_keys),
+        out_keys=["logits", "action", "action_log_prob"],
+    )
 
 
 class TanhNormalSampler(TensorDictModuleBase):
@@ -122,8 +125,12 @@ class TanhNormalSampler(TensorDictModuleBase):
     def takes(actor) -> bool:
         """Whether `actor` is made of the parts this writes out (a network to "actor_params", then loc and scale)."""
         params = getattr(actor, "params_net", None)
-        return (getattr(actor, "discrete", True) is False and len(getattr(params, "module", ())) == 2
-                and list(params.module[0].out_keys) == ["actor_params"] and list(actor.out_keys) == ["actor_params", "loc", "scale", "action", "action_log_prob"])
+        return (
+            getattr(actor, "discrete", True) is False
+            and len(getattr(params, "module", ())) == 2
+            and list(params.module[0].out_keys) == ["actor_params"]
+            and list(actor.out_keys) == ["actor_params", "loc", "scale", "action", "action_log_prob"]
+        )
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         if (exploration_type() or self.actor.default_interaction_type) is not ExplorationType.RANDOM:
@@ -193,16 +200,26 @@ class OUNoiseStep(EpisodicOUNoise):
         noise, steps = tensordict.get(ou.noise_key, None), tensordict.get(ou.steps_key, None)
         is_init = tensordict.get(self.is_init_key, None)
         action = tensordict.get(ou.key, None) if isinstance(ou.key, str) else None
-        if (noise is None or steps is None or action is None or is_init is None
-                or is_init.shape != steps.shape + (1,) or noise.shape != action.shape or action.ndim != steps.ndim + 1):
+        if (
+            noise is None
+            or steps is None
+            or action is None
+            or is_init is None
+            or is_init.shape != steps.shape + (1,)
+            or noise.shape != action.shape
+            or action.ndim != steps.ndim + 1
+        ):
             return super().forward(tensordict)  # TorchRL's step and the clamp
         if exploration_type() not in (ExplorationType.RANDOM, None):  # no noise; the clamp still applies
             return tensordict.set(ou.key, self._clamp(action))
         noise = noise.masked_fill(is_init, 0.0)  # a new episode: the process starts again
         steps = steps.masked_fill(is_init.squeeze(-1), 0)
         prev = noise + ou.x0
-        noise = (prev + ou.theta * (ou.mu - prev) * ou.dt
-                 + ou.current_sigma(steps.unsqueeze(-1).expand_as(prev)) * np.sqrt(ou.dt) * torch.randn_like(prev))
+        noise = (
+            prev
+            + ou.theta * (ou.mu - prev) * ou.dt
+            + ou.current_sigma(steps.unsqueeze(-1).expand_as(prev)) * np.sqrt(ou.dt) * torch.randn_like(prev)
+        )
         tensordict.set(ou.noise_key, noise - ou.x0)
         tensordict.set(ou.key, self._clamp(action + self.eps * noise))
         tensordict.set(ou.steps_key, steps + 1)
@@ -228,9 +245,14 @@ class GaussianNoisePolicy(TensorDictModuleBase):
         if type(policy) is not TensorDictSequential or len(policy.module) != 2:
             return False
         actor, noise = policy.module
-        return (type(noise) is AdditiveGaussianModule and noise.action_key == "action" and type(actor) is TensorDictSequential
-                and len(actor.module) == 2 and type(actor.module[1]) is TanhModule
-                and list(actor.out_keys) == ["action_preactivation", "action"])
+        return (
+            type(noise) is AdditiveGaussianModule
+            and noise.action_key == "action"
+            and type(actor) is TensorDictSequential
+            and len(actor.module) == 2
+            and type(actor.module[1]) is TanhModule
+            and list(actor.out_keys) == ["action_preactivation", "action"]
+        )
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         from unified.networks.critics import squash_action

@@ -219,12 +219,19 @@ class LeanCollector(BaseCollector):
             return False
         if len(env.batch_size) != 1 or not env.batch_locked:
             return False
-        if (list(env.done_keys) != ["done", "terminated", "truncated"] or list(env.reset_keys) != ["_reset"]
-                or list(env.reward_keys) != ["reward"] or list(env.action_keys) != ["action"]):
+        if (
+            list(env.done_keys) != ["done", "terminated", "truncated"]
+            or list(env.reset_keys) != ["_reset"]
+            or list(env.reward_keys) != ["reward"]
+            or list(env.action_keys) != ["action"]
+        ):
             return False
         for level in (env, base):
-            if (level._supports_set_state or level.__dict__.get("_torchrl_native_autoreset", False)
-                    or "_compiled_step_and_maybe_reset" in level.__dict__):
+            if (
+                level._supports_set_state
+                or level.__dict__.get("_torchrl_native_autoreset", False)
+                or "_compiled_step_and_maybe_reset" in level.__dict__
+            ):
                 return False
         step_mdp = env._step_mdp
         if _flat_tree(step_mdp.exclude_from_root) is None or _flat_tree(step_mdp.keys_from_next) is None:
@@ -251,9 +258,13 @@ class LeanCollector(BaseCollector):
         output = policy(policy_input)
 
         def changed(name, value_output, value_input, value_input_clone):  # Collector's filter_policy, the same test
-            if value_input is None or (value_output is not value_input and (
+            if value_input is None or (
+                value_output is not value_input
+                and (
                     value_output.device != value_input_clone.device
-                    or ~torch.isclose(value_output, value_input_clone).any())):
+                    or ~torch.isclose(value_output, value_input_clone).any()
+                )
+            ):
                 return value_output
 
         changed_keys = output.apply(changed, input_copy, input_clone, default=None, filter_empty=True, named=True)
@@ -324,8 +335,11 @@ class LeanCollector(BaseCollector):
         """step_mdp then maybe_reset, hand-written for flat keys (what EnvBase.step_and_maybe_reset does, with
         TorchRL's own key lists): the root entries a step carries over, the observations and done flags of
         "next", then a partial reset of the envs that are done, merged as _update_during_reset merges it."""
-        carried = {key: value.copy() if isinstance(value, TensorDictBase) else value
-                   for key, value in root.items() if key not in self._not_carried}
+        carried = {
+            key: value.copy() if isinstance(value, TensorDictBase) else value
+            for key, value in root.items()
+            if key not in self._not_carried
+        }
         for key in self._from_next:
             value = after.get(key)
             if value is not None:
@@ -383,8 +397,10 @@ class LeanCollector(BaseCollector):
         n, names, shape = self.n_env, [None, "time"], torch.Size([self.n_env, steps])
         root = {key: torch.stack(values, 1) for key, values in record.root}
         after = {key: torch.stack(values, 1) for key, values in record.next}
-        nested = {key if where == "root" else ("next", *_as_tuple(key)): torch.stack(values, 1)
-                  for key, where, values in record.nested}
+        nested = {
+            key if where == "root" else ("next", *_as_tuple(key)): torch.stack(values, 1)
+            for key, where, values in record.nested
+        }
         for key, where, value in record.zeros:
             zeros = torch.zeros((n, steps, *value.shape[1:]), dtype=value.dtype, device=value.device)
             if not isinstance(key, str):

@@ -29,7 +29,9 @@ from unified.networks.critics import deterministic_action
 def held_tensors(param_sets) -> tuple:
     """Which tensors these parameter sets hold now (each set's first: its identity and storage); the
     bound copies are stale once it changes (`.to(device)`, `load_state_dict(assign=True)`)."""
-    return tuple((id(first), first.data_ptr()) for first in (next(iter(params.values(True, True))) for params in param_sets))
+    return tuple(
+        (id(first), first.data_ptr()) for first in (next(iter(params.values(True, True))) for params in param_sets)
+    )
 
 
 def td0_target(nxt: TensorDictBase, gamma: float, next_value: torch.Tensor) -> torch.Tensor:
@@ -88,6 +90,7 @@ class BoundCopies:
         sources = {attr: getattr(self, attr) for _, attr, _ in self.BINDINGS.values()}
         key = held_tensors(list(sources.values()))
         if self._copies is None or key != self._bound_to:
+
             def bind(template: str, params: TensorDictBase):
                 copy = deepcopy(self._templates[template])
                 params.to_module(copy)  # permanent: the copy now holds these very tensors
@@ -96,7 +99,11 @@ class BoundCopies:
             copies = {}
             for name, (template, attr, detached) in self.BINDINGS.items():
                 params = sources[attr].detach() if detached else sources[attr]
-                copies[name] = [bind(template, params[i]) for i in range(params.batch_size[0])] if params.batch_size else bind(template, params)
+                copies[name] = (
+                    [bind(template, params[i]) for i in range(params.batch_size[0])]
+                    if params.batch_size
+                    else bind(template, params)
+                )
             self.__dict__["_copies"], self.__dict__["_bound_to"] = copies, key
         return self._copies
 
@@ -134,10 +141,13 @@ class FastDDPGLoss(BoundCopies, DDPGLoss):
     """DDPGLoss with forward on plain tensors (relies on its `*_network_params`, `value_estimator.gamma`, `loss_function`): TorchRL's swaps parameter sets and copies tensordicts per call."""
 
     # online and target actor and critic, and the critic's parameters detached for the actor's loss
-    BINDINGS = {"actor": ("actor", "actor_network_params", False), "critic": ("critic", "value_network_params", False),
-                "target_actor": ("actor", "target_actor_network_params", False),
-                "target_critic": ("critic", "target_value_network_params", False),
-                "frozen_critic": ("critic", "value_network_params", True)}
+    BINDINGS = {
+        "actor": ("actor", "actor_network_params", False),
+        "critic": ("critic", "value_network_params", False),
+        "target_actor": ("actor", "target_actor_network_params", False),
+        "target_critic": ("critic", "target_value_network_params", False),
+        "frozen_critic": ("critic", "value_network_params", True),
+    }
     TEMPLATES = {"actor": "actor_network", "critic": "value_network"}
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
@@ -146,7 +156,9 @@ class FastDDPGLoss(BoundCopies, DDPGLoss):
         nxt = tensordict["next"]
         with torch.no_grad():  # TD(0) target from the target actor and critic, cut at terminal states
             next_observation = nxt["observation"]
-            next_q = nets["target_critic"].module(next_observation, deterministic_action(nets["target_actor"], next_observation))
+            next_q = nets["target_critic"].module(
+                next_observation, deterministic_action(nets["target_actor"], next_observation)
+            )
             target = td0_target(nxt, self.value_estimator.gamma, next_q)
         predicted = nets["critic"].module(observation, action)
         loss_value = distance_loss(predicted, target, loss_function=self.loss_function).mean()
@@ -160,9 +172,13 @@ class FastTD3Loss(BoundCopies, TD3Loss):
 
     # online and target actor, each critic's slice of the stacked online parameters, of the target
     # buffers, and of the online parameters detached for the actor's loss
-    BINDINGS = {"actor": ("actor", "actor_network_params", False), "target_actor": ("actor", "target_actor_network_params", False),
-                "critic": ("qvalue", "qvalue_network_params", False), "target_critic": ("qvalue", "target_qvalue_network_params", False),
-                "frozen_critic": ("qvalue", "qvalue_network_params", True)}
+    BINDINGS = {
+        "actor": ("actor", "actor_network_params", False),
+        "target_actor": ("actor", "target_actor_network_params", False),
+        "critic": ("qvalue", "qvalue_network_params", False),
+        "target_critic": ("qvalue", "target_qvalue_network_params", False),
+        "frozen_critic": ("qvalue", "qvalue_network_params", True),
+    }
     TEMPLATES = {"actor": "actor_network", "qvalue": "qvalue_network"}
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
@@ -177,10 +193,14 @@ class FastTD3Loss(BoundCopies, TD3Loss):
         nets = self._bound()
         observation, action = tensordict["observation"].detach(), tensordict["action"].detach()
         nxt = tensordict["next"]
-        noise = (torch.randn_like(action) * self.policy_noise).clamp(-self.noise_clip, self.noise_clip)  # drawn first, as TD3Loss
+        noise = (torch.randn_like(action) * self.policy_noise).clamp(
+            -self.noise_clip, self.noise_clip
+        )  # drawn first, as TD3Loss
         with torch.no_grad():
             next_observation = nxt["observation"]
-            next_action = (deterministic_action(nets["target_actor"], next_observation) + noise).clamp(self.min_action, self.max_action)
+            next_action = (deterministic_action(nets["target_actor"], next_observation) + noise).clamp(
+                self.min_action, self.max_action
+            )
             next_q = stacked_q(nets["target_critic"], next_observation, next_action).min(0)[0]
             target = td0_target(nxt, self.value_estimator.gamma, next_q).squeeze(-1)
         return twin_critic_loss(self, nets["critic"], observation, action, target), {}
@@ -196,9 +216,12 @@ class FastSACLoss(BoundCopies, SACLoss):
 
     # the actor (unified.networks.heads.Actor), each critic's slice of the stacked online parameters,
     # of the target buffers, and of the online parameters detached for the actor's loss
-    BINDINGS = {"actor": ("actor", "actor_network_params", False), "critic": ("qvalue", "qvalue_network_params", False),
-                "target_critic": ("qvalue", "target_qvalue_network_params", False),
-                "frozen_critic": ("qvalue", "qvalue_network_params", True)}
+    BINDINGS = {
+        "actor": ("actor", "actor_network_params", False),
+        "critic": ("qvalue", "qvalue_network_params", False),
+        "target_critic": ("qvalue", "target_qvalue_network_params", False),
+        "frozen_critic": ("qvalue", "qvalue_network_params", True),
+    }
     TEMPLATES = {"actor": "actor_network", "qvalue": "qvalue_network"}
 
     @staticmethod
@@ -227,8 +250,16 @@ class FastSACLoss(BoundCopies, SACLoss):
         min_q = stacked_q(nets["frozen_critic"], observation, new_action).min(0)[0].squeeze(-1)
         loss_actor = (alpha * log_prob - min_q).mean()
         loss_alpha = self._alpha_loss(log_prob.detach()).mean()
-        return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_alpha": loss_alpha,
-                           "alpha": alpha, "entropy": -log_prob.detach().mean()}, batch_size=[])
+        return TensorDict(
+            {
+                "loss_actor": loss_actor,
+                "loss_qvalue": loss_qvalue,
+                "loss_alpha": loss_alpha,
+                "alpha": alpha,
+                "entropy": -log_prob.detach().mean(),
+            },
+            batch_size=[],
+        )
 
 
 # ---------------------------------------------------------------------------- target networks
@@ -247,10 +278,13 @@ class ForeachSoftUpdate(SoftUpdate):
     def _pair_tensors(self) -> None:
         keys = list(self._sources.keys(True, True))  # the distinct pairs init_ kept
         self._source_data = [self._sources.get(key).data for key in keys]
-        self._target_data = [self._targets.get(("target_" + key[0], *key[1:]) if isinstance(key, tuple) else "target_" + key).data
-                             for key in keys]
+        self._target_data = [
+            self._targets.get(("target_" + key[0], *key[1:]) if isinstance(key, tuple) else "target_" + key).data
+            for key in keys
+        ]
 
     @torch.no_grad()
     def step(self) -> None:
-        torch._foreach_lerp_(self._target_data, self._source_data, 1 - self.eps)  # target <- (1 - tau) target + tau online
-
+        torch._foreach_lerp_(
+            self._target_data, self._source_data, 1 - self.eps
+        )  # target <- (1 - tau) target + tau online

@@ -43,8 +43,12 @@ from typing import Optional
 import torch
 import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import (ProbabilisticTensorDictModule, ProbabilisticTensorDictSequential, TensorDictModule,
-                           TensorDictSequential)
+from tensordict.nn import (
+    ProbabilisticTensorDictModule,
+    ProbabilisticTensorDictSequential,
+    TensorDictModule,
+    TensorDictSequential,
+)
 from torch.distributions import Categorical
 from torchrl.modules import TanhNormal
 from torchrl.objectives import ClipPPOLoss
@@ -70,12 +74,21 @@ def leaves_of(node) -> Optional[list[Leaf]]:
     TensorDictModule (one `module(*inputs)` call writing every out key to the same tensordict) or a plain
     TensorDictSequential of such (every out key kept, no partial tolerance)."""
     if not isinstance(node, TensorDictSequential):  # (a TensorDictSequential is a TensorDictModule too)
-        plain = (isinstance(node, TensorDictModule) and type(node).forward is TensorDictModule.forward
-                 and node.inplace is True and node.method is None and not node.method_kwargs
-                 and getattr(node, "_kwargs", None) is None)
+        plain = (
+            isinstance(node, TensorDictModule)
+            and type(node).forward is TensorDictModule.forward
+            and node.inplace is True
+            and node.method is None
+            and not node.method_kwargs
+            and getattr(node, "_kwargs", None) is None
+        )
         return [Leaf(node)] if plain and isinstance(node.module, torch.nn.Module) else None
-    if (isinstance(node, ProbabilisticTensorDictSequential) or type(node).forward is not TensorDictSequential.forward
-            or node.partial_tolerant or node.inplace not in (None, True)):
+    if (
+        isinstance(node, ProbabilisticTensorDictSequential)
+        or type(node).forward is not TensorDictSequential.forward
+        or node.partial_tolerant
+        or node.inplace not in (None, True)
+    ):
         return None
     children = node.module.values() if isinstance(node.module, torch.nn.ModuleDict) else list(node.module)
     leaves = []
@@ -120,12 +133,20 @@ def options_taken(loss: ClipPPOLoss) -> bool:
     proximal actor), no value clipping, importance cap, ValueNorm, excluded normalisation dims or per-head entropy
     coefficients, mean reduction, one action and log-prob key."""
     keys = loss.tensor_keys
-    return not (loss.functional or loss.delay_actor or loss.separate_losses or loss.clip_value is not None
-                or loss.max_importance_ratio is not None or loss.advantage_norm is not None
-                or len(loss.normalize_advantage_exclude_dims) or loss.reduction != "mean"
-                or getattr(loss, "_entropy_coeff_map", None) is not None or loss.loss_critic_type not in CRITIC_LOSSES
-                or loss.samples_mc_entropy < 1
-                or not all(isinstance(getattr(keys, k), (str, tuple)) for k in ("action", "sample_log_prob")))
+    return not (
+        loss.functional
+        or loss.delay_actor
+        or loss.separate_losses
+        or loss.clip_value is not None
+        or loss.max_importance_ratio is not None
+        or loss.advantage_norm is not None
+        or len(loss.normalize_advantage_exclude_dims)
+        or loss.reduction != "mean"
+        or getattr(loss, "_entropy_coeff_map", None) is not None
+        or loss.loss_critic_type not in CRITIC_LOSSES
+        or loss.samples_mc_entropy < 1
+        or not all(isinstance(getattr(keys, k), (str, tuple)) for k in ("action", "sample_log_prob"))
+    )
 
 
 def distribution_of(dist_module: ProbabilisticTensorDictModule) -> tuple[Optional[str], Optional[tuple]]:
@@ -134,8 +155,11 @@ def distribution_of(dist_module: ProbabilisticTensorDictModule) -> tuple[Optiona
     dist_keys, kwargs = list(dist_module.dist_keys), dict(dist_module.distribution_kwargs)
     if dist_module.distribution_class is Categorical and dist_keys == ["logits"] and not kwargs:
         return "categorical", None
-    if (dist_module.distribution_class is TanhNormal and dist_keys == ["loc", "scale"]
-            and set(kwargs) <= {"low", "high"}):
+    if (
+        dist_module.distribution_class is TanhNormal
+        and dist_keys == ["loc", "scale"]
+        and set(kwargs) <= {"low", "high"}
+    ):
         low, high = (torch.as_tensor(kwargs.get(name, default)) for name, default in (("low", -1.0), ("high", 1.0)))
         return ("tanh_normal", (low, high)) if bool((high > low).all()) else (None, None)
     return None, None
@@ -159,8 +183,9 @@ class FastClipPPOLoss(ClipPPOLoss):
         stay; the plan of plain calls is kept in its __dict__ (no new modules, buffers or keys)."""
         plan = cls._plan(loss)
         if type(loss) not in (ClipPPOLoss, cls) or plan is None:
-            raise ValueError("FastClipPPOLoss cannot reproduce this loss's configuration (FastClipPPOLoss.takes is "
-                             "False)")
+            raise ValueError(
+                "FastClipPPOLoss cannot reproduce this loss's configuration (FastClipPPOLoss.takes is False)"
+            )
         loss.__class__ = cls
         loss.__dict__["_fast_plan"] = plan
 
@@ -173,14 +198,20 @@ class FastClipPPOLoss(ClipPPOLoss):
         if not options_taken(loss) or (asymmetric and not {"clip_epsilon_low", "clip_epsilon_high"} <= own_buffers):
             return None
         actor = loss.actor_network
-        if (not isinstance(actor, ProbabilisticTensorDictSequential) or actor.return_composite
-                or type(actor).get_dist is not ProbabilisticTensorDictSequential.get_dist
-                or type(actor).get_dist_params is not ProbabilisticTensorDictSequential.get_dist_params):
+        if (
+            not isinstance(actor, ProbabilisticTensorDictSequential)
+            or actor.return_composite
+            or type(actor).get_dist is not ProbabilisticTensorDictSequential.get_dist
+            or type(actor).get_dist_params is not ProbabilisticTensorDictSequential.get_dist_params
+        ):
             return None
         dist_module = actor.module[-1]
         probabilistic = [m for m in actor.modules() if isinstance(m, ProbabilisticTensorDictModule)]
-        if (not isinstance(dist_module, ProbabilisticTensorDictModule) or probabilistic[-1] is not dist_module
-                or type(dist_module).get_dist is not ProbabilisticTensorDictModule.get_dist):
+        if (
+            not isinstance(dist_module, ProbabilisticTensorDictModule)
+            or probabilistic[-1] is not dist_module
+            or type(dist_module).get_dist is not ProbabilisticTensorDictModule.get_dist
+        ):
             return None
         dist, bounds = distribution_of(dist_module)
         has_critic = loss.critic_network is not None and loss.critic_coeff is not None and bool(loss.critic_coeff > 0)
@@ -193,8 +224,15 @@ class FastClipPPOLoss(ClipPPOLoss):
             return None
         if has_critic and loss.tensor_keys.value not in {key for leaf in critic_leaves for key in leaf.out_keys}:
             return None
-        plan = {"actor": actor_leaves, "critic": critic_leaves, "has_critic": has_critic, "dist": dist,
-                "params": param_keys, "asymmetric": asymmetric, "affine": None}
+        plan = {
+            "actor": actor_leaves,
+            "critic": critic_leaves,
+            "has_critic": has_critic,
+            "dist": dist,
+            "params": param_keys,
+            "asymmetric": asymmetric,
+            "affine": None,
+        }
         if bounds is not None:
             low, high = bounds
             # stock maps (-1, 1) onto the bounds (an AffineTransform after the tanh) only when they are not [-1, 1]
@@ -241,8 +279,13 @@ class FastClipPPOLoss(ClipPPOLoss):
             return True
         batch = tensordict.shape
         action_batch = action.shape if self._fast_plan["dist"] == "categorical" else action.shape[:-1]
-        return (advantage.shape != (*batch, 1) or prev_log_prob.shape != batch or action_batch != batch
-                or prev_log_prob.requires_grad or action.requires_grad)
+        return (
+            advantage.shape != (*batch, 1)
+            or prev_log_prob.shape != batch
+            or action_batch != batch
+            or prev_log_prob.requires_grad
+            or action.requires_grad
+        )
 
     def forward(self, tensordict: TensorDictBase = None, *args, **kwargs) -> TensorDictBase:
         if not isinstance(tensordict, TensorDictBase) or args or kwargs:  # dispatch's keyword form: stock
@@ -326,4 +369,3 @@ class FastClipPPOLoss(ClipPPOLoss):
                 ratio = weight.detach()  # stock recomputes log_weight.exp(): the same values
                 out["max_ratio"], out["mean_ratio"] = ratio.max(), ratio.mean()
         return TensorDict(out, batch_size=[])
-

@@ -50,6 +50,8 @@ def skip_hydra_mode_composition(argv: list[str], conf_dir: str) -> None:
     from hydra._internal.hydra import Hydra
 
     sets_mode = re.compile(r"^\s*mode:\s*(RUN|MULTIRUN)\b", re.MULTILINE)
-    if any("hydra.mode" in arg for arg in argv) or any(sets_mode.search(p.read_text()) for p in Path(conf_dir).rglob("*.yaml")):
+    if any("hydra.mode" in arg for arg in argv) or any(
+        sets_mode.search(p.read_text()) for p in Path(conf_dir).rglob("*.yaml")
+    ):
         return
     Hydra.get_mode = lambda self, config_name, overrides: None

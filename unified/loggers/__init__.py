@@ -17,7 +17,17 @@ from unified.loggers.video import video_schedule
 for _module in pkgutil.iter_modules(__path__):
     importlib.import_module(f"{__name__}.{_module.name}")
 
-__all__ = ["LOGGERS", "Logger", "Loggers", "Video", "CSVLogger", "check_engines", "open_loggers", "video_schedule", "wanted"]
+__all__ = [
+    "LOGGERS",
+    "Logger",
+    "Loggers",
+    "Video",
+    "CSVLogger",
+    "check_engines",
+    "open_loggers",
+    "video_schedule",
+    "wanted",
+]
 
 FIRST = ("csv", "video")  # the run's own files first: the engines after them read the video's mp4
 

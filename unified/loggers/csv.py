@@ -11,7 +11,10 @@ from unified.config.validation import disk_full_error, is_disk_full
 from unified.loggers.base import LOGGERS, Logger
 from unified.metrics import Window
 
-COLUMNS = {"train": ["window", "frames", "seconds", "reward"], "eval": ["window", "frames", "seconds", "reward", "episode_return"]}
+COLUMNS = {
+    "train": ["window", "frames", "seconds", "reward"],
+    "eval": ["window", "frames", "seconds", "reward", "episode_return"],
+}
 FILES = {"train": "metrics.csv", "eval": "eval.csv"}
 
 
@@ -131,8 +134,15 @@ class CSVLogger(Logger):
         self.files["updates"] = _CSVFile(run_dir / "updates.csv")
 
     def log_window(self, stream: str, window: Window) -> None:
-        self.files[stream].write({"window": window.index, "frames": window.frames, "seconds": f"{window.seconds:.4f}",
-                                  "reward": window.reward, "episode_return": window.episode_return})
+        self.files[stream].write(
+            {
+                "window": window.index,
+                "frames": window.frames,
+                "seconds": f"{window.seconds:.4f}",
+                "reward": window.reward,
+                "episode_return": window.episode_return,
+            }
+        )
 
     def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
         self.files["updates"].write({"frames": frames, "seconds": f"{seconds:.4f}", **scalars})

@@ -33,9 +33,13 @@ class _ResumingMLFlowLogger(TorchRLMLFlowLogger):
     def _create_experiment(self):
         import mlflow
 
-        if mlflow.active_run() is not None:  # left open by a run of this process that died (Hydra runs a sweep in one process)
+        if (
+            mlflow.active_run() is not None
+        ):  # left open by a run of this process that died (Hydra runs a sweep in one process)
             mlflow.end_run("KILLED")
-        name = self._mlflow_kwargs["name"]  # without TorchRL's artifact_location (the store's root): MLflow's own, per experiment
+        name = self._mlflow_kwargs[
+            "name"
+        ]  # without TorchRL's artifact_location (the store's root): MLflow's own, per experiment
         experiment = mlflow.get_experiment_by_name(name)
         self.id = experiment.experiment_id if experiment is not None else mlflow.create_experiment(name)
         if self.run_id is not None:
@@ -86,7 +90,9 @@ class MLflowLogger(MetricsAtStep):
         self.close()
         self.run_id, self.step = position.get("run_id"), int(position.get("step", -1))
         if self.store is not None:
-            if self.run_id is None:  # a restart: the earlier part's runs go (their experiments stay), as its CSV rows do
+            if (
+                self.run_id is None
+            ):  # a restart: the earlier part's runs go (their experiments stay), as its CSV rows do
                 for run in self.store.glob("*/*/meta.yaml"):
                     shutil.rmtree(run.parent, ignore_errors=True)
             else:

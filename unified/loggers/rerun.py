@@ -59,9 +59,12 @@ def curves_and_replay_blueprint(layout) -> "rrb.Blueprint":
 
     from unified.episodes.drawing import replay_views
 
-    return rrb.Blueprint(rrb.Horizontal(curves_views(), replay_views(layout), column_shares=[2, 3]),
-                         rrb.TimePanel(timeline="train_time"), rrb.BlueprintPanel(state="collapsed"),
-                         rrb.SelectionPanel(state="collapsed"))
+    return rrb.Blueprint(
+        rrb.Horizontal(curves_views(), replay_views(layout), column_shares=[2, 3]),
+        rrb.TimePanel(timeline="train_time"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+    )
 
 
 @LOGGERS.register("rerun", None)
@@ -121,7 +124,9 @@ class RerunLogger(Logger):
             self.rec.send_blueprint(curves_and_replay_blueprint(episode.layout), make_active=True, make_default=True)
             self._replay_layout_sent = True
         episode = dataclasses.replace(episode, index=self.replays)
-        self.replay_step = drawing.draw_episode(self.rec, episode, self.replay_step, {"frames": frames, "train_time": seconds})
+        self.replay_step = drawing.draw_episode(
+            self.rec, episode, self.replay_step, {"frames": frames, "train_time": seconds}
+        )
         self.replays += 1
 
     def position(self) -> dict:

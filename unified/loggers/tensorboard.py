@@ -70,7 +70,14 @@ class TensorBoardLogger(Logger):
 
         images = [Image.fromarray(frame) for frame in video.frames]
         buffer = io.BytesIO()
-        images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:], duration=max(1, round(1000 / video.fps)), loop=0)
+        images[0].save(
+            buffer,
+            format="GIF",
+            save_all=True,
+            append_images=images[1:],
+            duration=max(1, round(1000 / video.fps)),
+            loop=0,
+        )
         height, width = video.frames.shape[1:3]
         image = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=buffer.getvalue())
         writer = self._writer().experiment

@@ -31,8 +31,10 @@ def video_schedule(logger_cfg: LoggerConfig, env, env_name: str, frames: int) ->
     """When videos are due (logger.video_every); refuses, in one line, an env that draws no picture."""
     period = logger_cfg.video_every
     if period and not can_render(env):
-        raise UserError(f"logger.video_every={period}: env={env_name} draws no picture (videos come from envs that draw "
-                        "themselves, catch and driving, and from MuJoCo envs); pass logger.video_every=0")
+        raise UserError(
+            f"logger.video_every={period}: env={env_name} draws no picture (videos come from envs that draw "
+            "themselves, catch and driving, and from MuJoCo envs); pass logger.video_every=0"
+        )
     return Every(period, frames)
 
 
@@ -45,7 +47,9 @@ def episode_video(episode, run_dir: Path, frames: int) -> Video:
     scale = max(1, -(-MIN_SIDE // min(video.shape[1:3])))
     if scale > 1:
         video = video.repeat(scale, axis=1).repeat(scale, axis=2)
-    video = np.pad(video, ((0, 0), (0, video.shape[1] % 2), (0, video.shape[2] % 2), (0, 0)), mode="edge")  # H.264: even sides
+    video = np.pad(
+        video, ((0, 0), (0, video.shape[1] % 2), (0, video.shape[2] % 2), (0, 0)), mode="edge"
+    )  # H.264: even sides
     fps = float(min(max(episode.layout.fps, 1.0), 60.0))
     return Video(np.ascontiguousarray(video), fps, Path(run_dir) / FOLDER / f"{frames}.mp4")
 
@@ -53,7 +57,9 @@ def episode_video(episode, run_dir: Path, frames: int) -> Video:
 def _rgb(picture: np.ndarray) -> np.ndarray:
     picture = np.asarray(picture)
     if picture.dtype != np.uint8:
-        picture = (np.clip(picture, 0, 1) * 255).astype(np.uint8) if picture.dtype.kind == "f" else picture.astype(np.uint8)
+        picture = (
+            (np.clip(picture, 0, 1) * 255).astype(np.uint8) if picture.dtype.kind == "f" else picture.astype(np.uint8)
+        )
     if picture.ndim == 2:
         picture = picture[..., None]
     return np.repeat(picture, 3, axis=2) if picture.shape[2] == 1 else picture[..., :3]
@@ -65,8 +71,9 @@ def write_mp4(path: Path, video: np.ndarray, fps: float) -> None:
 
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.stem}.tmp.mp4")
-    writer = imageio_ffmpeg.write_frames(str(tmp), (video.shape[2], video.shape[1]), fps=fps, macro_block_size=1,
-                                         ffmpeg_log_level="error")
+    writer = imageio_ffmpeg.write_frames(
+        str(tmp), (video.shape[2], video.shape[1]), fps=fps, macro_block_size=1, ffmpeg_log_level="error"
+    )
     writer.send(None)
     for frame in video:
         writer.send(frame.tobytes())

@@ -40,12 +40,22 @@ class WandbLogger(MetricsAtStep):
             import wandb
             from torchrl.record.loggers.wandb import WandbLogger as TorchRLWandbLogger
 
-            if wandb.run is not None:  # left open by a run of this process that died (Hydra runs a sweep in one process)
+            if (
+                wandb.run is not None
+            ):  # left open by a run of this process that died (Hydra runs a sweep in one process)
                 wandb.run.finish(exit_code=1)
             self.id = self.id or secrets.token_hex(4)
-            self.logger = TorchRLWandbLogger(exp_name=self.run_dir.name, offline=self.mode == "offline", save_dir=str(self.run_dir),
-                                             id=self.id, project=self.project, entity=self.entity, mode=self.mode,
-                                             log_env_packages=False, settings=wandb.Settings(console="off"))
+            self.logger = TorchRLWandbLogger(
+                exp_name=self.run_dir.name,
+                offline=self.mode == "offline",
+                save_dir=str(self.run_dir),
+                id=self.id,
+                project=self.project,
+                entity=self.entity,
+                mode=self.mode,
+                log_env_packages=False,
+                settings=wandb.Settings(console="off"),
+            )
         return self.logger
 
     def _log(self, metrics: dict, step: int) -> None:
@@ -65,7 +75,9 @@ class WandbLogger(MetricsAtStep):
     def rewind(self, position: dict) -> None:
         self.close()
         self.id, self.step = position.get("id"), int(position.get("step", -1))
-        if self.id is None and self.mode == "offline":  # a restart: the earlier part's offline runs go, as its CSV rows do
+        if (
+            self.id is None and self.mode == "offline"
+        ):  # a restart: the earlier part's offline runs go, as its CSV rows do
             for folder in (self.run_dir / "wandb").glob("offline-run-*"):
                 shutil.rmtree(folder, ignore_errors=True)
         self._run()

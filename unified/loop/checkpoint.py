@@ -45,8 +45,23 @@ SAMPLER_STATE = "sampler.pt"
 BUFFER_FORMAT, BUFFER_VERSION = "unified-replay-buffer", 1
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}")  # a buffer's name is a folder name
 _CKPT_NAME = re.compile(r"ckpt_[0-9]{1,20}")
-_DTYPES = {name: getattr(torch, name) for name in ("bool", "uint8", "int8", "int16", "int32", "int64", "float16", "bfloat16",
-                                                   "float32", "float64", "complex64", "complex128")}
+_DTYPES = {
+    name: getattr(torch, name)
+    for name in (
+        "bool",
+        "uint8",
+        "int8",
+        "int16",
+        "int32",
+        "int64",
+        "float16",
+        "bfloat16",
+        "float32",
+        "float64",
+        "complex64",
+        "complex128",
+    )
+}
 
 
 def save_checkpoint(run_dir: Path, frames: int, meta: dict, state: dict, replay_buffers=None, keep: int = 2) -> Path:
@@ -72,7 +87,9 @@ def save_checkpoint(run_dir: Path, frames: int, meta: dict, state: dict, replay_
         os.replace(tmp, final)
         latest_tmp.write_text(name)
         os.replace(latest_tmp, root / LATEST)
-    except BaseException:  # a full disk, an error: no half-written checkpoint stays behind; `latest` names the last whole one
+    except (
+        BaseException
+    ):  # a full disk, an error: no half-written checkpoint stays behind; `latest` names the last whole one
         shutil.rmtree(tmp, ignore_errors=True)
         latest_tmp.unlink(missing_ok=True)
         raise
@@ -121,29 +138,43 @@ def find_checkpoint(path: str | Path) -> Path:
         try:
             name = latest.read_text(encoding="utf-8").strip()
         except (OSError, UnicodeDecodeError) as err:
-            raise UserError(f"checkpoint.load={path}: {latest} is unreadable ({type(err).__name__}); pass one of its checkpoints/ckpt_* folders") from None
+            raise UserError(
+                f"checkpoint.load={path}: {latest} is unreadable ({type(err).__name__}); pass one of its checkpoints/ckpt_* folders"
+            ) from None
         if not _CKPT_NAME.fullmatch(name):  # only a sibling ckpt_* folder: no path from the file is followed
-            raise UserError(f"checkpoint.load={path}: {latest} does not name a checkpoint (ckpt_<frames>); pass one of its checkpoints/ckpt_* folders")
+            raise UserError(
+                f"checkpoint.load={path}: {latest} does not name a checkpoint (ckpt_<frames>); pass one of its checkpoints/ckpt_* folders"
+            )
         ckpt = p / "checkpoints" / name
         if (ckpt / "meta.json").is_file():
             return ckpt
     if not p.exists():
-        raise UserError(f"checkpoint.load={path}: no such file or folder; pass a run folder or one of its checkpoints/ckpt_* folders")
-    raise UserError(f"checkpoint.load={path}: no checkpoint there; pass a run folder that holds checkpoints/, or a checkpoints/ckpt_* folder")
+        raise UserError(
+            f"checkpoint.load={path}: no such file or folder; pass a run folder or one of its checkpoints/ckpt_* folders"
+        )
+    raise UserError(
+        f"checkpoint.load={path}: no checkpoint there; pass a run folder that holds checkpoints/, or a checkpoints/ckpt_* folder"
+    )
 
 
 def read_checkpoint(ckpt: Path) -> tuple[dict, dict]:
     """(meta, state) of a checkpoint folder; a damaged one is a user mistake, not a traceback."""
     meta = read_json(ckpt / "meta.json", "pass an intact checkpoint")
     if not isinstance(meta, dict):
-        raise UserError(f"checkpoint {ckpt}: meta.json holds no checkpoint description (a JSON {type(meta).__name__}); pass an intact checkpoint")
+        raise UserError(
+            f"checkpoint {ckpt}: meta.json holds no checkpoint description (a JSON {type(meta).__name__}); pass an intact checkpoint"
+        )
     try:
         # weights_only: only tensors and plain containers are unpickled; no code from the file runs
         state = torch.load(ckpt / "state.pt", map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types for a corrupt or hostile file
-        raise UserError(f"checkpoint {ckpt}: state.pt is corrupt or not a unified checkpoint ({type(err).__name__}); pass an intact checkpoint") from None
+        raise UserError(
+            f"checkpoint {ckpt}: state.pt is corrupt or not a unified checkpoint ({type(err).__name__}); pass an intact checkpoint"
+        ) from None
     if not isinstance(state, dict):
-        raise UserError(f"checkpoint {ckpt}: state.pt is not a unified checkpoint (it holds a {type(state).__name__}); pass an intact checkpoint")
+        raise UserError(
+            f"checkpoint {ckpt}: state.pt is not a unified checkpoint (it holds a {type(state).__name__}); pass an intact checkpoint"
+        )
     return meta, state
 
 
@@ -153,7 +184,9 @@ def check_compatible(meta: dict, expected: dict, source: Any) -> None:
         have = meta.get(key)
         if have != want:
             hint = " ".join(f"{k}={meta.get(k)}" for k in ("env", "algo", "network") if meta.get(k) is not None)
-            raise UserError(f"checkpoint {source} was made with {key}={have}, this run has {key}={want}; run with {hint} or load another checkpoint")
+            raise UserError(
+                f"checkpoint {source} was made with {key}={have}, this run has {key}={want}; run with {hint} or load another checkpoint"
+            )
 
 
 # ---------------------------------------------------------------------------- replay buffers
@@ -182,8 +215,10 @@ def _parts(buffer):
 
     storage, writer = buffer.storage, buffer.writer
     if not isinstance(storage, TensorStorage) or storage.ndim != 1 or not isinstance(writer, RoundRobinWriter):
-        raise TypeError(f"checkpoints save replay buffers with a 1-d TensorStorage and a RoundRobinWriter, not {type(storage).__name__} / "
-                        f"{type(writer).__name__}")
+        raise TypeError(
+            f"checkpoints save replay buffers with a 1-d TensorStorage and a RoundRobinWriter, not {type(storage).__name__} / "
+            f"{type(writer).__name__}"
+        )
     return storage, writer
 
 
@@ -202,13 +237,27 @@ def save_replay_buffer(buffer, folder: Path) -> None:
             raise TypeError(f"checkpoints save replay buffers of TensorDicts, not of {type(data).__name__}")
         for i, (key, value) in enumerate(data.items(include_nested=True, leaves_only=True)):
             if not isinstance(value, torch.Tensor) or is_tensor_collection(value):
-                raise TypeError(f"replay buffer field {key!r} holds {type(value).__name__}: only tensors can be saved without pickle")
+                raise TypeError(
+                    f"replay buffer field {key!r} holds {type(value).__name__}: only tensors can be saved without pickle"
+                )
             rows = value[:length].detach()
             _write_rows(rows, folder / f"{i}.bin")
-            fields.append({"key": [key] if isinstance(key, str) else list(key), "shape": list(rows.shape),
-                           "dtype": str(rows.dtype).replace("torch.", "")})
-    info = {"format": BUFFER_FORMAT, "version": BUFFER_VERSION, "capacity": int(storage.max_size), "length": int(length),
-            "cursor": int(writer._cursor), "write_count": int(writer._write_count), "fields": fields}
+            fields.append(
+                {
+                    "key": [key] if isinstance(key, str) else list(key),
+                    "shape": list(rows.shape),
+                    "dtype": str(rows.dtype).replace("torch.", ""),
+                }
+            )
+    info = {
+        "format": BUFFER_FORMAT,
+        "version": BUFFER_VERSION,
+        "capacity": int(storage.max_size),
+        "length": int(length),
+        "cursor": int(writer._cursor),
+        "write_count": int(writer._write_count),
+        "fields": fields,
+    }
     sampler_state = buffer.sampler.state_dict()
     rng = getattr(buffer, "_rng", None)
     if sampler_state or rng is not None:
@@ -229,7 +278,7 @@ def _write_rows(rows: torch.Tensor, path: Path) -> None:
         if rows.numel():
             step = max(1, CHUNK_ROWS_BYTES // max(1, rows[0].numel() * rows.element_size()))
             for start in range(0, rows.shape[0], step):
-                chunk = rows[start:start + step].cpu().contiguous()
+                chunk = rows[start : start + step].cpu().contiguous()
                 chunk.reshape(-1).view(torch.uint8).numpy().tofile(fh)
         fh.flush()
         os.fsync(fh.fileno())
@@ -246,10 +295,14 @@ def load_replay_buffer(ckpt: Path, replay_buffers, expect: Optional[Mapping[str,
     root = Path(ckpt) / BUFFERS
     if not root.is_dir():
         if (Path(ckpt) / OLD_BUFFER).exists():
-            raise UserError(f"checkpoint {ckpt} keeps its replay buffer in TorchRL's old format, which is not read because loading it "
-                            "unpickles code; start a new run, or start one from this policy with checkpoint.load=RUN_DIR")
-        raise UserError(f"checkpoint {ckpt} holds no replay buffers ({BUFFERS}/ is missing), which resuming needs; "
-                        "resume from an intact checkpoint or start a new run")
+            raise UserError(
+                f"checkpoint {ckpt} keeps its replay buffer in TorchRL's old format, which is not read because loading it "
+                "unpickles code; start a new run, or start one from this policy with checkpoint.load=RUN_DIR"
+            )
+        raise UserError(
+            f"checkpoint {ckpt} holds no replay buffers ({BUFFERS}/ is missing), which resuming needs; "
+            "resume from an intact checkpoint or start a new run"
+        )
     loaded = {name: _read_buffer(root / name, ckpt, name, buffer, expect or {}) for name, buffer in buffers.items()}
     for name, buffer in buffers.items():
         _fill(buffer, *loaded[name])
@@ -268,7 +321,9 @@ def _read_buffer(folder: Path, ckpt: Path, name: str, buffer, expect: Mapping[st
         raise bad("is missing (this run keeps that replay buffer)")
     info = read_json(folder / BUFFER_INFO, fix)
     if not isinstance(info, dict) or info.get("format") != BUFFER_FORMAT or info.get("version") != BUFFER_VERSION:
-        raise bad(f"{BUFFER_INFO} is not a unified replay-buffer description (format {BUFFER_FORMAT} version {BUFFER_VERSION})")
+        raise bad(
+            f"{BUFFER_INFO} is not a unified replay-buffer description (format {BUFFER_FORMAT} version {BUFFER_VERSION})"
+        )
     counts = {}
     for key in ("capacity", "length", "cursor", "write_count"):
         value = info.get(key)
@@ -279,17 +334,31 @@ def _read_buffer(folder: Path, ckpt: Path, name: str, buffer, expect: Mapping[st
     if capacity < 1 or capacity != storage.max_size:
         raise bad(f"holds a buffer of capacity {capacity}, this run's holds {storage.max_size}")
     # a round-robin buffer fills up before it wraps: until full, the cursor is the length
-    if length > capacity or cursor >= capacity or writes < length or (length < capacity and cursor != length) or writes % capacity != cursor:
-        raise bad(f"{BUFFER_INFO}: length {length}, cursor {cursor}, write count {writes} cannot be a buffer of capacity {capacity}")
+    if (
+        length > capacity
+        or cursor >= capacity
+        or writes < length
+        or (length < capacity and cursor != length)
+        or writes % capacity != cursor
+    ):
+        raise bad(
+            f"{BUFFER_INFO}: length {length}, cursor {cursor}, write count {writes} cannot be a buffer of capacity {capacity}"
+        )
     fields = info.get("fields")
     if not isinstance(fields, list) or (length > 0) != bool(fields):
         raise bad(f"{BUFFER_INFO}: fields must list the saved fields (none for an empty buffer)")
     columns, seen = [], set()
     for i, field in enumerate(fields):
-        ok = isinstance(field, dict) and isinstance(field.get("key"), list) and field["key"] \
-            and all(isinstance(p, str) and p and len(p) <= 200 for p in field["key"]) \
-            and isinstance(field.get("shape"), list) and field["shape"] and all(type(d) is int and d >= 0 for d in field["shape"]) \
+        ok = (
+            isinstance(field, dict)
+            and isinstance(field.get("key"), list)
+            and field["key"]
+            and all(isinstance(p, str) and p and len(p) <= 200 for p in field["key"])
+            and isinstance(field.get("shape"), list)
+            and field["shape"]
+            and all(type(d) is int and d >= 0 for d in field["shape"])
             and field.get("dtype") in _DTYPES
+        )
         if not ok:
             raise bad(f"{BUFFER_INFO}: field {i} is not a key, shape and dtype")
         key, shape, dtype = tuple(field["key"]), field["shape"], _DTYPES[field["dtype"]]
@@ -302,7 +371,9 @@ def _read_buffer(folder: Path, ckpt: Path, name: str, buffer, expect: Mapping[st
         if not file.is_file():
             raise bad(f"{i}.bin (field {label}) is missing")
         if file.stat().st_size != size:
-            raise bad(f"{i}.bin (field {label}) has {file.stat().st_size} bytes, {size} expected: it is truncated or damaged")
+            raise bad(
+                f"{i}.bin (field {label}) has {file.stat().st_size} bytes, {size} expected: it is truncated or damaged"
+            )
         columns.append((key, label, shape, dtype, file, size))
     for label, (row_shape, dtype) in expect.items():
         match = [c for c in columns if c[1] == label]
@@ -321,7 +392,9 @@ def _read_buffer(folder: Path, ckpt: Path, name: str, buffer, expect: Mapping[st
     extra = None
     if info.get("sampler_state") is True:
         try:
-            extra = torch.load(folder / SAMPLER_STATE, map_location="cpu", weights_only=True)  # tensors and plain values only
+            extra = torch.load(
+                folder / SAMPLER_STATE, map_location="cpu", weights_only=True
+            )  # tensors and plain values only
             if not isinstance(extra, dict) or not isinstance(extra.get("sampler"), dict):
                 raise ValueError("not a sampler state")
         except Exception as err:  # torch raises many types for a corrupt or hostile file
@@ -343,9 +416,13 @@ def _fill(buffer, length: int, cursor: int, writes: int, tensors: dict, extra: O
         if device is not None and device != "auto":
             td = td.to(device)
         try:
-            storage.set(torch.arange(length, device=td.device), td, set_cursor=False)  # allocates the capacity, as the first extend did
+            storage.set(
+                torch.arange(length, device=td.device), td, set_cursor=False
+            )  # allocates the capacity, as the first extend did
         except (RuntimeError, ValueError, TypeError) as err:
-            raise UserError(f"{where}: its fields do not fit this run's buffer ({type(err).__name__}); resume from an intact checkpoint") from None
+            raise UserError(
+                f"{where}: its fields do not fit this run's buffer ({type(err).__name__}); resume from an intact checkpoint"
+            ) from None
         storage._len = length
         storage._set_last_cursor((cursor - 1) % storage.max_size)
     writer.load_state_dict({"_cursor": cursor, "_write_count": writes})
@@ -359,7 +436,9 @@ def _fill(buffer, length: int, cursor: int, writes: int, tensors: dict, extra: O
                 rng.set_state(state)
                 buffer.set_rng(rng)
         except Exception as err:  # a sampler state that does not fit this sampler
-            raise UserError(f"{where}: {SAMPLER_STATE} does not fit this run's sampler ({type(err).__name__}); resume from an intact checkpoint") from None
+            raise UserError(
+                f"{where}: {SAMPLER_STATE} does not fit this run's sampler ({type(err).__name__}); resume from an intact checkpoint"
+            ) from None
 
 
 def remove_leftovers(run_dir: Path) -> None:
@@ -388,6 +467,8 @@ def load_rollout_state(collector, env, rollout: dict, run_dir: Path) -> tuple[bo
             carrier.update(tensordict_from_items(rollout["carrier"], carrier.batch_size, carrier.device))
             load_env_state(env, rollout["env"])
         except (KeyError, TypeError, ValueError, RuntimeError) as err:
-            raise UserError(f"checkpoint in {run_dir}: its open rollout does not fit this env ({type(err).__name__}: "
-                            f"{str(err).splitlines()[0] if str(err) else ''}); resume with the run's own code version") from None
+            raise UserError(
+                f"checkpoint in {run_dir}: its open rollout does not fit this env ({type(err).__name__}: "
+                f"{str(err).splitlines()[0] if str(err) else ''}); resume with the run's own code version"
+            ) from None
     return exact, reason

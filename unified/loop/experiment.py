@@ -44,7 +44,9 @@ from unified.networks import NETWORKS
 from unified.networks.base import resolve_network
 
 EVAL_SEED_OFFSET = 1_000_003  # the evaluation env's seed, away from the training envs'
-WORKER_SEED_OFFSET = 2_000_003  # collector.workers > 1: the first worker's seed (TorchRL chains the others' from it), away from both
+WORKER_SEED_OFFSET = (
+    2_000_003  # collector.workers > 1: the first worker's seed (TorchRL chains the others' from it), away from both
+)
 
 
 def _worker_env(env_cfg, num_envs: int, device: torch.device, seed: int, policy):
@@ -86,7 +88,9 @@ class Experiment:
         self.obs_shape = observation_shape(env)
         action_spec = env.action_spec_unbatched
         requested = cfg.network.name
-        cfg.network = resolve_network(cfg.network, self.obs_shape)  # network=auto: the network it picks (config.yaml names it)
+        cfg.network = resolve_network(
+            cfg.network, self.obs_shape
+        )  # network=auto: the network it picks (config.yaml names it)
         check_supported(algo_cls, cfg.algo.name, cfg.network.name, cfg.env.name, action_spec, self.obs_shape, requested)
         self.algo: Algorithm = algo_cls(cfg.algo, cfg.network, self.obs_shape, action_spec.to(self.device), self.device)
         self.fast_paths = fast.accelerate(self.algo) if self.fast else []  # before the env transforms read its policy
@@ -98,11 +102,15 @@ class Experiment:
         self.num_envs = cfg.env.num_envs
 
         # --- replay buffer (when the algorithm asks for one: replay_buffer_size() > 0), on the run's device ---
-        self.replay_buffer: Optional[TensorDictReplayBuffer] = self.algo.make_replay_buffer(self.device) if self.algo.replay_buffer_size() > 0 else None
+        self.replay_buffer: Optional[TensorDictReplayBuffer] = (
+            self.algo.make_replay_buffer(self.device) if self.algo.replay_buffer_size() > 0 else None
+        )
 
         # --- counters, metrics and schedules (all restored on resume) ---
         self.frames, self.seconds = 0, 0.0
-        self.metrics = TrainingMetrics(self.num_envs, cfg.metrics.window, cfg.metrics.target_return, cfg.metrics.target_episodes)
+        self.metrics = TrainingMetrics(
+            self.num_envs, cfg.metrics.window, cfg.metrics.target_return, cfg.metrics.target_episodes
+        )
         self.evals, self.checkpoints = Every(cfg.eval.every), Every(cfg.checkpoint.every)
         self.replays = Every(0)  # logger.replay_every: set when training starts (_log_replay)
         self.videos = Every(0)  # logger.video_every: set when training starts (_log_video)
@@ -120,8 +128,13 @@ class Experiment:
 
     # ------------------------------------------------------------------ identity / checkpoints
     def meta(self) -> dict:
-        return {"env": self.cfg.env.name, "algo": self.cfg.algo.name, "network": self.cfg.network.name,
-                "observation_shape": list(self.obs_shape), "action_spec": action_spec_label(self.algo.action_spec)}
+        return {
+            "env": self.cfg.env.name,
+            "algo": self.cfg.algo.name,
+            "network": self.cfg.network.name,
+            "observation_shape": list(self.obs_shape),
+            "action_spec": action_spec_label(self.algo.action_spec),
+        }
 
     def load_weights(self, source: str, full: bool) -> Path:
         """Loads a checkpoint: the policy (and, when `full`, optimisers, buffer, counters)."""
@@ -131,25 +144,49 @@ class Experiment:
         try:
             self.algo.load_state_dict(state["algorithm"])
         except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as err:
-            raise UserError(f"checkpoint {source} does not fit this algorithm/network ({type(err).__name__}); load a checkpoint made with the same config") from None
+            raise UserError(
+                f"checkpoint {source} does not fit this algorithm/network ({type(err).__name__}); load a checkpoint made with the same config"
+            ) from None
         if full:
             try:
                 self._restore(state)
-            except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as err:  # a state.pt damaged inside
-                raise UserError(f"checkpoint {source}: state.pt lacks or garbles the run's counters ({type(err).__name__}); resume from an intact checkpoint") from None
-            obs = (self.obs_shape, self.env.observation_spec["observation"].dtype)  # the buffers' rows must be this env's
-            ckpt.load_replay_buffer(path, ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers()),
-                                    expect={"observation": obs, "next/observation": obs})
+            except (
+                KeyError,
+                RuntimeError,
+                ValueError,
+                TypeError,
+                IndexError,
+                AttributeError,
+            ) as err:  # a state.pt damaged inside
+                raise UserError(
+                    f"checkpoint {source}: state.pt lacks or garbles the run's counters ({type(err).__name__}); resume from an intact checkpoint"
+                ) from None
+            obs = (
+                self.obs_shape,
+                self.env.observation_spec["observation"].dtype,
+            )  # the buffers' rows must be this env's
+            ckpt.load_replay_buffer(
+                path,
+                ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers()),
+                expect={"observation": obs, "next/observation": obs},
+            )
         return path
 
     def _state(self) -> dict:
         return {
             "algorithm": self.algo.state_dict(),
-            "counters": {"frames": self.frames, "seconds": self.seconds, "next_eval": self.evals.next, "next_checkpoint": self.checkpoints.next},
+            "counters": {
+                "frames": self.frames,
+                "seconds": self.seconds,
+                "next_eval": self.evals.next,
+                "next_checkpoint": self.checkpoints.next,
+            },
             "metrics": self.metrics.state_dict(),
             "loggers": self.loggers.positions(),
             # with collector.workers > 1 the open rollout lives in the workers: not saved (such a run cannot resume)
-            "rollout": None if self._collector is None or self.workers > 1 else ckpt.rollout_state(self._collector, self.env),
+            "rollout": None
+            if self._collector is None or self.workers > 1
+            else ckpt.rollout_state(self._collector, self.env),
             "rng": rng_states(),
         }
 
@@ -167,16 +204,27 @@ class Experiment:
         state = self._resumed_state
         rollout = state.get("rollout")
         if rollout is not None:
-            self.env_exact, self.env_inexact_reason = ckpt.load_rollout_state(collector, self.env, rollout, self.run_dir)
+            self.env_exact, self.env_inexact_reason = ckpt.load_rollout_state(
+                collector, self.env, rollout, self.run_dir
+            )
             if not self.env_exact:  # the collector's fresh episodes stand in for the open ones
-                print(f"resume=true: the envs' simulator state could not be saved ({self.env_inexact_reason}); the run continues "
-                      "from its checkpoint with fresh episodes, so it will not match an uninterrupted run exactly", file=sys.stderr)
+                print(
+                    f"resume=true: the envs' simulator state could not be saved ({self.env_inexact_reason}); the run continues "
+                    "from its checkpoint with fresh episodes, so it will not match an uninterrupted run exactly",
+                    file=sys.stderr,
+                )
         set_rng_states(state["rng"])
 
     def save(self) -> Path:
         self._last_save = self.clock()
-        return ckpt.save_checkpoint(self.run_dir, self.frames, self.meta(), self._state(),
-                                    ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers()), keep=self.cfg.checkpoint.keep)
+        return ckpt.save_checkpoint(
+            self.run_dir,
+            self.frames,
+            self.meta(),
+            self._state(),
+            ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers()),
+            keep=self.cfg.checkpoint.keep,
+        )
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self) -> Window:
@@ -196,8 +244,12 @@ class Experiment:
     # ------------------------------------------------------------------ the loop
     def budget_left(self) -> bool:
         t = self._budget
-        return (not self.metrics.target_reached(t.stop_at_target, getattr(t, "stop_at_window", None)) and self.frames < t.frames
-                and (t.seconds is None or self.seconds < t.seconds) and (t.episodes is None or self.metrics.episodes < t.episodes))
+        return (
+            not self.metrics.target_reached(t.stop_at_target, getattr(t, "stop_at_window", None))
+            and self.frames < t.frames
+            and (t.seconds is None or self.seconds < t.seconds)
+            and (t.episodes is None or self.metrics.episodes < t.episodes)
+        )
 
     def _check_workers(self) -> None:
         """collector.workers > 1 is refused (one line) where worker processes could not collect what one process would."""
@@ -205,7 +257,9 @@ class Experiment:
         if k == 1:
             return
         if self.num_envs % k:
-            why = f"it must divide env.num_envs={self.num_envs} (each worker steps env.num_envs / collector.workers envs)"
+            why = (
+                f"it must divide env.num_envs={self.num_envs} (each worker steps env.num_envs / collector.workers envs)"
+            )
         elif self.device.type != "cpu":
             why = f"the workers act on the CPU and this run has device={self.device.type}; use device=cpu"
         elif not self.algo.collects_in_workers:
@@ -228,15 +282,27 @@ class Experiment:
         )
         if self.workers == 1:
             if self.fast:  # the lean collector where it knows the env: the same batches, a lighter step
-                return fast.make_collector(self.env, self.algo.collect_policy, random_phase_limit=self._random_phase_limit,
-                                           track_traj_ids=False, **common)
-            return Collector(self.env, self.algo.collect_policy, **common,
-                             track_traj_ids=False)  # nothing here reads trajectory ids; saves work on every step
+                return fast.make_collector(
+                    self.env,
+                    self.algo.collect_policy,
+                    random_phase_limit=self._random_phase_limit,
+                    track_traj_ids=False,
+                    **common,
+                )
+            return Collector(
+                self.env, self.algo.collect_policy, **common, track_traj_ids=False
+            )  # nothing here reads trajectory ids; saves work on every step
         k, policy, seed = self.workers, self.algo.collect_policy, (self.cfg.seed + WORKER_SEED_OFFSET) % MAX_SEED
         collector = Collector(
-            [functools.partial(_worker_env, self.cfg.env, self.num_envs // k, self.device, (seed + i) % MAX_SEED, policy) for i in range(k)],
+            [
+                functools.partial(
+                    _worker_env, self.cfg.env, self.num_envs // k, self.device, (seed + i) % MAX_SEED, policy
+                )
+                for i in range(k)
+            ],
             policy,
-            backend="process", num_collectors=k,
+            backend="process",
+            num_collectors=k,
             sync=True,  # every batch from the latest weights, as with one process
             cat_results=0,  # [num_envs, T]: worker i's envs are rows i*n .. i*n+n-1, the same rows every batch
             update_at_each_batch=True,  # the policy's weights and buffers (exploration state) go to the workers before each batch
@@ -266,13 +332,19 @@ class Experiment:
         folder holds a run stopped before its first checkpoint, whose logs are cut to start it over."""
         cfg = self.cfg
         if resume and self.workers > 1:
-            raise UserError(f"collector.workers={self.workers} cannot resume exactly; the workers' open episodes and random states are not "
-                            f"checkpointed: start a new run from this one's policy with checkpoint.load={self.run_dir} in another hydra.run.dir")
+            raise UserError(
+                f"collector.workers={self.workers} cannot resume exactly; the workers' open episodes and random states are not "
+                f"checkpointed: start a new run from this one's policy with checkpoint.load={self.run_dir} in another hydra.run.dir"
+            )
         if resume:
             self.load_weights(str(self.run_dir), full=True)
-        self.loggers = open_loggers(cfg.logger, self.run_dir, self._logger_positions if resume else ([] if restart else None))
+        self.loggers = open_loggers(
+            cfg.logger, self.run_dir, self._logger_positions if resume else ([] if restart else None)
+        )
         self.replays = Every(cfg.logger.replay_every if cfg.logger.rerun else 0, self.frames)
-        self.videos = video_schedule(cfg.logger, self.env, cfg.env.name, self.frames)  # refuses an env that draws no picture
+        self.videos = video_schedule(
+            cfg.logger, self.env, cfg.env.name, self.frames
+        )  # refuses an env that draws no picture
 
         # learning before any interaction (IL's supervised stage), on the training clock: the first
         # batch is then collected by the trained policy; its scalars are logged with that batch
@@ -284,8 +356,12 @@ class Experiment:
         if resume:
             self._resume_rollout(collector)
         t = cfg.train
-        progress = Progress(cfg.progress, t.frames, f"{cfg.algo.name} {cfg.env.name}",
-                            budget={"frames": t.frames, "seconds": t.seconds, "episodes": t.episodes})
+        progress = Progress(
+            cfg.progress,
+            t.frames,
+            f"{cfg.algo.name} {cfg.env.name}",
+            budget={"frames": t.frames, "seconds": t.seconds, "episodes": t.episodes},
+        )
         batches = iter(collector)
         self._last_save = self.clock()
         try:
@@ -300,8 +376,13 @@ class Experiment:
                     first_scalars = {}
                     self._account(batch, scalars, start, collected, time.perf_counter())
                     self._between_batches()
-                    progress.update(self.frames, self.seconds, self.metrics.best_train.last_reward, self.metrics.recent_return,
-                                    self.metrics.episodes)
+                    progress.update(
+                        self.frames,
+                        self.seconds,
+                        self.metrics.best_train.last_reward,
+                        self.metrics.recent_return,
+                        self.metrics.episodes,
+                    )
                 last = self.metrics.last_eval
                 if cfg.eval.every > 0 and (last is None or last.frames != self.frames):
                     self._log_eval()  # the final policy is always evaluated (once: the last batch may have been)
@@ -344,8 +425,11 @@ class Experiment:
             self.videos.advance(self.frames)
         if self.stop_signals.received is not None:
             self.save()
-            how = (f"start a new run from its policy with checkpoint.load={self.run_dir} (collector.workers={self.workers} cannot resume)"
-                   if self.workers > 1 else None)
+            how = (
+                f"start a new run from its policy with checkpoint.load={self.run_dir} (collector.workers={self.workers} cannot resume)"
+                if self.workers > 1
+                else None
+            )
             raise Interrupted(self.stop_signals.received, self.run_dir, self.frames, how)
         if self._checkpoint_due() and self.budget_left():
             self.save()
@@ -355,7 +439,9 @@ class Experiment:
         """Every checkpoint.every frames, and every checkpoint.every_seconds of wall clock (so a kill loses
         at most that); checkpoints are written between batches, where a resumed run can continue exactly."""
         every_seconds = self._checkpoint_seconds
-        return self.checkpoints.due(self.frames) or (every_seconds is not None and self.clock() - self._last_save >= every_seconds)
+        return self.checkpoints.due(self.frames) or (
+            every_seconds is not None and self.clock() - self._last_save >= every_seconds
+        )
 
     def _log_eval(self) -> None:
         self.loggers.log_window("eval", self.evaluate())
@@ -391,8 +477,13 @@ class Experiment:
 
     # ------------------------------------------------------------------ results
     def summary(self) -> dict:
-        return {"env": self.cfg.env.name, "algo": self.cfg.algo.name, "network": self.cfg.network.name, "seed": self.cfg.seed,
-                **self.metrics.summary(self.frames, self.seconds, self.algo.demonstrations)}
+        return {
+            "env": self.cfg.env.name,
+            "algo": self.cfg.algo.name,
+            "network": self.cfg.network.name,
+            "seed": self.cfg.seed,
+            **self.metrics.summary(self.frames, self.seconds, self.algo.demonstrations),
+        }
 
     def finish(self) -> dict:
         """Writes summary.json, closes the loggers; returns the summary."""

@@ -50,10 +50,17 @@ def checkpoint_run_config(cfg: DictConfig, overrides: Sequence[str]) -> tuple[Di
         for key in keys:
             if key.startswith(f"{group}."):
                 try:
-                    OmegaConf.update(node, key[len(group) + 1:], OmegaConf.select(cfg, key), merge=False)
-                except (OmegaConfBaseException, KeyError, TypeError, ValueError) as err:  # e.g. a key the run's env option lacks
-                    raise UserError(f"{key} does not fit checkpoint.load={cfg.checkpoint.load}'s {group}={node.name} "
-                                    f"({type(err).__name__}); drop it, or name the {group} too ({group}=NAME)") from None
+                    OmegaConf.update(node, key[len(group) + 1 :], OmegaConf.select(cfg, key), merge=False)
+                except (
+                    OmegaConfBaseException,
+                    KeyError,
+                    TypeError,
+                    ValueError,
+                ) as err:  # e.g. a key the run's env option lacks
+                    raise UserError(
+                        f"{key} does not fit checkpoint.load={cfg.checkpoint.load}'s {group}={node.name} "
+                        f"({type(err).__name__}); drop it, or name the {group} too ({group}=NAME)"
+                    ) from None
         cfg[group] = node
     validate(cfg)
     return cfg, named, trained
@@ -65,7 +72,9 @@ def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> D
     from unified.config.run_folder import load_run_config
 
     if not (run_dir / "config.yaml").is_file():
-        raise UserError(f"resume=true: {run_dir} holds no run (no config.yaml); pass hydra.run.dir=RUN_DIR of the run to continue")
+        raise UserError(
+            f"resume=true: {run_dir} holds no run (no config.yaml); pass hydra.run.dir=RUN_DIR of the run to continue"
+        )
     run_cfg = load_run_config(run_dir)
     given = {override_key(o) for o in overrides}
     for key in sorted(given):
@@ -73,8 +82,10 @@ def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> D
             continue
         now, before = _config_at(cfg, key), _config_at(run_cfg, key)
         if now != before:
-            raise UserError(f"resume=true continues {run_dir} with its own config.yaml, so {key} cannot change (run: {_short(before)}, "
-                            f"given: {_short(now)}); drop it (only {', '.join(BUDGET_KEYS)} extend a run), or start a new run")
+            raise UserError(
+                f"resume=true continues {run_dir} with its own config.yaml, so {key} cannot change (run: {_short(before)}, "
+                f"given: {_short(now)}); drop it (only {', '.join(BUDGET_KEYS)} extend a run), or start a new run"
+            )
     for key in (*BUDGET_KEYS, "progress"):
         if key in given:
             OmegaConf.update(run_cfg, key, OmegaConf.select(cfg, key))
@@ -112,20 +123,26 @@ def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[
         ckpt.remove_leftovers(run_dir)  # a checkpoint being written when the run was killed
         restart = not (run_dir / "checkpoints" / ckpt.LATEST).is_file()
         if restart:
-            print(f"resume=true: {run_dir} has no checkpoint yet (stopped before its first); starting it over from its config.yaml",
-                  file=sys.stderr)
+            print(
+                f"resume=true: {run_dir} has no checkpoint yet (stopped before its first); starting it over from its config.yaml",
+                file=sys.stderr,
+            )
     else:
         validate(cfg)
         if saved.exists() or (run_dir / "checkpoints").exists():
-            raise UserError(f"{run_dir} already holds a run; pass resume=true to continue it, or choose another hydra.run.dir")
+            raise UserError(
+                f"{run_dir} already holds a run; pass resume=true to continue it, or choose another hydra.run.dir"
+            )
     cfg, named, trained = checkpoint_run_config(cfg, overrides or [])
     try:
         experiment = Experiment(cfg, run_dir)  # user mistakes in env/algo/network surface here, before any file
     except UserError as err:
         if trained and named:  # part of the run's groups, part of the command line's
             given = " ".join(f"{g}={cfg[g].name}" for g in named)
-            raise UserError(f"checkpoint.load={cfg.checkpoint.load} was trained with {trained}, which does not fit {given} "
-                            f"({str(err).split('; ')[0]}); drop {given} to {cfg.mode} it as trained") from None
+            raise UserError(
+                f"checkpoint.load={cfg.checkpoint.load} was trained with {trained}, which does not fit {given} "
+                f"({str(err).split('; ')[0]}); drop {given} to {cfg.mode} it as trained"
+            ) from None
         raise
     if cfg.checkpoint.load and not cfg.resume:
         experiment.load_weights(cfg.checkpoint.load, full=False)  # start from (or evaluate) a trained policy
@@ -151,14 +168,27 @@ def record(experiment: Experiment) -> dict:
     from unified.datasets import describe_observation, record_demonstrations
 
     cfg = experiment.cfg
-    info = {"env": cfg.env.name, "demonstrator": cfg.algo.name, "network": cfg.network.name,
-            "checkpoint": str(cfg.checkpoint.load), "seed": cfg.seed,
-            "observation": describe_observation(experiment.obs_shape, experiment.env.observation_spec["observation"].dtype),
-            "action": describe_action(experiment.algo.action_spec.cpu()),
-            "env_config": OmegaConf.to_container(cfg.env, resolve=True)}
+    info = {
+        "env": cfg.env.name,
+        "demonstrator": cfg.algo.name,
+        "network": cfg.network.name,
+        "checkpoint": str(cfg.checkpoint.load),
+        "seed": cfg.seed,
+        "observation": describe_observation(experiment.obs_shape, experiment.env.observation_spec["observation"].dtype),
+        "action": describe_action(experiment.algo.action_spec.cpu()),
+        "env_config": OmegaConf.to_container(cfg.env, resolve=True),
+    }
     progress = Progress(cfg.progress, cfg.record.frames, f"record {cfg.algo.name} {cfg.env.name}")
     try:
-        return record_demonstrations(experiment.env, experiment.algo.collect_policy, cfg.record.frames, experiment.run_dir, info,
-                                     cfg.metrics.window, experiment.device, progress)
+        return record_demonstrations(
+            experiment.env,
+            experiment.algo.collect_policy,
+            cfg.record.frames,
+            experiment.run_dir,
+            info,
+            cfg.metrics.window,
+            experiment.device,
+            progress,
+        )
     finally:
         progress.close()

@@ -11,7 +11,9 @@ import torch
 
 from unified.common.errors import NonFiniteError
 
-NON_FINITE_FIX = "lower algo.lr or clip gradients with algo.max_grad_norm, then start a new run (the last good checkpoint is kept)"
+NON_FINITE_FIX = (
+    "lower algo.lr or clip gradients with algo.max_grad_norm, then start a new run (the last good checkpoint is kept)"
+)
 
 
 def check_finite(scalars: Mapping[str, Any], modules: Mapping[str, torch.nn.Module], frames: int) -> None:
@@ -19,7 +21,10 @@ def check_finite(scalars: Mapping[str, Any], modules: Mapping[str, torch.nn.Modu
     became non-finite: called after each update, before anything of that state is logged or checkpointed.
     A nan scalar alone is an update that learned nothing (A2C and REINFORCE log nan then); a nan loss
     that was learned from leaves nan parameters, and the message then names that loss."""
-    values = {key: float(value) if isinstance(value, torch.Tensor) and value.numel() == 1 else value for key, value in scalars.items()}
+    values = {
+        key: float(value) if isinstance(value, torch.Tensor) and value.numel() == 1 else value
+        for key, value in scalars.items()
+    }
     bad = [key for key, value in values.items() if isinstance(value, float) and not math.isfinite(value)]
     for key in bad:
         if math.isinf(values[key]):
@@ -28,7 +33,9 @@ def check_finite(scalars: Mapping[str, Any], modules: Mapping[str, torch.nn.Modu
     if _all_finite([p for ps in params.values() for p in ps]):
         return
     for name, ps in params.items():
-        problem = "nan" if any(bool(p.isnan().any()) for p in ps) else "inf" if any(bool(p.isinf().any()) for p in ps) else ""
+        problem = (
+            "nan" if any(bool(p.isnan().any()) for p in ps) else "inf" if any(bool(p.isinf().any()) for p in ps) else ""
+        )
         if problem:
             what = f"{bad[0]} became nan" if bad else f"a parameter of {name} became {problem}"
             raise NonFiniteError(f"{what} at frame {frames}; {NON_FINITE_FIX}")

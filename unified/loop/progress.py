@@ -14,7 +14,11 @@ def eta_seconds(frames: int, seconds: float, episodes: int, budget: dict) -> flo
     budget) is reached at the rates so far; nan before any rate is known."""
     if seconds <= 0:
         return math.nan
-    left = [max(0.0, budget["frames"] - frames) * seconds / frames] if frames > 0 and budget.get("frames") is not None else []
+    left = (
+        [max(0.0, budget["frames"] - frames) * seconds / frames]
+        if frames > 0 and budget.get("frames") is not None
+        else []
+    )
     if budget.get("seconds") is not None:
         left.append(max(0.0, budget["seconds"] - seconds))
     if budget.get("episodes") is not None and episodes > 0:
@@ -37,10 +41,18 @@ class Progress:
         if mode == "bar":
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total_frames, unit="frame", unit_scale=True, dynamic_ncols=True, file=self.stream, desc=label)
+            self.bar = tqdm(
+                total=total_frames, unit="frame", unit_scale=True, dynamic_ncols=True, file=self.stream, desc=label
+            )
 
-    def update(self, frames: int, seconds: float, last_reward: Optional[float], recent_return: Optional[float] = None,
-               episodes: int = 0) -> None:
+    def update(
+        self,
+        frames: int,
+        seconds: float,
+        last_reward: Optional[float],
+        recent_return: Optional[float] = None,
+        episodes: int = 0,
+    ) -> None:
         fps = frames / seconds if seconds > 0 else 0.0
         reward = "-" if last_reward is None else f"{last_reward:.1f}"
         returns = "-" if recent_return is None else f"{recent_return:.1f}"
@@ -56,8 +68,12 @@ class Progress:
                 self._last_log = now
                 while self._next_tenth * self.total <= frames:
                     self._next_tenth += 0.1
-                print(f"[{self.label}] frames {frames:,}/{self.total:,}  {fps:,.0f} frames/s  last window reward {reward}  "
-                      f"recent episode return {returns}  ETA {eta_text}", file=self.stream, flush=True)
+                print(
+                    f"[{self.label}] frames {frames:,}/{self.total:,}  {fps:,.0f} frames/s  last window reward {reward}  "
+                    f"recent episode return {returns}  ETA {eta_text}",
+                    file=self.stream,
+                    flush=True,
+                )
 
     def close(self) -> None:
         if self.bar is not None:

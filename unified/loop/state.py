@@ -13,8 +13,11 @@ from tensordict import TensorDict, TensorDictBase
 
 def tensordict_items(td: TensorDictBase) -> list:
     """A TensorDict's tensor leaves as [(key path, tensor)], on the CPU."""
-    return [([key] if isinstance(key, str) else list(key), value.detach().cpu()) for key, value in td.items(True, True)
-            if isinstance(value, torch.Tensor)]
+    return [
+        ([key] if isinstance(key, str) else list(key), value.detach().cpu())
+        for key, value in td.items(True, True)
+        if isinstance(value, torch.Tensor)
+    ]
 
 
 def tensordict_from_items(items: list, batch_size, device: Optional[torch.device] = None) -> TensorDict:
@@ -28,9 +31,17 @@ def tensordict_from_items(items: list, batch_size, device: Optional[torch.device
 def rng_states() -> dict:
     """The global RNG states of torch, numpy and Python's random."""
     name, keys, pos, has_gauss, cached = np.random.get_state()
-    return {"torch": torch.get_rng_state(), "python": random.getstate(),
-            "numpy": {"name": name, "keys": torch.from_numpy(keys.astype(np.int64)), "pos": int(pos), "has_gauss": int(has_gauss),
-                      "cached": float(cached)}}
+    return {
+        "torch": torch.get_rng_state(),
+        "python": random.getstate(),
+        "numpy": {
+            "name": name,
+            "keys": torch.from_numpy(keys.astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached": float(cached),
+        },
+    }
 
 
 def set_rng_states(state: dict) -> None:

@@ -23,8 +23,9 @@ class TrainingMetrics:
         self.last_eval: Optional[Window] = None
         self.max_eval_return: Optional[float] = None
 
-    def add_batch(self, rewards: torch.Tensor, dones: torch.Tensor, step_seconds: np.ndarray, frames: int, seconds: float
-                  ) -> tuple[list[float], list[Window]]:
+    def add_batch(
+        self, rewards: torch.Tensor, dones: torch.Tensor, step_seconds: np.ndarray, frames: int, seconds: float
+    ) -> tuple[list[float], list[Window]]:
         """rewards, dones [num_envs, T] (cpu); step_seconds [T]: the training clock at each step; frames and
         seconds: the totals after this batch. Returns the episodes that ended and the windows that closed."""
         returns = episode_returns(rewards, dones, self.open_returns)
@@ -39,8 +40,13 @@ class TrainingMetrics:
         """One evaluation rollout's rewards and dones [envs, steps] as an evaluation window."""
         returns = episode_returns(rewards, dones)
         self.evaluations += 1
-        window = Window(self.evaluations, frames, seconds, float(rewards.sum(-1).mean()),
-                        episode_return=float(np.mean(returns)) if returns else None)
+        window = Window(
+            self.evaluations,
+            frames,
+            seconds,
+            float(rewards.sum(-1).mean()),
+            episode_return=float(np.mean(returns)) if returns else None,
+        )
         self.last_eval = window
         self.best_eval.update(window)
         if window.episode_return is not None:
@@ -57,7 +63,9 @@ class TrainingMetrics:
     def target_reached(self, stop_at: str, window_target: Optional[float]) -> bool:
         """train.stop_at_target (none | train | eval | both) or train.stop_at_window reached."""
         train, eval_ = self.target.train is not None, self.target.eval is not None
-        reached = (stop_at == "train" and train) or (stop_at == "eval" and eval_) or (stop_at == "both" and train and eval_)
+        reached = (
+            (stop_at == "train" and train) or (stop_at == "eval" and eval_) or (stop_at == "both" and train and eval_)
+        )
         if window_target is not None and self.best_train.best is not None:
             reached = reached or self.best_train.best.reward >= window_target - TIE_TOLERANCE
         return reached
@@ -72,9 +80,13 @@ class TrainingMetrics:
             "windows": self.windows.closed,
             **self.best_train.summary(),
             "mean_step_ms": mean_step_ms(seconds, frames),
-            "eval": {**self.best_eval.summary(), "last_reward": None if last is None else last.reward,
-                     "last_episode_return": None if last is None else last.episode_return,
-                     "max_episode_return": self.max_eval_return, "evaluations": self.evaluations},
+            "eval": {
+                **self.best_eval.summary(),
+                "last_reward": None if last is None else last.reward,
+                "last_episode_return": None if last is None else last.episode_return,
+                "max_episode_return": self.max_eval_return,
+                "evaluations": self.evaluations,
+            },
             "target_return": self.target.summary(),
             **self._versus_demonstrations(demonstrations),
         }
@@ -89,17 +101,29 @@ class TrainingMetrics:
             return None if value is None or not of else value / of
 
         last_return = None if self.last_eval is None else self.last_eval.episode_return
-        return {"demonstrations": {"dataset": str(demos.path), "average_episode_reward": episode, "average_window_reward": window,
-                                   "max_reward_share": share(self.best_train.summary().get("max_reward"), window),
-                                   "max_eval_episode_return_share": share(self.max_eval_return, episode),
-                                   "last_eval_episode_return_share": share(last_return, episode)}}
+        return {
+            "demonstrations": {
+                "dataset": str(demos.path),
+                "average_episode_reward": episode,
+                "average_window_reward": window,
+                "max_reward_share": share(self.best_train.summary().get("max_reward"), window),
+                "max_eval_episode_return_share": share(self.max_eval_return, episode),
+                "last_eval_episode_return_share": share(last_return, episode),
+            }
+        }
 
     def state_dict(self) -> dict:
-        return {"train_windows": self.windows.state_dict(), "best_train": self.best_train.state_dict(),
-                "best_eval": self.best_eval.state_dict(), "episode_returns": self.open_returns.clone(),
-                "max_eval_return": self.max_eval_return, "target": self.target.state_dict(),
-                "episodes": self.episodes, "evaluations": self.evaluations,
-                "last_eval": None if self.last_eval is None else asdict(self.last_eval)}
+        return {
+            "train_windows": self.windows.state_dict(),
+            "best_train": self.best_train.state_dict(),
+            "best_eval": self.best_eval.state_dict(),
+            "episode_returns": self.open_returns.clone(),
+            "max_eval_return": self.max_eval_return,
+            "target": self.target.state_dict(),
+            "episodes": self.episodes,
+            "evaluations": self.evaluations,
+            "last_eval": None if self.last_eval is None else asdict(self.last_eval),
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.windows.load_state_dict(state["train_windows"])

@@ -61,7 +61,12 @@ class RewardWindows:
         return out
 
     def state_dict(self) -> dict:
-        return {"open_sums": self.open_sums.tolist(), "open_steps": self.open_steps, "closed": self.closed, "frames": self.frames}
+        return {
+            "open_sums": self.open_sums.tolist(),
+            "open_steps": self.open_steps,
+            "closed": self.closed,
+            "frames": self.frames,
+        }
 
     def load_state_dict(self, state: dict) -> None:
         self.open_sums = np.asarray(state["open_sums"], dtype=np.float64)
@@ -113,11 +118,21 @@ class ReturnTarget:
         for value in returns:  # kept without a target too: the progress line and summary show its mean
             self.recent.append(value)
             full = len(self.recent) == self.recent.maxlen
-            if self.target is not None and self.train is None and full and sum(self.recent) / len(self.recent) >= self.target:
+            if (
+                self.target is not None
+                and self.train is None
+                and full
+                and sum(self.recent) / len(self.recent) >= self.target
+            ):
                 self.train = {"frames": frames, "seconds": seconds}
 
     def add_eval(self, episode_return: Optional[float], frames: int, seconds: float) -> None:
-        if self.target is not None and self.eval is None and episode_return is not None and episode_return >= self.target:
+        if (
+            self.target is not None
+            and self.eval is None
+            and episode_return is not None
+            and episode_return >= self.target
+        ):
             self.eval = {"frames": frames, "seconds": seconds}
 
     def summary(self) -> dict:

@@ -24,7 +24,9 @@ class AutoConfig(NetworkConfig):
     takes the chosen network's own default (e.g. the CNN's hidden=[512], activation=relu)."""
 
     name: str = "auto"
-    hidden: Optional[list[int]] = positive(None, high=65536, example=[64, 64])  # as the chosen network's; None: its default
+    hidden: Optional[list[int]] = positive(
+        None, high=65536, example=[64, 64]
+    )  # as the chosen network's; None: its default
     activation: Optional[str] = None  # as the chosen network's; None: its default
     encoder: Optional[str] = None  # images: as network=cnn's; None: its default
     downsample: Optional[int] = positive(None, high=1024, example=2)  # images: as network=cnn's; None: its default
@@ -45,5 +47,6 @@ class AutoNetwork(Network):
         from unified.networks.base import resolve_network
 
         resolved = resolve_network(cfg, obs_shape)
-        return NETWORKS[resolved.name].target.build(resolved, tuple(obs_shape), out_features, out_key, in_key=in_key,
-                                                    dropout=dropout)
+        return NETWORKS[resolved.name].target.build(
+            resolved, tuple(obs_shape), out_features, out_key, in_key=in_key, dropout=dropout
+        )

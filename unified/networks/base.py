@@ -41,8 +41,12 @@ class Network:
 
     recurrent: ClassVar[bool] = False  # keeps a state from step to step (algorithms must learn on sequences)
     image_input: ClassVar[bool] = False  # needs image observations [C, H, W] (takes no vectors)
-    takes_images: ClassVar[bool] = False  # also takes image observations [C, H, W] besides vectors (e.g. through an encoder)
-    chooses: ClassVar[bool] = False  # stands for a concrete network picked from the observations (`choose`): network=auto
+    takes_images: ClassVar[bool] = (
+        False  # also takes image observations [C, H, W] besides vectors (e.g. through an encoder)
+    )
+    chooses: ClassVar[bool] = (
+        False  # stands for a concrete network picked from the observations (`choose`): network=auto
+    )
 
     @classmethod
     def takes(cls, obs_shape) -> bool:

@@ -37,7 +37,9 @@ class CNNConfig(NetworkConfig):
     hidden: list[int] = positive(factory=lambda: [512], high=65536)
     activation: str = "relu"
     encoder: str = "nature"  # nature (Mnih et al. 2015) | nips (Mnih et al. 2013: 2 smaller convs, cheaper)
-    downsample: int = positive(1, high=1024)  # average-pool each frame by this factor before the convs (1: full resolution)
+    downsample: int = positive(
+        1, high=1024
+    )  # average-pool each frame by this factor before the convs (1: full resolution)
 
 
 class ConvEncoder(nn.Module):
@@ -48,7 +50,9 @@ class ConvEncoder(nn.Module):
         if downsample < 1:
             raise UserError(f"network.downsample must be >= 1 (got {downsample})")
         channels, mods = obs_shape[0], []
-        self.pooled = False  # True once unified.fast's FramePool, which takes the uint8 frames itself, replaces the AvgPool2d
+        self.pooled = (
+            False  # True once unified.fast's FramePool, which takes the uint8 frames itself, replaces the AvgPool2d
+        )
         if downsample > 1:
             mods.append(nn.AvgPool2d(downsample))
         for out, kernel, stride in layers:
@@ -59,8 +63,10 @@ class ConvEncoder(nn.Module):
             with torch.no_grad():
                 self.out_features = self.convs(torch.zeros(1, *obs_shape)).numel()
         except RuntimeError:
-            raise UserError(f"network: frames of shape {list(obs_shape)} are too small for these convs "
-                            f"(downsample={downsample}); use a smaller network.downsample") from None
+            raise UserError(
+                f"network: frames of shape {list(obs_shape)} are too small for these convs "
+                f"(downsample={downsample}); use a smaller network.downsample"
+            ) from None
 
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         batch = pixels.shape[:-3]
@@ -86,8 +92,13 @@ def make_encoder(cfg: NetworkConfig, obs_shape) -> ConvEncoder:
 
 def cnn_body(cfg: NetworkConfig, obs_shape, out_features: int, dropout: float = 0.0) -> nn.Module:
     encoder = make_encoder(cfg, obs_shape)
-    head = MLP(in_features=encoder.out_features, out_features=out_features, num_cells=list(cfg.hidden),
-               activation_class=activation_class(cfg.activation), dropout=dropout or None)
+    head = MLP(
+        in_features=encoder.out_features,
+        out_features=out_features,
+        num_cells=list(cfg.hidden),
+        activation_class=activation_class(cfg.activation),
+        dropout=dropout or None,
+    )
     return nn.Sequential(encoder, head)
 
 
@@ -96,7 +107,11 @@ class CNNNetwork(Network):
     image_input = True
 
     @staticmethod
-    def build(cfg: CNNConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
+    def build(
+        cfg: CNNConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0
+    ):
         if len(obs_shape) != 3:
-            raise UserError(f"network=cnn needs image observations [C, H, W], this env gives shape {list(obs_shape)}; use network=mlp")
+            raise UserError(
+                f"network=cnn needs image observations [C, H, W], this env gives shape {list(obs_shape)}; use network=mlp"
+            )
         return TensorDictModule(cnn_body(cfg, obs_shape, out_features, dropout), in_keys=[in_key], out_keys=[out_key])

@@ -40,10 +40,19 @@ class QCritic(nn.Module):
     """Q(observation, action): hidden layers `hidden`; the action joins the input of hidden layer
     `action_layer` (0: the input layer itself, 1: the second hidden layer as in the thesis)."""
 
-    def __init__(self, obs_features: int, action_features: int, hidden: list[int], activation: type[nn.Module], action_layer: int = 1):
+    def __init__(
+        self,
+        obs_features: int,
+        action_features: int,
+        hidden: list[int],
+        activation: type[nn.Module],
+        action_layer: int = 1,
+    ):
         super().__init__()
         if not 0 <= action_layer < len(hidden):
-            raise UserError(f"algo.critic_action_layer={action_layer} must index one of the {len(hidden)} hidden layers of network.hidden")
+            raise UserError(
+                f"algo.critic_action_layer={action_layer} must index one of the {len(hidden)} hidden layers of network.hidden"
+            )
         self.action_layer = action_layer
         layers, width = [], obs_features
         for i, out in enumerate(hidden):
@@ -64,17 +73,28 @@ class QCritic(nn.Module):
 
 def make_qvalue(network_cfg: NetworkConfig, obs_shape, action_spec: TensorSpec, action_layer: int = 1) -> ValueOperator:
     """Q(s, a) as TorchRL's losses expect it: reads "observation" and "action", writes "state_action_value"."""
-    network_cfg = resolve_network(network_cfg, obs_shape)  # network=auto: the network it picks (its layers and activation)
-    critic = QCritic(_flat_size(obs_shape), int(action_spec.shape[-1]), list(network_cfg.hidden),
-                     activation_class(network_cfg.activation), action_layer)
+    network_cfg = resolve_network(
+        network_cfg, obs_shape
+    )  # network=auto: the network it picks (its layers and activation)
+    critic = QCritic(
+        _flat_size(obs_shape),
+        int(action_spec.shape[-1]),
+        list(network_cfg.hidden),
+        activation_class(network_cfg.activation),
+        action_layer,
+    )
     return ValueOperator(critic, in_keys=["observation", "action"], out_keys=["state_action_value"])
 
 
 def make_deterministic_actor(network_cfg: NetworkConfig, obs_shape, action_spec: TensorSpec) -> TensorDictSequential:
     """a(s) = low + (high - low) * (tanh(f(s)) + 1) / 2: always inside the action spec's bounds."""
     network_cfg = resolve_network(network_cfg, obs_shape)
-    mlp = MLP(in_features=_flat_size(obs_shape), out_features=int(action_spec.shape[-1]), num_cells=list(network_cfg.hidden),
-              activation_class=activation_class(network_cfg.activation))
+    mlp = MLP(
+        in_features=_flat_size(obs_shape),
+        out_features=int(action_spec.shape[-1]),
+        num_cells=list(network_cfg.hidden),
+        activation_class=activation_class(network_cfg.activation),
+    )
     init_final_layer(mlp[-1])
     return TensorDictSequential(
         TensorDictModule(mlp, in_keys=["observation"], out_keys=["action_preactivation"]),

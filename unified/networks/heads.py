@@ -77,7 +77,9 @@ def make_actor(network_cfg, observation_shape, action_spec, trunk: Optional[Tens
 
     if is_discrete(action_spec):
         net = network(n, "logits")
-        return Actor(net, in_keys=["logits"], spec=action_spec, distribution_class=CategoricalDist, return_log_prob=True)
+        return Actor(
+            net, in_keys=["logits"], spec=action_spec, distribution_class=CategoricalDist, return_log_prob=True
+        )
     net = network(2 * n, "actor_params")
     split = TensorDictModule(NormalParamExtractor(), in_keys=["actor_params"], out_keys=["loc", "scale"])
     return Actor(

@@ -26,7 +26,9 @@ class LSTMConfig(NetworkConfig):
     hidden_size: int = positive(128, high=65536)  # LSTM units
     num_layers: int = positive(1, high=64)  # stacked LSTM layers
     encoder: str = "nature"  # image observations: the conv stack before the LSTM (as network=cnn's)
-    downsample: int = positive(1, high=1024)  # image observations: average-pool each frame by this factor first (as network=cnn's)
+    downsample: int = positive(
+        1, high=1024
+    )  # image observations: average-pool each frame by this factor first (as network=cnn's)
 
 
 @NETWORKS.register("lstm", config=LSTMConfig)
@@ -36,7 +38,9 @@ class LSTMNetwork(Network):
     takes_images = True  # and images through a CNN encoder
 
     @staticmethod
-    def build(cfg: LSTMConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
+    def build(
+        cfg: LSTMConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0
+    ):
         modules = []
         lstm_in = in_key
         if len(obs_shape) == 3:
@@ -46,7 +50,9 @@ class LSTMNetwork(Network):
         else:
             input_size = math.prod(obs_shape)
             if len(obs_shape) > 1:
-                modules.append(TensorDictModule(nn.Flatten(-len(obs_shape)), in_keys=[in_key], out_keys=[f"{out_key}_features"]))
+                modules.append(
+                    TensorDictModule(nn.Flatten(-len(obs_shape)), in_keys=[in_key], out_keys=[f"{out_key}_features"])
+                )
                 lstm_in = f"{out_key}_features"
         h, c = f"{out_key}_h", f"{out_key}_c"
         headless = out_features == 0  # build_trunk: the LSTM's output is the network's
@@ -61,7 +67,12 @@ class LSTMNetwork(Network):
         )
         if headless:
             return TensorDictSequential(*modules)
-        head = MLP(in_features=cfg.hidden_size, out_features=out_features, num_cells=list(cfg.hidden),
-                   activation_class=activation_class(cfg.activation), dropout=dropout or None)
+        head = MLP(
+            in_features=cfg.hidden_size,
+            out_features=out_features,
+            num_cells=list(cfg.hidden),
+            activation_class=activation_class(cfg.activation),
+            dropout=dropout or None,
+        )
         modules.append(TensorDictModule(head, in_keys=[f"{out_key}_embed"], out_keys=[out_key]))
         return TensorDictSequential(*modules)

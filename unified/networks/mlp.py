@@ -22,7 +22,9 @@ class MLPNetwork(Network):
     """Vector observations, no state (the Network defaults)."""
 
     @staticmethod
-    def build(cfg: MLPConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0):
+    def build(
+        cfg: MLPConfig, obs_shape, out_features: int, out_key: str, in_key: str = "observation", dropout: float = 0.0
+    ):
         layers = []
         if len(obs_shape) > 1:
             layers.append(nn.Flatten(-len(obs_shape)))

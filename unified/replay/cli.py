@@ -33,7 +33,9 @@ def output_path(run_dir: Path, out: Optional[str]) -> Path:
         if path.suffix != ".rrd":
             raise UserError(f"out={out}: a Rerun recording's name ends in .rrd; pass out=FILE.rrd")
         if path.exists():
-            raise UserError(f"out={out} already exists and replays never overwrite; pass another out=FILE.rrd or remove it")
+            raise UserError(
+                f"out={out} already exists and replays never overwrite; pass another out=FILE.rrd or remove it"
+            )
         if not path.parent.is_dir():
             raise UserError(f"out={out}: folder {path.parent} does not exist; create it or pass another out=FILE.rrd")
         return path
@@ -44,8 +46,13 @@ def output_path(run_dir: Path, out: Optional[str]) -> Path:
     return path
 
 
-def replay(source: str | Path, episodes: int = 1, out: Optional[str] = None, seed: Optional[int] = None,
-           max_steps: int = DEFAULT_MAX_STEPS) -> tuple[Path, list[Episode]]:
+def replay(
+    source: str | Path,
+    episodes: int = 1,
+    out: Optional[str] = None,
+    seed: Optional[int] = None,
+    max_steps: int = DEFAULT_MAX_STEPS,
+) -> tuple[Path, list[Episode]]:
     """Replays the policy of a run folder or checkpoint folder into a new .rrd; returns it and the episodes."""
     from unified.loop.experiment import EVAL_SEED_OFFSET, Experiment
 
@@ -67,8 +74,13 @@ def replay(source: str | Path, episodes: int = 1, out: Optional[str] = None, see
         # (temporal, at the first step: a static row would hide every later one of this entity)
         rec.set_time("step", sequence=0)
         rec.set_time("episode", sequence=0)
-        rec.log(f"{ROOT}/events", rr.TextLog(f"replay of {checkpoint} ({cfg.env.name}, {cfg.algo.name}, {cfg.network.name}): "
-                                             f"{episodes} greedy episode(s)"))
+        rec.log(
+            f"{ROOT}/events",
+            rr.TextLog(
+                f"replay of {checkpoint} ({cfg.env.name}, {cfg.algo.name}, {cfg.network.name}): "
+                f"{episodes} greedy episode(s)"
+            ),
+        )
         rec.reset_time()
         log_static(rec, played[0].layout)
         step = draw_episode(rec, played[0])

@@ -28,7 +28,9 @@ def pyplot():
     return plt
 
 
-def plot_curves(groups: dict[tuple[str, str], list[Run]], axis: str, path: Path, colors: dict, reps: int, seed: int) -> None:
+def plot_curves(
+    groups: dict[tuple[str, str], list[Run]], axis: str, path: Path, colors: dict, reps: int, seed: int
+) -> None:
     """The thesis's figure: reward per window against training seconds (or frames), one line per
     algorithm (mean over seeds, shaded 95% bootstrap CI), one subplot per env."""
     plt = pyplot()
@@ -47,8 +49,14 @@ def plot_curves(groups: dict[tuple[str, str], list[Run]], axis: str, path: Path,
             windows.update(r.window for r in runs)
             curve = mean_curve(complete, axis, reps, seed)
             for r in complete:  # each seed, faint, over its whole length (plain when there is no mean to draw)
-                ax.plot(r.curve[:, col], r.curve[:, 2], color=color, alpha=0.25 if curve is not None else 0.9,
-                        linewidth=0.8, marker="." if len(r.curve) < 20 else None)
+                ax.plot(
+                    r.curve[:, col],
+                    r.curve[:, 2],
+                    color=color,
+                    alpha=0.25 if curve is not None else 0.9,
+                    linewidth=0.8,
+                    marker="." if len(r.curve) < 20 else None,
+                )
             if curve is None and complete:
                 ax.lines[-1].set_label(f"{algo} ({len(complete)} seeds, no common span: no mean)")
             if curve is not None:
@@ -59,8 +67,14 @@ def plot_curves(groups: dict[tuple[str, str], list[Run]], axis: str, path: Path,
                     ax.fill_between(grid, low, high, color=color, alpha=0.2, linewidth=0)
             for r in runs:
                 if not r.complete and len(r.curve):
-                    ax.plot(r.curve[:, col], r.curve[:, 2], color=color, linestyle="--", linewidth=1.2,
-                            label=f"{algo} seed {r.seed}: partial")
+                    ax.plot(
+                        r.curve[:, col],
+                        r.curve[:, 2],
+                        color=color,
+                        linestyle="--",
+                        linewidth=1.2,
+                        label=f"{algo} seed {r.seed}: partial",
+                    )
         unit = f"{windows.pop()} interactions" if len(windows) == 1 and None not in windows else "window"
         ax.set_title(env)
         ax.set_xlabel(xlabel)
@@ -68,10 +82,13 @@ def plot_curves(groups: dict[tuple[str, str], list[Run]], axis: str, path: Path,
         ax.grid(alpha=0.3)
         if ax.lines:
             ax.legend(fontsize=8)
-    for ax in list(axes.flat)[len(envs):]:
+    for ax in list(axes.flat)[len(envs) :]:
         ax.set_visible(False)
-    fig.suptitle(f"Reward per window against {xlabel}\nmean over seeds; shaded: its 95% bootstrap CI; faint: each seed; "
-                 "dashed: partial runs", fontsize=10)
+    fig.suptitle(
+        f"Reward per window against {xlabel}\nmean over seeds; shaded: its 95% bootstrap CI; faint: each seed; "
+        "dashed: partial runs",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -82,9 +99,15 @@ def plot_profile(agg: Aggregates, path: Path, colors: dict) -> None:
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    plot_utils.plot_performance_profiles(agg.profiles, agg.taus, performance_profile_cis=agg.profile_cis, ax=ax,
-                                         colors={a: colors[a] for a in agg.profiles},
-                                         xlabel=r"normalised score ($\tau$)", ylabel=r"fraction of runs with score > $\tau$")
+    plot_utils.plot_performance_profiles(
+        agg.profiles,
+        agg.taus,
+        performance_profile_cis=agg.profile_cis,
+        ax=ax,
+        colors={a: colors[a] for a in agg.profiles},
+        xlabel=r"normalised score ($\tau$)",
+        ylabel=r"fraction of runs with score > $\tau$",
+    )
     ax.legend(fontsize=9)
     ax.set_title(f"Performance profile ({agg.score} window reward, normalised per env; shaded: 95% CI)", fontsize=10)
     fig.tight_layout()
@@ -97,10 +120,16 @@ def plot_aggregates(agg: Aggregates, path: Path, colors: dict) -> None:
 
     plt = pyplot()
     algos = list(agg.matrices)
-    fig, _ = plot_utils.plot_interval_estimates(agg.point, {a: agg.interval[a] for a in algos},
-                                                metric_names=[a.upper() if a == "iqm" else a.capitalize() for a in AGGREGATES],
-                                                algorithms=algos, colors={a: colors[a] for a in algos},
-                                                xlabel="normalised score", subfigure_width=3.6, row_height=0.5,
-                                                xlabel_y_coordinate=-0.5 / max(1, len(algos)) - 0.1)
+    fig, _ = plot_utils.plot_interval_estimates(
+        agg.point,
+        {a: agg.interval[a] for a in algos},
+        metric_names=[a.upper() if a == "iqm" else a.capitalize() for a in AGGREGATES],
+        algorithms=algos,
+        colors={a: colors[a] for a in algos},
+        xlabel="normalised score",
+        subfigure_width=3.6,
+        row_height=0.5,
+        xlabel_y_coordinate=-0.5 / max(1, len(algos)) - 0.1,
+    )
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)

@@ -27,8 +27,18 @@ from unified.report.statistics import (
 )
 from unified.report.trials import failed_trials
 
-CSV_NAMES = {"max_reward": "max_reward", "steps_to_max": "steps_to_max_k", "time_to_max": "time_to_max_s", "mean_step_ms": "mean_step_ms"}
-THESIS_KEYS = {"max_reward": "max_reward", "steps_to_max": "steps_to_max_thousand", "time_to_max": "time_to_max_s", "mean_step_ms": "mean_step_ms"}
+CSV_NAMES = {
+    "max_reward": "max_reward",
+    "steps_to_max": "steps_to_max_k",
+    "time_to_max": "time_to_max_s",
+    "mean_step_ms": "mean_step_ms",
+}
+THESIS_KEYS = {
+    "max_reward": "max_reward",
+    "steps_to_max": "steps_to_max_thousand",
+    "time_to_max": "time_to_max_s",
+    "mean_step_ms": "mean_step_ms",
+}
 
 
 def _cell(value: Optional[tuple], spec: str, seeds: int) -> str:
@@ -42,12 +52,25 @@ def table_cells(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
     header = ["env", "algorithm", "seeds", *(title for _, title, _, _ in TABLE_COLUMNS)]
     body = []
     for row in rows:
-        seeds = f"{row['seeds']}" + (f" (+{row['partial']} incomplete)" if row['partial'] else "")
-        body.append([row["env"], row["algo"], seeds, *(_cell(row.get(key), spec, row["seeds"]) for key, _, _, spec in TABLE_COLUMNS)])
+        seeds = f"{row['seeds']}" + (f" (+{row['partial']} incomplete)" if row["partial"] else "")
+        body.append(
+            [
+                row["env"],
+                row["algo"],
+                seeds,
+                *(_cell(row.get(key), spec, row["seeds"]) for key, _, _, spec in TABLE_COLUMNS),
+            ]
+        )
         if row["thesis"]:
             t = row["thesis"]
-            body.append([row["env"], f"{row['algo']} (thesis, Table {t['table']})", "1",
-                         *(str(t[THESIS_KEYS[key]]) for key, *_ in TABLE_COLUMNS)])
+            body.append(
+                [
+                    row["env"],
+                    f"{row['algo']} (thesis, Table {t['table']})",
+                    "1",
+                    *(str(t[THESIS_KEYS[key]]) for key, *_ in TABLE_COLUMNS),
+                ]
+            )
     return header, body
 
 
@@ -61,8 +84,13 @@ def write_table_csv(rows: list[dict], path: Path) -> None:
         writer = csv.DictWriter(fh, fieldnames=fields)
         writer.writeheader()
         for row in rows:
-            out = {"env": row["env"], "algo": row["algo"], "seeds": row["seeds"],
-                   "seed_list": " ".join(map(str, row["seed_list"])), "partial_runs": row["partial"]}
+            out = {
+                "env": row["env"],
+                "algo": row["algo"],
+                "seeds": row["seeds"],
+                "seed_list": " ".join(map(str, row["seed_list"])),
+                "partial_runs": row["partial"],
+            }
             for key, *_ in TABLE_COLUMNS:
                 name = CSV_NAMES[key]
                 if key in row:
@@ -83,7 +111,9 @@ def aggregate_cells(agg: Aggregates) -> tuple[list[str], list[list[str]]]:
             p, (lo, hi) = agg.point[algo][i], agg.interval[algo][:, i]
             cells.append((name, f"{p:.3f} [{lo:.3f}, {hi:.3f}]"))
         cells = dict(cells)
-        body.append([algo, ", ".join(agg.envs[algo]), str(matrix.shape[0]), cells["iqm"], cells["median"], cells["mean"]])
+        body.append(
+            [algo, ", ".join(agg.envs[algo]), str(matrix.shape[0]), cells["iqm"], cells["median"], cells["mean"]]
+        )
     return header, body
 
 
@@ -103,14 +133,39 @@ def write_aggregates_csv(agg: Aggregates, path: Path) -> None:
 def write_scores_csv(runs: list[Run], agg: Aggregates, path: Path) -> None:
     with open(path, "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["env", "algo", "seed", "run", "score", "norm_low", "norm_high", "normalisation", "normalised", "in_aggregate"])
+        writer.writerow(
+            [
+                "env",
+                "algo",
+                "seed",
+                "run",
+                "score",
+                "norm_low",
+                "norm_high",
+                "normalisation",
+                "normalised",
+                "in_aggregate",
+            ]
+        )
         for r in runs:
             if not r.complete:
                 continue
             norm = agg.norms[r.env]
             value = run_score(r, agg.score)
-            writer.writerow([r.env, r.algo, r.seed, str(r.path), repr(value), repr(norm.low), repr(norm.high), norm.how,
-                             repr(normalise(value, norm)), id(r) in agg.used])
+            writer.writerow(
+                [
+                    r.env,
+                    r.algo,
+                    r.seed,
+                    str(r.path),
+                    repr(value),
+                    repr(norm.low),
+                    repr(norm.high),
+                    norm.how,
+                    repr(normalise(value, norm)),
+                    id(r) in agg.used,
+                ]
+            )
 
 
 def write_rerun(runs: list[Run], path: Path) -> None:
@@ -122,17 +177,23 @@ def write_rerun(runs: list[Run], path: Path) -> None:
     envs = sorted({r.env for r in runs})
     blueprint = rrb.Blueprint(
         rrb.Grid(*(rrb.TimeSeriesView(origin=rr.new_entity_path(["reward", env]), name=env) for env in envs)),
-        rrb.TimePanel(timeline="train_time"), collapse_panels=True)
+        rrb.TimePanel(timeline="train_time"),
+        collapse_panels=True,
+    )
     rec = rr.RecordingStream("unified", recording_id="unified-report")
     rec.save(path, default_blueprint=blueprint)
     for run in runs:
         if not len(run.curve):
             continue
         entity = rr.new_entity_path(["reward", run.env, run.algo, run.entity])
-        rec.send_columns(entity,
-                         indexes=[rr.TimeColumn("frames", sequence=run.curve[:, 0].astype(np.int64)),
-                                  rr.TimeColumn("train_time", duration=run.curve[:, 1])],
-                         columns=rr.Scalars.columns(scalars=run.curve[:, 2]))
+        rec.send_columns(
+            entity,
+            indexes=[
+                rr.TimeColumn("frames", sequence=run.curve[:, 0].astype(np.int64)),
+                rr.TimeColumn("train_time", duration=run.curve[:, 1]),
+            ],
+            columns=rr.Scalars.columns(scalars=run.curve[:, 2]),
+        )
     rec.flush()
     rec.disconnect()
 
@@ -171,7 +232,9 @@ class Report:
     failed_trials: list[str] = field(default_factory=list)  # sweep trials that did not finish (their sweep.csv rows)
 
 
-def build_report(dirs: list[Path], out: Path, rerun: bool = False, score: str = "max", reps: int = 2000, seed: int = 0) -> Report:
+def build_report(
+    dirs: list[Path], out: Path, rerun: bool = False, score: str = "max", reps: int = 2000, seed: int = 0
+) -> Report:
     """Reads the runs under `dirs` and writes the report into `out` (a new or empty folder)."""
     if reps < 1:
         raise UserError(f"--reps {reps}: the bootstrap needs at least 1 replication (2000 is usual)")
@@ -193,12 +256,27 @@ def build_report(dirs: list[Path], out: Path, rerun: bool = False, score: str = 
             notes.append(f"{algo} on {env} pools runs that differ in {key}: {', '.join(values)}")
     agg = aggregates(runs, score, reps, seed)
     for r in agg.dropped:
-        notes.append(f"{_display(r.path)} ({r.env}, {r.algo}, seed {r.seed}) is left out of the aggregates: "
-                     f"{r.algo} has fewer complete seeds on another env (rliable needs as many on each)")
+        notes.append(
+            f"{_display(r.path)} ({r.env}, {r.algo}, seed {r.seed}) is left out of the aggregates: "
+            f"{r.algo} has fewer complete seeds on another env (rliable needs as many on each)"
+        )
 
     out.mkdir(parents=True, exist_ok=True)
-    files = {name: out / name for name in ("curves_time.png", "curves_frames.png", "table.md", "table.csv", "scores.csv",
-                                           "aggregates.csv", "profile.png", "aggregates.png", "report.md", "report.html")}
+    files = {
+        name: out / name
+        for name in (
+            "curves_time.png",
+            "curves_frames.png",
+            "table.md",
+            "table.csv",
+            "scores.csv",
+            "aggregates.csv",
+            "profile.png",
+            "aggregates.png",
+            "report.md",
+            "report.html",
+        )
+    }
     plot_curves(groups, "seconds", files["curves_time.png"], colors, reps, seed)
     plot_curves(groups, "frames", files["curves_frames.png"], colors, reps, seed)
     rows = table_rows(groups, reps, seed)
@@ -228,44 +306,88 @@ def build_report(dirs: list[Path], out: Path, rerun: bool = False, score: str = 
 def _all_runs_table(runs: list[Run]) -> str:
     from unified.metrics.thesis import format_table
 
-    summaries = [{**r.summary, "env": r.env, "algo": f"{r.algo} (seed {r.seed})", "eval": r.summary.get("eval") or {"max_reward": None}}
-                 for r in runs if r.complete]
+    summaries = [
+        {
+            **r.summary,
+            "env": r.env,
+            "algo": f"{r.algo} (seed {r.seed})",
+            "eval": r.summary.get("eval") or {"max_reward": None},
+        }
+        for r in runs
+        if r.complete
+    ]
     return format_table(summaries) if summaries else ""
 
 
 def _sections(runs, dirs, rows, table, agg, problems, notes, score, reps, seed) -> dict:
     complete = sum(r.complete for r in runs)
-    intro = (f"{len(runs)} runs ({complete} complete, {len(runs) - complete} missing or partial) under "
-             f"{', '.join(map(str, dirs))}; built {datetime.now():%Y-%m-%d %H:%M}. Intervals: 95% percentile stratified "
-             f"bootstrap CIs across seeds (rliable, {reps} replications, seed {seed}). See docs/reports.md.")
+    intro = (
+        f"{len(runs)} runs ({complete} complete, {len(runs) - complete} missing or partial) under "
+        f"{', '.join(map(str, dirs))}; built {datetime.now():%Y-%m-%d %H:%M}. Intervals: 95% percentile stratified "
+        f"bootstrap CIs across seeds (rliable, {reps} replications, seed {seed}). See docs/reports.md."
+    )
     norm_body = [[n.env, n.how, f"{n.low:g}", f"{n.high:g}"] for n in agg.norms.values()]
     score_name = "max window reward (summary.json)" if score == "max" else "last closed window's reward (metrics.csv)"
-    return {"intro": intro, "table": table, "agg": aggregate_cells(agg) if agg.matrices else None,
-            "norm": (["env", "normalisation", "0 at", "1 at"], norm_body), "score": score_name,
-            "problems": problems, "notes": notes, "all_runs": _all_runs_table(runs)}
+    return {
+        "intro": intro,
+        "table": table,
+        "agg": aggregate_cells(agg) if agg.matrices else None,
+        "norm": (["env", "normalisation", "0 at", "1 at"], norm_body),
+        "score": score_name,
+        "problems": problems,
+        "notes": notes,
+        "all_runs": _all_runs_table(runs),
+    }
 
 
 def _markdown(s: dict, files: dict) -> str:
-    parts = ["# unified report", "", s["intro"], "",
-             "## Learning curves (thesis Figures 14-22)", "",
-             "Reward per window, mean over seeds on a common grid; shaded: 95% bootstrap CI of the mean; faint: each seed; "
-             "dashed: partial runs.", "",
-             "![reward against training seconds](curves_time.png)", "", "![reward against frames](curves_frames.png)", "",
-             "## Results table (thesis Tables 5-11)", "",
-             "Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; the thesis's row below ours.", "",
-             md_table(*s["table"]), ""]
+    parts = [
+        "# unified report",
+        "",
+        s["intro"],
+        "",
+        "## Learning curves (thesis Figures 14-22)",
+        "",
+        "Reward per window, mean over seeds on a common grid; shaded: 95% bootstrap CI of the mean; faint: each seed; "
+        "dashed: partial runs.",
+        "",
+        "![reward against training seconds](curves_time.png)",
+        "",
+        "![reward against frames](curves_frames.png)",
+        "",
+        "## Results table (thesis Tables 5-11)",
+        "",
+        "Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; the thesis's row below ours.",
+        "",
+        md_table(*s["table"]),
+        "",
+    ]
     parts += ["## Aggregates across seeds and envs (rliable)", ""]
     if s["agg"]:
-        parts += [f"Score: {s['score']}, normalised per env as below.", "", md_table(*s["agg"]), "",
-                  "![aggregate estimates](aggregates.png)", "", "![performance profile](profile.png)", "",
-                  md_table(*s["norm"]), ""]
+        parts += [
+            f"Score: {s['score']}, normalised per env as below.",
+            "",
+            md_table(*s["agg"]),
+            "",
+            "![aggregate estimates](aggregates.png)",
+            "",
+            "![performance profile](profile.png)",
+            "",
+            md_table(*s["norm"]),
+            "",
+        ]
     else:
         parts += ["No complete run to aggregate.", ""]
     parts += ["## Missing or partial runs", ""]
     parts += [f"- {p}" for p in s["problems"]] or ["None."]
     parts += [""]
     if s.get("failed_trials"):
-        parts += ["## Failed sweep trials", "", "From each sweep's sweep.csv; a trial refused before it ran has no run folder.", ""]
+        parts += [
+            "## Failed sweep trials",
+            "",
+            "From each sweep's sweep.csv; a trial refused before it ran has no run folder.",
+            "",
+        ]
         parts += [f"- {t}" for t in s["failed_trials"]] + [""]
     if s["notes"]:
         parts += ["## Notes", ""] + [f"- {n}" for n in s["notes"]] + [""]
@@ -276,9 +398,11 @@ def _markdown(s: dict, files: dict) -> str:
     return "\n".join(parts)
 
 
-_CSS = ("body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}"
-        "table{border-collapse:collapse;margin:1em 0;font-size:0.9em}th,td{border:1px solid #ccc;padding:4px 8px;text-align:left}"
-        "th{background:#f3f3f3}img{max-width:100%;display:block;margin:1em 0}.problem{color:#a40000}")
+_CSS = (
+    "body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}"
+    "table{border-collapse:collapse;margin:1em 0;font-size:0.9em}th,td{border:1px solid #ccc;padding:4px 8px;text-align:left}"
+    "th{background:#f3f3f3}img{max-width:100%;display:block;margin:1em 0}.problem{color:#a40000}"
+)
 
 
 def _img(path: Path, alt: str) -> str:
@@ -288,20 +412,28 @@ def _img(path: Path, alt: str) -> str:
 
 def _html(s: dict, files: dict) -> str:
     esc = html.escape
-    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>unified report</title><style>{_CSS}</style></head><body>",
-             "<h1>unified report</h1>", f"<p>{esc(s['intro'])}</p>",
-             "<h2>Learning curves (thesis Figures 14-22)</h2>",
-             "<p>Reward per window, mean over seeds on a common grid; shaded: 95% bootstrap CI of the mean; faint: each seed; "
-             "dashed: partial runs.</p>",
-             _img(files["curves_time.png"], "reward against training seconds"),
-             _img(files["curves_frames.png"], "reward against frames"),
-             "<h2>Results table (thesis Tables 5-11)</h2>",
-             "<p>Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; the thesis's row below ours.</p>",
-             html_table(*s["table"]), "<h2>Aggregates across seeds and envs (rliable)</h2>"]
+    parts = [
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>unified report</title><style>{_CSS}</style></head><body>",
+        "<h1>unified report</h1>",
+        f"<p>{esc(s['intro'])}</p>",
+        "<h2>Learning curves (thesis Figures 14-22)</h2>",
+        "<p>Reward per window, mean over seeds on a common grid; shaded: 95% bootstrap CI of the mean; faint: each seed; "
+        "dashed: partial runs.</p>",
+        _img(files["curves_time.png"], "reward against training seconds"),
+        _img(files["curves_frames.png"], "reward against frames"),
+        "<h2>Results table (thesis Tables 5-11)</h2>",
+        "<p>Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; the thesis's row below ours.</p>",
+        html_table(*s["table"]),
+        "<h2>Aggregates across seeds and envs (rliable)</h2>",
+    ]
     if s["agg"]:
-        parts += [f"<p>Score: {esc(s['score'])}, normalised per env as below.</p>", html_table(*s["agg"]),
-                  _img(files["aggregates.png"], "aggregate estimates"), _img(files["profile.png"], "performance profile"),
-                  html_table(*s["norm"])]
+        parts += [
+            f"<p>Score: {esc(s['score'])}, normalised per env as below.</p>",
+            html_table(*s["agg"]),
+            _img(files["aggregates.png"], "aggregate estimates"),
+            _img(files["profile.png"], "performance profile"),
+            html_table(*s["norm"]),
+        ]
     else:
         parts += ["<p>No complete run to aggregate.</p>"]
     parts += ["<h2>Missing or partial runs</h2>"]
@@ -310,8 +442,15 @@ def _html(s: dict, files: dict) -> str:
     else:
         parts += ["<p>None.</p>"]
     if s.get("failed_trials"):
-        parts += ["<h2>Failed sweep trials</h2>", "<p>From each sweep's sweep.csv; a trial refused before it ran has no run folder.</p>",
-                  "<ul>"] + [f"<li class='problem'>{esc(t)}</li>" for t in s["failed_trials"]] + ["</ul>"]
+        parts += (
+            [
+                "<h2>Failed sweep trials</h2>",
+                "<p>From each sweep's sweep.csv; a trial refused before it ran has no run folder.</p>",
+                "<ul>",
+            ]
+            + [f"<li class='problem'>{esc(t)}</li>" for t in s["failed_trials"]]
+            + ["</ul>"]
+        )
     if s["notes"]:
         parts += ["<h2>Notes</h2><ul>"] + [f"<li>{esc(n)}</li>" for n in s["notes"]] + ["</ul>"]
     if s["all_runs"]:

@@ -79,8 +79,10 @@ def read_curve(path: Path) -> np.ndarray:
         with open(path, newline="") as fh:
             rows = [(float(r["frames"]), float(r["seconds"]), float(r["reward"])) for r in csv.DictReader(fh)]
     except (KeyError, TypeError, ValueError, OSError, csv.Error) as err:
-        raise UserError(f"unreadable {path} ({type(err).__name__}: {err}); it needs the columns frames, seconds, reward: "
-                        "delete that run folder or pass the others") from None
+        raise UserError(
+            f"unreadable {path} ({type(err).__name__}: {err}); it needs the columns frames, seconds, reward: "
+            "delete that run folder or pass the others"
+        ) from None
     return np.array(rows, dtype=float).reshape(-1, 3)
 
 
@@ -97,17 +99,23 @@ def read_summary(folder: Path) -> Optional[dict]:
         summary = json.loads((folder / "summary.json").read_text())
         missing = [k for k in SUMMARY_KEYS if k not in summary]
     except (OSError, ValueError, UnicodeDecodeError, TypeError, RecursionError) as err:
-        raise UserError(f"unreadable {folder / 'summary.json'} ({type(err).__name__}); delete it to report that run as "
-                        "partial, or rerun it") from None
+        raise UserError(
+            f"unreadable {folder / 'summary.json'} ({type(err).__name__}); delete it to report that run as "
+            "partial, or rerun it"
+        ) from None
     if not isinstance(summary, dict):
         missing = list(SUMMARY_KEYS)
     if missing:
-        raise UserError(f"{folder / 'summary.json'} lacks {', '.join(missing)}; delete it to report that run as "
-                        "partial, or rerun it")
+        raise UserError(
+            f"{folder / 'summary.json'} lacks {', '.join(missing)}; delete it to report that run as "
+            "partial, or rerun it"
+        )
     garbled = [k for k in SUMMARY_KEYS if not _is_number(summary[k])]
     if garbled or not isinstance(summary.get("eval") or {}, dict):
-        raise UserError(f"{folder / 'summary.json'} has non-numbers at {', '.join(garbled) or 'eval'}; delete it to report "
-                        "that run as partial, or rerun it")
+        raise UserError(
+            f"{folder / 'summary.json'} has non-numbers at {', '.join(garbled) or 'eval'}; delete it to report "
+            "that run as partial, or rerun it"
+        )
     return summary
 
 
@@ -115,7 +123,9 @@ def load_run(folder: Path) -> Optional[Run]:
     """The run in `folder`, or None for a config.yaml that is not a run's (no env/algo, no run files)."""
     run_files = any((folder / name).exists() for name in ("metrics.csv", "summary.json"))
     try:  # plain YAML only (no tag runs code), interpolations resolved
-        config = OmegaConf.to_container(read_run_config(folder / "config.yaml", fix="restore it from the run's sweep or remove that run folder"))
+        config = OmegaConf.to_container(
+            read_run_config(folder / "config.yaml", fix="restore it from the run's sweep or remove that run folder")
+        )
     except UserError:
         if not run_files:
             return None  # e.g. a Hydra config tree's own config.yaml, with ${...} of Hydra's
@@ -125,20 +135,34 @@ def load_run(folder: Path) -> Optional[Run]:
     if not (isinstance(env, dict) and env.get("name") and isinstance(algo, dict) and algo.get("name")):
         if not run_files:
             return None  # e.g. a Hydra config tree's own config.yaml
-        raise UserError(f"{folder / 'config.yaml'} has no env.name or algo.name, so it is not a unified-run config; "
-                        "remove that folder from the report's input")
+        raise UserError(
+            f"{folder / 'config.yaml'} has no env.name or algo.name, so it is not a unified-run config; "
+            "remove that folder from the report's input"
+        )
     metrics_cfg = config.get("metrics") if isinstance(config.get("metrics"), dict) else {}
     window = metrics_cfg.get("window")
     summary = read_summary(folder)
     curve = read_curve(folder / "metrics.csv")
     seed = config.get("seed", summary.get("seed") if summary else None)
     if not all(v is None or (_is_number(v) and float(v).is_integer()) for v in (seed, window)):
-        raise UserError(f"{folder / 'config.yaml'} has a seed or metrics.window that is not a whole number; restore it from the "
-                        "run's sweep or remove that run folder")
-    run = Run(path=folder, env=env_label(env), algo=str(algo["name"]), seed=int(seed) if seed is not None else -1,
-              window=int(window) if window is not None else None, config=config, summary=summary, curve=curve)
+        raise UserError(
+            f"{folder / 'config.yaml'} has a seed or metrics.window that is not a whole number; restore it from the "
+            "run's sweep or remove that run folder"
+        )
+    run = Run(
+        path=folder,
+        env=env_label(env),
+        algo=str(algo["name"]),
+        seed=int(seed) if seed is not None else -1,
+        window=int(window) if window is not None else None,
+        config=config,
+        summary=summary,
+        curve=curve,
+    )
     if summary is None and len(curve):
-        run.problem = f"no summary.json (killed or still running); its {len(curve)} windows are drawn dashed, not counted"
+        run.problem = (
+            f"no summary.json (killed or still running); its {len(curve)} windows are drawn dashed, not counted"
+        )
     elif summary is None:
         run.problem = "no summary.json and no rows in metrics.csv: it never closed a window"
     elif not len(curve) or summary["max_reward"] is None:
@@ -150,8 +174,10 @@ def load_runs(dirs: list[Path]) -> list[Run]:
     folders = find_run_dirs(dirs)
     runs = [run for run in map(load_run, folders) if run is not None]
     if not runs:
-        raise UserError(f"no run folders (a folder with config.yaml) under {', '.join(map(str, dirs))}; "
-                        "pass the outputs/ or multirun/ folder that unified-run wrote")
+        raise UserError(
+            f"no run folders (a folder with config.yaml) under {', '.join(map(str, dirs))}; "
+            "pass the outputs/ or multirun/ folder that unified-run wrote"
+        )
     runs.sort(key=lambda r: (r.env, r.algo, r.seed, str(r.path)))
     seen: dict[tuple, int] = {}
     for run in runs:  # a seed run twice (two sweeps) keeps both, under distinct names

@@ -15,10 +15,12 @@ from unified.report.runs import Run
 CI = 0.95  # coverage of every interval in the report
 GRID_POINTS = 200  # points of the common time / frames grid the seeds' curves are resampled onto
 # The thesis's table (Tables 5-11): summary.json key, column title, unit scale, number format.
-TABLE_COLUMNS = (("max_reward", "max reward", 1.0, ".1f"),
-                 ("steps_to_max", "steps to max (k)", 1e-3, ".1f"),
-                 ("time_to_max", "time to max (s)", 1.0, ".2f"),
-                 ("mean_step_ms", "mean step (ms)", 1.0, ".3f"))
+TABLE_COLUMNS = (
+    ("max_reward", "max reward", 1.0, ".1f"),
+    ("steps_to_max", "steps to max (k)", 1e-3, ".1f"),
+    ("time_to_max", "time to max (s)", 1.0, ".2f"),
+    ("mean_step_ms", "mean step (ms)", 1.0, ".3f"),
+)
 AGGREGATES = ("median", "iqm", "mean")  # rliable's aggregate_median / aggregate_iqm / aggregate_mean, in this order
 AXES = {"seconds": (1, "training seconds"), "frames": (0, "environment steps (frames)")}
 
@@ -51,8 +53,9 @@ def aggregate_func(scores: np.ndarray) -> np.ndarray:
 
 def mean_and_ci(values: np.ndarray, reps: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean over runs (axis 0) of a (runs, k) matrix, with its bootstrap interval per column."""
-    point, ci = interval_estimates({"x": values[:, None] if values.ndim == 1 else values},
-                                   lambda x: x.mean(axis=0), reps, seed)
+    point, ci = interval_estimates(
+        {"x": values[:, None] if values.ndim == 1 else values}, lambda x: x.mean(axis=0), reps, seed
+    )
     return point["x"], ci["x"][0], ci["x"][1]
 
 
@@ -80,8 +83,14 @@ def table_rows(groups: dict[tuple[str, str], list[Run]], reps: int, seed: int) -
     rows = []
     for (env, algo), runs in sorted(groups.items()):
         complete = [r for r in runs if r.complete]
-        row = {"env": env, "algo": algo, "seeds": len(complete), "seed_list": [r.seed for r in complete],
-               "partial": len(runs) - len(complete), "thesis": thesis.get((env, algo))}
+        row = {
+            "env": env,
+            "algo": algo,
+            "seeds": len(complete),
+            "seed_list": [r.seed for r in complete],
+            "partial": len(runs) - len(complete),
+            "thesis": thesis.get((env, algo)),
+        }
         if complete:
             values = np.array([[float(r.summary[key]) * scale for key, _, scale, _ in TABLE_COLUMNS] for r in complete])
             mean, low, high = mean_and_ci(values, reps, seed)
@@ -156,7 +165,9 @@ def aggregates(runs: list[Run], score: str, reps: int, seed: int) -> Aggregates:
         by_env = {env: [r for r in complete if r.algo == algo and r.env == env] for env in sorted(norms)}
         by_env = {env: rs for env, rs in by_env.items() if rs}
         n = min(len(rs) for rs in by_env.values())
-        matrix = np.array([[normalise(run_score(rs[i], score), norms[env]) for env, rs in by_env.items()] for i in range(n)])
+        matrix = np.array(
+            [[normalise(run_score(rs[i], score), norms[env]) for env, rs in by_env.items()] for i in range(n)]
+        )
         agg.matrices[algo], agg.envs[algo] = matrix, list(by_env)
         for rs in by_env.values():
             agg.used.update(id(r) for r in rs[:n])
@@ -167,6 +178,7 @@ def aggregates(runs: list[Run], score: str, reps: int, seed: int) -> Aggregates:
     everything = np.concatenate([m.ravel() for m in agg.matrices.values()])
     agg.taus = np.linspace(min(0.0, everything.min()), max(1.0, everything.max()), 101)
     with seeded(seed):
-        agg.profiles, agg.profile_cis = library.create_performance_profile(agg.matrices, agg.taus, reps=reps,
-                                                                           confidence_interval_size=CI)
+        agg.profiles, agg.profile_cis = library.create_performance_profile(
+            agg.matrices, agg.taus, reps=reps, confidence_interval_size=CI
+        )
     return agg

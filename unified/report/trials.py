@@ -9,8 +9,12 @@ from pathlib import Path
 from unified.report.runs import SKIP_DIRS
 
 SWEEP_CSV = "sweep.csv"  # as unified.sweeps.SWEEP_CSV (not imported: the report never imports the CLI's side)
-NOT_DONE = {"failed": "failed", "crashed": "crashed", "interrupted": "interrupted",
-            "running": "running or killed (continue it: the same command with hydra.sweep.dir=SWEEP)"}
+NOT_DONE = {
+    "failed": "failed",
+    "crashed": "crashed",
+    "interrupted": "interrupted",
+    "running": "running or killed (continue it: the same command with hydra.sweep.dir=SWEEP)",
+}
 
 
 def find_sweeps(dirs: list[Path]) -> list[Path]:
@@ -48,5 +52,8 @@ def failed_trials(dirs: list[Path]) -> list[str]:
                 continue
             error = str(row.get("error") or "").strip()
             what = NOT_DONE.get(status, status or "no status")
-            lines.append(f"{sweep}: trial #{row.get('job', '?')} ({row.get('overrides', '')}): {what}" + (f": {error}" if error else ""))
+            lines.append(
+                f"{sweep}: trial #{row.get('job', '?')} ({row.get('overrides', '')}): {what}"
+                + (f": {error}" if error else "")
+            )
     return lines
