@@ -98,7 +98,8 @@ def main(argv=None) -> None:
             wall = ratio([r[1] for r in results["this"]], [r[1] for r in results["base"]])
             medians = {side: statistics.median(r[0] for r in results[side]) for side in trees}
             print(
-                f"| {name} | {'yes' if same else 'NO'} | {seconds:.2f}x ({medians['this']:.1f} / {medians['base']:.1f}) | "
+                f"| {name} | {'yes' if same else 'NO'} | {seconds:.2f}x "
+                f"({medians['this']:.1f} / {medians['base']:.1f}) | "
                 f"{wall:.2f}x |",
                 flush=True,
             )

@@ -116,13 +116,14 @@ def main(argv: Optional[list[str]] = None) -> None:
         )
         ratio = f"{float(t['time_to_max_s']) / time_to_max:.0f}x faster" if reached else "-"
         print(
-            f"| {algo} | {fmt(max_reward, '.1f')} ({perfect}/{len(runs)}) | {fmt(steps, '.0f')} | {fmt(time_to_max, '.2f')} "
-            f"| {fmt(step_ms, '.3f')} | {theirs} | {ratio} |",
+            f"| {algo} | {fmt(max_reward, '.1f')} ({perfect}/{len(runs)}) | {fmt(steps, '.0f')} "
+            f"| {fmt(time_to_max, '.2f')} | {fmt(step_ms, '.3f')} | {theirs} | {ratio} |",
             flush=True,
         )
 
     print(
-        "\n## Collector throughput: frames/s (median of 3 one-second slices), random policy, 32 steps per env per batch\n"
+        "\n## Collector throughput: frames/s (median of 3 one-second slices), random policy, "
+        "32 steps per env per batch\n"
     )
     print(
         "| N envs | raw gymnasium CartPole-v1 (make_vec sync) | ours: native cartpole | ours: env=gym CartPole-v1 "

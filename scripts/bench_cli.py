@@ -26,7 +26,8 @@ UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")
 TORCHRL, TORCH = "python -c 'import torchrl'", "python -c 'import torch'"
 BASELINES = {TORCHRL: [sys.executable, "-c", "import torchrl"], TORCH: [sys.executable, "-c", "import torch"]}
 RUN_512 = ["env=cartpole", "train.frames=512", "eval.every=0", "progress=none"]
-# (row, command, baseline, target ratio): the answers below 0.3x of `import torchrl`, a short run below 3x `import torch`
+# (row, command, baseline, target ratio): the answers below 0.3x of `import torchrl`,
+# a short run below 3x `import torch`
 COMMANDS = [
     ("unified-run --help", [UNIFIED_RUN, "--help"], TORCHRL, 0.3),
     ("unified-run algo=ppoo", [UNIFIED_RUN, "algo=ppoo"], TORCHRL, 0.3),
@@ -68,14 +69,16 @@ def main() -> None:
         for row, _, base, target in COMMANDS:
             ratio = medians[row] / medians[base]
             print(
-                f"| `{row}` | {medians[row]:.2f} | {ratio:.2f}x `{base.split()[-1][:-1]}` | {'met' if ratio < target else 'missed'} (< {target}x) |"
+                f"| `{row}` | {medians[row]:.2f} | {ratio:.2f}x `{base.split()[-1][:-1]}` "
+                f"| {'met' if ratio < target else 'missed'} (< {target}x) |"
             )
     else:
         for name in BASELINES:
             print(f"{name:60s} {medians[name]:6.2f} s")
         for row, _, base, target in COMMANDS:
             print(
-                f"{row:60s} {medians[row]:6.2f} s  {medians[row] / medians[base]:5.2f}x of {base.split()[-1][:-1]} (target < {target}x)"
+                f"{row:60s} {medians[row]:6.2f} s  {medians[row] / medians[base]:5.2f}x of {base.split()[-1][:-1]} "
+                f"(target < {target}x)"
             )
 
 

@@ -61,7 +61,8 @@ CASES = {
         ["experiment=halfcheetah_sac", "env.num_envs=16", "algo.steps_per_batch=16", "algo.learning_starts=0"],
     ),
     "dmc_cheetah_x8": (
-        "dm_control cheetah-run, 8 physics steps per action (a CPU-heavier step), SAC [256, 256] policy: 16 envs x 16 steps",
+        "dm_control cheetah-run, 8 physics steps per action (a CPU-heavier step), SAC [256, 256] policy: "
+        "16 envs x 16 steps",
         [
             "experiment=halfcheetah_sac",
             "env=dmc",

@@ -329,7 +329,8 @@ def main(argv: Optional[list[str]] = None) -> None:
         parser.error("--pairs must be positive")
     if "SB3" in args.sides and importlib.util.find_spec("stable_baselines3") is None:
         print(
-            'bench_matched: stable-baselines3 is not installed; run `.venv/bin/pip install -e ".[bench]"` (or --sides unified CleanRL)',
+            'bench_matched: stable-baselines3 is not installed; run `.venv/bin/pip install -e ".[bench]"` '
+            "(or --sides unified CleanRL)",
             file=sys.stderr,
         )
         sys.exit(2)

@@ -44,7 +44,8 @@ from unified.loop.launch import run_experiment  # noqa: E402
 
 TARGET, LAST = 475.0, 10
 EVAL_EVERY, EVAL_STEPS, EVAL_SEED = 2000, 1000, 1_000_003
-Reached = dict  # criterion ("train" | "eval") -> (frames, seconds), for those reached; "end" -> the whole run's (frames, seconds)
+# criterion ("train" | "eval") -> (frames, seconds), for those reached; "end" -> the whole run's (frames, seconds)
+Reached = dict
 ENVS = {
     "native": ("native CartPole (env=cartpole)", []),
     "gym": ("gymnasium CartPole-v1", ["env=gym", "env.id=CartPole-v1"]),
@@ -208,8 +209,8 @@ def main(argv: Optional[list[str]] = None) -> None:
     seeds = range(args.first_seed, args.first_seed + args.seeds)
     print(
         f"## CartPole, time (s) / env steps (k) to 475: train = last {LAST} training episodes' mean, "
-        f"eval = greedy evaluation; medians over seeds {seeds.start}-{seeds.stop - 1} (a seed that never reaches it counts as "
-        f"its whole run: >=); SB3 steps gymnasium CartPole-v1, ours {ENVS[args.ours_env][0]}\n"
+        f"eval = greedy evaluation; medians over seeds {seeds.start}-{seeds.stop - 1} (a seed that never reaches "
+        f"it counts as its whole run: >=); SB3 steps gymnasium CartPole-v1, ours {ENVS[args.ours_env][0]}\n"
     )
     print("| algorithm | criterion | SB3 + RL Zoo | ours | ours / SB3 (time) | seeds reached (SB3, ours) |")
     print("|---|---|---|---|---|---|")

@@ -1,4 +1,4 @@
-"""The thesis's result tables (5, 6, 8, 10, 11) rerun here, beside the thesis's own numbers.
+r"""The thesis's result tables (5, 6, 8, 10, 11) rerun here, beside the thesis's own numbers.
 
 For each RL algorithm of the table, K seeds of its preset (conf/experiment/thesis_<env>_<algo>.yaml,
 the thesis's hyperparameters, or with --tuned thesis_<env>_<algo>_tuned.yaml, ours), each trained for
@@ -39,7 +39,8 @@ interrupted bench continues; the curves and table can be redrawn from the folder
     .venv/bin/python scripts/bench_thesis.py --table 6 --tuned --algos ppo dqn --seeds 3 --seconds 600 --stop-at-max
     .venv/bin/python scripts/bench_thesis.py --table 8 --algos ddpg --seeds 1 --extra device=cuda
     .venv/bin/python scripts/bench_thesis.py --table 5 --tuned --algos gail gail_without_bc --seconds 20
-    .venv/bin/python scripts/bench_thesis.py --table 10 --tuned --algos gail --dataset RECORD_RUN/dataset --eval-every 10000
+    .venv/bin/python scripts/bench_thesis.py --table 10 --tuned --algos gail --dataset RECORD_RUN/dataset \
+        --eval-every 10000
 """
 
 from __future__ import annotations
@@ -167,7 +168,8 @@ def record_dataset(checkpoint: Path, expert: Path, env: str, out: Path, frames: 
     saved = OmegaConf.load(expert / "config.yaml")
     if saved.env.name != env:
         fail(
-            f"--expert {expert} was trained on env={saved.env.name}, this table is on env={env}; pass an expert of {env}"
+            f"--expert {expert} was trained on env={saved.env.name}, this table is on env={env}; "
+            f"pass an expert of {env}"
         )
     run_dir = out / "dataset"
     if (run_dir / "dataset" / "dataset.json").is_file():
@@ -175,8 +177,8 @@ def record_dataset(checkpoint: Path, expert: Path, env: str, out: Path, frames: 
         recorded = OmegaConf.load(run_dir / "config.yaml").record.frames
         if Path(info.get("checkpoint", "")).resolve() != Path(checkpoint).resolve() or recorded != frames:
             fail(
-                f"{run_dir} holds a dataset of another expert or size ({info.get('checkpoint')}, record.frames={recorded}); "
-                "pass another --out"
+                f"{run_dir} holds a dataset of another expert or size "
+                f"({info.get('checkpoint')}, record.frames={recorded}); pass another --out"
             )
         print(f"#   dataset (reused): {run_dir / 'dataset'}", file=sys.stderr, flush=True)
         return run_dir / "dataset"
@@ -200,8 +202,8 @@ def record_dataset(checkpoint: Path, expert: Path, env: str, out: Path, frames: 
         )  # the expert's own values
     except Exception as err:  # a config.yaml of another version of unified, or damaged
         fail(
-            f"--expert {checkpoint}: cannot rebuild its run's config from {expert / 'config.yaml'} ({type(err).__name__}); "
-            "pass a run of this version of unified"
+            f"--expert {checkpoint}: cannot rebuild its run's config from {expert / 'config.yaml'} "
+            f"({type(err).__name__}); pass a run of this version of unified"
         )
     result = run_experiment(cfg, run_dir)
     print(result["table"], file=sys.stderr, flush=True)
@@ -224,19 +226,21 @@ def demonstrations_for(args, table: str, env: str, out: Path):
             checkpoint = expert = train_expert(table, out)
         else:
             fail(
-                f"Table {table}'s imitation rows need demonstrations: pass --expert RUN_DIR (a trained run on {env}) or "
-                f"--dataset PATH (a mode=record dataset); {NO_EXPERT.get(table, 'no expert preset for it')}"
+                f"Table {table}'s imitation rows need demonstrations: pass --expert RUN_DIR (a trained run on {env}) "
+                f"or --dataset PATH (a mode=record dataset); {NO_EXPERT.get(table, 'no expert preset for it')}"
             )
         path = record_dataset(checkpoint, expert, env, out, args.record_frames)
     demos = load_dataset(path, option="--dataset")
     if demos.info.get("env") != env:
         fail(
-            f"--dataset {path} was recorded on env={demos.info.get('env')}, Table {table} is on env={env}; pass a dataset of {env}"
+            f"--dataset {path} was recorded on env={demos.info.get('env')}, Table {table} is on env={env}; "
+            f"pass a dataset of {env}"
         )
     stats = demos.stats or {}
     episodes, windows = stats.get("episodes", {}), stats.get("windows", {})
     print(
-        f"#   demonstrations {demos.path}: {len(demos)} interactions{'' if len(demos) == THESIS_INTERACTIONS else ' (the thesis: %d)' % THESIS_INTERACTIONS}, "
+        f"#   demonstrations {demos.path}: {len(demos)} interactions"
+        f"{'' if len(demos) == THESIS_INTERACTIONS else ' (the thesis: %d)' % THESIS_INTERACTIONS}, "
         f"{episodes.get('count')} complete episodes, average episode {fmt(episodes.get('average_reward'), '.1f')}, "
         f"average 1000-step window {fmt(windows.get('average_reward'), '.1f')}",
         file=sys.stderr,
@@ -340,7 +344,10 @@ def share_text(agg: dict) -> str:
         return "-"
     text = f"{100 * agg['max_reward_share']:.1f}%"
     if agg.get("max_eval_episode_return_share") is not None:
-        text += f" / eval {100 * agg['max_eval_episode_return_share']:.1f}% (last {100 * agg['last_eval_episode_return_share']:.1f}%)"
+        text += (
+            f" / eval {100 * agg['max_eval_episode_return_share']:.1f}% "
+            f"(last {100 * agg['last_eval_episode_return_share']:.1f}%)"
+        )
     return text
 
 
@@ -357,15 +364,16 @@ def demonstrations_text(demos, env: str) -> str:
     stats = demos.stats or {}
     episodes, windows = stats.get("episodes", {}), stats.get("windows", {})
     text = (
-        f"Demonstrations of the imitation rows: {demos.path} ({demos.info.get('demonstrator')} expert, {len(demos)} interactions, "
-        f"{episodes.get('count')} complete episodes averaging {fmt(episodes.get('average_reward'), '.1f')}, "
+        f"Demonstrations of the imitation rows: {demos.path} ({demos.info.get('demonstrator')} expert, "
+        f"{len(demos)} interactions, {episodes.get('count')} complete episodes averaging "
+        f"{fmt(episodes.get('average_reward'), '.1f')}, "
         f"1000-step windows averaging {fmt(windows.get('average_reward'), '.1f')})"
     )
     theirs = thesis_datasets().get(env)
     if theirs:
         text += (
-            f"; the thesis's (Table {theirs['table']}, {theirs['demonstrator']}): {theirs['interactions']} interactions, "
-            f"windows averaging {theirs['average_reward']}"
+            f"; the thesis's (Table {theirs['table']}, {theirs['demonstrator']}): "
+            f"{theirs['interactions']} interactions, windows averaging {theirs['average_reward']}"
         )
     return text + "."
 
@@ -399,8 +407,9 @@ def format_rows(table: str, rows: list[dict], results: dict[str, dict], tuned: b
         a = res["aggregate"]
         lines.append(
             f"| {algo} | {a['seeds']} | {fmt(a['max_reward'], '.1f')} | {a['seeds_at_thesis_max']}/{a['seeds']} "
-            f"| {fmt(a['steps_to_max_thousand'], '.1f')} | {fmt(a['time_to_max_s'], '.1f')} | {fmt(a['mean_step_ms'], '.3f')} "
-            f"| {fmt(a['time_to_thesis_max_s'], '.1f')} | {theirs} | {ratio_text(a['speedup_vs_thesis'])} | {share_text(a)} |"
+            f"| {fmt(a['steps_to_max_thousand'], '.1f')} | {fmt(a['time_to_max_s'], '.1f')} "
+            f"| {fmt(a['mean_step_ms'], '.3f')} | {fmt(a['time_to_thesis_max_s'], '.1f')} | {theirs} "
+            f"| {ratio_text(a['speedup_vs_thesis'])} | {share_text(a)} |"
         )
     if demos is not None:
         lines += ["", demonstrations_text(demos, env)]
@@ -588,12 +597,15 @@ def run_bench(parser: argparse.ArgumentParser, args) -> dict:
                     "reached_thesis_max": reached,
                 }
             )
+            vs_demos = (
+                "; vs demonstrations " + share_text(summary["demonstrations"]) if "demonstrations" in summary else ""
+            )
             print(
                 f"#   {preset} seed {seed}{' (reused)' if reused else ''}: max {fmt(summary['max_reward'], '.1f')} at "
-                f"{summary['steps_to_max']} frames, {fmt(summary['time_to_max'], '.1f')} s; {summary['frames']} frames in "
+                f"{summary['steps_to_max']} frames, {fmt(summary['time_to_max'], '.1f')} s; "
+                f"{summary['frames']} frames in "
                 f"{summary['seconds']:.1f} s, {fmt(summary['mean_step_ms'], '.3f')} ms/step; thesis max "
-                f"{row['max_reward']} {'reached at %.1f s' % reached[1] if reached else 'not reached'}"
-                f"{'; vs demonstrations ' + share_text(summary['demonstrations']) if 'demonstrations' in summary else ''}",
+                f"{row['max_reward']} {'reached at %.1f s' % reached[1] if reached else 'not reached'}{vs_demos}",
                 file=sys.stderr,
                 flush=True,
             )

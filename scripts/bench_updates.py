@@ -38,10 +38,11 @@ presets' CNN (nips convs on frames pooled 2x2) on 128 uint8 frames with `FramePo
 preset's collector (`Experiment.make_collector()`) for
 its fast=true policy (`CategoricalSampler`) and its fast=false one (TorchRL's ProbabilisticActor).
 
-    .venv/bin/python scripts/bench_updates.py                                    # HalfCheetah DDPG, batches 100 and 256: 2.5-7 min on 2 busy cores
+    .venv/bin/python scripts/bench_updates.py  # HalfCheetah DDPG, batches 100 and 256: 2.5-7 min on 2 busy cores
     .venv/bin/python scripts/bench_updates.py --preset halfcheetah_sac --batch-sizes 256
     .venv/bin/python scripts/bench_updates.py --preset pendulum_td3 --batch-sizes 128
-    .venv/bin/python scripts/bench_updates.py --quick --preset pendulum_ddpg    # seconds: every row, tiny slices, no compile
+    # seconds: every row, tiny slices, no compile
+    .venv/bin/python scripts/bench_updates.py --quick --preset pendulum_ddpg
 """
 
 from __future__ import annotations
@@ -315,7 +316,8 @@ def bench_updates(args, batch_size: int) -> tuple[list[Variant], tuple]:
 
 
 def bench_soft_update(loss, tau: float, repeats: int, calls: int) -> tuple[float, float, float, int]:
-    """ms per step() of ForeachSoftUpdate and of TorchRL's SoftUpdate over the same loss's parameters (interleaved, medians)."""
+    """ms per step() of ForeachSoftUpdate and of TorchRL's SoftUpdate over the same loss's parameters
+    (interleaved, medians)."""
     from torchrl.objectives import SoftUpdate
 
     from unified.fast import accelerate_modules
@@ -329,7 +331,8 @@ def bench_soft_update(loss, tau: float, repeats: int, calls: int) -> tuple[float
 def print_update_table(preset: str, batch_size: int, variants: list[Variant], repeats: int, updates: int) -> None:
     print(f"\n### {preset}, batch {batch_size}: ms per update, median of {repeats} slices of {updates} updates\n")
     print(
-        "| variant | ms/update | vs fast=false | vs fast=true | first call (compile) s | how |\n|---|---|---|---|---|---|"
+        "| variant | ms/update | vs fast=false | vs fast=true | first call (compile) s | how |\n"
+        "|---|---|---|---|---|---|"
     )
     for v in variants:
         if v.ms is not None:
@@ -345,7 +348,9 @@ def print_soft_update_table(preset: str, soft: tuple[float, float, float, int], 
     a, b, r, pairs = soft
     print(f"\n### {preset}: the soft target update alone, ms per step(), median of {repeats} slices of {calls} steps\n")
     print(
-        "| parameter pairs | fast=true: ForeachSoftUpdate (ms) | fast=false: SoftUpdate (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
+        "| parameter pairs | fast=true: ForeachSoftUpdate (ms) | fast=false: SoftUpdate (ms) "
+        "| fast=true / fast=false |\n"
+        "|---|---|---|---|\n"
         f"| {pairs} | {a:.3f} | {b:.3f} | {r:.2f}x |",
         flush=True,
     )
@@ -385,7 +390,8 @@ def bench_encoder(repeats: int, calls: int = 50) -> None:
         (a, b), (sa, sb) = interleaved_medians([lambda: ours(frames), lambda: theirs(frames)], repeats, calls)
     print(f"\n### Catch CNN forward, 128 uint8 frames: ms per call, median of {repeats} slices of {calls} calls\n")
     print(
-        "| network | fast=true: FramePool (ms) | fast=false: nn.AvgPool2d (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
+        "| network | fast=true: FramePool (ms) | fast=false: nn.AvgPool2d (ms) | fast=true / fast=false |\n"
+        "|---|---|---|---|\n"
         f"| nips convs, downsample 2 | {a:.2f} | {b:.2f} | {ratio(sa, sb):.2f}x |",
         flush=True,
     )
@@ -427,10 +433,12 @@ def bench_lstm_step(repeats: int, calls: int = 500, envs: int = 4) -> None:
         torch.testing.assert_close(ours(td.clone())["logits"], theirs(td.clone())["logits"])
         (a, b), (sa, sb) = interleaved_medians([lambda: ours(td.clone()), lambda: theirs(td.clone())], repeats, calls)
     print(
-        f"\n### Catch REINFORCE+LSTM policy, one collection step of {envs} envs: ms per step, median of {repeats} slices of {calls} steps\n"
+        f"\n### Catch REINFORCE+LSTM policy, one collection step of {envs} envs: ms per step, "
+        f"median of {repeats} slices of {calls} steps\n"
     )
     print(
-        "| network | fast=true: StepLSTMModule (ms) | fast=false: LSTMModule (ms) | fast=true / fast=false |\n|---|---|---|---|\n"
+        "| network | fast=true: StepLSTMModule (ms) | fast=false: LSTMModule (ms) | fast=true / fast=false |\n"
+        "|---|---|---|---|\n"
         f"| {cfg.network.encoder} convs, LSTM {size} | {a:.3f} | {b:.3f} | {ratio(sa, sb):.2f}x |",
         flush=True,
     )
@@ -462,7 +470,8 @@ def bench_collection(repeats: int, batches: int = 5, preset: str = "cartpole_ppo
             for collector, _ in collectors.values():
                 collector.shutdown()
     print(
-        f"\n### {preset} collection (Experiment.make_collector(), {cfg.env.num_envs} envs): frames/s, median of {repeats} slices of {batches} batches\n"
+        f"\n### {preset} collection (Experiment.make_collector(), {cfg.env.num_envs} envs): frames/s, "
+        f"median of {repeats} slices of {batches} batches\n"
     )
     print("| policy | frames/s | vs fast=false |\n|---|---|---|")
     for fast in (True, False):
@@ -495,7 +504,8 @@ def main(argv: Optional[list[str]] = None) -> None:
     parser.add_argument(
         "--compile-mode",
         default=None,
-        help="torch.compile mode (default reduce-overhead, as TorchRL's sota without CUDA graphs; on a CPU it compiles as default)",
+        help="torch.compile mode (default reduce-overhead, as TorchRL's sota without CUDA graphs; "
+        "on a CPU it compiles as default)",
     )
     parser.add_argument(
         "--variants",
@@ -525,12 +535,14 @@ def main(argv: Optional[list[str]] = None) -> None:
     name = compose_config([f"experiment={args.preset}"]).algo.name
     if name not in REFERENCE:
         raise SystemExit(
-            f"bench_updates.py: error: --preset {args.preset} trains {name}, not ddpg, td3 or sac; pick a *_ddpg, *_td3 or *_sac preset"
+            f"bench_updates.py: error: --preset {args.preset} trains {name}, not ddpg, td3 or sac; "
+            "pick a *_ddpg, *_td3 or *_sac preset"
         )
     print(
         f"# bench_updates.py {' '.join(argv if argv is not None else sys.argv[1:])}\n\n"
-        f"torch {torch.__version__}, torchrl {__import__('torchrl').__version__}, tensordict {__import__('tensordict').__version__}, "
-        f"{torch.get_num_threads()} torch thread(s), CUDA {'available' if torch.cuda.is_available() else 'not available'}",
+        f"torch {torch.__version__}, torchrl {__import__('torchrl').__version__}, "
+        f"tensordict {__import__('tensordict').__version__}, {torch.get_num_threads()} torch thread(s), "
+        f"CUDA {'available' if torch.cuda.is_available() else 'not available'}",
         flush=True,
     )
     if "updates" in args.sections:

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import pytest
 
-# the schemas' cache (unified.config.schema_cache) of the suite's runs goes to a folder of its own, not the user's ~/.cache
+# the schemas' cache (unified.config.schema_cache) of the suite's runs goes to a folder of its own,
+# not the user's ~/.cache
 os.environ.setdefault("UNIFIED_CACHE_DIR", str(Path(tempfile.gettempdir()) / f"unified-test-cache-{os.getuid()}"))
 
 from unified.config.schemas import compose_config as _compose_config  # noqa: E402
@@ -59,7 +60,8 @@ def with_switches(overrides) -> list[str]:
 
 
 def compose_config(overrides: list[str]):
-    """The config `unified-run OVERRIDES` would run (unified.config.schemas.compose_config), with the suite's switches."""
+    """The config `unified-run OVERRIDES` would run (unified.config.schemas.compose_config), with the suite's
+    switches."""
     return _compose_config(with_switches(overrides))
 
 

@@ -4,7 +4,8 @@ import os
 
 # headless MuJoCo rendering unless the user chose a backend; must precede the first mujoco import
 os.environ.setdefault("MUJOCO_GL", "egl")
-# torchrl sets its logger's level from this when it is first imported: its INFO lines (storage and spec notices) are noise here
+# torchrl sets its logger's level from this when it is first imported:
+# its INFO lines (storage and spec notices) are noise here
 os.environ.setdefault("RL_LOGGING_LEVEL", "WARNING")
 
 __version__ = "0.1.0"

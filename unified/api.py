@@ -32,7 +32,8 @@ def compose(overrides: Sequence[str] = ()) -> DictConfig:
 
 
 def default_run_dir(overrides: Sequence[str] = ()) -> Path:
-    """The run folder `unified-run OVERRIDES` would create (conf/config.yaml's hydra.run.dir), below the current folder."""
+    """The run folder `unified-run OVERRIDES` would create (conf/config.yaml's hydra.run.dir), below the current
+    folder."""
     from unified.config.schemas import compose_config
 
     return Path(OmegaConf.select(compose_config(list(overrides), return_hydra_config=True), "hydra.run.dir"))

@@ -121,7 +121,8 @@ def _prune_empty(folder: Path, top: Path) -> None:
 
 
 def _remove_created(run_dir: Path, sweep_dir: Optional[Path]) -> None:
-    """After a refused run: its folder and the empty parents Hydra made for it (in a sweep: up to the sweep's folder)."""
+    """After a refused run: its folder and the empty parents Hydra made for it (in a sweep: up to the sweep's
+    folder)."""
     run_dir = run_dir.absolute()
     if sweep_dir is not None:
         sweep_dir = sweep_dir.absolute()
@@ -198,8 +199,8 @@ def _override_error(err: BaseException) -> Optional[str]:
     if match:
         key, _, value = match.group(1).partition("=")
         return (
-            f"{match.group(1)!r} holds a ',' (a sweep or a list?); to pass it as one value, {QUOTE_HINT}: {_quoted(key, value)}; "
-            f"a list: {key}=[{value}]; a sweep: add -m"
+            f"{match.group(1)!r} holds a ',' (a sweep or a list?); to pass it as one value, "
+            f"{QUOTE_HINT}: {_quoted(key, value)}; a list: {key}=[{value}]; a sweep: add -m"
         )
     return None
 
@@ -214,7 +215,8 @@ def _quoted(key: str, value: str) -> str:
 # Hydra's report of a config group option it cannot find: "Could not find 'algo/ppoo'", a blank line,
 # "Available options in 'algo':", then one tab-indented option a line
 _MISSING_OPTION = re.compile(
-    r"Could not find '(?P<missing>[^']+)'\s*Available options in '(?P<group>[^']+)':\n(?P<options>(?:\t[^\n]*(?:\n|$))*)"
+    r"Could not find '(?P<missing>[^']+)'\s*Available options in '(?P<group>[^']+)':\n"
+    r"(?P<options>(?:\t[^\n]*(?:\n|$))*)"
 )
 
 

@@ -488,7 +488,8 @@ def _optuna_sweeper() -> type:
                     write_optuna_trials(impl.storage, impl.study_name, sweep_dir)
             for ret in launcher.returns:
                 if ret.status.name == "FAILED":
-                    ret.return_value  # raises the trial's exception (TrialFailed: its line was printed), as the basic sweeper does
+                    # raises the trial's exception (TrialFailed: its line was printed), as the basic sweeper does
+                    ret.return_value
 
     OptunaSweeper.__module__, OptunaSweeper.__qualname__ = PLUGIN_MODULE, "OptunaSweeper"
     _OPTUNA_SWEEPER.append(OptunaSweeper)
@@ -496,7 +497,8 @@ def _optuna_sweeper() -> type:
 
 
 def write_optuna_trials(storage: str, study_name: Optional[str], sweep_dir: Path) -> Path:
-    """SWEEP/optuna_trials.csv: every trial of the study (number, state, value, params) and its folder (from sweep.csv)."""
+    """SWEEP/optuna_trials.csv: every trial of the study (number, state, value, params) and its folder
+    (from sweep.csv)."""
     import optuna
 
     study = optuna.load_study(study_name=study_name, storage=storage)

@@ -356,7 +356,8 @@ def test_fast_td3_loss_matches_torchrl_td3_loss():
 
 
 def test_foreach_soft_update_steps_as_torchrl_soft_update():
-    """ForeachSoftUpdate (fast=true) moves every target as SoftUpdate (fast=false): target <- (1 - tau) target + tau online."""
+    """ForeachSoftUpdate (fast=true) moves every target as SoftUpdate (fast=false):
+    target <- (1 - tau) target + tau online."""
     from torchrl.objectives import SoftUpdate
 
     from unified.fast.losses import ForeachSoftUpdate

@@ -1,6 +1,7 @@
 """scripts/bench_thesis.py's imitation-learning rows: built from a given --dataset (or recorded from
 a given --expert), printed in the table with their share of the demonstrations, reused on rerun;
-bad input is one line and exit status 2. Tiny budgets: a tiny expert, a small dataset, 4096-frame runs (one 1000-step window per env stream)."""
+bad input is one line and exit status 2. Tiny budgets: a tiny expert, a small dataset, 4096-frame runs
+(one 1000-step window per env stream)."""
 
 from __future__ import annotations
 

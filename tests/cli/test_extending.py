@@ -33,7 +33,8 @@ from unified.envs import ENVS
 from unified.networks import NETWORKS
 assert Path(unified.__file__).resolve().is_relative_to(Path.cwd().resolve()), unified.__file__
 assert "corridor" in ENVS and "linear" in NETWORKS and "pg" in ALGORITHMS
-assert "linear" in accepted_networks(ALGORITHMS["pg"].target) and "lstm" not in accepted_networks(ALGORITHMS["pg"].target)
+assert "linear" in accepted_networks(ALGORITHMS["pg"].target)
+assert "lstm" not in accepted_networks(ALGORITHMS["pg"].target)
 assert "`pg`" in support_table() and "linear" in support_table()
 import torch
 from torchrl.envs.utils import check_env_specs

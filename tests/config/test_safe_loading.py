@@ -382,7 +382,8 @@ def test_an_experiment_buffer_round_trips_through_its_checkpoint(runs, tmp_path)
 
 
 def test_a2c_replay_buffer_is_in_the_checkpoint(tmp_path):
-    """algo.replay=true: the experiment keeps A2C's buffer (wrapped around: 512 frames into 300); it is saved and restored exactly."""
+    """algo.replay=true: the experiment keeps A2C's buffer (wrapped around: 512 frames into 300); it is saved and
+    restored exactly."""
     from unified.loop.experiment import Experiment
 
     overrides = [

@@ -164,8 +164,8 @@ def test_table_holds_the_mean_over_seeds_of_each_summary(report):
     md = (report["dir"] / "table.md").read_text()
     assert "| cartpole_seed | ppo (thesis, Table 5) |" in md
     assert (
-        f"| cartpole_seed | dqn | 3 | {sum(known_summary('cartpole_seed', 'dqn', s)['max_reward'] for s in SEEDS) / 3:.1f} ["
-        in md
+        f"| cartpole_seed | dqn | 3 | "
+        f"{sum(known_summary('cartpole_seed', 'dqn', s)['max_reward'] for s in SEEDS) / 3:.1f} [" in md
     )
 
 

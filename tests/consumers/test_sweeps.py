@@ -163,7 +163,7 @@ def test_a_sweep_into_a_folder_of_other_files_is_refused(tmp_path):
     assert sorted(p.name for p in (tmp_path / "mine").iterdir()) == ["notes.txt"]
 
 
-# ---------------------------------------------------------------------------------------------- grids: sweep.csv, resume
+# --------------------------------------------------------------------------------------------- grids: sweep.csv, resume
 @pytest.mark.scale
 def test_sweep_csv_lists_a_failing_trial_and_the_report_shows_it(tmp_path):
     result = run_main("-m", "algo.lr=0.001,-1", OBJECTIVE, *TINY, "hydra.sweep.dir=sweep", cwd=tmp_path)

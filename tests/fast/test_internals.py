@@ -19,7 +19,8 @@ def fresh_warnings(monkeypatch):
 
 
 def test_the_tested_versions_are_the_installed_ones():
-    """The pins of pyproject.toml and the versions the internals list was checked on agree: this suite runs the fast paths."""
+    """The pins of pyproject.toml and the versions the internals list was checked on agree: this suite runs the
+    fast paths."""
     assert internals.fast_paths_supported()
     installed = internals.installed_versions()
     assert {name: internals._base(v) for name, v in installed.items()} == internals.TESTED

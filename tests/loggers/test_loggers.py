@@ -47,7 +47,7 @@ def test_updates_csv_gains_the_loss_columns_once_an_off_policy_learner_starts(tm
     assert rows[0]["loss_q"] == "" and rows[-1]["loss_q"] != ""  # before learning: empty; after: logged
 
 
-# ---------------------------------------------------------------------------------------------- TensorBoard, W&B, MLflow
+# --------------------------------------------------------------------------------------------- TensorBoard, W&B, MLflow
 
 
 def need(*engines: str) -> None:
@@ -252,9 +252,11 @@ def test_a_missing_engine_is_one_line_before_any_work(tmp_path, monkeypatch, eng
 
 def test_composing_and_validating_imports_no_logger_engine():
     code = (
-        "import sys\nfrom unified.config.schemas import compose_config\nfrom unified.config.validation import validate\n"
+        "import sys\nfrom unified.config.schemas import compose_config\n"
+        "from unified.config.validation import validate\n"
         "cfg = compose_config(['logger=[csv,rerun,tensorboard,wandb,mlflow]', 'logger.video_every=64', 'env=catch'])\n"
-        "validate(cfg)\nprint(sorted(m for m in ('tensorboard', 'wandb', 'mlflow', 'rerun', 'imageio_ffmpeg') if m in sys.modules))"
+        "validate(cfg)\n"
+        "print(sorted(m for m in ('tensorboard', 'wandb', 'mlflow', 'rerun', 'imageio_ffmpeg') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr

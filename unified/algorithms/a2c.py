@@ -76,7 +76,8 @@ class A2C(Algorithm):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         if cfg.replay and self.recurrent:
             raise UserError(
-                "algo=a2c algo.replay=true samples single transitions, which an LSTM cannot use; use network=mlp|cnn or algo.replay=false"
+                "algo=a2c algo.replay=true samples single transitions, which an LSTM cannot use; "
+                "use network=mlp|cnn or algo.replay=false"
             )
         self.actor = make_actor(network_cfg, observation_shape, action_spec).to(device)
         self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)  # V(s)

@@ -125,7 +125,8 @@ class Algorithm(ABC):
         rows = batch if keys is None else batch.select(*keys)
         steps = self.frames_per_batch(rows.shape[0]) // rows.shape[0]
         if rows.ndim == 2 and rows.shape[1] > steps and rows.shape[1] % steps == 0:
-            # several batches' worth in one (unified.fast.collector's random phase): stored in the order those batches would be
+            # several batches' worth in one (unified.fast.collector's random phase): stored in the order those
+            # batches would be
             rows = rows.reshape(rows.shape[0], -1, steps).transpose(0, 1)
         replay_buffer.extend(rows.reshape(-1))
         self.frames_seen += batch.numel()
@@ -248,7 +249,8 @@ def check_supported(
         )
     if not is_discrete(action_spec) and not algo_cls.supports_continuous():
         raise UserError(
-            f"algo={algo_name} needs discrete actions, env={env_name} has continuous ones; pick an algo such as ppo, or another env"
+            f"algo={algo_name} needs discrete actions, env={env_name} has continuous ones; "
+            "pick an algo such as ppo, or another env"
         )
     network = NETWORKS[network_name].target
     fitting = accepted_networks(algo_cls, observation_shape)
@@ -256,8 +258,8 @@ def check_supported(
         obs = describe_observations(observation_shape)
         if not fitting:
             raise UserError(
-                f"network={network_name} cannot take env={env_name}'s {obs}, nor can any network algo={algo_name} works with "
-                f"(network={'|'.join(accepted_networks(algo_cls))}); pick another algo or env"
+                f"network={network_name} cannot take env={env_name}'s {obs}, nor can any network algo={algo_name} "
+                f"works with (network={'|'.join(accepted_networks(algo_cls))}); pick another algo or env"
             )
         auto = [
             e.name
@@ -276,18 +278,20 @@ def check_supported(
         )
         if observation_shape is not None and not fitting:
             raise UserError(
-                f"{chose}algo={algo_name} works only with network={'|'.join(accepted_networks(algo_cls))}, which cannot take "
-                f"env={env_name}'s {describe_observations(observation_shape)}; pick another algo or env"
+                f"{chose}algo={algo_name} works only with network={'|'.join(accepted_networks(algo_cls))}, which "
+                f"cannot take env={env_name}'s {describe_observations(observation_shape)}; pick another algo or env"
             )
         raise UserError(
-            f"{chose}algo={algo_name} does not work with network={network_name}; use network={'|'.join(fitting or accepted_networks(algo_cls))}"
+            f"{chose}algo={algo_name} does not work with network={network_name}; "
+            f"use network={'|'.join(fitting or accepted_networks(algo_cls))}"
         )
 
 
 def support_table(registry: Registry = ALGORITHMS) -> str:
     """The thesis's Table 3 (algorithm x action type x network) as Markdown, from each registered
     algorithm's own declarations and each registered network's capabilities (docs/algorithms.md is
-    this, written by scripts/algorithms_table.py and checked against the code by tests/algorithms/test_algorithms_table.py)."""
+    this, written by scripts/algorithms_table.py and checked against the code by
+    tests/algorithms/test_algorithms_table.py)."""
 
     def mark(flag: bool) -> str:
         return "yes" if flag else "-"
@@ -312,6 +316,7 @@ def support_table(registry: Registry = ALGORITHMS) -> str:
         )
         marks = " | ".join(mark(accepts(cls, n.target)) for n in networks)
         lines.append(
-            f"| `{entry.name}` | {mark(cls.supports_discrete())} | {mark(cls.supports_continuous())} | {marks} | {source} |"
+            f"| `{entry.name}` | {mark(cls.supports_discrete())} | {mark(cls.supports_continuous())} "
+            f"| {marks} | {source} |"
         )
     return "\n".join(lines) + "\n"

@@ -137,7 +137,8 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
     want_spec = action_spec_label(action_spec)
     if meta.get("observation_shape") != list(observation_shape) or meta.get("action_spec") != want_spec:
         raise UserError(
-            f"algo.expert={path} acts on observations {meta.get('observation_shape')} with actions {meta.get('action_spec')}, "
+            f"algo.expert={path} acts on observations {meta.get('observation_shape')} "
+            f"with actions {meta.get('action_spec')}, "
             f"this env has {list(observation_shape)} and {want_spec}; pass an expert trained on this env"
         )
     config = found.parent.parent / "config.yaml"
@@ -157,7 +158,8 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
         ) from None
     if is_recurrent(net_cfg):
         raise UserError(
-            f"algo.expert={path} is a recurrent ({net_cfg.name}) policy; DAgger needs a feed-forward expert (mlp or cnn)"
+            f"algo.expert={path} is a recurrent ({net_cfg.name}) policy; "
+            "DAgger needs a feed-forward expert (mlp or cnn)"
         )
     expert = entry.target(algo_cfg, net_cfg, observation_shape, action_spec, device)
     try:

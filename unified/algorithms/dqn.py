@@ -1,8 +1,8 @@
 """Deep Q-learning, with or without a target network.
 
 Mnih et al., "Human-level control through deep reinforcement learning", Nature 2015.
-TorchRL pieces: `QValueActor`, `DQNLoss` (TD(0) target), `HardUpdate` / `SoftUpdate` for the target network, `EGreedyModule` for
-epsilon-greedy exploration, a `TensorDictReplayBuffer` (the experiment's).
+TorchRL pieces: `QValueActor`, `DQNLoss` (TD(0) target), `HardUpdate` / `SoftUpdate` for the target network,
+`EGreedyModule` for epsilon-greedy exploration, a `TensorDictReplayBuffer` (the experiment's).
 
 `exploration=dropout` is the thesis's "Bayesian" method (section 3.3): always the greedy action,
 but from a Q-network whose dropout stays active while acting, so its random errors explore.

@@ -80,7 +80,8 @@ class OffPolicyActorCritic(Algorithm):
         self, loss: LossModule, critic_params, extra: Optional[dict[str, tuple[list, float, float]]] = None
     ) -> None:
         """Two optimisers, the actor's (algo.lr) and the critic's (critic_lr, critic_weight_decay: `critic_params`,
-        the loss's critic parameter set), and `extra` ones: optimiser name -> (parameters, learning rate, weight decay)."""
+        the loss's critic parameter set), and `extra` ones: optimiser name -> (parameters, learning rate,
+        weight decay)."""
         cfg = self.cfg
         groups = {
             "actor": (loss.actor_network_params.values(True, True), cfg.lr, 0.0),

@@ -119,12 +119,14 @@ class Reinforce(Algorithm):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         if cfg.minibatches > 1 and self.recurrent:
             raise UserError(
-                "algo.minibatches > 1 splits an update's steps, which an LSTM learns as sequences; use algo.minibatches=1 with network=lstm"
+                "algo.minibatches > 1 splits an update's steps, which an LSTM learns as sequences; "
+                "use algo.minibatches=1 with network=lstm"
             )
         if cfg.shared_network:
             if not cfg.baseline:
                 raise UserError(
-                    "algo.shared_network=true shares the policy's network with the learned baseline; it needs algo.baseline=true"
+                    "algo.shared_network=true shares the policy's network with the learned baseline; "
+                    "it needs algo.baseline=true"
                 )
             self.actor, self.critic, loss_critic = make_shared_actor_critic(
                 network_cfg, observation_shape, action_spec, device

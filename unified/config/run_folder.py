@@ -14,7 +14,8 @@ from unified.common.errors import UserError
 
 
 def checkpoint_run_folder(load) -> Optional[Path]:
-    """The run folder (one with config.yaml) of checkpoint.load: the folder itself, or the run of a checkpoint inside one."""
+    """The run folder (one with config.yaml) of checkpoint.load: the folder itself, or the run of a checkpoint
+    inside one."""
     path = Path(str(load)).expanduser()
     source = path.parent.parent if (path / "meta.json").is_file() else path
     return source if (source / "config.yaml").is_file() else None
@@ -35,7 +36,8 @@ def locate(source: str | Path) -> tuple[Path, Path]:
         raise UserError(f"{run_dir} holds no config.yaml, so it is not a unified run; {fix}")
     if not (path / "meta.json").is_file() and not (run_dir / "checkpoints" / ckpt.LATEST).is_file():
         raise UserError(
-            f"{run_dir} holds no checkpoint (checkpoints/latest is missing); train it first, or pass a checkpoints/ckpt_* folder"
+            f"{run_dir} holds no checkpoint (checkpoints/latest is missing); "
+            "train it first, or pass a checkpoints/ckpt_* folder"
         )
     return run_dir, ckpt.find_checkpoint(path)
 

@@ -18,7 +18,8 @@ from unified.config import schema_cache
 from unified.config.run_folder import checkpoint_run_folder
 from unified.config.settings import CONF_DIR, Config, MetricsConfig
 
-# the config groups whose schema is the chosen option's dataclass: group -> (module, registry, the key naming the option)
+# the config groups whose schema is the chosen option's dataclass:
+# group -> (module, registry, the key naming the option)
 COMPONENTS = {
     "env": ("unified.envs", "ENVS", "adapter"),
     "algo": ("unified.algorithms", "ALGORITHMS", "name"),
@@ -116,9 +117,9 @@ _STORED: list = [None]  # the (group, name, class) of every schema store_schemas
 
 
 def store_schemas(schemas: dict[str, dict[str, type]] | None = None) -> None:
-    """Stores `Config` and every registered component's schema (`schemas`, else component_schemas()) in Hydra's ConfigStore
-    (and registers the resolver of the run folder's name); nothing when those very classes are stored already
-    (storing turns each into a config, a quarter of an in-process composition's time)."""
+    """Stores `Config` and every registered component's schema (`schemas`, else component_schemas()) in Hydra's
+    ConfigStore (and registers the resolver of the run folder's name); nothing when those very classes are stored
+    already (storing turns each into a config, a quarter of an in-process composition's time)."""
     if not OmegaConf.has_resolver("unified.run_name"):
         OmegaConf.register_new_resolver("unified.run_name", run_name)
     schemas = schemas or component_schemas()

@@ -227,7 +227,8 @@ class MLflowConfig:
     engine: ClassVar[str] = "mlflow"  # pip install 'unified[mlflow]' (mlflow-skinny)
     enabled: bool = False  # logger=mlflow: an MLflow run in a file store inside the run folder, RUN/mlruns/
     experiment: str = "unified"  # the MLflow experiment the run goes into
-    # None: RUN/mlruns (`mlflow ui --backend-store-uri RUN/mlruns`); a server's URI instead (a resume cannot cut its points)
+    # None: RUN/mlruns (`mlflow ui --backend-store-uri RUN/mlruns`); a server's URI instead
+    # (a resume cannot cut its points)
     tracking_uri: Optional[str] = None
 
 
@@ -246,7 +247,8 @@ class LoggerConfig:
     rerun_analytics: bool = (
         False  # let the Rerun viewer (spawn=true) send Rerun its usage analytics; false: it runs with them off
     )
-    # frames between videos of a greedy episode, RUN/videos/<frames>.mp4 (also sent to TensorBoard / W&B when on); 0: none
+    # frames between videos of a greedy episode, RUN/videos/<frames>.mp4
+    # (also sent to TensorBoard / W&B when on); 0: none
     video_every: int = at_least(0, 0)
     tensorboard: TensorboardConfig = field(default_factory=TensorboardConfig)
     wandb: WandbConfig = field(default_factory=WandbConfig)

@@ -215,7 +215,8 @@ def check_run_dir(run_dir: Path, key: str = "hydra.run.dir", is_ours=is_run_fold
     for entry in path.iterdir():
         if entry.name not in IGNORED_IN_RUN_DIR and not entry.name.endswith(".log"):  # *.log: Hydra's job log
             raise UserError(
-                f"{run_dir} already holds other files ({entry.name}, ...) and no unified {'sweep' if 'sweep' in key else 'run'}; "
+                f"{run_dir} already holds other files ({entry.name}, ...) and no unified "
+                f"{'sweep' if 'sweep' in key else 'run'}; "
                 f"pass a new or empty folder, e.g. {key}={Path(run_dir) / 'run'}"
             )
 

@@ -97,7 +97,8 @@ def statistics_table(stats: dict, demonstrator: str, env: str) -> str:
         return "-" if v is None else f"{v:.1f}" if abs(v) >= 100 else f"{v:.3g}"
 
     lines = [
-        "| demonstrator | env | per | environment interactions | count | average reward | std. dev. | maximal reward | minimal reward |",
+        "| demonstrator | env | per | environment interactions | count | average reward | std. dev. "
+        "| maximal reward | minimal reward |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for per, s in (("episode", stats["episodes"]), (f"{stats['windows']['window']} steps", stats["windows"])):

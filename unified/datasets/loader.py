@@ -50,7 +50,8 @@ class Demonstrations:
         if obs != want_obs:
             raise UserError(
                 f"algo.dataset={self.path}: its observations are {obs['dtype']}{obs['shape']}, this env's are "
-                f"{want_obs['dtype']}{want_obs['shape']}; record a dataset on this env (same env options, frame_stack) or pick its env"
+                f"{want_obs['dtype']}{want_obs['shape']}; "
+                "record a dataset on this env (same env options, frame_stack) or pick its env"
             )
         want = describe_action_spec(action_spec)
         keys = ("kind", "shape", "dtype", "n") if want["kind"] == "discrete" else ("kind", "shape", "dtype")
@@ -90,10 +91,12 @@ def find_dataset(path: str | Path, option: str = "algo.dataset") -> Path:
         return p / DATASET_DIR
     if not p.exists():
         raise UserError(
-            f"{option}={path}: no such file or folder; pass the dataset folder a mode=record run wrote (RUN_DIR/{DATASET_DIR}) or that run folder"
+            f"{option}={path}: no such file or folder; "
+            f"pass the dataset folder a mode=record run wrote (RUN_DIR/{DATASET_DIR}) or that run folder"
         )
     raise UserError(
-        f"{option}={path}: no dataset there (no {INFO}); pass the dataset folder a mode=record run wrote (RUN_DIR/{DATASET_DIR}) or that run folder"
+        f"{option}={path}: no dataset there (no {INFO}); "
+        f"pass the dataset folder a mode=record run wrote (RUN_DIR/{DATASET_DIR}) or that run folder"
     )
 
 
@@ -109,7 +112,8 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
         raise UserError(f"{bad}: {INFO} is not a unified dataset description; pass a folder written by mode=record")
     if info.get("version") != VERSION:
         raise UserError(
-            f"{bad}: dataset format version {info.get('version')}, this unified reads version {VERSION}; record it again"
+            f"{bad}: dataset format version {info.get('version')}, this unified reads version {VERSION}; "
+            "record it again"
         )
     try:
         frames, fields = int(info["frames"]), dict(info["fields"])
@@ -128,7 +132,8 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
             raise UserError(f"{bad}: {DATA}/{name}.memmap is missing; the dataset is incomplete, record it again")
         if file.stat().st_size != size:
             raise UserError(
-                f"{bad}: {DATA}/{name}.memmap has {file.stat().st_size} bytes, {size} expected: the dataset is truncated or damaged; record it again"
+                f"{bad}: {DATA}/{name}.memmap has {file.stat().st_size} bytes, {size} expected: "
+                "the dataset is truncated or damaged; record it again"
             )
     try:
         data = TensorDict.load_memmap(root / DATA, allow_pickle=False)  # raw arrays only: no code from the folder runs

@@ -45,7 +45,8 @@ def export_minari(
         )
     if env_cfg.get("frame_stack", 1) > 1 or env_cfg.get("pixels"):
         raise UserError(
-            f"dataset {path} holds stacked or rendered observations, not {gym_id}'s own: Minari datasets keep the env's observation space"
+            f"dataset {path} holds stacked or rendered observations, not {gym_id}'s own: "
+            "Minari datasets keep the env's observation space"
         )
     env = gymnasium.make(gym_id)
     obs_space, act_space = env.observation_space, env.action_space
@@ -93,7 +94,10 @@ def export_minari(
                 env=gym_id,
                 algorithm_name=str(info.get("demonstrator")),
                 author="unified (mode=record)",
-                description=f"Recorded by unified from {info.get('checkpoint')} on {gym_id}, seed {info.get('seed')}, {len(demos)} interactions",
+                description=(
+                    f"Recorded by unified from {info.get('checkpoint')} on {gym_id}, seed {info.get('seed')}, "
+                    f"{len(demos)} interactions"
+                ),
                 data_format="hdf5",
                 jpeg_encoding=False,
             )  # no JPEG: Minari's default encoding of images is lossy

@@ -59,7 +59,8 @@ MJCF = f"""
       <joint name="rot_x" type="hinge" axis="1 0 0" range="-0.5 0.5"/>
       <body name="platform">
         <joint name="rot_y" type="hinge" axis="0 1 0" range="-0.5 0.5"/>
-        <geom name="platform" type="box" size="{PLATFORM_HALF[0]} {PLATFORM_HALF[1]} {PLATFORM_HALF[2]}" mass="5" rgba="0.35 0.55 0.85 1"/>
+        <geom name="platform" type="box" size="{PLATFORM_HALF[0]} {PLATFORM_HALF[1]} {PLATFORM_HALF[2]}" mass="5" \
+rgba="0.35 0.55 0.85 1"/>
       </body>
     </body>
     <body name="ball" pos="0 0 {PLATFORM_HALF[2] + BALL_RADIUS}">
@@ -201,7 +202,8 @@ class BallBalanceEnv(EnvBase):
         action = tensordict.get("action").reshape(self.num_envs, 2).detach().cpu().numpy().astype(np.float64)
         rates = np.clip(action, -1.0, 1.0) * self.cfg.max_rate
         control = np.repeat(rates[:, None, :], self.cfg.frame_skip, axis=1)  # held for the whole decision
-        # skip_checks: the arrays are ours, float64, C-contiguous and of the right shapes, so rollout's checks are pure per-call cost
+        # skip_checks: the arrays are ours, float64, C-contiguous and of the right shapes, so rollout's checks are
+        # pure per-call cost
         self._runner.rollout(
             self._models,
             [self._data],

@@ -41,7 +41,8 @@ class EnvConfig:
 def make_env(cfg: EnvConfig, num_envs: int, device: torch.device, seed: int) -> EnvBase:
     """Builds the env of `cfg` with `num_envs` copies, frame stacking applied, seeded."""
     if isinstance(cfg, DictConfig) and OmegaConf.get_type(cfg) not in (dict, None):
-        # the schema's dataclass itself: envs read their config on every step, and a DictConfig's attribute access is slow
+        # the schema's dataclass itself: envs read their config on every step,
+        # and a DictConfig's attribute access is slow
         cfg = OmegaConf.to_object(cfg)
     env = ENVS[cfg.adapter].target(cfg, num_envs, device)
     if cfg.frame_stack > 1:

@@ -68,7 +68,8 @@ class CartPoleEnv(EnvBase):
         self.done_spec = Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=(num_envs,))
         self._state = torch.zeros(num_envs, 4, device=device)
         self._steps = torch.zeros(num_envs, dtype=torch.long, device=device)
-        # on the CPU the physics runs in numpy on views of the same memory: at training's small N, torch's per-op dispatch dominates
+        # on the CPU the physics runs in numpy on views of the same memory: at training's small N, torch's per-op
+        # dispatch dominates
         self._numpy = torch.device(device).type == "cpu"
         self.rng = torch.Generator(device=device)
 

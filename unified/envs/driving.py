@@ -113,7 +113,8 @@ class DrivingEnv(EnvBase):
         if cfg.num_obstacles < 0 or (cfg.num_obstacles > 0 and zone / cfg.num_obstacles < 2 * self.car_length):
             raise UserError(
                 f"env: driving fits at most {int(zone // (2 * self.car_length))} obstacles in a "
-                f"{cfg.street_length} m street (got num_obstacles={cfg.num_obstacles}); lengthen the street or use fewer"
+                f"{cfg.street_length} m street (got num_obstacles={cfg.num_obstacles}); "
+                "lengthen the street or use fewer"
             )
         if (
             cfg.lane_width <= self.car_width

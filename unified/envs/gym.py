@@ -390,7 +390,7 @@ def _load_gym_wrapper_state(env: GymWrapper, state: dict) -> None:
         layers = _layers(sub)
         if len(layers) != len(saved):
             raise ValueError(
-                f"env state of {[s['type'] for s in saved]}; this env has {[type(l).__name__ for l in layers]}"
+                f"env state of {[s['type'] for s in saved]}; this env has {[type(layer).__name__ for layer in layers]}"
             )
         for layer, layer_state in zip(layers, saved):
             _load_gym_object_state(layer, layer_state)

@@ -72,7 +72,8 @@ def spec_to_space(spec: TensorSpec) -> spaces.Space:
     if isinstance(spec, Unbounded):
         return spaces.Box(-np.inf, np.inf, shape=tuple(spec.shape), dtype=dtype)
     raise UserError(
-        f"no gymnasium space for a {type(spec).__name__} spec; the gymnasium form supports Bounded, Unbounded and Categorical"
+        f"no gymnasium space for a {type(spec).__name__} spec; "
+        "the gymnasium form supports Bounded, Unbounded and Categorical"
     )
 
 
@@ -138,7 +139,8 @@ class UnifiedGymEnv(gymnasium.Env):
         }
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise UserError(
-                f"{adapter}: render_mode={render_mode!r} is not supported; use one of {self.metadata['render_modes']} or None"
+                f"{adapter}: render_mode={render_mode!r} is not supported; "
+                f"use one of {self.metadata['render_modes']} or None"
             )
         self.render_mode = render_mode
         self.observation_space = spec_to_space(self.native.observation_spec_unbatched["observation"])

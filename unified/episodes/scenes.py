@@ -166,7 +166,10 @@ class MujocoScene(Scene):
         m = self.model
         rec.log(path, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)  # MuJoCo is z-up
         for g in self.geoms:
-            entity = f"{path}/{self.names[int(m.geom_bodyid[g])]}/{rr.escape_entity_path_part(m.geom(g).name or f'geom_{g}')}"
+            entity = (
+                f"{path}/{self.names[int(m.geom_bodyid[g])]}/"
+                f"{rr.escape_entity_path_part(m.geom(g).name or f'geom_{g}')}"
+            )
             rec.log(
                 entity,
                 rr.Transform3D(translation=m.geom_pos[g], quaternion=rr.Quaternion(xyzw=m.geom_quat[g][[1, 2, 3, 0]])),

@@ -32,7 +32,8 @@ LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
 
 class StepLSTMModule(LSTMModule):
-    """TorchRL's LSTMModule, its one-step path on plain tensors (relies on its `lstm`, `recurrent_mode`, key order): the stock step reshapes and pads the tensordict."""
+    """TorchRL's LSTMModule, its one-step path on plain tensors (relies on its `lstm`, `recurrent_mode`, key order):
+    the stock step reshapes and pads the tensordict."""
 
     @classmethod
     def adopt(cls, module: LSTMModule) -> None:
@@ -63,7 +64,8 @@ class StepLSTMModule(LSTMModule):
 
 
 class CategoricalSampler(nn.Module):
-    """A Categorical ProbabilisticActor's acting in one module (relies on Categorical.sample's multinomial draw, `exploration_type()`): no distribution plumbing."""
+    """A Categorical ProbabilisticActor's acting in one module (relies on Categorical.sample's multinomial draw,
+    `exploration_type()`): no distribution plumbing."""
 
     def __init__(self, logits_net: nn.Module):
         super().__init__()
@@ -269,7 +271,8 @@ class GaussianNoisePolicy(TensorDictModuleBase):
 
 
 class FramePool(nn.Module):
-    """nn.AvgPool2d(k) on frames from k * k strided slices, uint8 scaled after pooling (no internals): AvgPool2d's CPU path is slow on few-channel frames."""
+    """nn.AvgPool2d(k) on frames from k * k strided slices, uint8 scaled after pooling (no internals): AvgPool2d's
+    CPU path is slow on few-channel frames."""
 
     def __init__(self, k: int):
         super().__init__()

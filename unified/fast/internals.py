@@ -119,7 +119,8 @@ INTERNALS: tuple[Internal, ...] = (
         "_step",
         "torchrl.envs.EnvBase / TransformedEnv",
         ("unified/fast/collector.py",),
-        "each step calls the env's own simulator step (a TransformedEnv's runs its transforms), not EnvBase.step's checks",
+        "each step calls the env's own simulator step (a TransformedEnv's runs its transforms), "
+        "not EnvBase.step's checks",
     ),
     Internal(
         "torchrl",

@@ -45,14 +45,16 @@ def stacked_q(critics: list, observation: torch.Tensor, action: torch.Tensor) ->
 
 
 def twin_critic_loss(loss: LossModule, critics: list, observation, action, target: torch.Tensor) -> torch.Tensor:
-    """Each critic's distance to the same target ([B]), summed over the critics, averaged over the batch (as SACLoss and TD3Loss)."""
+    """Each critic's distance to the same target ([B]), summed over the critics, averaged over the batch
+    (as SACLoss and TD3Loss)."""
     predicted = stacked_q(critics, observation, action).squeeze(-1)
     return distance_loss(predicted, target.expand_as(predicted), loss_function=loss.loss_function).sum(0).mean()
 
 
 # ---------------------------------------------------------------------------- the losses
 class BoundCopies:
-    """Plain-module copies of a loss's networks holding its tensors (relies on tensordict's `to_module` and TorchRL's `*_network_params`): no parameter swapping per call."""
+    """Plain-module copies of a loss's networks holding its tensors (relies on tensordict's `to_module` and
+    TorchRL's `*_network_params`): no parameter swapping per call."""
 
     # Stacked parameters (TorchRL's twin critics, batch dim 2) give one copy per slice, bound to views
     # of it, so optimiser steps and in-place soft updates show in them and gradients reach the
@@ -109,7 +111,9 @@ class BoundCopies:
 
 
 class FastDQNLoss(BoundCopies, DQNLoss):
-    """DQNLoss with forward on plain tensors, for a categorical action (relies on its `*_network_params`, `double_dqn`, `value_estimator.gamma`, `loss_function`): TorchRL's swaps parameter sets and copies tensordicts per call.
+    """DQNLoss with forward on plain tensors, for a categorical action (relies on its `*_network_params`,
+    `double_dqn`, `value_estimator.gamma`, `loss_function`): TorchRL's swaps parameter sets and copies tensordicts
+    per call.
 
     It writes no "td_error" priorities into the sample (unified's replay buffers sample uniformly)."""
 
@@ -138,7 +142,8 @@ class FastDQNLoss(BoundCopies, DQNLoss):
 
 
 class FastDDPGLoss(BoundCopies, DDPGLoss):
-    """DDPGLoss with forward on plain tensors (relies on its `*_network_params`, `value_estimator.gamma`, `loss_function`): TorchRL's swaps parameter sets and copies tensordicts per call."""
+    """DDPGLoss with forward on plain tensors (relies on its `*_network_params`, `value_estimator.gamma`,
+    `loss_function`): TorchRL's swaps parameter sets and copies tensordicts per call."""
 
     # online and target actor and critic, and the critic's parameters detached for the actor's loss
     BINDINGS = {
@@ -168,7 +173,8 @@ class FastDDPGLoss(BoundCopies, DDPGLoss):
 
 
 class FastTD3Loss(BoundCopies, TD3Loss):
-    """TD3Loss with actor_loss / value_loss on plain tensors (relies on its `*_network_params`, `policy_noise`, `noise_clip`, `min_action`, `max_action`): TorchRL's vmaps the twin critics over tensordicts."""
+    """TD3Loss with actor_loss / value_loss on plain tensors (relies on its `*_network_params`, `policy_noise`,
+    `noise_clip`, `min_action`, `max_action`): TorchRL's vmaps the twin critics over tensordicts."""
 
     # online and target actor, each critic's slice of the stacked online parameters, of the target
     # buffers, and of the online parameters detached for the actor's loss
@@ -212,7 +218,8 @@ class FastTD3Loss(BoundCopies, TD3Loss):
 
 
 class FastSACLoss(BoundCopies, SACLoss):
-    """SACLoss (version 2) with forward on plain tensors (relies on its `_alpha`, `_alpha_loss`, `_version`, `*_network_params`): TorchRL's vmaps the twin critics and swaps parameters per call."""
+    """SACLoss (version 2) with forward on plain tensors (relies on its `_alpha`, `_alpha_loss`, `_version`,
+    `*_network_params`): TorchRL's vmaps the twin critics and swaps parameters per call."""
 
     # the actor (unified.networks.heads.Actor), each critic's slice of the stacked online parameters,
     # of the target buffers, and of the online parameters detached for the actor's loss
@@ -264,7 +271,8 @@ class FastSACLoss(BoundCopies, SACLoss):
 
 # ---------------------------------------------------------------------------- target networks
 class ForeachSoftUpdate(SoftUpdate):
-    """SoftUpdate's step as one fused `torch._foreach_lerp_` (relies on its `_sources`, `_targets`, `eps`): TorchRL's walks the pairs one by one through TensorDict lookups."""
+    """SoftUpdate's step as one fused `torch._foreach_lerp_` (relies on its `_sources`, `_targets`, `eps`): TorchRL's
+    walks the pairs one by one through TensorDict lookups."""
 
     @staticmethod
     def takes(updater: SoftUpdate) -> bool:

@@ -59,7 +59,8 @@ class Logger:
         """Losses, frames/s, episode returns... once per collected batch."""
 
     def log_replay(self, frames: int, seconds: float, episode) -> None:
-        """logger.replay_every: one greedy episode (unified.episodes.replayer's Episode) to draw; most loggers skip it."""
+        """logger.replay_every: one greedy episode (unified.episodes.replayer's Episode) to draw;
+        most loggers skip it."""
 
     def log_video(self, frames: int, seconds: float, video: Video) -> None:
         """logger.video_every: one greedy episode as a video; loggers that show none skip it."""

@@ -139,21 +139,25 @@ def find_checkpoint(path: str | Path) -> Path:
             name = latest.read_text(encoding="utf-8").strip()
         except (OSError, UnicodeDecodeError) as err:
             raise UserError(
-                f"checkpoint.load={path}: {latest} is unreadable ({type(err).__name__}); pass one of its checkpoints/ckpt_* folders"
+                f"checkpoint.load={path}: {latest} is unreadable ({type(err).__name__}); "
+                "pass one of its checkpoints/ckpt_* folders"
             ) from None
         if not _CKPT_NAME.fullmatch(name):  # only a sibling ckpt_* folder: no path from the file is followed
             raise UserError(
-                f"checkpoint.load={path}: {latest} does not name a checkpoint (ckpt_<frames>); pass one of its checkpoints/ckpt_* folders"
+                f"checkpoint.load={path}: {latest} does not name a checkpoint (ckpt_<frames>); "
+                "pass one of its checkpoints/ckpt_* folders"
             )
         ckpt = p / "checkpoints" / name
         if (ckpt / "meta.json").is_file():
             return ckpt
     if not p.exists():
         raise UserError(
-            f"checkpoint.load={path}: no such file or folder; pass a run folder or one of its checkpoints/ckpt_* folders"
+            f"checkpoint.load={path}: no such file or folder; "
+            "pass a run folder or one of its checkpoints/ckpt_* folders"
         )
     raise UserError(
-        f"checkpoint.load={path}: no checkpoint there; pass a run folder that holds checkpoints/, or a checkpoints/ckpt_* folder"
+        f"checkpoint.load={path}: no checkpoint there; "
+        "pass a run folder that holds checkpoints/, or a checkpoints/ckpt_* folder"
     )
 
 
@@ -162,18 +166,21 @@ def read_checkpoint(ckpt: Path) -> tuple[dict, dict]:
     meta = read_json(ckpt / "meta.json", "pass an intact checkpoint")
     if not isinstance(meta, dict):
         raise UserError(
-            f"checkpoint {ckpt}: meta.json holds no checkpoint description (a JSON {type(meta).__name__}); pass an intact checkpoint"
+            f"checkpoint {ckpt}: meta.json holds no checkpoint description (a JSON {type(meta).__name__}); "
+            "pass an intact checkpoint"
         )
     try:
         # weights_only: only tensors and plain containers are unpickled; no code from the file runs
         state = torch.load(ckpt / "state.pt", map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types for a corrupt or hostile file
         raise UserError(
-            f"checkpoint {ckpt}: state.pt is corrupt or not a unified checkpoint ({type(err).__name__}); pass an intact checkpoint"
+            f"checkpoint {ckpt}: state.pt is corrupt or not a unified checkpoint ({type(err).__name__}); "
+            "pass an intact checkpoint"
         ) from None
     if not isinstance(state, dict):
         raise UserError(
-            f"checkpoint {ckpt}: state.pt is not a unified checkpoint (it holds a {type(state).__name__}); pass an intact checkpoint"
+            f"checkpoint {ckpt}: state.pt is not a unified checkpoint (it holds a {type(state).__name__}); "
+            "pass an intact checkpoint"
         )
     return meta, state
 
@@ -185,7 +192,8 @@ def check_compatible(meta: dict, expected: dict, source: Any) -> None:
         if have != want:
             hint = " ".join(f"{k}={meta.get(k)}" for k in ("env", "algo", "network") if meta.get(k) is not None)
             raise UserError(
-                f"checkpoint {source} was made with {key}={have}, this run has {key}={want}; run with {hint} or load another checkpoint"
+                f"checkpoint {source} was made with {key}={have}, this run has {key}={want}; "
+                f"run with {hint} or load another checkpoint"
             )
 
 
@@ -216,8 +224,8 @@ def _parts(buffer):
     storage, writer = buffer.storage, buffer.writer
     if not isinstance(storage, TensorStorage) or storage.ndim != 1 or not isinstance(writer, RoundRobinWriter):
         raise TypeError(
-            f"checkpoints save replay buffers with a 1-d TensorStorage and a RoundRobinWriter, not {type(storage).__name__} / "
-            f"{type(writer).__name__}"
+            f"checkpoints save replay buffers with a 1-d TensorStorage and a RoundRobinWriter, "
+            f"not {type(storage).__name__} / {type(writer).__name__}"
         )
     return storage, writer
 
@@ -238,7 +246,8 @@ def save_replay_buffer(buffer, folder: Path) -> None:
         for i, (key, value) in enumerate(data.items(include_nested=True, leaves_only=True)):
             if not isinstance(value, torch.Tensor) or is_tensor_collection(value):
                 raise TypeError(
-                    f"replay buffer field {key!r} holds {type(value).__name__}: only tensors can be saved without pickle"
+                    f"replay buffer field {key!r} holds {type(value).__name__}: "
+                    "only tensors can be saved without pickle"
                 )
             rows = value[:length].detach()
             _write_rows(rows, folder / f"{i}.bin")
@@ -296,8 +305,8 @@ def load_replay_buffer(ckpt: Path, replay_buffers, expect: Optional[Mapping[str,
     if not root.is_dir():
         if (Path(ckpt) / OLD_BUFFER).exists():
             raise UserError(
-                f"checkpoint {ckpt} keeps its replay buffer in TorchRL's old format, which is not read because loading it "
-                "unpickles code; start a new run, or start one from this policy with checkpoint.load=RUN_DIR"
+                f"checkpoint {ckpt} keeps its replay buffer in TorchRL's old format, which is not read because "
+                "loading it unpickles code; start a new run, or start one from this policy with checkpoint.load=RUN_DIR"
             )
         raise UserError(
             f"checkpoint {ckpt} holds no replay buffers ({BUFFERS}/ is missing), which resuming needs; "
@@ -322,7 +331,8 @@ def _read_buffer(folder: Path, ckpt: Path, name: str, buffer, expect: Mapping[st
     info = read_json(folder / BUFFER_INFO, fix)
     if not isinstance(info, dict) or info.get("format") != BUFFER_FORMAT or info.get("version") != BUFFER_VERSION:
         raise bad(
-            f"{BUFFER_INFO} is not a unified replay-buffer description (format {BUFFER_FORMAT} version {BUFFER_VERSION})"
+            f"{BUFFER_INFO} is not a unified replay-buffer description "
+            f"(format {BUFFER_FORMAT} version {BUFFER_VERSION})"
         )
     counts = {}
     for key in ("capacity", "length", "cursor", "write_count"):
@@ -342,7 +352,8 @@ def _read_buffer(folder: Path, ckpt: Path, name: str, buffer, expect: Mapping[st
         or writes % capacity != cursor
     ):
         raise bad(
-            f"{BUFFER_INFO}: length {length}, cursor {cursor}, write count {writes} cannot be a buffer of capacity {capacity}"
+            f"{BUFFER_INFO}: length {length}, cursor {cursor}, write count {writes} "
+            f"cannot be a buffer of capacity {capacity}"
         )
     fields = info.get("fields")
     if not isinstance(fields, list) or (length > 0) != bool(fields):
@@ -421,7 +432,8 @@ def _fill(buffer, length: int, cursor: int, writes: int, tensors: dict, extra: O
             )  # allocates the capacity, as the first extend did
         except (RuntimeError, ValueError, TypeError) as err:
             raise UserError(
-                f"{where}: its fields do not fit this run's buffer ({type(err).__name__}); resume from an intact checkpoint"
+                f"{where}: its fields do not fit this run's buffer ({type(err).__name__}); "
+                "resume from an intact checkpoint"
             ) from None
         storage._len = length
         storage._set_last_cursor((cursor - 1) % storage.max_size)
@@ -437,7 +449,8 @@ def _fill(buffer, length: int, cursor: int, writes: int, tensors: dict, extra: O
                 buffer.set_rng(rng)
         except Exception as err:  # a sampler state that does not fit this sampler
             raise UserError(
-                f"{where}: {SAMPLER_STATE} does not fit this run's sampler ({type(err).__name__}); resume from an intact checkpoint"
+                f"{where}: {SAMPLER_STATE} does not fit this run's sampler ({type(err).__name__}); "
+                "resume from an intact checkpoint"
             ) from None
 
 

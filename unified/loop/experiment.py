@@ -145,7 +145,8 @@ class Experiment:
             self.algo.load_state_dict(state["algorithm"])
         except (KeyError, RuntimeError, ValueError, TypeError, IndexError, AttributeError) as err:
             raise UserError(
-                f"checkpoint {source} does not fit this algorithm/network ({type(err).__name__}); load a checkpoint made with the same config"
+                f"checkpoint {source} does not fit this algorithm/network ({type(err).__name__}); "
+                "load a checkpoint made with the same config"
             ) from None
         if full:
             try:
@@ -159,7 +160,8 @@ class Experiment:
                 AttributeError,
             ) as err:  # a state.pt damaged inside
                 raise UserError(
-                    f"checkpoint {source}: state.pt lacks or garbles the run's counters ({type(err).__name__}); resume from an intact checkpoint"
+                    f"checkpoint {source}: state.pt lacks or garbles the run's counters ({type(err).__name__}); "
+                    "resume from an intact checkpoint"
                 ) from None
             obs = (
                 self.obs_shape,
@@ -209,8 +211,9 @@ class Experiment:
             )
             if not self.env_exact:  # the collector's fresh episodes stand in for the open ones
                 print(
-                    f"resume=true: the envs' simulator state could not be saved ({self.env_inexact_reason}); the run continues "
-                    "from its checkpoint with fresh episodes, so it will not match an uninterrupted run exactly",
+                    f"resume=true: the envs' simulator state could not be saved ({self.env_inexact_reason}); "
+                    "the run continues from its checkpoint with fresh episodes, "
+                    "so it will not match an uninterrupted run exactly",
                     file=sys.stderr,
                 )
         set_rng_states(state["rng"])
@@ -252,7 +255,8 @@ class Experiment:
         )
 
     def _check_workers(self) -> None:
-        """collector.workers > 1 is refused (one line) where worker processes could not collect what one process would."""
+        """collector.workers > 1 is refused (one line) where worker processes could not collect what one process
+        would."""
         k, cfg = self.workers, self.cfg
         if k == 1:
             return
@@ -263,7 +267,10 @@ class Experiment:
         elif self.device.type != "cpu":
             why = f"the workers act on the CPU and this run has device={self.device.type}; use device=cpu"
         elif not self.algo.collects_in_workers:
-            why = f"algo={cfg.algo.name} changes its collection policy in ways the workers do not receive (only weights and buffers are sent)"
+            why = (
+                f"algo={cfg.algo.name} changes its collection policy in ways the workers do not receive "
+                "(only weights and buffers are sent)"
+            )
         else:
             return
         raise UserError(f"collector.workers={k} cannot be used here: {why}; or use collector.workers=1")
@@ -274,7 +281,8 @@ class Experiment:
         common = dict(
             frames_per_batch=frames_per_batch,
             total_frames=-1,
-            # whole batches of random actions (the collector rounds up anyway, with a warning); with workers: counted over all
+            # whole batches of random actions (the collector rounds up anyway, with a warning); with workers:
+            # counted over all
             init_random_frames=-(-random_frames // frames_per_batch) * frames_per_batch,
             device=self.device,
             auto_register_policy_transforms=False,  # with_policy_transforms added them already
@@ -305,7 +313,8 @@ class Experiment:
             num_collectors=k,
             sync=True,  # every batch from the latest weights, as with one process
             cat_results=0,  # [num_envs, T]: worker i's envs are rows i*n .. i*n+n-1, the same rows every batch
-            update_at_each_batch=True,  # the policy's weights and buffers (exploration state) go to the workers before each batch
+            # the policy's weights and buffers (exploration state) go to the workers before each batch
+            update_at_each_batch=True,
             postproc=_single_process_keys,
             use_buffers=True,
             num_threads=self.cfg.threads,  # this process's torch threads stay as `threads` set them
@@ -318,7 +327,8 @@ class Experiment:
     def _random_phase_limit(self) -> int:
         """The frames LeanCollector's next random-phase batch may hold: up to the first batch end at which this loop
         must look (the frame budget, a due evaluation, replay, video or checkpoint), so that it runs, logs and saves
-        at the frame counts it would with one batch at a time; one batch where a stop depends on each batch's episodes."""
+        at the frame counts it would with one batch at a time; one batch where a stop depends on each batch's
+        episodes."""
         t = self._budget
         if t.episodes is not None or t.stop_at_target != "none" or getattr(t, "stop_at_window", None) is not None:
             return 0
@@ -333,8 +343,9 @@ class Experiment:
         cfg = self.cfg
         if resume and self.workers > 1:
             raise UserError(
-                f"collector.workers={self.workers} cannot resume exactly; the workers' open episodes and random states are not "
-                f"checkpointed: start a new run from this one's policy with checkpoint.load={self.run_dir} in another hydra.run.dir"
+                f"collector.workers={self.workers} cannot resume exactly; the workers' open episodes and "
+                "random states are not checkpointed: start a new run from this one's policy "
+                f"with checkpoint.load={self.run_dir} in another hydra.run.dir"
             )
         if resume:
             self.load_weights(str(self.run_dir), full=True)
@@ -395,7 +406,8 @@ class Experiment:
         return self.finish()
 
     def _account(self, batch, scalars: dict, start: float, collected: float, learned: float) -> None:
-        """The batch's rewards into the metrics (each step's time interpolated within its collection) and the loggers."""
+        """The batch's rewards into the metrics (each step's time interpolated within its collection) and the
+        loggers."""
         steps = batch.shape[-1]
         step_seconds = self.seconds + (collected - start) * np.arange(1, steps + 1) / steps
         rewards = batch["next", "reward"].reshape(self.num_envs, steps).double().cpu()
@@ -426,7 +438,8 @@ class Experiment:
         if self.stop_signals.received is not None:
             self.save()
             how = (
-                f"start a new run from its policy with checkpoint.load={self.run_dir} (collector.workers={self.workers} cannot resume)"
+                f"start a new run from its policy with checkpoint.load={self.run_dir} "
+                f"(collector.workers={self.workers} cannot resume)"
                 if self.workers > 1
                 else None
             )

@@ -83,8 +83,9 @@ def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> D
         now, before = _config_at(cfg, key), _config_at(run_cfg, key)
         if now != before:
             raise UserError(
-                f"resume=true continues {run_dir} with its own config.yaml, so {key} cannot change (run: {_short(before)}, "
-                f"given: {_short(now)}); drop it (only {', '.join(BUDGET_KEYS)} extend a run), or start a new run"
+                f"resume=true continues {run_dir} with its own config.yaml, so {key} cannot change "
+                f"(run: {_short(before)}, given: {_short(now)}); "
+                f"drop it (only {', '.join(BUDGET_KEYS)} extend a run), or start a new run"
             )
     for key in (*BUDGET_KEYS, "progress"):
         if key in given:
@@ -124,7 +125,8 @@ def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[
         restart = not (run_dir / "checkpoints" / ckpt.LATEST).is_file()
         if restart:
             print(
-                f"resume=true: {run_dir} has no checkpoint yet (stopped before its first); starting it over from its config.yaml",
+                f"resume=true: {run_dir} has no checkpoint yet (stopped before its first); "
+                "starting it over from its config.yaml",
                 file=sys.stderr,
             )
     else:

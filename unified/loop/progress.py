@@ -30,7 +30,8 @@ class Progress:
     LOG_EVERY_S = 10.0  # plain log lines at most this often (and at every 10% of the frame budget)
 
     def __init__(self, mode: str, total_frames: int, label: str, stream=None, budget: Optional[dict] = None):
-        """budget: {"frames", "seconds", "episodes"} (None for one not set), for the ETA; by default the frames alone."""
+        """budget: {"frames", "seconds", "episodes"} (None for one not set), for the ETA; by default the frames
+        alone."""
         self.stream = stream or sys.stderr
         if mode == "auto":
             mode = "bar" if self.stream.isatty() else "log"
@@ -69,8 +70,8 @@ class Progress:
                 while self._next_tenth * self.total <= frames:
                     self._next_tenth += 0.1
                 print(
-                    f"[{self.label}] frames {frames:,}/{self.total:,}  {fps:,.0f} frames/s  last window reward {reward}  "
-                    f"recent episode return {returns}  ETA {eta_text}",
+                    f"[{self.label}] frames {frames:,}/{self.total:,}  {fps:,.0f} frames/s  "
+                    f"last window reward {reward}  recent episode return {returns}  ETA {eta_text}",
                     file=self.stream,
                     flush=True,
                 )

@@ -37,21 +37,24 @@ def format_table(summaries: list[dict]) -> str:
         return "-" if v is None else format(v, spec)
 
     lines = [
-        "| env | algorithm | max reward | steps to max (k) | time to max (s) | mean step (ms) | eval max | frames | seconds |",
+        "| env | algorithm | max reward | steps to max (k) | time to max (s) | mean step (ms) "
+        "| eval max | frames | seconds |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     thesis = thesis_results()
     for s in summaries:
         steps = None if s["steps_to_max"] is None else s["steps_to_max"] / 1000
         lines.append(
-            f"| {s['env']} | {s['algo']} | {fmt(s['max_reward'], '.1f')} | {fmt(steps, '.1f')} | {fmt(s['time_to_max'], '.2f')} "
-            f"| {fmt(s['mean_step_ms'], '.3f')} | {fmt(s['eval']['max_reward'], '.1f')} | {s['frames']} | {s['seconds']:.1f} |"
+            f"| {s['env']} | {s['algo']} | {fmt(s['max_reward'], '.1f')} | {fmt(steps, '.1f')} "
+            f"| {fmt(s['time_to_max'], '.2f')} | {fmt(s['mean_step_ms'], '.3f')} "
+            f"| {fmt(s['eval']['max_reward'], '.1f')} | {s['frames']} | {s['seconds']:.1f} |"
         )
     for env, algo in dict.fromkeys((s["env"], s["algo"]) for s in summaries):
         row = thesis.get((env, algo))
         if row:
             lines.append(
-                f"| {env} | {algo} (thesis, Table {row['table']}) | {row['max_reward']} | {row['steps_to_max_thousand']} "
+                f"| {env} | {algo} (thesis, Table {row['table']}) | {row['max_reward']} "
+                f"| {row['steps_to_max_thousand']} "
                 f"| {row['time_to_max_s']} | {row['mean_step_ms']} | - | - | {row['budget_s']} |"
             )
     return "\n".join(lines)

@@ -112,6 +112,7 @@ class CNNNetwork(Network):
     ):
         if len(obs_shape) != 3:
             raise UserError(
-                f"network=cnn needs image observations [C, H, W], this env gives shape {list(obs_shape)}; use network=mlp"
+                f"network=cnn needs image observations [C, H, W], this env gives shape {list(obs_shape)}; "
+                "use network=mlp"
             )
         return TensorDictModule(cnn_body(cfg, obs_shape, out_features, dropout), in_keys=[in_key], out_keys=[out_key])

@@ -51,7 +51,8 @@ class QCritic(nn.Module):
         super().__init__()
         if not 0 <= action_layer < len(hidden):
             raise UserError(
-                f"algo.critic_action_layer={action_layer} must index one of the {len(hidden)} hidden layers of network.hidden"
+                f"algo.critic_action_layer={action_layer} must index one of the {len(hidden)} "
+                "hidden layers of network.hidden"
             )
         self.action_layer = action_layer
         layers, width = [], obs_features

@@ -1,4 +1,5 @@
-"""LSTM network: (CNN encoder for images: `encoder`, `downsample` as network=cnn) -> TorchRL LSTMModule -> fully connected head.
+"""LSTM network: (CNN encoder for images: `encoder`, `downsample` as network=cnn) -> TorchRL LSTMModule -> fully
+connected head.
 
 The recurrent state lives in the tensordict under `<out_key>_h` / `<out_key>_c`, so an actor
 and a critic can each own one. The env needs the module's primer and an InitTracker; the

@@ -357,7 +357,8 @@ def _markdown(s: dict, files: dict) -> str:
         "",
         "## Results table (thesis Tables 5-11)",
         "",
-        "Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; the thesis's row below ours.",
+        "Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; "
+        "the thesis's row below ours.",
         "",
         md_table(*s["table"]),
         "",
@@ -400,7 +401,8 @@ def _markdown(s: dict, files: dict) -> str:
 
 _CSS = (
     "body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}"
-    "table{border-collapse:collapse;margin:1em 0;font-size:0.9em}th,td{border:1px solid #ccc;padding:4px 8px;text-align:left}"
+    "table{border-collapse:collapse;margin:1em 0;font-size:0.9em}"
+    "th,td{border:1px solid #ccc;padding:4px 8px;text-align:left}"
     "th{background:#f3f3f3}img{max-width:100%;display:block;margin:1em 0}.problem{color:#a40000}"
 )
 
@@ -413,16 +415,18 @@ def _img(path: Path, alt: str) -> str:
 def _html(s: dict, files: dict) -> str:
     esc = html.escape
     parts = [
-        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>unified report</title><style>{_CSS}</style></head><body>",
+        "<!DOCTYPE html><html><head><meta charset='utf-8'><title>unified report</title>"
+        f"<style>{_CSS}</style></head><body>",
         "<h1>unified report</h1>",
         f"<p>{esc(s['intro'])}</p>",
         "<h2>Learning curves (thesis Figures 14-22)</h2>",
-        "<p>Reward per window, mean over seeds on a common grid; shaded: 95% bootstrap CI of the mean; faint: each seed; "
-        "dashed: partial runs.</p>",
+        "<p>Reward per window, mean over seeds on a common grid; shaded: 95% bootstrap CI of the mean; "
+        "faint: each seed; dashed: partial runs.</p>",
         _img(files["curves_time.png"], "reward against training seconds"),
         _img(files["curves_frames.png"], "reward against frames"),
         "<h2>Results table (thesis Tables 5-11)</h2>",
-        "<p>Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; the thesis's row below ours.</p>",
+        "<p>Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; "
+        "the thesis's row below ours.</p>",
         html_table(*s["table"]),
         "<h2>Aggregates across seeds and envs (rliable)</h2>",
     ]
