@@ -50,12 +50,10 @@ def pytest_configure(config):
 
 
 def with_switches(overrides) -> list[str]:
-    """The overrides with the suite's switches (--fast) after them, unless a test sets that key itself or
-    resumes a run (which keeps its own config)."""
+    """The overrides with the suite's switches (--fast) after them, unless a test sets that key itself. A resume
+    gets them too: they repeat what the suite's run was started with, which resume=true then accepts."""
     overrides = list(overrides)
     given = {o.split("=", 1)[0].lstrip("+~") for o in overrides}
-    if "resume" in given:
-        return overrides
     return [*overrides, *(s for s in SWITCHES if s.split("=", 1)[0] not in given)]
 
 
@@ -164,3 +162,34 @@ def step_envs(env, *actions: int):
 @pytest.fixture
 def tiny():
     return list(TINY)
+
+
+TIMING = {"seconds", "fps"}  # the only columns of a run's CSVs that may differ between a resumed run and another
+
+
+def outputs(run_dir: Path) -> dict:
+    """What a finished run wrote that an exact resume must reproduce: its CSVs without the timing columns, its final
+    weights and summary figures (tests/loop/test_resume.py, tests/cli/test_cli.py)."""
+    import csv
+    import json
+
+    import torch
+
+    from unified.loop import checkpoint as ckpt
+
+    def rows(name):
+        with open(run_dir / name, newline="") as fh:
+            return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(fh)]
+
+    state = torch.load(ckpt.find_checkpoint(run_dir) / "state.pt", weights_only=True)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    return {
+        "metrics": rows("metrics.csv"),
+        "eval": rows("eval.csv"),
+        "updates": rows("updates.csv"),
+        "weights": state["algorithm"]["modules"],
+        "frames": summary["frames"],
+        "windows": summary["windows"],
+        "max_reward": summary["max_reward"],
+        "steps_to_max": summary["steps_to_max"],
+    }

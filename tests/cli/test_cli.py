@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from conftest import ROOT, TINY, UNIFIED_RUN, run_cli, run_main
+from conftest import ROOT, TINY, UNIFIED_RUN, outputs, run_cli, run_main, with_switches
 
 
 def run_dirs(root: Path) -> list[Path]:
@@ -168,8 +168,6 @@ def test_an_earlier_run_folder_is_never_overwritten(tmp_path):
 def test_sigkilled_run_resumes_exactly(tmp_path):
     """A real SIGKILL at whatever point the run has reached past its second checkpoint; `resume=true`
     alone then writes what the uninterrupted run writes (tests/loop/test_resume.py kills at chosen points)."""
-    from test_resume import outputs
-
     budget = 20_480  # whole batches of 8 envs x 32 steps
     args = [
         "env=cartpole",
@@ -182,7 +180,7 @@ def test_sigkilled_run_resumes_exactly(tmp_path):
         "progress=none",
     ]
     proc = subprocess.Popen(
-        [UNIFIED_RUN, *args, "hydra.run.dir=run"],
+        [UNIFIED_RUN, *with_switches(args), "hydra.run.dir=run"],  # as the uninterrupted run_cli below
         cwd=tmp_path,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,

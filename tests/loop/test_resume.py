@@ -7,7 +7,6 @@ raised where the run would die; what it leaves on disk is what SIGKILL leaves th
 from __future__ import annotations
 
 import csv
-import json
 import os
 import signal
 import subprocess
@@ -21,7 +20,7 @@ from unified.algorithms import ALGORITHMS
 from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
 
-from conftest import UNIFIED_RUN, run_cli, run_config
+from conftest import UNIFIED_RUN, outputs, run_cli, run_config
 
 # 16 batches of 64 frames; a checkpoint every 4 batches, an evaluation every 3
 BASE = [
@@ -35,30 +34,10 @@ BASE = [
     "metrics.window=16",
     "progress=none",
 ]
-TIMING = {"seconds", "fps"}  # the only columns that may differ
 
 
 class Killed(BaseException):
     """The process dies here: no handler, no final checkpoint."""
-
-
-def outputs(run_dir: Path) -> dict:
-    def rows(name):
-        with open(run_dir / name, newline="") as fh:
-            return [{k: v for k, v in row.items() if k not in TIMING} for row in csv.DictReader(fh)]
-
-    state = torch.load(ckpt.find_checkpoint(run_dir) / "state.pt", weights_only=True)
-    summary = json.loads((run_dir / "summary.json").read_text())
-    return {
-        "metrics": rows("metrics.csv"),
-        "eval": rows("eval.csv"),
-        "updates": rows("updates.csv"),
-        "weights": state["algorithm"]["modules"],
-        "frames": summary["frames"],
-        "windows": summary["windows"],
-        "max_reward": summary["max_reward"],
-        "steps_to_max": summary["steps_to_max"],
-    }
 
 
 def assert_same(a: dict, b: dict) -> None:
