@@ -54,7 +54,11 @@ def with_switches(overrides) -> list[str]:
     gets them too: they repeat what the suite's run was started with, which resume=true then accepts."""
     overrides = list(overrides)
     given = {o.split("=", 1)[0].lstrip("+~") for o in overrides}
-    return [*overrides, *(s for s in SWITCHES if s.split("=", 1)[0] not in given)]
+    switches = [s for s in SWITCHES if s.split("=", 1)[0] not in given]
+    flags = next(
+        (i for i, o in enumerate(overrides) if str(o).startswith("-")), len(overrides)
+    )  # before --cfg job etc.
+    return [*overrides[:flags], *switches, *overrides[flags:]]
 
 
 def compose_config(overrides: list[str]):

@@ -13,13 +13,12 @@ import torch
 from tensordict import TensorDict
 from torchrl.collectors import Collector
 
+from unified.config.schemas import compose_config  # not the suite's: these test the fast path whatever --fast says
 from unified.fast import collector as lean
 from unified.fast.collector import LeanCollector
 from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
 from unified.loop.state import rng_states, set_rng_states
-
-from conftest import compose_config
 
 STEPS = 8  # steps per env in a batch
 BATCHES = 4  # batches compared per case: two of random actions (off-policy algorithms), then two of the policy's

@@ -20,7 +20,7 @@ from unified.algorithms import ALGORITHMS
 from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
 
-from conftest import UNIFIED_RUN, outputs, run_cli, run_config
+from conftest import UNIFIED_RUN, outputs, run_cli, run_config, with_switches
 
 # 16 batches of 64 frames; a checkpoint every 4 batches, an evaluation every 3
 BASE = [
@@ -318,7 +318,7 @@ def test_sigterm_writes_a_checkpoint_and_names_the_run_folder(tmp_path):
         "hydra.run.dir=run",
     ]
     proc = subprocess.Popen(
-        [UNIFIED_RUN, *args],
+        [UNIFIED_RUN, *with_switches(args)],  # resume=true below repeats the suite's switches
         cwd=tmp_path,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
