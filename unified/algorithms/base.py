@@ -11,8 +11,8 @@ types it supports, `accepts_recurrent` / `accepts_image_input` for the networks'
   - `update(batch, replay_buffer)`: learn from one collected batch [num_envs, T];
   - `state_dict()` / `load_state_dict()`: everything a checkpoint needs to continue;
   - `replay_buffers()`: replay buffers it keeps itself (default none), which checkpoints save too.
-An algorithm builds TorchRL's stock modules only; with `fast=true` (the default) unified.fast swaps its
-hand-written equivalents in after the build.
+An algorithm builds TorchRL's stock modules only; the experiment may swap hand-written equivalents in after the
+build (docs/performance.md).
 Evaluation runs `collect_policy` under `ExplorationType.DETERMINISTIC` with dropout off.
 Also here: helpers several algorithms share (Adam, gradient steps, recurrent critics' values).
 """
@@ -125,7 +125,7 @@ class Algorithm(ABC):
         rows = batch if keys is None else batch.select(*keys)
         steps = self.frames_per_batch(rows.shape[0]) // rows.shape[0]
         if rows.ndim == 2 and rows.shape[1] > steps and rows.shape[1] % steps == 0:
-            # several batches' worth in one (unified.fast.collector's random phase): stored in the order those
+            # several batches' worth in one (a random phase collected in large batches): stored in the order those
             # batches would be
             rows = rows.reshape(rows.shape[0], -1, steps).transpose(0, 1)
         replay_buffer.extend(rows.reshape(-1))

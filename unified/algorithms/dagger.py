@@ -126,7 +126,7 @@ class MixturePolicy(TensorDictModuleBase):
 
 def load_expert(path: str, observation_shape, action_spec, device: torch.device):
     """The policy of a trained checkpoint (run folder or checkpoints/ckpt_*), rebuilt from its
-    run's config.yaml (with `fast`, as the learner) and loaded without executing code (unified.loop.checkpoint)."""
+    run's config.yaml (TorchRL's stock modules) and loaded without executing code (unified.loop.checkpoint)."""
     from unified.networks import NETWORKS, is_recurrent
 
     try:

@@ -15,7 +15,7 @@ Each stand-in computes what the module it replaces computes, from the same param
     adopted in place (`adopt`: the object's class changes, its parameters, optimisers and state_dict stay);
   - acting.py: the collection policy (`CategoricalSampler`, `TanhNormalSampler`, `EGreedyQPolicy`,
     `GaussianNoisePolicy`), the LSTM's one
-    step (`StepLSTMModule`), DDPG's OU noise step (`OUNoiseStep`) and frame pooling (`FramePool`);
+    step (`StepLSTMModule`), DDPG's OU noise step (`OUNoiseStep`) and frame pooling (`PooledConvEncoder`);
   - collector.py: `LeanCollector`, a TorchRL collector that steps the envs it knows without the generic checks.
 Every library internal they read is listed in internals.py, with the versions it was tested on.
 """
@@ -62,9 +62,10 @@ def _stand_ins() -> dict[type, type]:
     from torchrl.objectives import ClipPPOLoss, DDPGLoss, DQNLoss, SACLoss, SoftUpdate, TD3Loss
 
     from unified.algorithms.ddpg import EpisodicOUNoise
-    from unified.fast.acting import OUNoiseStep, StepLSTMModule
+    from unified.fast.acting import OUNoiseStep, PooledConvEncoder, StepLSTMModule
     from unified.fast.losses import FastDDPGLoss, FastDQNLoss, FastSACLoss, FastTD3Loss, ForeachSoftUpdate
     from unified.fast.ppo_loss import FastClipPPOLoss
+    from unified.networks.cnn import ConvEncoder
 
     table = {
         DQNLoss: FastDQNLoss,
@@ -72,6 +73,7 @@ def _stand_ins() -> dict[type, type]:
         TD3Loss: FastTD3Loss,
         SACLoss: FastSACLoss,
         SoftUpdate: ForeachSoftUpdate,
+        ConvEncoder: PooledConvEncoder,
         LSTMModule: StepLSTMModule,
         EpisodicOUNoise: OUNoiseStep,
     }
@@ -87,23 +89,6 @@ def _adopt_in_place(objects, table: dict[type, type], applied: list[str]) -> Non
             if hasattr(obj, "diagnostics"):  # FastClipPPOLoss: unified's PPO and GAIL read only the three loss terms
                 obj.diagnostics = False
             applied.append(stand_in.__name__)
-
-
-def _pool_frames(modules, applied: list[str]) -> None:
-    """A CNN encoder's nn.AvgPool2d on frames becomes FramePool, which takes the uint8 frames itself."""
-    from torch import nn
-
-    from unified.fast.acting import FramePool
-    from unified.networks.cnn import ConvEncoder
-
-    for module in modules:
-        if isinstance(module, ConvEncoder) and len(module.convs) and type(module.convs[0]) is nn.AvgPool2d:
-            pool = module.convs[0]
-            module.convs[0] = FramePool(
-                int(pool.kernel_size if isinstance(pool.kernel_size, int) else pool.kernel_size[0])
-            )
-            module.pooled = True
-            applied.append("FramePool")
 
 
 def _collection_policy(policy) -> tuple[object, str]:
@@ -143,7 +128,6 @@ def accelerate_modules(*roots) -> list[str]:
 
     applied: list[str] = []
     modules = _reachable_modules(roots)
-    _pool_frames(modules, applied)
     _adopt_in_place(modules, _stand_ins(), applied)
     _adopt_in_place([r for r in roots if not isinstance(r, nn.Module)], _stand_ins(), applied)
     return applied

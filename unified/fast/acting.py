@@ -8,7 +8,7 @@ draws (tests/fast/ compares each pair):
   - `EGreedyQPolicy` for DQN's acting, a `QValueActor` followed by an `EGreedyModule`;
   - `GaussianNoisePolicy` for TD3's acting, a deterministic actor followed by an `AdditiveGaussianModule`;
   - `OUNoiseStep` for DDPG's `EpisodicOUNoise` step;
-  - `FramePool` for `nn.AvgPool2d` on frames (the CNN encoders' `downsample`).
+  - `FramePool` for `nn.AvgPool2d` on frames (the CNN encoders' `downsample`), in a `PooledConvEncoder`.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from torchrl.modules import LSTMModule
 from torchrl.modules.distributions.continuous import safetanh_noeps
 
 from unified.algorithms.ddpg import EpisodicOUNoise
+from unified.networks.cnn import ConvEncoder
 
 LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
@@ -295,3 +296,22 @@ class FramePool(nn.Module):
 
     def extra_repr(self) -> str:
         return f"kernel_size={self.k}, stride={self.k}"
+
+
+class PooledConvEncoder(ConvEncoder):
+    """A ConvEncoder whose nn.AvgPool2d on frames is FramePool, which takes the uint8 frames itself: no float copy
+    of the full-size frames before the pooling (nothing internal)."""
+
+    @staticmethod
+    def takes(encoder: ConvEncoder) -> bool:
+        return len(encoder.convs) > 0 and type(encoder.convs[0]) is nn.AvgPool2d
+
+    @classmethod
+    def adopt(cls, encoder: ConvEncoder) -> None:
+        size = encoder.convs[0].kernel_size
+        encoder.convs[0] = FramePool(int(size if isinstance(size, int) else size[0]))
+        encoder.__class__ = cls
+
+    def forward(self, pixels: torch.Tensor) -> torch.Tensor:
+        batch = pixels.shape[:-3]
+        return self.convs(pixels.reshape(-1, *pixels.shape[-3:])).reshape(*batch, -1)  # FramePool converts and scales

@@ -43,7 +43,7 @@ def check_finite(scalars: Mapping[str, Any], modules: Mapping[str, torch.nn.Modu
 
 @torch.no_grad()
 def _all_finite(params: list[torch.Tensor]) -> bool:
-    """The fast test: every tensor's 2-norm, all in one fused kernel (on CPU much cheaper than testing each
+    """The cheap test: every tensor's 2-norm, all in one fused kernel (on CPU much cheaper than testing each
     entry or taking the max-norm). A norm is also inf for finite entries above ~1e19, so False asks for
     the entry-by-entry check, not an error."""
     return not params or bool(torch.isfinite(torch.stack(torch._foreach_norm(params))).all())

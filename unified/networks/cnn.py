@@ -50,9 +50,6 @@ class ConvEncoder(nn.Module):
         if downsample < 1:
             raise UserError(f"network.downsample must be >= 1 (got {downsample})")
         channels, mods = obs_shape[0], []
-        self.pooled = (
-            False  # True once unified.fast's FramePool, which takes the uint8 frames itself, replaces the AvgPool2d
-        )
         if downsample > 1:
             mods.append(nn.AvgPool2d(downsample))
         for out, kernel, stride in layers:
@@ -71,8 +68,7 @@ class ConvEncoder(nn.Module):
     def forward(self, pixels: torch.Tensor) -> torch.Tensor:
         batch = pixels.shape[:-3]
         x = pixels.reshape(-1, *pixels.shape[-3:])
-        if not self.pooled:  # FramePool converts (and scales) the frames itself
-            x = x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
+        x = x.float().div_(255.0) if x.dtype == torch.uint8 else x.float()
         return self.convs(x).reshape(*batch, -1)
 
 
