@@ -21,19 +21,6 @@ from unified.config.settings import CONF_DIR as CONF  # noqa: E402, F401  (the t
 ROOT = Path(__file__).resolve().parent.parent
 UNIFIED_RUN = str(Path(sys.executable).parent / "unified-run")
 
-# The resume tests' run: 16 batches of 64 frames; a checkpoint every 4 batches, an evaluation every 3
-RESUME_RUN = [
-    "train.frames=1024",
-    "env.num_envs=4",
-    "algo.steps_per_batch=16",
-    "checkpoint.every=256",
-    "checkpoint.every_seconds=null",
-    "eval.every=192",
-    "eval.steps=40",
-    "metrics.window=16",
-    "progress=none",
-]
-
 # Tiny budgets for end-to-end tests: a few batches, small windows, quick evaluations.
 TINY = [
     "train.frames=512",

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from rerun.chunk import RrdReader
 
-from conftest import RESUME_RUN, ROOT, TINY, run_config, run_main
+from conftest import ROOT, TINY, run_config, run_main
 
 
 def test_rerun_recording_holds_the_learning_curves_on_both_timelines(tmp_path):
@@ -166,7 +166,18 @@ def test_several_loggers_at_once_from_the_command_line(tmp_path, monkeypatch):
     assert_holds(mlflow_series(run), expected, "mlflow")
 
 
-RESUMED = RESUME_RUN
+# 16 batches of 64 frames, a checkpoint every 4 batches (test_resume.py's BASE)
+RESUMED = [
+    "train.frames=1024",
+    "env.num_envs=4",
+    "algo.steps_per_batch=16",
+    "checkpoint.every=256",
+    "checkpoint.every_seconds=null",
+    "eval.every=192",
+    "eval.steps=40",
+    "metrics.window=16",
+    "progress=none",
+]
 
 
 class Killed(BaseException):

@@ -20,9 +20,20 @@ from unified.algorithms import ALGORITHMS
 from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
 
-from conftest import RESUME_RUN, UNIFIED_RUN, outputs, run_cli, run_config, with_switches
+from conftest import UNIFIED_RUN, outputs, run_cli, run_config, with_switches
 
-BASE = RESUME_RUN
+# 16 batches of 64 frames; a checkpoint every 4 batches, an evaluation every 3
+BASE = [
+    "train.frames=1024",
+    "env.num_envs=4",
+    "algo.steps_per_batch=16",
+    "checkpoint.every=256",
+    "checkpoint.every_seconds=null",
+    "eval.every=192",
+    "eval.steps=40",
+    "metrics.window=16",
+    "progress=none",
+]
 
 
 class Killed(BaseException):
