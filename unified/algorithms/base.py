@@ -111,12 +111,13 @@ class Algorithm(ABC):
         """Transitions kept by the experiment's replay buffer (off-policy: `buffer_size`; 0: none)."""
         return 0 if self.on_policy() else self.cfg.buffer_size
 
-    def make_replay_buffer(self, device: torch.device) -> TensorDictReplayBuffer:
+    def make_replay_buffer(self, device: torch.device, frame_stack: int = 1) -> TensorDictReplayBuffer:
         """The replay buffer the experiment keeps (when `replay_buffer_size()` > 0) and passes to
-        `update`: TorchRL's, on `device`, sampling `algo.batch_size` transitions by default."""
-        return TensorDictReplayBuffer(
-            storage=LazyTensorStorage(self.replay_buffer_size(), device=device),
-            batch_size=getattr(self.cfg, "batch_size", 1),
+        `update`: TorchRL's, on `device`, sampling `algo.batch_size` transitions by default. Image observations
+        stacked `frame_stack` > 1 deep (CatFrames) get one that stores each frame once."""
+        image = len(self.observation_shape) == 3
+        return replay_buffer_for(
+            self.replay_buffer_size(), getattr(self.cfg, "batch_size", 1), device, frame_stack if image else 1
         )
 
     def store_batch(self, batch: TensorDictBase, replay_buffer: ReplayBuffer, keys: Optional[tuple] = None) -> bool:
@@ -128,7 +129,8 @@ class Algorithm(ABC):
             # several batches' worth in one (a random phase collected in large batches): stored in the order those
             # batches would be
             rows = rows.reshape(rows.shape[0], -1, steps).transpose(0, 1)
-        replay_buffer.extend(rows.reshape(-1))
+        # a frame-stack buffer takes the [.., num_envs, T] layout: it links each env's frames to its previous step's
+        replay_buffer.extend(rows if getattr(replay_buffer, "takes_streams", False) else rows.reshape(-1))
         self.frames_seen += batch.numel()
         return self.frames_seen >= self.cfg.learning_starts
 
@@ -165,6 +167,17 @@ class Algorithm(ABC):
         for k, o in self.optimizers().items():
             o.load_state_dict(state["optimizers"][k])
         self.load_extra_state(state.get("extra", {}))
+
+
+def replay_buffer_for(capacity: int, batch_size: int, device, frame_stack: int = 1) -> TensorDictReplayBuffer:
+    """A buffer of `capacity` transitions on `device`: TorchRL's LazyTensorStorage, or for image observations
+    stacked `frame_stack` > 1 deep, a FrameStackStorage (unified/algorithms/frame_storage.py) that keeps each
+    frame once and samples exactly what the LazyTensorStorage would."""
+    if frame_stack > 1:
+        from unified.algorithms.frame_storage import frame_stack_buffer
+
+        return frame_stack_buffer(capacity, frame_stack, batch_size, device)
+    return TensorDictReplayBuffer(storage=LazyTensorStorage(capacity, device=device), batch_size=batch_size)
 
 
 def mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:

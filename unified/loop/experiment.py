@@ -103,7 +103,9 @@ class Experiment:
 
         # --- replay buffer (when the algorithm asks for one: replay_buffer_size() > 0), on the run's device ---
         self.replay_buffer: Optional[TensorDictReplayBuffer] = (
-            self.algo.make_replay_buffer(self.device) if self.algo.replay_buffer_size() > 0 else None
+            self.algo.make_replay_buffer(self.device, cfg.env.frame_stack)
+            if self.algo.replay_buffer_size() > 0
+            else None
         )
 
         # --- counters, metrics and schedules (all restored on resume) ---
