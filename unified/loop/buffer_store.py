@@ -129,6 +129,7 @@ class _Array:
     tensor: torch.Tensor  # its saved rows are tensor[:rows]
     rows: int
     changed: Optional[set]  # chunk indices written since the previous checkpoint; None: all
+    extent: int = 0  # the rows it can grow to (capacity, pool size): chunks are sized from it, so they keep their size
 
 
 def _row_chunks(before: Optional[int], now: int, capacity: int, per_chunk: int) -> Optional[set]:
@@ -160,7 +161,7 @@ def _arrays(buffer, saved: Optional[Saved]) -> tuple[list[_Array], dict]:
                     "only tensors can be saved without pickle"
                 )
             key = (key,) if isinstance(key, str) else tuple(key)
-            arrays.append(_Array(f"field{i}", key, value.detach(), length, None))
+            arrays.append(_Array(f"field{i}", key, value.detach(), length, None, capacity))
     extra = {"storage": "tensor"}
     if _frame_storage(storage):
         extra = {
@@ -170,8 +171,8 @@ def _arrays(buffer, saved: Optional[Saved]) -> tuple[list[_Array], dict]:
             "frames_written": storage.frames_written,
         }
         if length:
-            arrays.append(_Array("frame_refs", None, storage.refs, length, None))
-            arrays.append(_Array("frames", None, storage.frames, storage.slots_used, None))
+            arrays.append(_Array("frame_refs", None, storage.refs, length, None, capacity))
+            arrays.append(_Array("frames", None, storage.frames, storage.slots_used, None, len(storage.frames)))
             windows = storage.windows
             arrays.append(
                 _Array(
@@ -196,7 +197,7 @@ def _arrays(buffer, saved: Optional[Saved]) -> tuple[list[_Array], dict]:
 
 def _per_chunk(array: _Array) -> int:
     row_bytes = math.prod(array.tensor.shape[1:]) * array.tensor.element_size()
-    return chunk_rows(row_bytes, array.rows)
+    return chunk_rows(row_bytes, max(array.rows, array.extent))
 
 
 def _link_or_copy(source: Path, target: Path) -> None:

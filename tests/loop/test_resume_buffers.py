@@ -1,0 +1,74 @@
+"""The kill tests (tests/loop/test_resume.py) on the buffer format 2: a pixel DQN run with stacked frames (its buffer a
+FrameStackStorage) killed after checkpoints that hard-link their unchanged chunks from the one before, or inside
+such a write, resumes exactly; and so does a vector SAC run whose buffer wraps between its checkpoints."""
+
+from __future__ import annotations
+
+import pytest
+from test_resume import BASE, assert_same, kill_at_update, kill_in_checkpoint_write, killed_and_resumed
+
+from unified.algorithms.frame_storage import FrameStackStorage
+from unified.loop.experiment import Experiment
+
+from conftest import outputs, run_config
+
+PIXEL_DQN = [
+    *BASE,
+    "algo=dqn",
+    "env=catch",
+    "env.frame_stack=3",
+    "network=cnn",
+    "algo.learning_starts=128",
+    "algo.buffer_size=2000",
+    "algo.batch_size=16",
+]
+# 300 transitions: the ring wraps between every two checkpoints (every 256 frames)
+SAC_WRAPPING = [
+    *BASE,
+    "algo=sac",
+    "env=pendulum",
+    "algo.learning_starts=128",
+    "algo.batch_size=32",
+    "algo.buffer_size=300",
+]
+
+KILLS = {
+    "after_two_linked_checkpoints": lambda m, algo: kill_at_update(m, algo, 11),  # resumes from the one at 512
+    "in_a_linking_write": lambda m, algo: kill_in_checkpoint_write(m, 3),
+}
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    cache = {}
+
+    def run(overrides: tuple[str, ...]) -> dict:
+        if overrides not in cache:
+            run_dir = tmp_path_factory.mktemp("full") / "run"
+            run_config(list(overrides), run_dir)
+            cache[overrides] = outputs(run_dir)
+        return cache[overrides]
+
+    return run
+
+
+@pytest.mark.parametrize("kill", list(KILLS))
+def test_a_pixel_dqn_run_with_stacked_frames_resumes_exactly(tmp_path, monkeypatch, uninterrupted, kill):
+    storages = []
+    init = Experiment.__init__
+
+    def recording(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        storages.append(self.replay_buffer.storage)
+
+    monkeypatch.setattr(Experiment, "__init__", recording)
+    resumed = killed_and_resumed(tmp_path, monkeypatch, PIXEL_DQN, lambda m: KILLS[kill](m, "dqn"))
+    assert storages and all(isinstance(s, FrameStackStorage) for s in storages)
+    linked = [p for p in (resumed / "checkpoints").rglob("frames.*.bin") if p.stat().st_nlink > 1]
+    assert linked, "no frame chunk was linked between checkpoints"
+    assert_same(outputs(resumed), uninterrupted(tuple(PIXEL_DQN)))
+
+
+def test_a_sac_run_whose_buffer_wraps_between_checkpoints_resumes_exactly(tmp_path, monkeypatch, uninterrupted):
+    resumed = killed_and_resumed(tmp_path, monkeypatch, SAC_WRAPPING, lambda m: KILLS["in_a_linking_write"](m, "sac"))
+    assert_same(outputs(resumed), uninterrupted(tuple(SAC_WRAPPING)))
