@@ -197,7 +197,7 @@ class FrameStackStorage(LazyTensorStorage):
 
     def get(self, index):
         out = super().get(index)
-        refs = self.refs[: len(self)] if not self._is_full else self.refs
+        refs = self.refs[: len(self)]  # as TorchRL's get: indices count the filled rows
         slots = refs[index]
         k = self.frame_stack
         frame_shape = self.frames.shape[1:]
