@@ -345,10 +345,11 @@ def test_a_buffer_restores_exactly(tmp_path, written):
     length = min(written, CAPACITY)
     info = json.loads((path / ckpt.BUFFERS / "replay" / ckpt.BUFFER_INFO).read_text())
     assert (info["length"], info["cursor"], info["write_count"]) == (length, written % CAPACITY, written)
-    for i, field in enumerate(info["fields"]):  # only the filled rows are on disk, pixels as uint8
+    for field in info["arrays"]:  # only the filled rows are on disk (one chunk of this small buffer), pixels as uint8
         row = torch.empty(field["shape"][1:], dtype=getattr(torch, field["dtype"]))
-        assert (path / ckpt.BUFFERS / "replay" / f"{i}.bin").stat().st_size == length * row.numel() * row.element_size()
-    assert {tuple(f["key"]): f["dtype"] for f in info["fields"]}[("observation",)] == "uint8"
+        (chunk,) = field["files"]
+        assert (path / ckpt.BUFFERS / "replay" / chunk).stat().st_size == length * row.numel() * row.element_size()
+    assert {tuple(f["key"]): f["dtype"] for f in info["arrays"]}[("observation",)] == "uint8"
 
     fresh = _buffer()
     assert ckpt.load_replay_buffer(path, {"replay": fresh}, expect={"observation": ((3, 4, 4), torch.uint8)}) == {
@@ -410,23 +411,25 @@ def test_a2c_replay_buffer_is_in_the_checkpoint(tmp_path):
 def _damage(kind: str, folder: Path, ckpt_dir: Path, marker: Path) -> None:
     info_path = folder / ckpt.BUFFER_INFO
     info = json.loads(info_path.read_text())
-    obs = next(i for i, f in enumerate(info["fields"]) if f["key"] == ["observation"])
-    done = next(i for i, f in enumerate(info["fields"]) if f["key"] == ["next", "done"])
+    # each field's (one) chunk file, named in buffer.json
+    obs = next(i for i, f in enumerate(info["arrays"]) if f.get("key") == ["observation"])
+    done = next(i for i, f in enumerate(info["arrays"]) if f.get("key") == ["next", "done"])
+    obs_file, done_file = (folder / info["arrays"][i]["files"][0] for i in (obs, done))
     if kind == "truncated field":
-        data = (folder / f"{obs}.bin").read_bytes()
-        (folder / f"{obs}.bin").write_bytes(data[:-1])
+        data = obs_file.read_bytes()
+        obs_file.write_bytes(data[:-1])
     elif kind == "wrong dtype":  # the same bytes read as int8
-        info["fields"][obs]["dtype"] = "int8"
+        info["arrays"][obs]["dtype"] = "int8"
     elif kind == "wrong shape":  # the same bytes, another row shape
-        info["fields"][obs]["shape"] = [info["length"], 4, 3, 4]
+        info["arrays"][obs]["shape"] = [info["length"], 4, 3, 4]
     elif kind == "impossible cursor":
         info["cursor"] = info["length"] - 1
     elif kind == "other capacity":
         info["capacity"] = CAPACITY + 1
     elif kind == "not booleans":
-        raw = bytearray((folder / f"{done}.bin").read_bytes())
+        raw = bytearray(done_file.read_bytes())
         raw[0] = 7
-        (folder / f"{done}.bin").write_bytes(bytes(raw))
+        done_file.write_bytes(bytes(raw))
     elif kind == "planted sampler state":
         info["sampler_state"] = True
         (folder / ckpt.SAMPLER_STATE).write_bytes(torch_payload(marker))

@@ -1,7 +1,7 @@
 """Replay buffers in checkpoints: written in immutable chunks, so a checkpoint writes what changed since the last.
 
 Format 2 (written), in checkpoints/ckpt_<frames>/buffers/<name>/:
-    buffer.json                  capacity, length, write cursor, write count, a save id, the storage kind, and each
+    buffer.json                  capacity, length, write cursor, write count, the storage kind, and each
                                  array's name, key, shape, dtype, rows per chunk and chunk files
     <array>.<chunk>.<gen>.bin    rows [chunk * rows per chunk, ...) of one array, raw bytes; <gen> is the write
                                  count (or the frame count of a frame pool) when it was written
@@ -28,7 +28,6 @@ import json
 import math
 import os
 import re
-import secrets
 import shutil
 import weakref
 from dataclasses import dataclass
@@ -72,10 +71,11 @@ FIX = "resume from an intact checkpoint or start a new run"
 
 @dataclass(frozen=True)
 class Saved:
-    """What a buffer's last checkpoint of this run holds: its folder, save id and the counters then."""
+    """What a buffer's last checkpoint of this run holds: its folder, its arrays' description (buffer.json's
+    "arrays": chunk files by name) and the counters then."""
 
     folder: Path
-    save_id: str
+    arrays: list
     write_count: int
     frames_written: int
 
@@ -87,7 +87,7 @@ def remember(buffer, folder: Path, saved: Optional[Saved]) -> None:
     """`buffer`'s newest complete checkpoint is in `folder` (after the checkpoint's rename): the next one links
     the chunks unchanged since."""
     if saved is not None:
-        _SAVED[buffer] = Saved(Path(folder), saved.save_id, saved.write_count, saved.frames_written)
+        _SAVED[buffer] = Saved(Path(folder), saved.arrays, saved.write_count, saved.frames_written)
 
 
 def _parts(buffer):
@@ -238,12 +238,15 @@ def _previous(buffer) -> tuple[Optional[Saved], dict]:
         info = json.loads((saved.folder / BUFFER_INFO).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None, {}
-    if not isinstance(info, dict) or info.get("save_id") != saved.save_id or info.get("version") != BUFFER_VERSION:
+    # the folder as this run wrote it (not a checkpoint put in its place since): the same counters and chunk files
+    if (
+        not isinstance(info, dict)
+        or info.get("version") != BUFFER_VERSION
+        or info.get("write_count") != saved.write_count
+        or info.get("arrays") != saved.arrays
+    ):
         return None, {}
-    arrays = info.get("arrays")
-    if not isinstance(arrays, list):
-        return None, {}
-    return saved, {a["name"]: a for a in arrays if isinstance(a, dict) and "name" in a}
+    return saved, {a["name"]: a for a in saved.arrays}
 
 
 def save_buffer(buffer, folder: Path, extra_state: Optional[dict] = None) -> Saved:
@@ -296,11 +299,9 @@ def save_buffer(buffer, folder: Path, extra_state: Optional[dict] = None) -> Sav
                 "files": files,
             }
         )
-    save_id = secrets.token_hex(8)
     info = {
         "format": BUFFER_FORMAT,
         "version": BUFFER_VERSION,
-        "save_id": save_id,
         "capacity": int(storage.max_size),
         "length": len(storage),
         "cursor": int(writer._cursor),
@@ -313,7 +314,7 @@ def save_buffer(buffer, folder: Path, extra_state: Optional[dict] = None) -> Sav
         info["sampler_state"] = True
     _write_json(folder / BUFFER_INFO, info)
     fsync_file(folder)
-    return Saved(folder, save_id, writes, int(extra.get("frames_written", 0)))
+    return Saved(folder, described, writes, int(extra.get("frames_written", 0)))
 
 
 def torch_save(obj, path: Path) -> None:
@@ -393,8 +394,8 @@ def read_buffer(folder: Path, ckpt: Path, name: str, buffer, expect: Mapping[str
         except Exception as err:  # torch raises many types for a corrupt or hostile file
             raise bad(f"{SAMPLER_STATE} is corrupt ({type(err).__name__})") from None
     saved = None
-    if version == BUFFER_VERSION and isinstance(info.get("save_id"), str):
-        saved = Saved(folder, info["save_id"], writes, frames["written"] if frames else 0)
+    if version == BUFFER_VERSION:  # checked above: the next checkpoint may link these chunks
+        saved = Saved(folder, info["arrays"], writes, frames["written"] if frames else 0)
     return length, cursor, writes, tensors, frames, extra, where, saved
 
 
