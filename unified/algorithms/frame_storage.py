@@ -124,8 +124,8 @@ class FrameStackStorage(LazyTensorStorage):
             layout, streams = (1, rows, 1), False  # rows of unknown streams: each row its own
         else:
             streams = True
-        if self.frames is None:
-            self._init_pool(frame_shape, obs.dtype, layout[1])
+        if self.frames is None:  # spare slots for the streams' open stacks (rows of unknown streams grow the pool)
+            self._init_pool(frame_shape, obs.dtype, layout[1] if streams else 0)
         elif tuple(self.frames.shape[1:]) != frame_shape or self.frames.dtype != obs.dtype:
             raise ValueError(f"FrameStackStorage holds {tuple(self.frames.shape[1:])} frames, not {frame_shape}")
         device = self.frames.device
