@@ -111,6 +111,17 @@ def test_a_restored_buffer_continues_exactly_and_links_from_the_checkpoint_it_ca
     assert any(n.endswith(".bin") for n in shared)
 
 
+def test_a_buffer_restored_from_another_run_never_links_to_its_files(tmp_path, small_chunks):
+    buffer = vector_buffer()
+    buffer.extend(rows(0, 300))
+    theirs = save(tmp_path / "theirs", 300, buffer)
+    resumed = restored(theirs, vector_buffer)
+    resumed.extend(rows(300, 20))
+    ours = save(tmp_path / "ours", 320, resumed)
+    inodes = {s.st_ino for s in buffer_files(theirs).values()}
+    assert all(s.st_nlink == 1 and s.st_ino not in inodes for s in buffer_files(ours).values())
+
+
 def test_links_that_fail_are_copies(tmp_path, small_chunks, monkeypatch):
     buffer = vector_buffer()
     buffer.extend(rows(0, 300))

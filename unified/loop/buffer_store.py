@@ -229,10 +229,13 @@ def _write_rows(rows: torch.Tensor, path: Path) -> None:
         os.fsync(fh.fileno())
 
 
-def _previous(buffer) -> tuple[Optional[Saved], dict]:
+def _previous(buffer, folder: Path) -> tuple[Optional[Saved], dict]:
     """The buffer's last checkpoint of this run, if it is still there as it was written; its arrays by name."""
     saved = _SAVED.get(buffer)
     if saved is None:
+        return None, {}
+    # links only within the run's own checkpoints/: a checkpoint of another folder is never linked to (its inodes)
+    if _checkpoints_root(saved.folder) != _checkpoints_root(folder):
         return None, {}
     try:
         info = json.loads((saved.folder / BUFFER_INFO).read_text(encoding="utf-8"))
@@ -249,12 +252,17 @@ def _previous(buffer) -> tuple[Optional[Saved], dict]:
     return saved, {a["name"]: a for a in saved.arrays}
 
 
+def _checkpoints_root(buffer_folder: Path) -> Path:
+    """checkpoints/ of a buffers/<name> folder inside a (temporary or final) checkpoint folder."""
+    return Path(os.path.realpath(buffer_folder)).parent.parent.parent
+
+
 def save_buffer(buffer, folder: Path, extra_state: Optional[dict] = None) -> Saved:
     """Writes `buffer` into `folder` (new): the chunks changed since its last checkpoint of this run, the others
     linked from there; returns what to `remember` once the checkpoint is complete."""
     storage, writer = _parts(buffer)
     folder.mkdir(parents=True)
-    saved, before = _previous(buffer)
+    saved, before = _previous(buffer, folder)
     arrays, extra = _arrays(buffer, saved)
     writes = int(writer._write_count)
     described = []
