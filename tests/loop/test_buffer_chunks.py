@@ -84,13 +84,13 @@ def test_a_wrap_rewrites_only_the_overwritten_chunks_and_pruning_keeps_checkpoin
     buffer = vector_buffer(500)
     buffer.extend(rows(0, 500))
     save(tmp_path, 500, buffer, keep=1)
-    buffer.extend(rows(500, 30))  # overwrites rows 0..29
-    second = save(tmp_path, 530, buffer, keep=1)  # the first checkpoint is pruned: links keep the chunks
+    buffer.extend(rows(500, 10))  # overwrites rows 0..9, inside the first chunk
+    second = save(tmp_path, 510, buffer, keep=1)  # the first checkpoint is pruned: links keep the chunks
     assert sorted(p.name for p in (tmp_path / "checkpoints").glob("ckpt_*")) == [second.name]
     info = json.loads((second / "buffers" / "replay" / "buffer.json").read_text())
     for array in info["arrays"]:
         generations = [int(f.split(".")[2]) for f in array["files"]]
-        assert generations[0] == 530 and all(g == 500 for g in generations[1:]), array["name"]
+        assert generations[0] == 510 and len(generations) > 1 and all(g == 500 for g in generations[1:]), array["name"]
     assert_same_buffer(restored(second, lambda: vector_buffer(500)), buffer)
 
 

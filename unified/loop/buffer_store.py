@@ -130,6 +130,8 @@ class _Array:
     rows: int
     changed: Optional[set]  # chunk indices written since the previous checkpoint; None: all
     extent: int = 0  # the rows it can grow to (capacity, pool size): chunks are sized from it, so they keep their size
+    group_row_bytes: int = 0  # a row's bytes over all per-row arrays: they share chunk boundaries, so a small
+    # field is not one whole-buffer chunk rewritten at every checkpoint
 
 
 def _row_chunks(before: Optional[int], now: int, capacity: int, per_chunk: int) -> Optional[set]:
@@ -183,6 +185,9 @@ def _arrays(buffer, saved: Optional[Saved]) -> tuple[list[_Array], dict]:
                     None,
                 )
             )
+    per_row = [a for a in arrays if a.name.startswith("field") or a.name == "frame_refs"]
+    for array in per_row:
+        array.group_row_bytes = sum(_row_bytes(a) for a in per_row)
     for array in arrays:
         per = _per_chunk(array)
         if array.name == "frames":
@@ -195,9 +200,12 @@ def _arrays(buffer, saved: Optional[Saved]) -> tuple[list[_Array], dict]:
     return arrays, extra
 
 
+def _row_bytes(array: _Array) -> int:
+    return math.prod(array.tensor.shape[1:]) * array.tensor.element_size()
+
+
 def _per_chunk(array: _Array) -> int:
-    row_bytes = math.prod(array.tensor.shape[1:]) * array.tensor.element_size()
-    return chunk_rows(row_bytes, max(array.rows, array.extent))
+    return chunk_rows(array.group_row_bytes or _row_bytes(array), max(array.rows, array.extent))
 
 
 def _link_or_copy(source: Path, target: Path) -> None:
