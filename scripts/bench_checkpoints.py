@@ -251,6 +251,8 @@ def main(argv=None) -> None:
     parser.add_argument("--dir", type=Path, default=None, help="where the checkpoints go (default: a temp folder)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
+    if args.dir:
+        Path(args.dir).mkdir(parents=True, exist_ok=True)
     root = Path(tempfile.mkdtemp(prefix="bench-ckpt-", dir=args.dir))
     rows = []
     try:
