@@ -25,6 +25,7 @@ from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
 from unified.common.errors import Interrupted, UserError
+from unified.common.locks import acquire
 from unified.config.schemas import store_schemas
 from unified.config.settings import CONF_DIR
 
@@ -137,6 +138,7 @@ def _remove_created(run_dir: Path, sweep_dir: Optional[Path]) -> None:
 
 def _remove_empty_sweep() -> None:
     """After a failed sweep: its folder, when it holds nothing but Hydra's multirun.yaml."""
+    _release_sweep_lock()  # its lock file goes with it, so that an empty folder is empty
     sweep_dir, top = _CREATED.get("sweep_dir"), _CREATED.get("sweep")
     if sweep_dir is None or top is None or not sweep_dir.is_dir():
         return
@@ -174,8 +176,20 @@ class RunFolders(Callback):
             check_run_dir(
                 Path(str(config.hydra.sweep.dir)), "hydra.sweep.dir", is_ours=lambda p: (p / "multirun.yaml").is_file()
             )
+            _SWEEP_LOCK.append(acquire(sweep_dir, "hydra.sweep.dir"))  # one sweep at a time; held to its end
         except UserError as err:
             _fail(str(err), err.exit_code)
+
+    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
+        _release_sweep_lock()
+
+
+_SWEEP_LOCK: list = []  # this process's lock on its sweep's folder (unified.common.locks)
+
+
+def _release_sweep_lock() -> None:
+    while _SWEEP_LOCK:
+        _SWEEP_LOCK.pop().release()
 
 
 QUOTE_HINT = "quote a value that holds spaces, '=', ',', brackets or non-ASCII letters"
@@ -348,6 +362,7 @@ def main() -> None:
         )
         sys.exit(130)
     finally:
+        _release_sweep_lock()
         sys.stderr = stderr._stream
         if stderr.held:
             sys.stderr.write(stderr.held)

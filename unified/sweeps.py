@@ -38,6 +38,8 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from unified.common.errors import Interrupted, UserError
+from unified.common.locks import LOCK_FILE
+from unified.common.safe_io import one_line
 from unified.config.schemas import override_key
 from unified.config.settings import MAX_SEED
 
@@ -263,6 +265,7 @@ def _run_seed(cfg: DictConfig, seed: int, run_dir: Path, overrides: list[str], t
         print(f"{run_dir}: finished earlier (summary.json); skipped", file=sys.stderr, flush=True)
         return summary
     if (run_dir / "config.yaml").is_file():  # killed: continue from its checkpoint (or start over before the first)
+        _check_same_run(seeded, run_dir, "killed")
         run_cfg = _read_config(run_dir)
         for key in RESCORED:  # keep the run's own (resume refuses a changed key); they do not change what it computes
             if key in run_cfg:
@@ -274,8 +277,9 @@ def _run_seed(cfg: DictConfig, seed: int, run_dir: Path, overrides: list[str], t
     return run_experiment(seeded, run_dir, overrides=seed_overrides)
 
 
-def _check_same_run(cfg: DictConfig, run_dir: Path) -> None:
-    """A finished run is reused only when it ran this config (budgets, checkpoints and the objective may differ)."""
+def _check_same_run(cfg: DictConfig, run_dir: Path, state: str = "finished") -> None:
+    """A finished run is reused, and a killed one resumed, only when it ran this config (budgets, checkpoints and
+    the objective may differ)."""
     now, before = _plain(cfg), _plain(_read_config(run_dir))
     chooses = (
         {"network"} if now.get("network.name") == "auto" else set()
@@ -283,7 +287,7 @@ def _check_same_run(cfg: DictConfig, run_dir: Path) -> None:
     for key in sorted(k for k in set(now) & set(before) if k.split(".")[0] not in chooses):
         if now[key] != before[key]:
             raise UserError(
-                f"{run_dir} holds a finished run with {key}={before[key]!r}, not {now[key]!r}: this sweep folder "
+                f"{run_dir} holds a {state} run with {key}={before[key]!r}, not {now[key]!r}: this sweep folder "
                 "ran another config; pass a new hydra.sweep.dir, or the overrides of that sweep"
             )
 
@@ -354,7 +358,7 @@ def record(sweep_dir: Path, row: dict) -> None:
         rows.sort(key=lambda r: (int(r["job"]) if str(r.get("job", "")).isdigit() else 1 << 30, r.get("folder", "")))
         tmp = sweep_dir / f".{SWEEP_CSV}.{os.getpid()}.tmp"
         with open(tmp, "w", newline="", encoding="utf-8") as fh:
-            writer = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore")
+            writer = csv.DictWriter(fh, fieldnames=COLUMNS, extrasaction="ignore", lineterminator="\n")
             writer.writeheader()
             writer.writerows(rows)
         tmp.replace(sweep_dir / SWEEP_CSV)
@@ -369,7 +373,7 @@ def forget_refused(sweep_dir: Path) -> bool:
         return False
     with _locked(sweep_dir):
         rows = read_rows(sweep_dir)
-        others = {p.name for p in sweep_dir.iterdir()} - {SWEEP_CSV, f".{SWEEP_CSV}.lock", "multirun.yaml"}
+        others = {p.name for p in sweep_dir.iterdir()} - {SWEEP_CSV, f".{SWEEP_CSV}.lock", "multirun.yaml", LOCK_FILE}
         if not rows or others or any(r.get("status") != "failed" for r in rows):
             return False
         (sweep_dir / SWEEP_CSV).unlink()
@@ -452,21 +456,14 @@ def _optuna_sweeper() -> type:
             )  # as Hydra's basic sweeper: marks a sweep folder (RunFolders)
             done = 0
             if impl.storage is not None:
-                try:
-                    study = optuna.load_study(study_name=impl.study_name, storage=impl.storage)
-                except KeyError:  # a new study
-                    study = None
-                if study is not None:
-                    for t in study.get_trials(deepcopy=False):
-                        if (
-                            t.state == optuna.trial.TrialState.RUNNING
-                        ):  # killed with the previous run: again, same folder
-                            study._storage.set_trial_user_attr(t._trial_id, KILLED, True)
-                            study._storage.set_trial_state(t._trial_id, optuna.trial.TrialState.FAIL)
-                            study.enqueue_trial(t.params)
-                        elif t.state.is_finished() and not t.user_attrs.get(KILLED):
-                            done += 1
-                    impl.job_idx = len(study.get_trials(deepcopy=False))  # hydra.job.num is the Optuna trial's number
+                with _readable_study(impl.storage):
+                    try:
+                        study = optuna.load_study(study_name=impl.study_name, storage=impl.storage)
+                    except KeyError:  # a new study
+                        study = None
+                    if study is not None:
+                        done = _requeue_killed(study)
+                        impl.job_idx = _next_trial_number(study)  # hydra.job.num is the Optuna trial's number
                     if hasattr(
                         impl.sampler, "reseed_rng"
                     ):  # a seeded sampler would suggest the first run's trials again
@@ -496,6 +493,48 @@ def _optuna_sweeper() -> type:
     return OptunaSweeper
 
 
+def _requeue_killed(study) -> int:
+    """Marks the trials killed with the previous run failed and queues their parameters again (the same folder,
+    resumed); returns how many trials had finished."""
+    import optuna
+
+    done = 0
+    for t in study.get_trials(deepcopy=False):
+        if t.state == optuna.trial.TrialState.RUNNING:  # killed with the previous run: again, same folder
+            study._storage.set_trial_user_attr(t._trial_id, KILLED, True)
+            study._storage.set_trial_state(t._trial_id, optuna.trial.TrialState.FAIL)
+            study.enqueue_trial(t.params)
+        elif t.state.is_finished() and not t.user_attrs.get(KILLED):
+            done += 1
+    return done
+
+
+def _next_trial_number(study) -> int:
+    """The number of the trial study.ask() gives next: the first queued one (the killed trials queued again, which
+    come after every trial asked before), else a new one after the last."""
+    import optuna
+
+    trials = study.get_trials(deepcopy=False)
+    waiting = [t.number for t in trials if t.state == optuna.trial.TrialState.WAITING]
+    return min(waiting) if waiting else len(trials)
+
+
+@contextmanager
+def _readable_study(storage: str) -> Iterator[None]:
+    """A damaged or foreign study database (a truncated or random optuna.db) is one line naming it."""
+    import sqlalchemy.exc
+
+    try:
+        yield
+    except sqlalchemy.exc.SQLAlchemyError as err:
+        where = storage[len("sqlite:///") :] if storage.startswith("sqlite:///") else storage
+        reason = one_line(str(getattr(err, "orig", None) or err).splitlines()[0], 80)
+        raise UserError(
+            f"{where} is not a readable Optuna study ({reason}); move it away to start the study over, "
+            "or pass a new hydra.sweep.dir"
+        ) from None
+
+
 def write_optuna_trials(storage: str, study_name: Optional[str], sweep_dir: Path) -> Path:
     """SWEEP/optuna_trials.csv: every trial of the study (number, state, value, params) and its folder
     (from sweep.csv)."""
@@ -508,7 +547,7 @@ def write_optuna_trials(storage: str, study_name: Optional[str], sweep_dir: Path
     parsed = [(dict(o.split("=", 1) for o in r["overrides"].split() if "=" in o), r) for r in rows]
     path = sweep_dir / "optuna_trials.csv"
     with open(path, "w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh)
+        writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(["number", "state", "value", *names, "folder", "status"])
         for t in trials:
             params = {k: str(v) for k, v in t.params.items()}

@@ -27,6 +27,7 @@ from typing import Any, Optional, Union
 from omegaconf import DictConfig, OmegaConf
 
 from unified.common.errors import DiskFullError, UserError
+from unified.common.locks import LOCK_FILE
 from unified.config.schemas import COMPONENTS, component_schemas
 from unified.config.settings import MAX_INT, RANGE, Config, Range, missing_logger_engine
 
@@ -180,7 +181,8 @@ def validate(cfg: DictConfig, run_dir: Optional[Path] = None) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- run folders
-IGNORED_IN_RUN_DIR = (".hydra",)  # Hydra's own output (hydra.output_subdir), written before the run starts
+# Hydra's own output (hydra.output_subdir), written before the run starts; the lock of the process writing it
+IGNORED_IN_RUN_DIR = (".hydra", LOCK_FILE)
 
 
 def is_run_folder(path: Path) -> bool:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -14,6 +15,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 
 from unified.common.errors import UserError
+from unified.common.locks import acquire
 from unified.datasets.format import (
     DATA,
     DATASET_DIR,
@@ -37,14 +39,19 @@ class DatasetWriter:
 
     def __init__(self, parent: Path, num_envs: int, steps: int, first_chunk: TensorDictBase, info: dict):
         self.final = Path(parent) / DATASET_DIR
-        if self.final.exists():
-            raise UserError(
-                f"{self.final} already exists; record into another run folder (datasets are never overwritten)"
-            )
-        self.num_envs, self.steps, self.info = num_envs, steps, dict(info)
-        self.tmp = Path(parent) / f".{DATASET_DIR}.tmp{os.getpid()}"
-        shutil.rmtree(self.tmp, ignore_errors=True)
-        self.tmp.mkdir(parents=True)
+        self.lock = acquire(parent)  # one recording into a folder at a time (the run's own lock, when it holds it)
+        try:
+            if self.final.exists() or self.final.is_symlink():
+                raise UserError(
+                    f"{self.final} already exists; record into another run folder (datasets are never overwritten)"
+                )
+            _remove_leftovers(Path(parent))  # what a killed recording left; no other writer runs here (the lock)
+            self.num_envs, self.steps, self.info = num_envs, steps, dict(info)
+            self.tmp = Path(parent) / f".{DATASET_DIR}.tmp{os.getpid()}"
+            self.tmp.mkdir(parents=True)
+        except BaseException:
+            self.lock.release()
+            raise
         row = _transitions(first_chunk)[0, 0]
         row.set(EPISODE_KEY, torch.zeros((), dtype=torch.int64))
         # contentless files of the final size, filled in place (datasets larger than RAM are fine)
@@ -104,10 +111,27 @@ class DatasetWriter:
         except OSError:
             raise UserError(f"{self.final} appeared while recording; the new dataset stays in {self.tmp}") from None
         fsync_path(self.final.parent)
+        self._unlock()
         return self.final, {**stats, "table": table}
 
     def abort(self) -> None:
         shutil.rmtree(self.tmp, ignore_errors=True)
+        self._unlock()
+
+    def _unlock(self) -> None:
+        lock, self.lock = self.lock, None
+        if lock is not None:
+            lock.release()
+
+
+_LEFTOVER = re.compile(r"\." + DATASET_DIR + r"\.tmp[0-9]+")  # DatasetWriter's temporary folder, any pid
+
+
+def _remove_leftovers(parent: Path) -> None:
+    """Removes the temporary dataset folders of recordings killed in `parent` (real folders only, never a link)."""
+    for entry in parent.iterdir():
+        if _LEFTOVER.fullmatch(entry.name) and not entry.is_symlink() and entry.is_dir():
+            shutil.rmtree(entry)
 
 
 def _transitions(batch: TensorDictBase) -> TensorDict:

@@ -16,6 +16,11 @@ COLUMNS = {
     "eval": ["window", "frames", "seconds", "reward", "episode_return"],
 }
 FILES = {"train": "metrics.csv", "eval": "eval.csv"}
+LINE_END = "\n"  # csv's default is "\r\n"; every CSV unified writes ends its rows with "\n" alone
+
+
+def _dict_writer(fh, columns: list[str]) -> csv.DictWriter:
+    return csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore", lineterminator=LINE_END)
 
 
 class _CSVFile:
@@ -35,9 +40,9 @@ class _CSVFile:
 
     def _open(self):
         if not self.path.exists() or self.path.stat().st_size == 0:
-            self._replace_with(lambda fh: csv.DictWriter(fh, fieldnames=self.columns).writeheader())
+            self._replace_with(lambda fh: _dict_writer(fh, self.columns).writeheader())
         self._fh = open(self.path, "a", newline="")
-        self._writer = csv.DictWriter(self._fh, fieldnames=self.columns, extrasaction="ignore")
+        self._writer = _dict_writer(self._fh, self.columns)
 
     def ensure_header(self) -> None:
         if self._writer is None:
@@ -93,7 +98,7 @@ class _CSVFile:
         columns = [*self.columns, *new_columns]
 
         def write(fh):
-            writer = csv.DictWriter(fh, fieldnames=columns)
+            writer = _dict_writer(fh, columns)
             writer.writeheader()
             writer.writerows(old)
 
@@ -105,11 +110,13 @@ class _CSVFile:
         self.close()  # the file is replaced below: the next row opens the new one
         if not self.path.exists():
             return
-        lines = self.path.read_text().splitlines(keepends=True)
-        if lines:
-            self.columns = next(csv.reader([lines[0]]))
-        self._replace_with(lambda fh: fh.write("".join(lines[: rows + 1])))
-        self.rows = max(0, min(rows, len(lines) - 1))
+        with open(self.path, newline="") as fh:  # records, not lines: a quoted field may hold a line break
+            records = list(csv.reader(fh))
+        if records:
+            self.columns = records[0]
+        kept = records[: rows + 1]
+        self._replace_with(lambda fh: csv.writer(fh, lineterminator=LINE_END).writerows(kept))  # one line ending
+        self.rows = max(0, len(kept) - 1)
 
     def close(self) -> None:
         if self._fh is not None:

@@ -54,13 +54,15 @@ def save_checkpoint(run_dir: Path, frames: int, meta: dict, state: dict, replay_
     """Writes checkpoints/ckpt_<frames>; `replay_buffers`: {name: ReplayBuffer} (or one buffer, saved as "replay")."""
     buffers = named_buffers(replay_buffers)
     root = Path(run_dir) / "checkpoints"
-    root.mkdir(parents=True, exist_ok=True)
     name = f"ckpt_{frames:012d}"
     final = root / name
     tmp = root / f".{name}.tmp{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
     latest_tmp = root / f".{LATEST}.tmp{os.getpid()}"
+    _refuse_links(root, final, tmp, latest_tmp, root / LATEST)  # never written (or removed) through a link
+    root.mkdir(parents=True, exist_ok=True)
+    if tmp.is_dir():  # this pid's own leftover (a pid reused after a kill)
+        shutil.rmtree(tmp)
+    tmp.mkdir()
     try:
         _write_file(tmp / "meta.json", json.dumps({**meta, "frames": frames, **CHECKPOINT_FORMAT}, indent=2))
         _torch_save(state, tmp / "state.pt")
@@ -108,9 +110,38 @@ def _write_file(path: Path, text: str) -> None:
         os.fsync(fh.fileno())
 
 
+LINK_FIX = "remove the link (unified writes a run's checkpoints only into real folders), then resume=true"
+_OWN_CKPT = re.compile(r"ckpt_([0-9]{12,20})")  # the names save_checkpoint writes
+_OWN_TMP = re.compile(r"\.(ckpt_[0-9]{12,20}|" + LATEST + r")\.tmp[0-9]+")  # its temporary folder and file
+
+
+def _refuse_links(*paths: Path) -> None:
+    for path in paths:
+        if path.is_symlink():
+            raise UserError(f"{path} is a symbolic link where a checkpoint is written; {LINK_FIX}")
+
+
+def _own_checkpoint_frames(folder: Path) -> Optional[int]:
+    """The frame count of a checkpoint folder save_checkpoint wrote (its exact name, a real folder, a meta.json
+    of those frames); None for anything else, which pruning leaves alone."""
+    match = _OWN_CKPT.fullmatch(folder.name)
+    meta = folder / "meta.json"
+    if match is None or folder.is_symlink() or not folder.is_dir() or meta.is_symlink() or not meta.is_file():
+        return None
+    frames = int(match.group(1))
+    if folder.name != f"ckpt_{frames:012d}":
+        return None
+    try:
+        info = json.loads(meta.read_text(encoding="utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    return frames if isinstance(info, dict) and type(info.get("frames")) is int and info["frames"] == frames else None
+
+
 def _prune(root: Path, keep: int, newest: str) -> None:
-    complete = sorted(p for p in root.glob("ckpt_*") if p.is_dir())
-    for old in complete[: max(0, len(complete) - max(keep, 1))]:
+    """Removes all but the `keep` newest of this run's own checkpoints; nothing else in checkpoints/."""
+    ours = sorted((frames, p) for p in root.iterdir() if (frames := _own_checkpoint_frames(p)) is not None)
+    for _, old in ours[: max(0, len(ours) - max(keep, 1))]:
         if old.name != newest:
             shutil.rmtree(old, ignore_errors=True)
 
@@ -266,10 +297,15 @@ def load_replay_buffer(ckpt: Path, replay_buffers, expect: Optional[Mapping[str,
 def remove_leftovers(run_dir: Path) -> None:
     """Removes the temporary folders and files of checkpoint writes that a kill interrupted."""
     root = Path(run_dir) / "checkpoints"
-    for tmp in root.glob(".*.tmp*"):
+    _refuse_links(root)
+    if not root.is_dir():
+        return
+    for tmp in root.iterdir():
+        if not _OWN_TMP.fullmatch(tmp.name) or tmp.is_symlink():  # only ours, and never through a link
+            continue
         if tmp.is_dir():
             shutil.rmtree(tmp, ignore_errors=True)
-        else:
+        elif tmp.is_file():
             tmp.unlink(missing_ok=True)
 
 

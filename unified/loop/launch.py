@@ -10,7 +10,8 @@ from typing import Optional, Sequence
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from unified.common.errors import UserError
+from unified.common.errors import NonFiniteError, UserError
+from unified.common.locks import folder_lock
 from unified.config.run_folder import checkpoint_run_folder
 from unified.config.schemas import RUN_GROUPS, named_groups, override_key, with_registry_types
 from unified.config.validation import check_run_dir, stop_on_full_disk, validate
@@ -108,13 +109,34 @@ def _short(value) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-@stop_on_full_disk  # ENOSPC / EDQUOT from any write: one line (DiskFullError), not a traceback
 def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[str]] = None) -> dict:
     """What `unified-run OVERRIDES` does with the config composed from them: train or evaluate, in
     `run_dir`. With resume=true the run's own config.yaml is used, extended by the budget keys among
-    `overrides` (the command line's key=value list)."""
+    `overrides` (the command line's key=value list). One process at a time writes a run folder: its
+    lock is taken before anything in it is read, written or removed, and held to the end."""
     run_dir = Path(run_dir)
     check_run_dir(run_dir)  # never into / or a folder holding other files
+    with folder_lock(run_dir):
+        try:
+            return _run_locked(cfg, run_dir, overrides)
+        except NonFiniteError as err:
+            raise NonFiniteError(f"{err} ({_checkpoint_kept(run_dir)})") from None
+
+
+def _checkpoint_kept(run_dir: Path) -> str:
+    """What a stopped run leaves to start from: its last good checkpoint, or none."""
+    latest = run_dir / "checkpoints" / ckpt.LATEST
+    try:
+        name = latest.read_text(encoding="utf-8").strip() if latest.is_file() else ""
+    except (OSError, UnicodeDecodeError):
+        name = ""
+    if name and (latest.parent / name / "meta.json").is_file():
+        return f"the last good checkpoint, {latest.parent / name}, is kept"
+    return "no checkpoint was written before it stopped"
+
+
+@stop_on_full_disk  # ENOSPC / EDQUOT from any write: one line (DiskFullError), not a traceback
+def _run_locked(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[str]]) -> dict:
     cfg = with_registry_types(cfg)  # `unified-run` composed it from the schemas' cached description
     saved = run_dir / "config.yaml"
     restart = False
@@ -131,7 +153,9 @@ def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[
             )
     else:
         validate(cfg)
-        if saved.exists() or (run_dir / "checkpoints").exists():
+        if cfg.mode == "record" and _stopped_recording(run_dir):
+            print(f"{run_dir} holds a recording stopped before it finished; recording it again", file=sys.stderr)
+        elif saved.exists() or (run_dir / "checkpoints").exists():
             raise UserError(
                 f"{run_dir} already holds a run; pass resume=true to continue it, or choose another hydra.run.dir"
             )
@@ -155,6 +179,19 @@ def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[
     if cfg.mode == "record":
         return record(experiment)
     return experiment.train(resume=cfg.resume and not restart, restart=restart)
+
+
+def _stopped_recording(run_dir: Path) -> bool:
+    """Whether `run_dir` holds only what a killed mode=record leaves: its config.yaml, no dataset, no checkpoints."""
+    from unified.common.safe_io import read_run_config
+    from unified.datasets.format import DATASET_DIR
+
+    if (run_dir / DATASET_DIR).exists() or (run_dir / "checkpoints").exists():
+        return False
+    try:
+        return read_run_config(run_dir / "config.yaml").get("mode") == "record"
+    except UserError:
+        return False
 
 
 def write_config(path: Path, cfg: DictConfig) -> None:

@@ -11,9 +11,8 @@ import torch
 
 from unified.common.errors import NonFiniteError
 
-NON_FINITE_FIX = (
-    "lower algo.lr or clip gradients with algo.max_grad_norm, then start a new run (the last good checkpoint is kept)"
-)
+# run_experiment adds what the run folder keeps (its last good checkpoint, or that none was written yet)
+NON_FINITE_FIX = "lower algo.lr or clip gradients with algo.max_grad_norm, then start a new run"
 
 
 def check_finite(scalars: Mapping[str, Any], modules: Mapping[str, torch.nn.Module], frames: int) -> None:
