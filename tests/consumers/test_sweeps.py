@@ -227,6 +227,29 @@ def test_a_killed_sweep_continues_skipping_finished_runs_and_resuming_the_killed
     assert all(r["status"] == "done" for r in rows(sweep))
 
 
+@pytest.mark.parametrize("state", ["finished", "killed"])
+def test_a_trial_whose_config_yaml_was_edited_is_refused_naming_the_key(tmp_path, monkeypatch, state):
+    command = ["-m", "seed=0", OBJECTIVE, *TINY, "hydra.sweep.dir=sweep"]
+    if state == "killed":
+        with monkeypatch.context() as m:
+            kill_at_finish(m, 1)
+            with pytest.raises(Killed):
+                run_main(*command, cwd=tmp_path)
+    else:
+        assert run_main(*command, cwd=tmp_path).returncode == 0
+    (config,) = (tmp_path / "sweep").rglob("config.yaml")
+    text = config.read_text()
+    assert "  gamma: 0.99\n" in text
+    config.write_text(text.replace("  gamma: 0.99\n", "  gamma: 0.5\n"))
+    before = {p: p.read_bytes() for p in (tmp_path / "sweep").rglob("*") if p.is_file() and p.name != "sweep.csv"}
+    result = run_main(*command, cwd=tmp_path)
+    assert result.returncode == 2
+    assert f"holds a {state} run with algo.gamma=0.5, not 0.99: this sweep folder ran another config" in one_line(
+        result
+    )
+    assert {p: p.read_bytes() for p in before} == before  # nothing resumed, nothing cut back
+
+
 # ---------------------------------------------------------------------------------------------- Optuna
 @pytest.mark.scale
 def test_an_optuna_study_on_sqlite_is_killed_and_continued(tmp_path, monkeypatch):
@@ -275,6 +298,54 @@ def test_an_optuna_study_on_sqlite_is_killed_and_continued(tmp_path, monkeypatch
         assert float(row["objective"]) == pytest.approx(float(t["value"]))
     results = yaml.safe_load((sweep / "optimization_results.yaml").read_text())
     assert results["best_value"] == pytest.approx(max(float(t["value"]) for t in trials if t["state"] == "COMPLETE"))
+    assert_jobs_are_trial_numbers(sweep)
+
+
+def assert_jobs_are_trial_numbers(sweep: Path) -> None:
+    """Each row of sweep.csv has the number of the study's trial that ran it (optuna.db), and that trial's values."""
+    import optuna
+
+    study = optuna.load_study(study_name="unified", storage=f"sqlite:///{sweep / 'optuna.db'}")
+    numbered = {t.number: t for t in study.get_trials(deepcopy=False)}
+    for row in rows(sweep):
+        trial = numbered[int(row["job"])]
+        given = dict(o.split("=", 1) for o in row["overrides"].split())
+        assert trial.state.name == "COMPLETE" and float(row["objective"]) == pytest.approx(trial.value), row
+        assert all(given[k] == str(v) for k, v in trial.params.items()), (row, trial.params)
+
+
+OPTUNA = [
+    "-m",
+    "hydra/sweeper=optuna_study",
+    "hydra.sweeper.n_trials=1",
+    "algo.lr=tag(log,interval(1e-4,1e-2))",
+    OBJECTIVE,
+    *TINY,
+    "hydra.sweep.dir=sweep",
+]
+
+
+@pytest.mark.parametrize("damage", ["truncated", "random bytes"])
+def test_a_damaged_optuna_db_is_one_line_naming_it(tmp_path, damage):
+    optuna = pytest.importorskip("optuna", reason="the Optuna sweeper is the .[hpo] extra: pip install -e '.[hpo]'")
+    pytest.importorskip("hydra_plugins.hydra_optuna_sweeper", reason="hydra-optuna-sweeper is the .[hpo] extra")
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    (sweep / "multirun.yaml").write_text("{}\n")  # an earlier sweep's folder
+    db = sweep / "optuna.db"
+    if damage == "truncated":
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        study = optuna.create_study(study_name="unified", storage=f"sqlite:///{db}", direction="maximize")
+        study.optimize(lambda t: t.suggest_float("x", 0, 1), n_trials=3)
+        db.write_bytes(db.read_bytes()[: db.stat().st_size // 2])
+    else:
+        db.write_bytes(bytes(range(256)) * 16)
+    before = db.read_bytes()
+    result = run_main(*OPTUNA, cwd=tmp_path)
+    assert result.returncode == 2
+    assert one_line(result).startswith("unified-run: error: sweep/optuna.db is not a readable Optuna study (")
+    assert one_line(result).endswith("); move it away to start the study over, or pass a new hydra.sweep.dir")
+    assert db.read_bytes() == before and not [p for p in sweep.iterdir() if p.is_dir()]
 
 
 def test_the_worked_example_and_the_presets_compose():
