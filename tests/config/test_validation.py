@@ -380,7 +380,7 @@ def test_a_full_disk_while_writing_the_summary_or_the_config(tmp_path, monkeypat
     full = {".config.yaml.tmp"}
     message = one_line_error(lambda: run_config(SMALL, tmp_path / "b"))
     assert message.endswith("free space, then run the command again")  # no config.yaml: nothing to resume
-    assert not list((tmp_path / "b").iterdir())
+    assert not (tmp_path / "b").exists()  # nothing written: not even the folder (its lock made it, and removed it)
 
 
 # ---------------------------------------------------------------------------------------------- 4. nan / inf
