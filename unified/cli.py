@@ -140,7 +140,13 @@ def _remove_empty_sweep() -> None:
     """After a failed sweep: its folder, when it holds nothing but Hydra's multirun.yaml."""
     _release_sweep_lock()  # its lock file goes with it, so that an empty folder is empty
     sweep_dir, top = _CREATED.get("sweep_dir"), _CREATED.get("sweep")
-    if sweep_dir is None or top is None or not sweep_dir.is_dir():
+    if sweep_dir is None or top is None:
+        return
+    if not sweep_dir.exists():  # the lock made it and removed it again: the empty parents made for it still go
+        if sweep_dir != top.absolute():
+            _prune_empty(sweep_dir.parent, top)
+        return
+    if not sweep_dir.is_dir():
         return
     if {p.name for p in sweep_dir.iterdir()} <= {"multirun.yaml"}:
         (sweep_dir / "multirun.yaml").unlink(missing_ok=True)
