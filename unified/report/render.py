@@ -81,7 +81,7 @@ def write_table_csv(rows: list[dict], path: Path) -> None:
         fields += [name, f"{name}_low", f"{name}_high"]
     fields += ["thesis_table", *(f"thesis_{CSV_NAMES[key]}" for key, *_ in TABLE_COLUMNS)]
     with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer = csv.DictWriter(fh, fieldnames=fields, lineterminator="\n")
         writer.writeheader()
         for row in rows:
             out = {
@@ -120,7 +120,7 @@ def aggregate_cells(agg: Aggregates) -> tuple[list[str], list[list[str]]]:
 def write_aggregates_csv(agg: Aggregates, path: Path) -> None:
     fields = ["algo", "score", "envs", "runs_per_env"] + [f"{a}{s}" for a in AGGREGATES for s in ("", "_low", "_high")]
     with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=fields)
+        writer = csv.DictWriter(fh, fieldnames=fields, lineterminator="\n")
         writer.writeheader()
         for algo, matrix in agg.matrices.items():
             row = {"algo": algo, "score": agg.score, "envs": " ".join(agg.envs[algo]), "runs_per_env": matrix.shape[0]}
@@ -132,7 +132,7 @@ def write_aggregates_csv(agg: Aggregates, path: Path) -> None:
 
 def write_scores_csv(runs: list[Run], agg: Aggregates, path: Path) -> None:
     with open(path, "w", newline="") as fh:
-        writer = csv.writer(fh)
+        writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(
             [
                 "env",
