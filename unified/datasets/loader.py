@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Optional
 
@@ -13,6 +14,8 @@ import torch
 from tensordict import TensorDict
 
 from unified.common.errors import UserError
+from unified.common.safe_io import one_line
+from unified.common.specs import check_transitions
 from unified.datasets.format import (
     DATA,
     DATASET_DIR,
@@ -31,10 +34,12 @@ IN_MEMORY_BYTES = (
 
 
 class Demonstrations:
-    """A loaded dataset: `data` is the flat memory-mapped TensorDict [frames] (read-only)."""
+    """A loaded dataset: `data` is the flat TensorDict [frames] of copy-on-write memory maps: the files were
+    opened read-only, so nothing written into these tensors ever reaches the dataset."""
 
     def __init__(self, path: Path, info: dict, data: TensorDict, stats: Optional[dict]):
         self.path, self.info, self.data, self.stats = path, info, data, stats
+        self._checked_actions: Optional[dict] = None  # the action spec (described) the rows were checked against
 
     def __len__(self) -> int:
         return int(self.info["frames"])
@@ -67,6 +72,9 @@ class Demonstrations:
                 f"algo.dataset={self.path}: its actions are {_action_text(act)}, this env's are {_action_text(want)}; "
                 f"record a dataset on this env or pick its env"
             )
+        if want != self._checked_actions:  # the values, once per spec: a dataset's actions are read through here
+            check_transitions(self.data, action_spec, f"algo.dataset={self.path}", "record the dataset again")
+            self._checked_actions = want
 
     def pairs(self, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
         """(observations, actions) to train on: on `device` when small, memory-mapped otherwise."""
@@ -100,14 +108,20 @@ def find_dataset(path: str | Path, option: str = "algo.dataset") -> Path:
     )
 
 
+FIELD_NAME = re.compile(
+    r"[A-Za-z0-9_]{1,64}(/[A-Za-z0-9_]{1,64}){0,3}"
+)  # a field names a file under data/: no "..", no "/"
+
+
 def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstrations:
-    """Opens a dataset, checking it is whole first; any damage is a user mistake (one line)."""
+    """Opens a dataset, checking it is whole first; any damage is a user mistake (one line). Every file is
+    opened read-only and its size checked against dataset.json before it is mapped: nothing in the folder is
+    ever created, extended or written (tensordict's `load_memmap` would grow a file that its meta.json says is
+    larger, so the arrays are mapped here, copy-on-write, and its meta.json is only checked)."""
     root = find_dataset(path, option)
     bad = f"{option}={path}"
-    try:
-        info = json.loads((root / INFO).read_text())
-    except (OSError, ValueError, RecursionError) as err:
-        raise UserError(f"{bad}: {INFO} is unreadable ({type(err).__name__}); record the dataset again") from None
+    again = "record the dataset again"
+    info = _read_json(root / INFO, bad, again)
     if not isinstance(info, dict) or info.get("format") != FORMAT:
         raise UserError(f"{bad}: {INFO} is not a unified dataset description; pass a folder written by mode=record")
     if info.get("version") != VERSION:
@@ -116,52 +130,136 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
             "record it again"
         )
     try:
-        frames, fields = int(info["frames"]), dict(info["fields"])
+        frames, fields = info["frames"], dict(info["fields"])
+        if type(frames) is not int or frames < 0:
+            raise ValueError(f"frames is {frames!r}")
         for key in ("observation", "action"):
             info[key]["shape"], info[key]["dtype"]  # noqa: B018  (present and well-formed)
         for name in ("observation", "action", "next/reward", "next/done", EPISODE_KEY):
             fields[name]  # noqa: B018
-        expected = {name: math.prod(f["shape"]) * _itemsize(f["dtype"]) for name, f in fields.items()}
-        if any(f["shape"][0] != frames for f in fields.values()):
-            raise ValueError("row counts differ")
+        expected = {}
+        for name, f in fields.items():
+            shape = f["shape"]
+            if not (isinstance(name, str) and FIELD_NAME.fullmatch(name)):
+                raise ValueError(f"field name {name!r}")
+            if not isinstance(shape, list) or not shape or any(type(d) is not int or d < 0 for d in shape):
+                raise ValueError(f"{name}: shape {shape!r}")
+            if shape[0] != frames:
+                raise ValueError("row counts differ")
+            expected[name] = (shape, _dtype(f["dtype"]))
+        for name, described in (
+            ("observation", "observation"),
+            ("next/observation", "observation"),
+            ("action", "action"),
+        ):
+            if name in expected and (
+                expected[name][0][1:] != info[described]["shape"] or fields[name]["dtype"] != info[described]["dtype"]
+            ):
+                raise ValueError(f"{name} is not the {described} it describes")
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as err:
-        raise UserError(f"{bad}: {INFO} is damaged ({type(err).__name__}: {err}); record the dataset again") from None
-    for name, size in expected.items():
+        raise UserError(f"{bad}: {INFO} is damaged ({type(err).__name__}: {one_line(err, 120)}); {again}") from None
+    sizes = {}
+    for name, (shape, dtype) in expected.items():
         file = root / DATA / f"{name}.memmap"
+        size = math.prod(shape) * dtype.itemsize
         if not file.is_file():
-            raise UserError(f"{bad}: {DATA}/{name}.memmap is missing; the dataset is incomplete, record it again")
+            raise UserError(f"{bad}: {DATA}/{name}.memmap is missing; the dataset is incomplete, {again}")
         if file.stat().st_size != size:
             raise UserError(
                 f"{bad}: {DATA}/{name}.memmap has {file.stat().st_size} bytes, {size} expected: "
-                "the dataset is truncated or damaged; record it again"
+                f"the dataset is truncated or damaged; {again}"
             )
-    try:
-        data = TensorDict.load_memmap(root / DATA, allow_pickle=False)  # raw arrays only: no code from the folder runs
-    except Exception as err:  # tensordict raises many types for a damaged folder
-        raise UserError(f"{bad}: {DATA}/ is damaged ({type(err).__name__}); record the dataset again") from None
-    for name, f in fields.items():
-        key = tuple(name.split("/")) if "/" in name else name
-        value = data.get(key, None)
-        if value is None or list(value.shape) != f["shape"] or str(value.dtype).replace("torch.", "") != f["dtype"]:
-            raise UserError(f"{bad}: {DATA}/ does not match {INFO} at {name}; record the dataset again")
+        sizes[name] = size
+    _check_tensordict_meta(root / DATA, expected, frames, bad, again)
+    data = TensorDict({}, batch_size=[frames])
+    for name, (shape, dtype) in expected.items():
+        try:  # copy-on-write: the file is opened read-only, and a write into the tensor never reaches it
+            raw = (
+                np.memmap(root / DATA / f"{name}.memmap", dtype=np.uint8, mode="c", shape=(sizes[name],))
+                if sizes[name]
+                else np.zeros(0, dtype=np.uint8)
+            )
+        except (OSError, ValueError) as err:  # e.g. shorter than it was a moment ago
+            raise UserError(f"{bad}: {DATA}/{name}.memmap is unreadable ({type(err).__name__}); {again}") from None
+        try:
+            data.set(tuple(name.split("/")), torch.from_numpy(raw).view(dtype).reshape(shape))
+        except (RuntimeError, KeyError, ValueError, TypeError) as err:  # e.g. "next" both a field and a folder
+            raise UserError(
+                f"{bad}: {INFO} lists field {name}, which clashes with another ({type(err).__name__}); {again}"
+            ) from None
+    _check_rows(data, info, bad, again)
     stats = None
     if (root / STATS_JSON).exists():  # optional; damaged, it is refused like the rest (it feeds the run's summary)
+        fix = "delete it (the dataset is then used without its statistics) or record the dataset again"
+        stats = _read_json(root / STATS_JSON, bad, fix)
         try:
-            stats = json.loads((root / STATS_JSON).read_text())
             for per in ("episodes", "windows"):
                 value = stats[per]["average_reward"]
                 if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
                     raise TypeError(f"{per}.average_reward is not a number")
-        except (OSError, ValueError, RecursionError, KeyError, TypeError) as err:
-            raise UserError(
-                f"{bad}: {STATS_JSON} is damaged ({type(err).__name__}); delete it (the dataset is then used without "
-                "its statistics) or record the dataset again"
-            ) from None
+        except (KeyError, TypeError, IndexError) as err:
+            raise UserError(f"{bad}: {STATS_JSON} is damaged ({type(err).__name__}); {fix}") from None
     return Demonstrations(root, info, data, stats)
 
 
-def _itemsize(dtype: str) -> int:
-    t = getattr(torch, dtype, None)
-    if not isinstance(t, torch.dtype):
-        raise ValueError(f"unknown dtype {dtype!r}")
-    return torch.empty((), dtype=t).element_size()
+def _read_json(path: Path, bad: str, fix: str):
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError) as err:  # ValueError: not UTF-8 or not JSON
+        raise UserError(f"{bad}: {path.name} is unreadable ({type(err).__name__}); {fix}") from None
+
+
+def _check_tensordict_meta(data_dir: Path, expected: dict, frames: int, bad: str, again: str) -> None:
+    """tensordict's own meta.json files (what `TensorDict.load_memmap` would read) must say what dataset.json
+    says: a dataset whose descriptions disagree is damaged, even though only dataset.json is used here."""
+    folders: dict[tuple, dict] = {}
+    for name, (shape, dtype) in expected.items():
+        *parents, leaf = name.split("/")
+        folders.setdefault(tuple(parents), {})[leaf] = (shape, dtype)
+    for parents, leaves in folders.items():
+        relative = "/".join((DATA, *parents, "meta.json"))
+        meta = _read_json(data_dir.joinpath(*parents, "meta.json"), bad, again)
+        try:
+            agrees = meta["shape"] == [frames] and all(
+                meta[leaf]["shape"] == shape and meta[leaf]["dtype"] == str(dtype)
+                for leaf, (shape, dtype) in leaves.items()
+            )
+        except (KeyError, TypeError, IndexError):
+            agrees = False
+        if not agrees:
+            raise UserError(
+                f"{bad}: {relative} does not match {INFO} (shapes or dtypes differ): it is damaged; {again}"
+            )
+
+
+def _check_rows(data: TensorDict, info: dict, bad: str, again: str) -> None:
+    """The values no env spec is needed for: episode ids from 0 up, never decreasing, fewer than `episodes`;
+    done flags true/false (the env's action spec is checked at `Demonstrations.check`)."""
+    episode = data.get(EPISODE_KEY)
+    if episode.is_floating_point() or episode.dtype == torch.bool or episode.dim() != 1:
+        raise UserError(f"{bad}: {DATA}/{EPISODE_KEY} is not one whole number per row; {again}")
+    if episode.numel():
+        episodes = info.get("episodes")
+        limit = episodes if type(episodes) is int else None
+        if (
+            int(episode[0]) != 0
+            or bool((episode[1:] < episode[:-1]).any())
+            or (limit is not None and int(episode[-1]) >= limit)
+        ):
+            raise UserError(
+                f"{bad}: {DATA}/{EPISODE_KEY} holds episode ids that do not count up from 0 to "
+                f"{'the' if limit is None else limit} episodes of {INFO}: it is damaged; {again}"
+            )
+    check_transitions(data, None, bad, again)  # flags and rewards; the actions need the env's spec
+
+
+DTYPES = {
+    name: getattr(torch, name)
+    for name in ("bool", "uint8", "int8", "int16", "int32", "int64", "float16", "bfloat16", "float32", "float64")
+}
+
+
+def _dtype(name) -> torch.dtype:
+    if not isinstance(name, str) or name not in DTYPES:
+        raise ValueError(f"unknown dtype {str(name)[:40]!r}")
+    return DTYPES[name]

@@ -3,6 +3,7 @@ through a `DatasetWriter` (memory-mapped, in a temporary folder renamed into pla
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -45,10 +46,16 @@ class DatasetWriter:
         self.tmp = Path(parent) / f".{DATASET_DIR}.tmp{os.getpid()}"
         shutil.rmtree(self.tmp, ignore_errors=True)
         self.tmp.mkdir(parents=True)
-        row = _transitions(first_chunk)[0, 0]
-        row.set(EPISODE_KEY, torch.zeros((), dtype=torch.int64))
-        # contentless files of the final size, filled in place (datasets larger than RAM are fine)
-        self.data = row.expand(num_envs * steps).memmap_like(self.tmp / DATA)
+        try:
+            row = _transitions(first_chunk)[0, 0]
+            row.set(EPISODE_KEY, torch.zeros((), dtype=torch.int64))
+            # contentless files of the final size, filled in place (datasets larger than RAM are fine)
+            self.data = row.expand(num_envs * steps).memmap_like(self.tmp / DATA)
+            for file in sorted((self.tmp / DATA).rglob("*.memmap")):
+                _reserve(file, self.final)
+        except BaseException:
+            self.abort()  # nothing of a recording that could not start stays behind
+            raise
         self._grid = self.data.view(num_envs, steps)
         self.written = 0
 
@@ -108,6 +115,31 @@ class DatasetWriter:
 
     def abort(self) -> None:
         shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+NO_FALLOCATE = (errno.EOPNOTSUPP, errno.EINVAL, errno.ENOSYS)  # file systems that cannot allocate ahead
+
+
+def _reserve(file: Path, dataset: Path) -> None:
+    """Allocates the disk blocks of a memory-mapped file created sparse: a write into a mapped page that the
+    disk has no room for is a SIGBUS (the process dies without a word), while this is an OSError(ENOSPC)
+    naming the dataset before any row is written. Where the file system cannot allocate ahead, zeros are
+    written instead (plain writes: a full disk is an OSError there too)."""
+    size = file.stat().st_size
+    fd = os.open(file, os.O_RDWR)
+    try:
+        try:
+            os.posix_fallocate(fd, 0, size)
+        except OSError as err:
+            if err.errno not in NO_FALLOCATE:
+                raise
+            zeros, done = bytes(min(size, 1 << 20)), 0
+            while done < size:
+                done += os.pwrite(fd, zeros[: size - done], done)
+    except OSError as err:
+        raise OSError(err.errno, err.strerror, str(dataset)) from None
+    finally:
+        os.close(fd)
 
 
 def _transitions(batch: TensorDictBase) -> TensorDict:

@@ -7,6 +7,8 @@ import csv
 import os
 from pathlib import Path
 
+from unified.common.errors import UserError
+from unified.common.safe_io import one_line
 from unified.config.validation import disk_full_error, is_disk_full
 from unified.loggers.base import LOGGERS, Logger
 from unified.metrics import Window
@@ -111,6 +113,47 @@ class _CSVFile:
         self._replace_with(lambda fh: fh.write("".join(lines[: rows + 1])))
         self.rows = max(0, min(rows, len(lines) - 1))
 
+    def check_kept_rows(self, rows: int) -> None:
+        """Before a resume cuts the file back to the checkpoint's `rows`: a file that is not UTF-8 text, whose
+        header is not this file's, that holds fewer rows, or whose kept rows are not numbers is a UserError
+        naming it (nothing is cut or written: the run's record stays as the user left it)."""
+        if not self.path.exists():
+            return
+
+        def damaged(problem: str) -> UserError:
+            return UserError(
+                f"resume=true: {self.path} {problem}; restore it, or start a new run in another hydra.run.dir"
+            )
+
+        try:
+            text = self.path.read_bytes().decode("utf-8")
+        except OSError as err:
+            raise damaged(f"is unreadable ({err.strerror or type(err).__name__})") from None
+        except UnicodeDecodeError as err:
+            raise damaged(f"holds bytes that are not UTF-8 text (at byte {err.start}): it is damaged") from None
+        lines = text.splitlines()  # what `truncate` counts rows by
+        if not lines:
+            if rows:
+                raise damaged(f"is empty, the checkpoint counted {rows} rows in it")
+            return
+        try:
+            parsed = list(csv.reader(lines[: rows + 1]))
+        except csv.Error as err:
+            raise damaged(f"is not a CSV table ({one_line(err, 80)}): it is damaged") from None
+        header = parsed[0] if parsed else []
+        fixed = self.columns if not self.growing else None
+        if (fixed is not None and header != fixed) or (
+            fixed is None
+            and (header[:2] != ["frames", "seconds"] or len(set(header)) != len(header) or not all(header))
+        ):
+            want = ",".join(fixed) if fixed is not None else "frames,seconds,..."
+            raise damaged(f"does not start with its header ({want}): it is damaged")
+        if len(lines) - 1 < rows:
+            raise damaged(f"holds {len(lines) - 1} rows, the checkpoint counted {rows}: rows were lost")
+        for number, row in enumerate(parsed[1:], 2):
+            if len(row) != len(header) or not all(cell == "" or _is_number(cell) for cell in row):
+                raise damaged(f"line {number} is not a row of {len(header)} numbers: it is damaged")
+
     def close(self) -> None:
         if self._fh is not None:
             fh, self._fh, self._writer = self._fh, None, None
@@ -118,6 +161,17 @@ class _CSVFile:
                 fh.close()
             except OSError as err:
                 raise self._error(err) from None
+
+
+def _is_number(cell: str) -> bool:
+    """A cell a row of ours holds: a number (nan and inf included) or a flag."""
+    if cell in ("True", "False"):
+        return True
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
 
 
 @LOGGERS.register("csv", None)
@@ -151,6 +205,8 @@ class CSVLogger(Logger):
         return {name: f.rows for name, f in self.files.items()}
 
     def rewind(self, position: dict) -> None:
+        for name, f in self.files.items():  # all three checked before any is cut: a refusal changes nothing
+            f.check_kept_rows(position.get(name, 0))
         for name, f in self.files.items():
             f.truncate(position.get(name, 0))
 

@@ -25,6 +25,7 @@ import math
 import os
 import re
 import shutil
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Optional
@@ -99,10 +100,28 @@ def save_checkpoint(run_dir: Path, frames: int, meta: dict, state: dict, replay_
 
 
 def _torch_save(obj, path: Path) -> None:
-    """torch.save through a Python file, so that a full disk raises OSError(ENOSPC) (torch's own file
-    writer raises an opaque RuntimeError instead)."""
+    """torch.save through a Python file, so that a full disk raises OSError(ENOSPC) naming `path`: torch's
+    zip writer turns the file's OSError into an opaque RuntimeError ("enforce fail at inline_container.cc"),
+    which keeps the OSError as its context; that OSError is raised instead."""
     with open(path, "wb") as fh:
-        torch.save(obj, fh)
+        try:
+            torch.save(obj, fh)
+        except RuntimeError as err:
+            cause = _os_error_inside(err)
+            if cause is None:
+                raise
+            raise OSError(cause.errno, cause.strerror, str(path)) from None
+
+
+def _os_error_inside(err: BaseException) -> Optional[OSError]:
+    """The OSError an exception was raised while handling (its __cause__ / __context__ chain), if any."""
+    seen = set()
+    while err is not None and id(err) not in seen:
+        if isinstance(err, OSError) and err.errno is not None:
+            return err
+        seen.add(id(err))
+        err = err.__cause__ or err.__context__
+    return None
 
 
 def fsync_path(path: Path) -> None:
@@ -170,8 +189,11 @@ def read_checkpoint(ckpt: Path) -> tuple[dict, dict]:
             "pass an intact checkpoint"
         )
     try:
-        # weights_only: only tensors and plain containers are unpickled; no code from the file runs
-        state = torch.load(ckpt / "state.pt", map_location="cpu", weights_only=True)
+        # weights_only: only tensors and plain containers are unpickled; no code from the file runs. torch warns
+        # about a raw pickle's protocol before refusing it: only the one line below is for the user
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            state = torch.load(ckpt / "state.pt", map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types for a corrupt or hostile file
         raise UserError(
             f"checkpoint {ckpt}: state.pt is corrupt or not a unified checkpoint ({type(err).__name__}); "

@@ -28,7 +28,7 @@ from unified import fast
 from unified.algorithms import ALGORITHMS, Algorithm
 from unified.algorithms.base import check_supported
 from unified.common.errors import Interrupted, UserError
-from unified.common.specs import action_spec_label
+from unified.common.specs import action_spec_label, check_transitions
 from unified.config.settings import MAX_SEED
 from unified.envs import make_env
 from unified.envs.base import observation_shape, with_policy_transforms
@@ -167,11 +167,17 @@ class Experiment:
                 self.obs_shape,
                 self.env.observation_spec["observation"].dtype,
             )  # the buffers' rows must be this env's
-            ckpt.load_replay_buffer(
-                path,
-                ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers()),
-                expect={"observation": obs, "next/observation": obs},
-            )
+            buffers = ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers())
+            ckpt.load_replay_buffer(path, buffers, expect={"observation": obs, "next/observation": obs})
+            for name, buffer in buffers.items():  # sizes passed: now the values (bytes altered in place)
+                if len(buffer):
+                    check_transitions(
+                        buffer.storage[: len(buffer)],
+                        self.algo.action_spec,
+                        f"checkpoint {path}: {ckpt.BUFFERS}/{name}",
+                        "resume from an intact checkpoint or start a new run",
+                        index_limit=buffer.storage.max_size,
+                    )
         return path
 
     def _state(self) -> dict:
