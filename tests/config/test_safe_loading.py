@@ -16,6 +16,7 @@ checkpointed, and damaged buffer files are refused in one line.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -293,6 +294,155 @@ def test_the_command_lines_answer_a_payload_in_one_line(runs, tmp_path):
         assert "Traceback" not in err and not marker.exists(), name
         print(f"{name}: {lines[0]}")
         COUNTS["refused"] += 1
+
+
+# ---------------------------------------------------------------------------- issue 24: nothing read is changed
+def fingerprint(root: Path) -> dict[str, tuple[int, str]]:
+    """Every file under `root` with its size and sha256: a file added, removed, grown or altered shows."""
+    return {
+        str(p.relative_to(root)): (p.stat().st_size, hashlib.sha256(p.read_bytes()).hexdigest())
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def _edit_json(path: Path, edit) -> None:
+    doc = json.loads(path.read_text())
+    edit(doc)
+    path.write_text(json.dumps(doc))
+
+
+def damage_run(run: Path, kind: str) -> None:
+    """A run folder's newest checkpoint truncated, padded (state.pt, or a replay-buffer field whose buffer.json
+    was made to agree), or its meta.json edited."""
+    newest = _newest(run)
+    if kind == "truncated":
+        data = (newest / "state.pt").read_bytes()
+        (newest / "state.pt").write_bytes(data[: len(data) // 2])
+    elif kind == "padded":
+        with open(newest / "state.pt", "ab") as fh:
+            fh.write(b"\x00" * 64)
+    elif kind == "padded buffer":  # one more row of garbage, and buffer.json says so: sizes agree, values do not
+        folder = newest / ckpt.BUFFERS / "replay"
+        info = json.loads((folder / ckpt.BUFFER_INFO).read_text())
+        action = next(i for i, f in enumerate(info["fields"]) if f["key"] == ["action"])
+        raw = bytearray((folder / f"{action}.bin").read_bytes())
+        raw[-8:] = (11924).to_bytes(8, "little")  # the last stored action, out of range
+        (folder / f"{action}.bin").write_bytes(bytes(raw))
+    elif kind == "edited":
+        _edit_json(newest / "meta.json", lambda meta: meta.update(observation_shape=[5]))
+    elif kind == "not utf-8":
+        with open(run / "metrics.csv", "ab") as fh:
+            fh.write(b"3,768,0.1,\xff\xfe\n")
+
+
+def damage_dataset(dataset: Path, kind: str) -> None:
+    """A dataset's action file truncated or padded (with dataset.json and meta.json made to agree: an
+    out-of-range action), tensordict's meta.json claiming twice the rows (the issue), dataset.json edited."""
+    action = dataset / "data" / "action.memmap"
+    if kind == "truncated":
+        action.write_bytes(action.read_bytes()[:-8])
+    elif kind == "padded":
+        action.write_bytes(action.read_bytes()[:-8] + (11924).to_bytes(8, "little"))
+    elif kind == "edited":
+        _edit_json(dataset / "data" / "meta.json", lambda meta: meta["action"].update(shape=[128]))
+    elif kind == "edited dataset.json":
+        _edit_json(dataset / "dataset.json", lambda info: info["fields"]["action"].update(shape=[63]))
+
+
+def op_dagger(dataset: Path, scratch: Path):
+    from unified.loop.experiment import Experiment
+
+    Experiment(compose_config(["env=cartpole", "algo=dagger", f"algo.dataset={dataset}", *TINY]), scratch / "dagger")
+
+
+def op_gail(dataset: Path, scratch: Path):
+    from unified.loop.experiment import Experiment
+
+    Experiment(compose_config(["env=cartpole", "algo=gail", f"algo.dataset={dataset}", *TINY]), scratch / "gail")
+
+
+RUN_READERS = {"eval": op_eval, "record": op_record, "replay": op_replay, "report": op_report, "expert": op_expert}
+RUN_DAMAGE = ["intact", "truncated", "padded", "edited"]
+
+
+@pytest.mark.parametrize("kind", RUN_DAMAGE)
+def test_reading_a_run_folder_changes_none_of_its_files(runs, tmp_path, kind):
+    """mode=eval, mode=record, unified-replay, unified-report and DAgger's algo.expert on an intact or damaged
+    copy of a run folder: each succeeds or refuses in one line, and the folder stays byte for byte as it was."""
+    copy = tmp_path / "run"
+    shutil.copytree(runs.dqn, copy)
+    damage_run(copy, kind)
+    before = fingerprint(copy)
+    outcomes = {}
+    for name, op in RUN_READERS.items():
+        scratch = tmp_path / name
+        scratch.mkdir()
+        try:
+            op(copy, DQN, scratch, runs.specs["dqn"])
+            outcomes[name] = "read"
+        except UserError as err:
+            assert "\n" not in str(err), (name, str(err))
+            outcomes[name] = "refused"
+        assert fingerprint(copy) == before, f"{name} changed the run folder it read ({kind})"
+    if kind == "intact":
+        assert set(outcomes.values()) == {"read"}, outcomes
+    elif kind != "padded":  # trailing bytes after state.pt's zip: torch may read it (nothing is changed either way)
+        assert outcomes["eval"] == outcomes["record"] == outcomes["expert"] == "refused", outcomes
+
+
+DATASET_DAMAGE = ["intact", "truncated", "padded", "edited", "edited dataset.json"]
+
+
+@pytest.mark.parametrize("kind", DATASET_DAMAGE)
+def test_reading_a_dataset_changes_none_of_its_files(runs, tmp_path, kind):
+    """algo=bc / dagger / gail with algo.dataset on an intact or damaged copy: read or one line, never a changed
+    file (tensordict's own loader grew the files that its meta.json called larger)."""
+    copy = tmp_path / "dataset"
+    shutil.copytree(runs.record / "dataset", copy)
+    damage_dataset(copy, kind)
+    before = fingerprint(copy)
+    for op in (op_bc, op_dagger, op_gail) if kind == "intact" else (op_bc,):
+        try:
+            op(copy, tmp_path)
+            assert kind == "intact", f"{op.__name__} accepted a {kind} dataset"
+        except UserError as err:
+            assert kind != "intact" and "\n" not in str(err), str(err)
+        assert fingerprint(copy) == before, f"{op.__name__} changed the dataset it read ({kind})"
+
+
+@pytest.mark.skip(reason="unified-export arrives with issue 25")
+def test_exporting_changes_none_of_the_inputs():
+    """unified-export: its inputs hashed before and after, as above."""
+
+
+RUN_OUTPUTS = {"metrics.csv", "eval.csv", "updates.csv", "summary.json", "config.yaml"}
+
+
+@pytest.mark.parametrize("kind", ["intact", "truncated", "padded buffer", "edited", "not utf-8"])
+def test_resume_changes_only_the_runs_own_outputs(runs, tmp_path, kind):
+    """Resume writes its run folder: only the logs, config.yaml, summary.json and new checkpoints change, and the
+    checkpoint it resumed from stays byte for byte until pruned. A damaged run is refused before any write."""
+    copy = tmp_path / "run"
+    shutil.copytree(runs.dqn, copy)
+    damage_run(copy, kind)
+    resumed_from = _newest(copy)
+    before = fingerprint(copy)
+    if kind != "intact":
+        with pytest.raises(UserError) as err:
+            run_config([*DQN, "resume=true", "train.frames=768"], copy)
+        assert "\n" not in str(err.value) and fingerprint(copy) == before, str(err.value)
+        return
+    run_config([*DQN, "resume=true", "train.frames=768"], copy)
+    after = fingerprint(copy)
+    changed = {name for name in before.keys() | after.keys() if before.get(name) != after.get(name)}
+    others = {name for name in changed if name not in RUN_OUTPUTS and not name.startswith("checkpoints/")}
+    assert not others, others
+    kept = str(resumed_from.relative_to(copy))
+    assert _newest(copy).name == "ckpt_000000000768" and resumed_from.is_dir()  # keep=2: 512 and 768 stay
+    assert {n: h for n, h in after.items() if n.startswith(kept)} == {
+        n: h for n, h in before.items() if n.startswith(kept)
+    }
 
 
 # ---------------------------------------------------------------------------- replay buffers: exact, filled rows only

@@ -343,9 +343,11 @@ class Experiment:
         due = [every.next for every in schedules if (every.next or 0) > self.frames]
         return min([t.frames, *due]) - self.frames
 
-    def train(self, resume: bool = False, restart: bool = False) -> dict:
+    def train(self, resume: bool = False, restart: bool = False, on_resumed=None) -> dict:
         """Trains to the budget. resume: continue from the run folder's newest checkpoint; restart: the
-        folder holds a run stopped before its first checkpoint, whose logs are cut to start it over."""
+        folder holds a run stopped before its first checkpoint, whose logs are cut to start it over.
+        on_resumed: called once the checkpoint and the logs were read and accepted (launch writes config.yaml
+        there, so that a refused resume leaves the run folder as it was)."""
         cfg = self.cfg
         if resume and self.workers > 1:
             raise UserError(
@@ -358,6 +360,8 @@ class Experiment:
         self.loggers = open_loggers(
             cfg.logger, self.run_dir, self._logger_positions if resume else ([] if restart else None)
         )
+        if on_resumed is not None:
+            on_resumed()
         self.replays = Every(cfg.logger.replay_every if cfg.logger.rerun else 0, self.frames)
         self.videos = video_schedule(
             cfg.logger, self.env, cfg.env.name, self.frames

@@ -149,6 +149,8 @@ def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[
     if cfg.checkpoint.load and not cfg.resume:
         experiment.load_weights(cfg.checkpoint.load, full=False)  # start from (or evaluate) a trained policy
     run_dir.mkdir(parents=True, exist_ok=True)
+    if cfg.resume and not restart and cfg.mode == "train":  # written once the checkpoint and logs are accepted
+        return experiment.train(resume=True, on_resumed=lambda: write_config(saved, cfg))
     write_config(saved, cfg)  # on resume too: a budget extended there is the run's budget from now on
     if cfg.mode == "eval":
         return experiment.run_eval_only()
