@@ -631,3 +631,80 @@ def test_every_il_algorithm_runs_on_continuous_actions(tmp_path):
     ):
         summary = run_config([*algo.split(), *pendulum], tmp_path / f"run{i}")
         assert summary["frames"] == 64 and summary["demonstrations"]["average_episode_reward"] < 0, algo
+
+
+# ---------------------------------------------------------------------------- issue 24: values checked, full disks
+def _pendulum_dataset(root: Path, action: torch.Tensor) -> Path:
+    """A hand-written dataset of Pendulum's spaces (actions in [-2, 2]) whose actions are `action` [2, 4, 1]."""
+    n, t = action.shape[:2]
+    td = TensorDict(
+        {
+            "observation": torch.zeros(n, t, 3),
+            "action": action,
+            "next": {
+                "observation": torch.zeros(n, t, 3),
+                "reward": -torch.ones(n, t, 1),
+                "done": torch.zeros(n, t, 1, dtype=torch.bool),
+            },
+        },
+        [n, t],
+    )
+    info = {
+        "env": "gym",
+        "demonstrator": "hand",
+        "observation": describe_observation((3,), torch.float32),
+        "action": describe_action_spec(PENDULUM),
+    }
+    writer = DatasetWriter(root, n, t, td, info)
+    writer.write(td)
+    return writer.finish(window=2)[0]
+
+
+PENDULUM = Bounded(-2 * torch.ones(1), 2 * torch.ones(1), (1,))
+
+
+@pytest.mark.parametrize(
+    "bad, problem", [(5.0, "outside this env's bounds"), (float("nan"), "nan or inf"), (-float("inf"), "nan or inf")]
+)
+def test_a_dataset_with_continuous_actions_out_of_the_envs_bounds_is_refused(tmp_path, bad, problem):
+    action = torch.full((2, 4, 1), 0.5)
+    load_dataset(_pendulum_dataset(tmp_path / "good", action)).check((3,), PENDULUM)  # inside the bounds: accepted
+    action[1, 2, 0] = bad
+    demos = load_dataset(_pendulum_dataset(tmp_path / "bad", action))  # the action spec is needed to see it
+    with pytest.raises(UserError, match=problem) as err:
+        demos.check((3,), PENDULUM)
+    assert "\n" not in str(err.value) and str(err.value).endswith("record the dataset again")
+
+
+def test_recording_writes_zeros_where_the_file_system_cannot_allocate_ahead(tmp_path, monkeypatch):
+    """posix_fallocate unsupported (EOPNOTSUPP): the memory maps' blocks are written as zeros instead, and the
+    dataset is the same."""
+    import errno
+
+    import unified.datasets.writer as writer_module
+
+    calls = []
+
+    def unsupported(fd, offset, length):
+        calls.append(length)
+        raise OSError(errno.EOPNOTSUPP, "Operation not supported")
+
+    monkeypatch.setattr(writer_module.os, "posix_fallocate", unsupported)
+    action = torch.linspace(-1, 1, 8).reshape(2, 4, 1)
+    demos = load_dataset(_pendulum_dataset(tmp_path, action))
+    assert len(calls) == 8 and torch.equal(torch.as_tensor(demos.data["action"]), action.reshape(8, 1))
+
+
+def test_a_recording_that_finds_no_room_leaves_nothing_behind(tmp_path, monkeypatch):
+    import errno
+
+    import unified.datasets.writer as writer_module
+
+    def full(fd, offset, length):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(writer_module.os, "posix_fallocate", full)
+    with pytest.raises(OSError) as err:
+        _pendulum_dataset(tmp_path, torch.zeros(2, 4, 1))
+    assert err.value.errno == errno.ENOSPC and err.value.filename == str(tmp_path / "dataset")
+    assert list(tmp_path.iterdir()) == []

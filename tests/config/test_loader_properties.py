@@ -21,7 +21,7 @@ import torch
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from tensordict import TensorDict
-from torchrl.data import Categorical, LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.data import Bounded, Categorical, LazyTensorStorage, OneHot, TensorDictReplayBuffer, Unbounded
 
 from unified.common.errors import UserError
 from unified.common.safe_io import read_json, read_run_config
@@ -384,3 +384,47 @@ def test_the_json_and_yaml_readers_take_any_bytes(tmp_path_factory, raw):
     one_line_or_success(lambda: read_json(folder / "x.json", "fix it"))
     one_line_or_success(lambda: read_run_config(folder / "config.yaml"))
     assert (folder / "x.json").read_bytes() == raw == (folder / "config.yaml").read_bytes()
+
+
+# ---------------------------------------------------------------------------- the shared check of loaded rows
+def _rows(action: torch.Tensor, **extra) -> TensorDict:
+    n = action.shape[0]
+    return TensorDict({"action": action, "next": {"done": torch.zeros(n, 1, dtype=torch.bool)}, **extra}, [n])
+
+
+@pytest.mark.parametrize(
+    "spec, rows, problem",
+    [
+        (Categorical(3), _rows(torch.tensor([0, 2, 3])), "actions range over 0..3, this env's are 0..2"),
+        (Categorical(3), _rows(torch.tensor([0.0, 1.5, 2.0])), "not a whole number"),
+        (Categorical(3), _rows(torch.tensor([[0], [1], [2]])), "shape"),
+        (OneHot(3), _rows(torch.tensor([[1, 0, 0], [1, 1, 0]], dtype=torch.bool)), "not a one-hot row"),
+        (OneHot(3), _rows(torch.tensor([[0, 0, 0], [0, 1, 0]]), index=torch.tensor([0, 1])), "not a one-hot row"),
+        (Unbounded(shape=(2,)), _rows(torch.tensor([[0.0, float("inf")]])), "nan or inf"),
+        (Categorical(3), _rows(torch.tensor([0, 1]), index=torch.tensor([0, 10])), "index holds 0..10"),
+        (
+            Categorical(3),
+            TensorDict({"action": torch.tensor([0, 1]), "done": torch.tensor([[0], [1]])}, [2]),
+            "done holds int64",
+        ),
+        (
+            Categorical(3),
+            TensorDict({"action": torch.tensor([0]), "next": {"reward": torch.tensor([[float("nan")]])}}, [1]),
+            "nan or inf rewards",
+        ),
+    ],
+)
+def test_check_transitions_refuses_rows_no_env_with_that_spec_produced(spec, rows, problem):
+    with pytest.raises(UserError, match=problem) as err:
+        check_transitions(rows, spec, "where", "the fix", index_limit=CAPACITY)
+    assert str(err.value).startswith("where: ") and str(err.value).endswith("; the fix")
+
+
+def test_check_transitions_accepts_what_an_env_produces():
+    check_transitions(_rows(torch.tensor([0, 1, 2]), index=torch.tensor([0, 1, 9])), Categorical(3), "w", "f", 10)
+    check_transitions(_rows(torch.eye(3, dtype=torch.bool)), OneHot(3), "w", "f")
+    bounded = Bounded(-torch.ones(2), torch.ones(2), (2,))
+    check_transitions(_rows(torch.tensor([[-1.0, 1.0], [0.0, 0.5]])), bounded, "w", "f")
+    check_transitions(_rows(torch.zeros(0, 2)), bounded, "w", "f")  # an empty buffer
+    with pytest.raises(UserError, match="outside this env's bounds"):
+        check_transitions(_rows(torch.tensor([[-1.0, 1.01]])), bounded, "w", "f")

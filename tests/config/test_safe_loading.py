@@ -16,6 +16,7 @@ checkpointed, and damaged buffer files are refused in one line.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import io
 import json
@@ -294,6 +295,129 @@ def test_the_command_lines_answer_a_payload_in_one_line(runs, tmp_path):
         assert "Traceback" not in err and not marker.exists(), name
         print(f"{name}: {lines[0]}")
         COUNTS["refused"] += 1
+
+
+def test_a_raw_pickle_or_a_non_utf8_log_is_refused_on_the_command_line_in_exactly_one_line(runs, tmp_path):
+    """resume=true with a raw pickle as state.pt (torch warned about its protocol first: two more lines), and with
+    bytes that are not UTF-8 in metrics.csv (a UnicodeDecodeError traceback): stderr is our one line, exit 2."""
+    cases = {
+        "pickle": (str(_newest(runs.dqn).relative_to(runs.dqn) / "state.pt"), None, "state.pt is corrupt"),
+        "metrics": ("metrics.csv", b"window,frames,seconds,reward\n1,256,0.01,\xff16.0\n", "metrics.csv holds bytes"),
+    }
+    started = {}
+    for name, (relative, payload, _) in cases.items():
+        copy, marker = tmp_path / name / "run", tmp_path / name / "MARKER"
+        shutil.copytree(runs.dqn, copy)
+        (copy / relative).write_bytes(payload if payload is not None else pickle.dumps(_System(marker)))
+        env = {**os.environ, "PYTHONHASHSEED": "0", "OMP_NUM_THREADS": "1"}
+        command = [UNIFIED_RUN, "resume=true", f"hydra.run.dir={copy}"]
+        started[name] = (
+            subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True),
+            marker,
+            fingerprint(copy),
+            copy,
+        )
+    for name, (proc, marker, before, copy) in started.items():
+        _, err = proc.communicate(timeout=240)
+        lines = err.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1, (name, proc.returncode, err[-2000:])
+        assert lines[0].startswith("unified-run: error: ") and cases[name][2] in lines[0], lines[0]
+        assert not marker.exists() and fingerprint(copy) == before, name
+
+
+def _garbage_row(text: str) -> bytes:
+    header, rest = text.split("\n", 1)
+    return f"{header}\nnot,a,row,at,all\n{rest}".encode()
+
+
+LOG_DAMAGE = {  # id: (file, damaged bytes from its text, what the line says)
+    "eval-header": ("eval.csv", lambda text: text.replace("window,", "windwo,", 1).encode(), "its header"),
+    "updates-garbage-row": ("updates.csv", _garbage_row, "line 2 is not a row of"),
+    "updates-not-utf8": ("updates.csv", lambda text: text.encode("utf-16"), "not UTF-8"),
+    "metrics-rows-lost": ("metrics.csv", lambda text: "".join(text.splitlines(True)[:2]).encode(), "rows were lost"),
+}
+
+
+@pytest.mark.parametrize("case", LOG_DAMAGE)
+def test_resume_refuses_a_damaged_log_in_one_line_changing_nothing(runs, tmp_path, case):
+    name, damage, problem = LOG_DAMAGE[case]
+    copy = tmp_path / "run"
+    shutil.copytree(runs.dqn, copy)
+    (copy / name).write_bytes(damage((copy / name).read_text()))
+    before = fingerprint(copy)
+    with pytest.raises(UserError, match=problem) as err:
+        run_config([*DQN, "resume=true"], copy)
+    message = str(err.value)
+    assert "\n" not in message and str(copy / name) in message and "start a new run" in message
+    assert fingerprint(copy) == before
+
+
+# ---------------------------------------------------------------------------- issue 24: a full disk, one line
+class _FullFile:
+    """A binary file on a disk with `room` bytes left: a write past it raises ENOSPC (torch's zip writer then
+    raises its own RuntimeError, "enforce fail at inline_container.cc", around it)."""
+
+    def __init__(self, fh, room: int):
+        self.fh, self.room = fh, room
+
+    def write(self, data) -> int:
+        self.room -= len(data)
+        if self.room < 0:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return self.fh.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self.fh, name)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.fh.close()
+
+
+def test_a_full_disk_inside_torch_save_is_the_disk_full_line(runs, tmp_path, monkeypatch):
+    saves = []
+
+    def full_after_the_first_checkpoint(path, mode="r", *args, **kwargs):
+        fh = open(path, mode, *args, **kwargs)
+        if Path(path).name != "state.pt" or "w" not in mode:
+            return fh
+        saves.append(path)
+        return fh if len(saves) == 1 else _FullFile(fh, room=100)
+
+    with pytest.raises(OSError) as err:  # the unit: torch's RuntimeError is the OSError it was raised from
+        monkeypatch.setattr(ckpt, "open", lambda *a, **k: _FullFile(open(*a, **k), room=100), raising=False)
+        ckpt._torch_save({"w": torch.zeros(1000)}, tmp_path / "state.pt")
+    assert err.value.errno == errno.ENOSPC and err.value.filename == str(tmp_path / "state.pt")
+    monkeypatch.setattr(ckpt, "open", full_after_the_first_checkpoint, raising=False)
+    run = tmp_path / "run"
+    with pytest.raises(UserError) as err:  # a run: the disk-full line, the first checkpoint kept whole
+        run_config(DQN, run)
+    assert str(err.value).startswith("disk full while writing") and "state.pt" in str(err.value)
+    assert str(err.value).endswith(f"free space, then continue with resume=true hydra.run.dir={run}")
+    assert (run / "checkpoints" / ckpt.LATEST).read_text() == "ckpt_000000000256"
+    assert not list((run / "checkpoints").glob(".*")), "a half-written checkpoint was left behind"
+
+
+@pytest.mark.parametrize("errno_", [errno.ENOSPC, errno.EDQUOT])
+def test_recording_on_a_full_disk_is_one_line_and_leaves_no_temporary_folder(runs, tmp_path, monkeypatch, errno_):
+    """mode=record reserved its memory maps' blocks with posix_fallocate (simulated full here; on a real full
+    disk the mapped writes died of SIGBUS, exit 135, leaving .dataset.tmp<pid>/ behind)."""
+    import unified.datasets.writer as writer
+
+    def no_room(fd, offset, length):
+        raise OSError(errno_, os.strerror(errno_))
+
+    monkeypatch.setattr(writer.os, "posix_fallocate", no_room)
+    record = tmp_path / "record"
+    overrides = ["env=cartpole", "algo=dqn", "mode=record", f"checkpoint.load={runs.dqn}", "record.frames=64"]
+    with pytest.raises(UserError) as err:
+        run_config([*overrides, "progress=none"], record)
+    assert str(err.value) == (
+        f"disk full while writing {record / 'dataset'}; free space, then record again into a new hydra.run.dir"
+    )
+    assert not list(record.glob(".dataset.tmp*")) and not (record / "dataset").exists()
 
 
 # ---------------------------------------------------------------------------- issue 24: nothing read is changed
