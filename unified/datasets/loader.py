@@ -108,9 +108,8 @@ def find_dataset(path: str | Path, option: str = "algo.dataset") -> Path:
     )
 
 
-FIELD_NAME = re.compile(
-    r"[A-Za-z0-9_]{1,64}(/[A-Za-z0-9_]{1,64}){0,3}"
-)  # a field names a file under data/: no "..", no "/"
+# a field names a file under data/: letters, digits and "_", nested by "/" (no "..", no absolute path)
+FIELD_NAME = re.compile(r"[A-Za-z0-9_]{1,64}(/[A-Za-z0-9_]{1,64}){0,3}")
 
 
 def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstrations:
@@ -247,8 +246,8 @@ def _check_rows(data: TensorDict, info: dict, bad: str, again: str) -> None:
             or (limit is not None and int(episode[-1]) >= limit)
         ):
             raise UserError(
-                f"{bad}: {DATA}/{EPISODE_KEY} holds episode ids that do not count up from 0 to "
-                f"{'the' if limit is None else limit} episodes of {INFO}: it is damaged; {again}"
+                f"{bad}: {DATA}/{EPISODE_KEY}.memmap holds episode ids that do not count up from 0"
+                f"{'' if limit is None else f' to fewer than the {limit} episodes of {INFO}'}: it is damaged; {again}"
             )
     check_transitions(data, None, bad, again)  # flags and rewards; the actions need the env's spec
 

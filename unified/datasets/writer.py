@@ -126,9 +126,13 @@ def _reserve(file: Path, dataset: Path) -> None:
     naming the dataset before any row is written. Where the file system cannot allocate ahead, zeros are
     written instead (plain writes: a full disk is an OSError there too)."""
     size = file.stat().st_size
+    if not size:
+        return
     fd = os.open(file, os.O_RDWR)
     try:
         try:
+            if not hasattr(os, "posix_fallocate"):  # e.g. macOS
+                raise OSError(errno.ENOSYS, "posix_fallocate is not available")
             os.posix_fallocate(fd, 0, size)
         except OSError as err:
             if err.errno not in NO_FALLOCATE:
