@@ -449,10 +449,11 @@ def damage_run(run: Path, kind: str) -> None:
     elif kind == "padded buffer":  # one more row of garbage, and buffer.json says so: sizes agree, values do not
         folder = newest / ckpt.BUFFERS / "replay"
         info = json.loads((folder / ckpt.BUFFER_INFO).read_text())
-        action = next(i for i, f in enumerate(info["fields"]) if f["key"] == ["action"])
-        raw = bytearray((folder / f"{action}.bin").read_bytes())
-        raw[-8:] = (11924).to_bytes(8, "little")  # the last stored action, out of range
-        (folder / f"{action}.bin").write_bytes(bytes(raw))
+        action = next(a for a in info["arrays"] if a["key"] == ["action"])
+        file = folder / action["files"][-1]  # its last chunk: the last stored action is its last 8 bytes
+        raw = bytearray(file.read_bytes())
+        raw[-8:] = (11924).to_bytes(8, "little")
+        file.write_bytes(bytes(raw))
     elif kind == "edited":
         _edit_json(newest / "meta.json", lambda meta: meta.update(observation_shape=[5]))
     elif kind == "not utf-8":

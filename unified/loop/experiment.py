@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
-from torchrl.data import TensorDictReplayBuffer
+from torchrl.data import TensorDictReplayBuffer, TensorStorage
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from unified import fast
@@ -174,7 +174,8 @@ class Experiment:
             for name, buffer in buffers.items():  # sizes passed: now the values (bytes altered in place)
                 if len(buffer):
                     check_transitions(
-                        buffer.storage[: len(buffer)],
+                        # the stored fields as views: TensorStorage's own get, without a subclass's rebuilt frames
+                        TensorStorage.get(buffer.storage, slice(0, len(buffer))),
                         self.algo.action_spec,
                         f"checkpoint {path}: {ckpt.BUFFERS}/{name}",
                         "resume from an intact checkpoint or start a new run",
