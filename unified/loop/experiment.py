@@ -21,14 +21,14 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
-from torchrl.data import TensorDictReplayBuffer
+from torchrl.data import TensorDictReplayBuffer, TensorStorage
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from unified import fast
 from unified.algorithms import ALGORITHMS, Algorithm
 from unified.algorithms.base import check_supported
 from unified.common.errors import Interrupted, UserError
-from unified.common.specs import action_spec_label
+from unified.common.specs import action_spec_label, check_transitions
 from unified.config.settings import MAX_SEED
 from unified.envs import make_env
 from unified.envs.base import observation_shape, with_policy_transforms
@@ -169,11 +169,18 @@ class Experiment:
                 self.obs_shape,
                 self.env.observation_spec["observation"].dtype,
             )  # the buffers' rows must be this env's
-            ckpt.load_replay_buffer(
-                path,
-                ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers()),
-                expect={"observation": obs, "next/observation": obs},
-            )
+            buffers = ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers())
+            ckpt.load_replay_buffer(path, buffers, expect={"observation": obs, "next/observation": obs})
+            for name, buffer in buffers.items():  # sizes passed: now the values (bytes altered in place)
+                if len(buffer):
+                    check_transitions(
+                        # the stored fields as views: TensorStorage's own get, without a subclass's rebuilt frames
+                        TensorStorage.get(buffer.storage, slice(0, len(buffer))),
+                        self.algo.action_spec,
+                        f"checkpoint {path}: {ckpt.BUFFERS}/{name}",
+                        "resume from an intact checkpoint or start a new run",
+                        index_limit=buffer.storage.max_size,
+                    )
         return path
 
     def _state(self) -> dict:
@@ -339,9 +346,11 @@ class Experiment:
         due = [every.next for every in schedules if (every.next or 0) > self.frames]
         return min([t.frames, *due]) - self.frames
 
-    def train(self, resume: bool = False, restart: bool = False) -> dict:
+    def train(self, resume: bool = False, restart: bool = False, on_resumed=None) -> dict:
         """Trains to the budget. resume: continue from the run folder's newest checkpoint; restart: the
-        folder holds a run stopped before its first checkpoint, whose logs are cut to start it over."""
+        folder holds a run stopped before its first checkpoint, whose logs are cut to start it over.
+        on_resumed: called once the checkpoint and the logs were read and accepted (launch writes config.yaml
+        there, so that a refused resume leaves the run folder as it was)."""
         cfg = self.cfg
         if resume and self.workers > 1:
             raise UserError(
@@ -354,6 +363,8 @@ class Experiment:
         self.loggers = open_loggers(
             cfg.logger, self.run_dir, self._logger_positions if resume else ([] if restart else None)
         )
+        if on_resumed is not None:
+            on_resumed()
         self.replays = Every(cfg.logger.replay_every if cfg.logger.rerun else 0, self.frames)
         self.videos = video_schedule(
             cfg.logger, self.env, cfg.env.name, self.frames
