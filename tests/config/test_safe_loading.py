@@ -37,6 +37,7 @@ import yaml
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from unified.common import durable_io
 from unified.common.errors import UserError
 from unified.common.safe_io import read_run_config
 from unified.loop import checkpoint as ckpt
@@ -387,10 +388,10 @@ def test_a_full_disk_inside_torch_save_is_the_disk_full_line(runs, tmp_path, mon
         return fh if len(saves) == 1 else _FullFile(fh, room=100)
 
     with pytest.raises(OSError) as err:  # the unit: torch's RuntimeError is the OSError it was raised from
-        monkeypatch.setattr(ckpt, "open", lambda *a, **k: _FullFile(open(*a, **k), room=100), raising=False)
-        ckpt._torch_save({"w": torch.zeros(1000)}, tmp_path / "state.pt")
+        monkeypatch.setattr(durable_io, "open", lambda *a, **k: _FullFile(open(*a, **k), room=100), raising=False)
+        durable_io.torch_save({"w": torch.zeros(1000)}, tmp_path / "state.pt")
     assert err.value.errno == errno.ENOSPC and err.value.filename == str(tmp_path / "state.pt")
-    monkeypatch.setattr(ckpt, "open", full_after_the_first_checkpoint, raising=False)
+    monkeypatch.setattr(durable_io, "open", full_after_the_first_checkpoint, raising=False)
     run = tmp_path / "run"
     with pytest.raises(UserError) as err:  # a run: the disk-full line, the first checkpoint kept whole
         run_config(DQN, run)

@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 
+from unified.common.durable_io import fsync_path
 from unified.common.errors import UserError
 from unified.common.locks import acquire
 from unified.datasets.format import (
@@ -30,7 +31,6 @@ from unified.datasets.format import (
     statistics,
     statistics_table,
 )
-from unified.loop.checkpoint import fsync_path
 
 
 class DatasetWriter:

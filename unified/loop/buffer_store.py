@@ -37,6 +37,7 @@ from typing import Mapping, Optional
 import numpy as np
 import torch
 
+from unified.common.durable_io import fsync_path, torch_save
 from unified.common.errors import UserError
 from unified.common.safe_io import read_json
 
@@ -215,15 +216,7 @@ def _link_or_copy(source: Path, target: Path) -> None:
         if err.errno not in (errno.EXDEV, errno.EPERM, errno.EMLINK, errno.ENOTSUP, errno.EACCES):
             raise
         shutil.copyfile(source, target)
-        fsync_file(target)
-
-
-def fsync_file(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+        fsync_path(target)
 
 
 def _write_rows(rows: torch.Tensor, path: Path) -> None:
@@ -329,16 +322,8 @@ def save_buffer(buffer, folder: Path, extra_state: Optional[dict] = None) -> Sav
         torch_save(extra_state, folder / SAMPLER_STATE)
         info["sampler_state"] = True
     _write_json(folder / BUFFER_INFO, info)
-    fsync_file(folder)
+    fsync_path(folder)
     return Saved(folder, described, writes, int(extra.get("frames_written", 0)))
-
-
-def torch_save(obj, path: Path) -> None:
-    """torch.save through a Python file, so that a full disk raises OSError(ENOSPC)."""
-    with open(path, "wb") as fh:
-        torch.save(obj, fh)
-        fh.flush()
-        os.fsync(fh.fileno())
 
 
 def _write_json(path: Path, data) -> None:

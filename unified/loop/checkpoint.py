@@ -33,6 +33,7 @@ from typing import Any, Optional
 
 import torch
 
+from unified.common.durable_io import fsync_path, torch_save, write_synced
 from unified.common.errors import UserError
 from unified.common.safe_io import read_json
 from unified.envs.base import env_state, env_state_exact, load_env_state
@@ -65,8 +66,8 @@ def save_checkpoint(run_dir: Path, frames: int, meta: dict, state: dict, replay_
         shutil.rmtree(tmp)
     tmp.mkdir()
     try:
-        _write_file(tmp / "meta.json", json.dumps({**meta, "frames": frames, **CHECKPOINT_FORMAT}, indent=2))
-        _torch_save(state, tmp / "state.pt")
+        write_synced(tmp / "meta.json", json.dumps({**meta, "frames": frames, **CHECKPOINT_FORMAT}, indent=2))
+        torch_save(state, tmp / "state.pt")
         fsync_path(tmp / "state.pt")
         saved = {name: save_replay_buffer(buffer, tmp / BUFFERS / name) for name, buffer in buffers.items()}
         fsync_path(tmp)
@@ -86,47 +87,6 @@ def save_checkpoint(run_dir: Path, frames: int, meta: dict, state: dict, replay_
     fsync_path(root)
     _prune(root, keep, newest=name)
     return final
-
-
-def _torch_save(obj, path: Path) -> None:
-    """torch.save through a Python file, so that a full disk raises OSError(ENOSPC) naming `path`: torch's
-    zip writer turns the file's OSError into an opaque RuntimeError ("enforce fail at inline_container.cc"),
-    which keeps the OSError as its context; that OSError is raised instead."""
-    with open(path, "wb") as fh:
-        try:
-            torch.save(obj, fh)
-        except RuntimeError as err:
-            cause = _os_error_inside(err)
-            if cause is None:
-                raise
-            raise OSError(cause.errno, cause.strerror, str(path)) from None
-
-
-def _os_error_inside(err: BaseException) -> Optional[OSError]:
-    """The OSError an exception was raised while handling (its __cause__ / __context__ chain), if any."""
-    seen = set()
-    while err is not None and id(err) not in seen:
-        if isinstance(err, OSError) and err.errno is not None:
-            return err
-        seen.add(id(err))
-        err = err.__cause__ or err.__context__
-    return None
-
-
-def fsync_path(path: Path) -> None:
-    """Flushes a file's or a folder's entries to disk (atomic writes: before and after the rename)."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _write_file(path: Path, text: str) -> None:
-    with open(path, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
 
 
 LINK_FIX = "remove the link (unified writes a run's checkpoints only into real folders), then resume=true"
