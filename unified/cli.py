@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Optional
 
 import hydra
+import yaml
 from hydra.core.hydra_config import HydraConfig
 from hydra.errors import HydraException, OverrideParseException
 from hydra.experimental.callback import Callback
@@ -27,6 +28,7 @@ from omegaconf.errors import OmegaConfBaseException
 from unified.common.errors import Interrupted, UserError
 from unified.config.schemas import store_schemas
 from unified.config.settings import CONF_DIR
+from unified.config.validation import SHOWN_CHARS, one_line_text, short
 
 store_schemas()
 
@@ -186,30 +188,59 @@ def _override_error(err: BaseException) -> Optional[str]:
     if isinstance(err, OverrideParseException):
         override = err.override
         key, sep, value = override.partition("=")
+        if not override.isprintable():  # a line break (or tab) inside an override: shown escaped, never quoted on
+            return (
+                f"cannot read the override '{short(override)}': it holds a line break or another unprintable "
+                "character; pass the override on one line, without it"
+            )
         if not sep:  # e.g. the second half of hydra.run.dir=my runs/x, split by the shell
             return (
-                f"cannot read {override!r} as KEY=VALUE (a space split a value in two?); {QUOTE_HINT}, "
+                f"cannot read '{short(override)}' as KEY=VALUE (a space split a value in two?); {QUOTE_HINT}, "
                 """e.g. 'hydra.run.dir="my runs/x"'"""
             )
         reason = str(err).strip().splitlines()[0] if str(err).strip() else "unexpected character"
         if reason.startswith("LexerNoViableAltException"):
             reason = "a character the override grammar does not allow unquoted"
-        return f"cannot read the override {override!r} ({reason}); {QUOTE_HINT}: {_quoted(key, value)}"
+        elif reason.startswith("Error parsing override"):
+            reason = "not a value the override grammar reads"
+        return f"cannot read the override '{short(override)}' ({reason}); {QUOTE_HINT}: {_quoted(key, value)}"
     match = re.match(r"Ambiguous value for argument '([^']*)'", str(err))
     if match:
         key, _, value = match.group(1).partition("=")
         return (
-            f"{match.group(1)!r} holds a ',' (a sweep or a list?); to pass it as one value, "
-            f"{QUOTE_HINT}: {_quoted(key, value)}; a list: {key}=[{value}]; a sweep: add -m"
+            f"'{short(match.group(1))}' holds a ',' (a sweep or a list?); to pass it as one value, "
+            f"{QUOTE_HINT}: {_quoted(key, value)}; a list: {key}=[{short(value)}]; a sweep: add -m"
         )
     return None
 
 
 def _quoted(key: str, value: str) -> str:
-    """KEY=VALUE quoted for Hydra and, around it, for the shell."""
+    """KEY=VALUE quoted for Hydra and, around it, for the shell (a long value as VALUE)."""
+    key, value = short(key), (value if len(value) <= SHOWN_CHARS else "VALUE")
     if '"' in value:
         return f"\"{key}='{value}'\""
     return f"""'{key}="{value}"'"""
+
+
+def _yaml_error(err: BaseException) -> Optional[str]:
+    """One line for a config file (conf/, or a user's --config-dir) that is no plain YAML: a `!!python/...` tag is
+    refused (the loader is a SafeLoader: nothing in it ran), naming the file and its line."""
+    if not isinstance(err, yaml.YAMLError):
+        return None
+    mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+    where = f"{mark.name}, line {mark.line + 1}" if mark is not None else "a config file"
+    problem = str(getattr(err, "problem", None) or getattr(err, "context", None) or type(err).__name__)
+    tag = re.search(r"tag '(?:tag:yaml\.org,2002:)?([^']*)'", problem)
+    if tag and tag.group(1).startswith("python/"):
+        return (
+            f"{where}: the tag !!{short(tag.group(1))} is refused (a config is plain data; python tags could run "
+            "code, and none ran); remove the tag from that file"
+        )
+    return f"{where} is not plain YAML ({short(problem, 2 * SHOWN_CHARS)}); fix that file"
+
+
+# Hydra's ValueErrors for an override it parsed but cannot apply (a group set to null, ...): user mistakes
+_HYDRA_VALUE_ERRORS = re.compile(r"Config group override must be a string or a list")
 
 
 # Hydra's report of a config group option it cannot find: "Could not find 'algo/ppoo'", a blank line,
@@ -240,13 +271,20 @@ def _missing_option_error(err: BaseException) -> Optional[str]:
     return f"{line}; options: {', '.join(options)}" if options else f"{line}; the group has no options"
 
 
-def _one_line(err: BaseException) -> str:
+def _one_line(err: BaseException) -> Optional[str]:
+    """The line `unified-run` prints for an error of Hydra, OmegaConf or a config file's YAML; None for an error
+    that is no user mistake (a ValueError Hydra does not raise for an override: a bug, kept with its traceback)."""
     override = _override_error(err)
     if override is not None:
         return override
     missing = _missing_option_error(err)
     if missing is not None:
         return missing
+    config_file = _yaml_error(err)
+    if config_file is not None:
+        return config_file
+    if not isinstance(err, (HydraException, OmegaConfBaseException)) and not _HYDRA_VALUE_ERRORS.match(str(err)):
+        return None
     text = str(err).strip().splitlines()
     line = text[0] if text else type(err).__name__
     if isinstance(err, (HydraException, OmegaConfBaseException)):
@@ -254,12 +292,17 @@ def _one_line(err: BaseException) -> str:
         detail = str(cause).strip().splitlines()[0] if cause is not None and str(cause).strip() else ""
         if detail and detail not in line:
             line = f"{line}: {detail}"
-        line += "; see `unified-run --help` for the groups and keys"
-    return line
+    line = _LONG_QUOTED.sub(lambda m: f"'{short(m.group(1))}'", line)  # a value Hydra quotes whole
+    line = _LONG_WORD.sub(lambda m: short(m.group(0)), line)  # an override it repeats, unquoted
+    return f"{line}; see `unified-run --help` for the groups and keys"
+
+
+_LONG_QUOTED = re.compile(f"'([^']{{{SHOWN_CHARS + 1},}})'")
+_LONG_WORD = re.compile(f"\\S{{{SHOWN_CHARS + 1},}}")
 
 
 def _fail(message: str, exit_code: int = 2):
-    print(f"unified-run: error: {message}", file=sys.stderr)
+    print(f"unified-run: error: {one_line_text(message)}", file=sys.stderr)
     sys.exit(exit_code)
 
 
@@ -338,9 +381,12 @@ def main() -> None:
     except UserError as err:
         _remove_empty_sweep()
         _fail(str(err), err.exit_code)
-    except (HydraException, OmegaConfBaseException) as err:
+    except (HydraException, OmegaConfBaseException, yaml.YAMLError, ValueError) as err:
+        line = _one_line(err)
+        if line is None:  # not a config mistake: a bug keeps its traceback
+            raise
         _remove_empty_sweep()
-        _fail(_one_line(err))
+        _fail(line)
     except KeyboardInterrupt:  # a second Ctrl-C, or one outside the training loop
         print(
             "unified-run: interrupted; continue from the last checkpoint with resume=true hydra.run.dir=RUN_DIR",

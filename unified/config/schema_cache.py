@@ -7,7 +7,10 @@ cache keyed by a hash of every source file of the package, and rebuilt into data
 fields, types, defaults and ranges (`rebuild`). Any change to the source makes a new key, so a stale
 description is never used; a schema this format cannot describe is simply not cached (the registries are
 imported then). Reading a description builds plain dataclasses from a fixed set of types: nothing in the file
-is executed.
+is executed. The file carries a sha256 of its own content: a damaged or hand-edited file is ignored and
+rebuilt, with one line on stderr (`--cfg job` and `--help`, which never import the registries, rely on it); a
+run also compares the description it composed with against the registries (unified.config.schemas
+`registry_typed`) before it builds anything.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import sys
 import time
 import typing
 from pathlib import Path
@@ -25,7 +29,7 @@ from omegaconf import MISSING
 
 from unified.config.settings import RANGE, Choice, Range
 
-FORMAT = 1  # bump when the description's layout changes
+FORMAT = 2  # bump when the description's layout changes (2: the file's checksum)
 PACKAGE = Path(__file__).resolve().parent.parent  # unified/: every source file is hashed
 PRUNE_AFTER_DAYS = (
     7  # descriptions of other source versions (other installs, earlier edits) older than this are removed
@@ -168,25 +172,62 @@ def _enum_of(hint) -> type:
 
 
 # ---------------------------------------------------------------------------------------------- the cache file
-def load(key: str) -> Optional[dict[str, dict[str, type]]]:
-    """The schemas cached for this source `key`; None when there are none (or the file is unreadable)."""
+def checksum(key: str, description: dict) -> str:
+    """sha256 of the key and the description as canonical JSON (sorted keys, no spaces): what the file must match."""
+    canonical = json.dumps({"key": key, "schemas": description}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def described(schemas: dict[str, dict[str, type]]) -> Optional[dict]:
+    """`describe(schemas)` as it reads back from the file (tuples as lists), None when it cannot be described."""
     try:
-        data = json.loads(cache_path(key).read_text(encoding="utf-8"))
-        if data.get("key") != key:
-            return None
-        return rebuild(data["schemas"])
-    except (OSError, ValueError, KeyError, TypeError, AttributeError, IndexError):
+        return json.loads(json.dumps(describe(schemas)))
+    except Undescribable:
         return None
 
 
-def save(key: str, schemas: dict[str, dict[str, type]]) -> None:
-    """Writes the description for `key` (atomically); a cache that cannot be written or a schema that cannot be
-    described leaves nothing (the next call imports the registries again)."""
-    try:
-        text = json.dumps({"key": key, "schemas": describe(schemas)})
-    except Undescribable:
-        return
+def read(key: str) -> tuple[Optional[dict[str, dict[str, type]]], Optional[dict], bool]:
+    """(schemas, their description, damaged) of the file cached for `key`: (None, None, False) when there is none,
+    (None, None, True) when it is unreadable, is not this key's, or does not match its checksum."""
     path = cache_path(key)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None, None, False
+    except (OSError, ValueError):  # ValueError: bytes that are not UTF-8
+        return None, None, True
+    try:
+        data = json.loads(text)
+        description = data["schemas"]
+        if data.get("key") != key or data.get("sha256") != checksum(key, description):
+            return None, None, True
+        return rebuild(description), description, False
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError, RecursionError):
+        return None, None, True
+
+
+def load(key: str) -> Optional[dict[str, dict[str, type]]]:
+    """The schemas cached for this source `key`; None when there are none (or the file is damaged)."""
+    return read(key)[0]
+
+
+def report_rebuilt(key: str, why: str = "was damaged or edited") -> None:
+    """The one line a rebuilt cache file is worth (stderr: stdout may be a config being shown)."""
+    print(f"unified: the schema cache {cache_path(key)} {why}; rebuilt it", file=sys.stderr, flush=True)
+
+
+def save(key: str, schemas: dict[str, dict[str, type]]) -> None:
+    """Writes the description for `key` (atomically), with its checksum; a cache that cannot be written leaves
+    nothing, a schema that cannot be described removes this key's file (the next call imports the registries)."""
+    description = described(schemas)
+    path = cache_path(key)
+    if description is None:
+        try:
+            path.unlink(missing_ok=True)
+        except OSError:
+            pass
+        return
+    text = json.dumps({"key": key, "sha256": checksum(key, description), "schemas": description})
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")

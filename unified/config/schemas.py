@@ -27,6 +27,8 @@ COMPONENTS = {
 }
 
 _schemas: dict[str, dict[str, type]] = {}  # component_schemas' answer for this process
+# the cached description _schemas was rebuilt from, until a run has checked it against the registries (empty: none)
+_unchecked: dict[str, dict] = {}
 
 
 def registry_schemas() -> dict[str, dict[str, type]]:
@@ -46,12 +48,58 @@ def component_schemas() -> dict[str, dict[str, type]]:
             _schemas.update(registry_schemas())
         else:
             key = schema_cache.source_key()
-            cached = schema_cache.load(key)
+            cached, description, damaged = schema_cache.read(key)
             if cached is None:
                 cached = registry_schemas()
                 schema_cache.save(key, cached)
+                if damaged:
+                    schema_cache.report_rebuilt(key)
+            else:
+                _unchecked.update(description)
             _schemas.update(cached)
     return _schemas
+
+
+def check_cached_description(cfg: DictConfig, overrides) -> DictConfig:
+    """`cfg`, or when the cached description it was composed from differs from the registries' (a cache file edited
+    with its checksum, or written by an install whose registries hold other options): the cache rewritten, one
+    line on stderr, and `overrides` composed again on the registries' classes, so that the run gets their
+    defaults and ranges. Imports the registries; checks once per process."""
+    if not _unchecked:
+        return cfg
+    registry = registry_schemas()
+    fresh = schema_cache.described(registry)
+    stale = dict(_unchecked)
+    _unchecked.clear()
+    if fresh == stale:
+        return cfg
+    key = schema_cache.source_key()
+    schema_cache.save(key, registry)
+    changed = sorted(
+        f"{group}={name}"
+        for group in set(stale) | set(fresh or {})
+        for name in set(stale.get(group, {})) | set((fresh or {}).get(group, {}))
+        if stale.get(group, {}).get(name) != (fresh or {}).get(group, {}).get(name)
+    )
+    shown = ", ".join(changed[:3]) + (", ..." if len(changed) > 3 else "")
+    schema_cache.report_rebuilt(key, f"does not match the registries ({shown or 'its layout'})")
+    _schemas.clear()
+    _schemas.update(registry)
+    return _recompose(list(overrides))
+
+
+def _recompose(overrides: list[str]) -> DictConfig:
+    """`overrides` composed again on the schemas stored now: through the running Hydra app (its config
+    search path, --config-dir included), else as compose_config does."""
+    from hydra import compose
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+
+    if not GlobalHydra.instance().is_initialized():
+        return compose_config(overrides)
+    store_schemas(registry_schemas())
+    name = HydraConfig.get().job.config_name if HydraConfig.initialized() else "config"
+    return compose(config_name=name, overrides=overrides)
 
 
 def with_registry_types(cfg: DictConfig) -> DictConfig:

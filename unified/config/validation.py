@@ -5,8 +5,12 @@
   `finite` field metadata): the top-level `Config` and the config dataclass of the chosen env,
   algo and network option (found through their registries). nan and inf are refused unless a
   field allows them, integers above `MAX_INT` always.
-- `validate`: those ranges, then the checks that span several fields (a target for
-  train.stop_at_target, a policy for mode=eval, ...).
+- `validate`: every value resolves (an interpolation that fails is named, its value never shown), the
+  env / algo / network options are set and registered, no key is unknown to its schema (`+algo.newkey=1`),
+  those ranges, then the checks that span several fields (a target for train.stop_at_target, a policy for
+  mode=eval, ...).
+- `registry_typed`: what a run does with its config once it imports the registries (the cached schema
+  description checked against them, the config validated and typed by their classes).
 - `check_run_dir`: a run writes only into a new or empty folder, or into its own earlier run.
 - `stop_on_full_disk`: a full disk (or quota) while the run writes anything is one line (DiskFullError)
   naming the file and how to continue, instead of a traceback.
@@ -25,12 +29,26 @@ from pathlib import Path
 from typing import Any, Optional, Union
 
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import InterpolationValidationError, MissingMandatoryValue, OmegaConfBaseException
 
 from unified.common.errors import DiskFullError, UserError
-from unified.config.schemas import COMPONENTS, component_schemas
+from unified.config.schemas import COMPONENTS, check_cached_description, component_schemas, with_registry_types
 from unified.config.settings import MAX_INT, RANGE, Config, Range, missing_logger_engine
 
 ANY_NUMBER = Range()
+SHOWN_CHARS = 60  # a value quoted in a message is cut to this many characters (a path, a list, an env variable)
+
+
+def one_line_text(text: str) -> str:
+    """`text` with every character that is not printable (a line break, a tab, U+2028, ...) written as its escape."""
+    return text if text.isprintable() else "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+def short(value, limit: int = SHOWN_CHARS) -> str:
+    """`value` as a message quotes it: line breaks and other unprintable characters escaped (a message is one
+    line), cut to `limit` characters."""
+    text = one_line_text(str(value))
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 # ---------------------------------------------------------------------------------------------- ranges
@@ -56,8 +74,8 @@ def check_ranges(cfg: DictConfig) -> None:
         for item in items:
             problem = _problem(item, f.kind, f.range)
             if problem:
-                shown = _show(f.value)
-                fix = "" if f.example is None else f"; pass e.g. {f.key}={_show(f.example)}"
+                shown = short(_show(f.value))
+                fix = "" if f.example is None else f"; pass e.g. {f.key}={short(_show(f.example))}"
                 if f.is_list:
                     raise UserError(f"{f.key}={shown}: each value must be {problem}{fix}")
                 raise UserError(f"{f.key}={shown} must be {problem}{fix}")
@@ -148,8 +166,21 @@ def _show(value) -> str:
 
 # ---------------------------------------------------------------------------------------------- the whole config
 def validate(cfg: DictConfig, run_dir: Optional[Path] = None) -> None:
-    """Values the schema's types cannot rule out: each field's range, then the fields that need
-    each other; with `run_dir`, also that the run may write there (check_run_dir)."""
+    """Values the schema's types cannot rule out: every value resolves, the options chosen exist, no key is
+    unknown, each field's range, then the fields that need each other; with `run_dir`, also that the run may
+    write there (check_run_dir)."""
+    check_resolves(cfg)
+    check_components(cfg)
+    check_known_keys(cfg)
+    try:
+        _check_values(cfg)
+    except OmegaConfBaseException as err:  # a node the checks above did not reach
+        raise UserError(_config_error(cfg, err)) from None
+    if run_dir is not None:
+        check_run_dir(run_dir)
+
+
+def _check_values(cfg: DictConfig) -> None:
     check_ranges(cfg)
     replay_every = cfg.logger.replay_every
     if replay_every > 0 and not cfg.logger.rerun:
@@ -175,8 +206,138 @@ def validate(cfg: DictConfig, run_dir: Optional[Path] = None) -> None:
             raise UserError("mode=record needs a trained policy to record: pass checkpoint.load=RUN_DIR_OR_CHECKPOINT")
         if cfg.resume:
             raise UserError("mode=record writes a new dataset: drop resume=true and pass a new hydra.run.dir")
-    if run_dir is not None:
-        check_run_dir(run_dir)
+
+
+def registry_typed(cfg: DictConfig, overrides=()) -> DictConfig:
+    """What a run does with its config once it has imported the registries, before anything is built: the
+    cached description it was composed from checked against them (a differing one is rebuilt, said in one
+    line, and `overrides` composed again: unified.config.schemas.check_cached_description), the config
+    validated on their schemas, then typed by their own classes (with_registry_types)."""
+    cfg = check_cached_description(cfg, overrides)
+    validate(cfg)
+    return with_registry_types(cfg)
+
+
+# ---------------------------------------------------------------------------------------------- keys
+def check_resolves(cfg: DictConfig) -> None:
+    """Every value of `cfg` (Hydra's own node aside) resolves: a missing value or an interpolation that fails is
+    one line naming the key and the interpolation as given, never the value it resolved to (`${oc.env:VAR}`
+    may hold a secret)."""
+    for key in cfg:
+        if key == "hydra":
+            continue
+        try:
+            node = cfg[key]
+            if OmegaConf.is_config(node):
+                OmegaConf.to_container(node, resolve=True, throw_on_missing=True)
+        except OmegaConfBaseException as err:
+            raise UserError(_config_error(cfg, err)) from None
+
+
+_WANTED = {"Float": "a number", "Integer": "an integer", "Boolean": "true or false", "String": "a string"}
+
+
+def _config_error(cfg: DictConfig, err: OmegaConfBaseException) -> str:
+    """One line for an OmegaConf error met while reading `cfg`, naming its key."""
+    key = getattr(err, "full_key", None) or ""
+    given = _given(cfg, key) if key else None
+    if isinstance(err, MissingMandatoryValue) and (given is None or str(given) == "???"):
+        if key in COMPONENTS:
+            return f"{key} is not set (did ~{key} remove it?); choose an option, e.g. {key}=NAME"
+        return f"{key} has no value; pass {key}=VALUE"
+    shown = f"{key}={short(given)}" if key and given is not None else (key or "a value of the config")
+    if isinstance(err, InterpolationValidationError):
+        kinds = re.search(r"of type '(\w+)' could not be converted to (\w+)", str(err))
+        if kinds:
+            wanted = _WANTED.get(kinds.group(2), f"a {kinds.group(2).lower()}")
+            return f"{shown} gives a {kinds.group(1)}, but {key} must be {wanted}; pass the value itself"
+        return f"{shown} gives a value of another type than {key}'s; pass the value itself"
+    reason = short((str(err).strip().splitlines() or [type(err).__name__])[0], 2 * SHOWN_CHARS)
+    if isinstance(given, str) and "${" in given:
+        return f"{shown} cannot be resolved ({reason}); fix the interpolation or pass the value itself"
+    return f"{shown}: {reason}; see `unified-run --help` for the groups and keys"
+
+
+def _parent(cfg: DictConfig, key: str) -> Optional[DictConfig]:
+    parent = key.rpartition(".")[0]
+    if not parent:
+        return cfg
+    if "[" in parent:
+        return None
+    try:
+        node = OmegaConf.select(cfg, parent, throw_on_resolution_failure=False, throw_on_missing=False)
+    except OmegaConfBaseException:
+        return None
+    return node if isinstance(node, DictConfig) else None
+
+
+def _given(cfg: DictConfig, key: str):
+    """The value at `key` as given, interpolations unresolved (None when it cannot be read)."""
+    parent, leaf = _parent(cfg, key), key.rpartition(".")[2]
+    if parent is None or "[" in leaf:
+        return None
+    try:
+        return OmegaConf.to_container(parent, resolve=False).get(leaf)
+    except (OmegaConfBaseException, AttributeError):
+        return None
+
+
+def check_components(cfg: DictConfig) -> None:
+    """env, algo and network are set, each to a registered option whose fields the node holds (setting
+    algo.name=dqn on PPO's fields is refused: the option is chosen with algo=dqn)."""
+    for group, (_, _, name_key) in COMPONENTS.items():
+        node = cfg.get(group)
+        if not isinstance(node, DictConfig):
+            raise UserError(f"{group} is not set (did ~{group} remove it?); choose an option, e.g. {group}=NAME")
+        options = component_schemas()[group]
+        name = node.get(name_key)
+        if not isinstance(name, str) or name not in options:
+            raise UserError(
+                f"{group}.{name_key}={short(name)} names no registered {group} ({', '.join(sorted(options))}); "
+                f"choose the option with {group}=NAME rather than setting {group}.{name_key}"
+            )
+        typed = OmegaConf.get_type(node)
+        if dataclasses.is_dataclass(typed) and typed.__name__ != options[name].__name__:
+            raise UserError(
+                f"{group}.{name_key}={name} does not fit the {typed.__name__} fields this {group} option holds; "
+                f"choose the option with {group}=NAME rather than setting {group}.{name_key}"
+            )
+
+
+def check_known_keys(cfg: DictConfig) -> None:
+    """No key of `cfg` is unknown to its schema: `+algo.newkey=1` (Hydra's `+` adds a key to any node) is one
+    line naming the key, the option and a few of its fields, instead of an error once the run starts."""
+    _known_keys(Config, cfg, "")
+
+
+def _known_keys(schema: type, node: DictConfig, prefix: str) -> None:
+    hints = _type_hints(schema)
+    names = [f.name for f in dataclasses.fields(schema)]
+    for key in node:
+        if key in names or (not prefix and key == "hydra"):
+            continue
+        raise UserError(_unknown_key(f"{prefix}{key}", node, names))
+    for name in names:
+        if name not in node:
+            continue
+        sub = _component_schema(name, node) if not prefix and name in COMPONENTS else _dataclass(hints[name])
+        child = node[name]
+        if sub is not None and isinstance(child, DictConfig):
+            _known_keys(sub, child, f"{prefix}{name}.")
+
+
+def _unknown_key(key: str, node: DictConfig, names: list[str]) -> str:
+    import difflib
+
+    parent, _, leaf = key.rpartition(".")
+    where = f"the {parent} keys" if parent else "the config's top-level keys"
+    if parent in COMPONENTS:
+        name = node.get(COMPONENTS[parent][2])
+        where = f"the fields of {parent}={name}" if isinstance(name, str) else f"the {parent} option's fields"
+    close = difflib.get_close_matches(leaf, names, n=1)
+    hint = f"did you mean {parent + '.' if parent else ''}{close[0]}? " if close else ""
+    listed = ", ".join(names[:6]) + (", ..." if len(names) > 6 else "")
+    return f"{short(key)} is not one of {where}; {hint}they are {listed} (drop it and add --cfg job to see them all)"
 
 
 # ---------------------------------------------------------------------------------------------- run folders

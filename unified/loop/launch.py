@@ -12,8 +12,8 @@ from omegaconf.errors import OmegaConfBaseException
 
 from unified.common.errors import UserError
 from unified.config.run_folder import checkpoint_run_folder
-from unified.config.schemas import RUN_GROUPS, named_groups, override_key, with_registry_types
-from unified.config.validation import check_run_dir, stop_on_full_disk, validate
+from unified.config.schemas import RUN_GROUPS, named_groups, override_key
+from unified.config.validation import check_run_dir, registry_typed, stop_on_full_disk, validate
 from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
 from unified.loop.progress import Progress
@@ -115,7 +115,8 @@ def run_experiment(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[
     `overrides` (the command line's key=value list)."""
     run_dir = Path(run_dir)
     check_run_dir(run_dir)  # never into / or a folder holding other files
-    cfg = with_registry_types(cfg)  # `unified-run` composed it from the schemas' cached description
+    # `unified-run` composed it from the schemas' cached description: checked against the registries, then typed
+    cfg = registry_typed(cfg, overrides or [])
     saved = run_dir / "config.yaml"
     restart = False
     if cfg.resume:
