@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 import sys
+import traceback
 from pathlib import Path
 from typing import Optional
 
@@ -239,8 +240,28 @@ def _yaml_error(err: BaseException) -> Optional[str]:
     return f"{where} is not plain YAML ({short(problem, 2 * SHOWN_CHARS)}); fix that file"
 
 
-# Hydra's ValueErrors for an override it parsed but cannot apply (a group set to null, ...): user mistakes
-_HYDRA_VALUE_ERRORS = re.compile(r"Config group override must be a string or a list")
+COMPOSITION_CRASHES = (TypeError, AssertionError, KeyError, AttributeError, IndexError)
+PACKAGE = Path(__file__).resolve().parent
+
+
+def _inside_hydras_composition(err: BaseException) -> bool:
+    """Whether `err` is one of the COMPOSITION_CRASHES Hydra 1.3 raises from inside its composition of the command
+    line (env=[1,2] or experiment=${algo.lr}: a group's value that is no name) rather than a bug of unified's:
+    raised in Hydra's code, with no frame of unified's below the compose call (main, compose_config)."""
+    if not isinstance(err, COMPOSITION_CRASHES):
+        return False
+    frames = traceback.extract_tb(err.__traceback__)
+    ours = [f for f in frames if Path(f.filename).resolve().is_relative_to(PACKAGE)]
+    in_hydra = bool(frames) and "hydra" in Path(frames[-1].filename).parts
+    return in_hydra and (not ours or ours[-1].name in ("main", "compose_config"))
+
+
+# Hydra's ValueErrors for an override it parsed but cannot apply (a group set to null, ...) or a defaults list of a
+# config file (a user's --config-dir) it cannot read: user mistakes, not bugs
+_HYDRA_VALUE_ERRORS = re.compile(
+    r"Config group override (deletion value )?must be|In [^\n]*: (Too many keys|Missing group name)|"
+    r"Unsupported (item value|type) in defaults|Invalid defaults list in|Config \S+ must be an OmegaConf config"
+)
 
 
 # Hydra's report of a config group option it cannot find: "Could not find 'algo/ppoo'", a blank line,
@@ -267,7 +288,7 @@ def _missing_option_error(err: BaseException) -> Optional[str]:
             if o.strip() and "/" not in o.strip() and not o.strip().startswith("schema")
         }
     )
-    line = f"unknown {group}={name}"
+    line = f"unknown {group}={short(name)}"
     return f"{line}; options: {', '.join(options)}" if options else f"{line}; the group has no options"
 
 
@@ -283,10 +304,16 @@ def _one_line(err: BaseException) -> Optional[str]:
     config_file = _yaml_error(err)
     if config_file is not None:
         return config_file
+    if _inside_hydras_composition(err):
+        return (
+            f"Hydra cannot compose the command line ({type(err).__name__} on a config group's value); a group "
+            "(env=, algo=, network=, logger=, experiment=, ...) takes an option name, or a list of names "
+            "(logger=[csv,tensorboard])"
+        )
     if not isinstance(err, (HydraException, OmegaConfBaseException)) and not _HYDRA_VALUE_ERRORS.match(str(err)):
         return None
     text = str(err).strip().splitlines()
-    line = text[0] if text else type(err).__name__
+    line = text[0].split(" : Override(")[0] if text else type(err).__name__  # not Hydra's repr of the override
     if isinstance(err, (HydraException, OmegaConfBaseException)):
         cause = err.__cause__
         detail = str(cause).strip().splitlines()[0] if cause is not None and str(cause).strip() else ""
@@ -381,7 +408,7 @@ def main() -> None:
     except UserError as err:
         _remove_empty_sweep()
         _fail(str(err), err.exit_code)
-    except (HydraException, OmegaConfBaseException, yaml.YAMLError, ValueError) as err:
+    except (HydraException, OmegaConfBaseException, yaml.YAMLError, ValueError, *COMPOSITION_CRASHES) as err:
         line = _one_line(err)
         if line is None:  # not a config mistake: a bug keeps its traceback
             raise

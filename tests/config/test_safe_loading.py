@@ -295,6 +295,38 @@ def test_the_command_lines_answer_a_payload_in_one_line(runs, tmp_path):
         COUNTS["refused"] += 1
 
 
+CONFIG_DIR_PAYLOADS = {  # a preset in a user's --config-dir; `apply` is test_the_payloads_are_live's tag
+    "apply": '# @package _global_\nseed: !!python/object/apply:os.system ["touch MARKER"]\n',
+    "new": '# @package _global_\nalgo:\n  lr: !!python/object/new:os.system ["touch MARKER"]\n',
+    "name": "# @package _global_\nseed: !!python/name:os.system\n",
+    "nested": '# @package _global_\nenv:\n  x: [1, {y: !!python/object/apply:os.system ["touch MARKER"]}]\n',
+}
+
+
+@pytest.mark.parametrize("kind", sorted(CONFIG_DIR_PAYLOADS))
+def test_a_python_tag_in_a_config_dir_preset_is_one_line_and_never_runs(tmp_path, kind):
+    from conftest import run_cli, run_main
+
+    marker, conf = tmp_path / "MARKER", tmp_path / "myconf"
+    (conf / "experiment").mkdir(parents=True)
+    preset = conf / "experiment" / "evil.yaml"
+    preset.write_text(CONFIG_DIR_PAYLOADS[kind].replace("MARKER", str(marker)))
+    before = preset.read_bytes()
+    COUNTS["payloads"] += 1
+    COUNTS["operations"] += 1
+    work = tmp_path / "work"
+    work.mkdir()
+    run = run_cli if kind == "apply" else run_main  # the case in a process of its own; the rest in this one
+    result = run("--config-dir", str(conf), "experiment=evil", *TINY, "hydra.run.dir=runs/x", cwd=work)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 2 and len(lines) == 1 and "Traceback" not in result.stderr, result.stderr[-3000:]
+    assert f"{preset}, line " in lines[0] and "the tag !!python/" in lines[0] and "is refused" in lines[0], lines[0]
+    assert not marker.exists(), "a tag in a --config-dir preset ran"
+    assert not list(work.iterdir()), "a refused command left a folder"
+    assert preset.read_bytes() == before  # the user's file is left as it was
+    COUNTS["refused"] += 1
+
+
 # ---------------------------------------------------------------------------- replay buffers: exact, filled rows only
 CAPACITY = 10
 

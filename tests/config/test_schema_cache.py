@@ -10,8 +10,10 @@ import os
 import shutil
 import typing
 from enum import Enum
+from pathlib import Path
 
 import pytest
+import yaml
 from omegaconf import OmegaConf
 
 from unified.common.errors import UserError
@@ -19,7 +21,7 @@ from unified.config import schema_cache, schemas
 from unified.config.settings import RANGE
 from unified.config.validation import validate
 
-from conftest import run_cli_imports
+from conftest import compose_config, run_cli_imports, run_main
 
 
 @pytest.fixture(scope="module")
@@ -180,3 +182,127 @@ def test_help_cfg_and_config_mistakes_answer_without_torch(tmp_path):
         assert expected in result.stdout + result.stderr, (args, result.stderr)
         assert not heavy, (args, heavy)
     assert not list(tmp_path.glob("outputs"))  # nothing ran
+
+
+# ---------------------------------------------------------------------------------------------- issue 24: integrity
+def _write_signed(key: str, description: dict) -> None:
+    """A cache file for `key` holding `description`, with a checksum that matches it (an edit made with care)."""
+    path = schema_cache.cache_path(key)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"key": key, "sha256": schema_cache.checksum(key, description), "schemas": description}))
+
+
+def _field(description: dict, group: str, option: str, name: str) -> dict:
+    return next(f for f in description[group][option]["fields"] if f["name"] == name)
+
+
+def test_the_checksum_tells_an_intact_file_from_a_damaged_one(tmp_path, monkeypatch, registry):
+    monkeypatch.setenv("UNIFIED_CACHE_DIR", str(tmp_path))
+    key = schema_cache.source_key()
+    assert schema_cache.read(key) == (None, None, False)  # no file: nothing to say
+    schema_cache.save(key, registry)
+    path = schema_cache.cache_path(key)
+    cached, description, damaged = schema_cache.read(key)
+    assert cached is not None and description == schema_cache.described(registry) and not damaged
+    data = json.loads(path.read_text())
+    _field(data["schemas"], "algo", "ppo", "lr")["default"] = {"value": 0.5}  # edited, checksum left as it was
+    path.write_text(json.dumps(data))
+    assert schema_cache.read(key) == (None, None, True)
+    del data["sha256"]
+    path.write_text(json.dumps(data))
+    assert schema_cache.read(key) == (None, None, True)
+    path.write_text(json.dumps(data)[:-10])  # cut short
+    assert schema_cache.read(key) == (None, None, True)
+
+
+def test_cfg_job_rebuilds_a_damaged_cache_in_one_line(tmp_path, registry):
+    """`--cfg job` never imports the registries: the checksum is what keeps an edited default out of what it shows."""
+    cache = tmp_path / "cache"
+    env = {**os.environ, "UNIFIED_CACHE_DIR": str(cache)}
+    os.environ["UNIFIED_CACHE_DIR"], saved = str(cache), os.environ["UNIFIED_CACHE_DIR"]
+    try:
+        key = schema_cache.source_key()
+        description = schema_cache.described(registry)
+        _field(description, "algo", "ppo", "lr")["default"] = {"value": 0.5}
+        path = schema_cache.cache_path(key)
+        path.parent.mkdir(parents=True)
+        path.write_text(json.dumps({"key": key, "sha256": "0" * 64, "schemas": description}))
+        real_lr = registry["algo"]["ppo"]().lr
+        result, heavy = run_cli_imports("algo=ppo", "--cfg", "job", cwd=tmp_path, watched=HEAVY, env=env)
+        assert f"  lr: {real_lr}\n" in result.stdout and "lr: 0.5" not in result.stdout, result.stdout
+        lines = [line for line in result.stderr.splitlines() if line.strip() and not line.startswith("IMPORTED:")]
+        assert lines == [f"unified: the schema cache {path} was damaged or edited; rebuilt it"], result.stderr
+        cached, fresh, damaged = schema_cache.read(key)  # rewritten whole
+        assert not damaged and fresh == schema_cache.described(registry)
+        again, heavy = run_cli_imports("algo=ppo", "--cfg", "job", cwd=tmp_path, watched=HEAVY, env=env)
+        assert again.stdout == result.stdout and "schema cache" not in again.stderr and not heavy
+    finally:
+        os.environ["UNIFIED_CACHE_DIR"] = saved
+    assert not list(tmp_path.glob("outputs"))
+
+
+@pytest.fixture
+def forged(tmp_path, monkeypatch, registry):
+    """forge(edit): this process composes from a cache file whose description `edit` changed and re-signed (what a
+    cache file that passes its checksum but not the registries looks like), as `unified-run` would after reading it."""
+    monkeypatch.setenv("UNIFIED_CACHE_DIR", str(tmp_path / "cache"))
+
+    def forge(edit) -> Path:
+        key = schema_cache.source_key()
+        description = schema_cache.described(registry)
+        edit(description["algo"]["ppo"])
+        _write_signed(key, description)
+        cached, read_back, damaged = schema_cache.read(key)
+        assert cached is not None and not damaged
+        monkeypatch.setattr(schemas, "_schemas", dict(cached))
+        monkeypatch.setattr(schemas, "_unchecked", dict(read_back))
+        schemas.store_schemas(cached)
+        return schema_cache.cache_path(key)
+
+    yield forge
+    schemas.store_schemas(registry)
+
+
+RUN = ["env=cartpole", "env.num_envs=2", "algo.steps_per_batch=16", "train.frames=32", "eval.every=0", "progress=none"]
+
+
+def _notice(path: Path) -> str:
+    return f"unified: the schema cache {path} does not match the registries (algo=ppo); rebuilt it"
+
+
+def test_an_edited_default_in_the_cache_is_not_what_the_run_trains_with(forged, tmp_path, registry):
+    path = forged(lambda ppo: next(f for f in ppo["fields"] if f["name"] == "lr").update(default={"value": 0.5}))
+    result = run_main(*RUN, "hydra.run.dir=run", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.strip().splitlines() == [_notice(path)]
+    real_lr = registry["algo"]["ppo"]().lr
+    assert yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())["algo"]["lr"] == real_lr != 0.5
+    cached, fresh, damaged = schema_cache.read(schema_cache.source_key())
+    assert fresh == schema_cache.described(registry)  # the file rewritten from the registries
+
+
+def test_a_widened_range_in_the_cache_does_not_let_a_bad_value_through(forged, tmp_path):
+    path = forged(lambda ppo: next(f for f in ppo["fields"] if f["name"] == "lr").update(range=None))
+    result = run_main(*RUN, "algo.lr=-1", "hydra.run.dir=runs/x", cwd=tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert lines[0] == _notice(path) and len(lines) == 2, result.stderr
+    assert lines[1].startswith("unified-run: error: algo.lr=-1.0 must be positive (> 0)"), lines
+    assert not list(tmp_path.glob("runs")), "a refused run left a folder"
+
+
+def test_an_extra_field_in_the_cache_is_rebuilt_and_the_run_goes_on(forged, tmp_path):
+    extra = {"name": "bogus", "type": "int", "default": {"value": 1}, "range": None}
+    path = forged(lambda ppo: ppo["fields"].append(extra))
+    result = run_main(*RUN, "hydra.run.dir=run", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr.strip().splitlines() == [_notice(path)]
+    assert "bogus" not in (tmp_path / "run" / "config.yaml").read_text()
+
+
+def test_a_cache_that_matches_the_registries_is_checked_in_silence(forged, tmp_path, capsys):
+    path = forged(lambda ppo: None)
+    before = path.read_bytes()
+    cfg = compose_config(["algo=ppo"])
+    assert schemas.check_cached_description(cfg, ["algo=ppo"]) is cfg
+    assert not capsys.readouterr().err and path.read_bytes() == before and not schemas._unchecked

@@ -559,3 +559,87 @@ def test_cli_quoted_paths_with_spaces_unicode_and_equals_work(tmp_path):
     run = tmp_path / "my runs" / "résultats ü" / "lr=0.1"
     assert json.loads((run / "summary.json").read_text())["frames"] == 64
     assert f"run folder: {run}" in result.stdout
+
+
+# ---------------------------------------------------------------------------------------------- issue 24: one line
+SECRET = "s3cr3t-token-" + "x" * 80  # what an environment variable an interpolation reads may hold
+
+
+def test_cli_an_oc_env_interpolation_that_is_no_number_is_one_line_without_its_value(tmp_path):
+    # the issue's command, in a process of its own: PATH is not a number, and the line never prints it
+    result = run_cli(*SMALL, "algo.lr=${oc.env:PATH}", "hydra.run.dir=runs/x", cwd=tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    line = stderr_line(result)
+    assert "algo.lr=${oc.env:PATH}" in line and "must be a number" in line, line
+    assert os.environ["PATH"] not in result.stderr + result.stdout
+    assert not list(tmp_path.iterdir()), "a refused command left a folder"
+
+
+@pytest.mark.parametrize(
+    "override,expected",
+    [
+        (
+            "algo.lr=${oc.env:UNIFIED_TEST_SECRET}",
+            "algo.lr=${oc.env:UNIFIED_TEST_SECRET} gives a str, but algo.lr must",
+        ),
+        ("algo=dqn", ""),  # the secret in a string field: composes and runs (a legitimate Hydra feature)
+        ("algo.gamma=${oc.env:UNIFIED_TEST_NUMBER}", "algo.gamma=${oc.env:UNIFIED_TEST_NUMBER} must be in [0, 1]"),
+        ("network.hidden=[${oc.env:UNIFIED_TEST_NUMBER}]", "network.hidden=[${oc.env:UNIFIED_TEST_NUMBER}]: each"),
+        ("mode=${oc.env:UNIFIED_TEST_SECRET}", "mode=${oc.env:UNIFIED_TEST_SECRET} gives"),
+        ("algo.lr=${oc.env:UNIFIED_TEST_UNSET}", "Environment variable 'UNIFIED_TEST_UNSET' not found"),
+        ("algo.lr=${nokey}", "algo.lr=${nokey} cannot be resolved (Interpolation key 'nokey' not found)"),
+        ("env.num_envs=${algo.lr}", "env.num_envs=${algo.lr} gives a float, but env.num_envs must be an integer"),
+    ],
+)
+def test_an_interpolation_is_named_as_given_and_its_value_never_shown(override, expected, monkeypatch):
+    monkeypatch.setenv("UNIFIED_TEST_SECRET", SECRET)
+    monkeypatch.setenv("UNIFIED_TEST_NUMBER", "918273645")  # out of every range it is put in
+    if not expected:
+        validate(compose_config([override, "env=gym", "env.id=${oc.env:UNIFIED_TEST_SECRET}"]))
+        return
+    message = one_line_error(lambda: validate(compose_config([override])))
+    assert expected in message, message
+    assert SECRET[:10] not in message and "918273645" not in message, message
+
+
+UNKNOWN_KEYS = [
+    ("+algo.newkey=1", "algo.newkey is not one of the fields of algo=ppo; they are name, lr, gamma"),
+    ("+algo.lrr=1", "did you mean algo.lr?"),
+    ("++env.nokey=1", "env.nokey is not one of the fields of env=cartpole"),
+    ("+train.newkey=1", "train.newkey is not one of the train keys; they are frames, seconds"),
+    ("+newtop=1", "newtop is not one of the config's top-level keys"),
+    ("~algo", "algo is not set (did ~algo remove it?)"),
+    ("algo.name=dqn", "algo.name=dqn does not fit the PPOConfig fields"),
+    ("env.adapter=nope", "env.adapter=nope names no registered env (ballbalance, cartpole"),
+]
+
+
+@pytest.mark.parametrize("override,expected", UNKNOWN_KEYS, ids=[o for o, _ in UNKNOWN_KEYS])
+def test_a_key_the_schema_does_not_have_is_one_line_naming_it(override, expected):
+    message = one_line_error(lambda: validate(compose_config([override])))
+    assert expected in message, message
+
+
+def test_a_long_value_is_cut_in_the_line():
+    message = one_line_error(lambda: validate(compose_config(["network.hidden=[" + ",".join(["0"] * 200) + "]"])))
+    assert message.startswith("network.hidden=[0,0,") and "...: each value must be in [1, 65536]" in message
+    assert len(message) < 200, message
+
+
+CLI_ONE_LINE = [  # the issue's cases (T = a tiny cartpole run), each one line, exit 2, no folder
+    (["+algo.newkey=1"], "algo.newkey is not one of the fields of algo=ppo; they are name, lr,"),
+    (["algo.lr=0.1\n2"], r"cannot read the override 'algo.lr=0.1\n2': it holds a line break"),
+    (["env.id=Cart\rPole"], r"cannot read the override 'env.id=Cart\rPole'"),
+    (["algo=null"], "Config group override must be a string or a list"),
+    (["hydra.run.dir=" + "d" * 300 + "/a=b"], "cannot read the override 'hydra.run.dir=ddddddd"),
+]
+
+
+@pytest.mark.parametrize("args,expected", CLI_ONE_LINE, ids=["newkey", "newline", "return", "null group", "long"])
+def test_cli_the_issues_cases_are_one_line_exit_2_and_leave_no_folder(tmp_path, args, expected):
+    result = run_main(*SMALL, *args, "hydra.run.dir=runs/x", cwd=tmp_path)
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    line = stderr_line(result)
+    assert expected in line, line
+    assert len(line) < 400, line  # the 300-character folder name is cut
+    assert not list(tmp_path.iterdir()), "a refused command left a folder"

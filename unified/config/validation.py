@@ -74,11 +74,20 @@ def check_ranges(cfg: DictConfig) -> None:
         for item in items:
             problem = _problem(item, f.kind, f.range)
             if problem:
-                shown = short(_show(f.value))
+                # an interpolation is shown as given: what it resolved to may be a secret (${oc.env:TOKEN})
+                given = _given(cfg, f.key)
+                shown = short(_show(given if _interpolates(given) else f.value))
                 fix = "" if f.example is None else f"; pass e.g. {f.key}={short(_show(f.example))}"
                 if f.is_list:
                     raise UserError(f"{f.key}={shown}: each value must be {problem}{fix}")
                 raise UserError(f"{f.key}={shown} must be {problem}{fix}")
+
+
+def _interpolates(given) -> bool:
+    """Whether a value as given (a string, a list of them) holds an interpolation."""
+    if isinstance(given, (list, tuple)):
+        return any(_interpolates(item) for item in given)
+    return isinstance(given, str) and "${" in given
 
 
 def _problem(value, kind: type, rng: Range) -> str:
