@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 from hydra.errors import HydraException
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
@@ -183,6 +183,22 @@ def sandbox(tmp_path, monkeypatch):
     assert not list(tmp_path.iterdir()), "composing or validating wrote into the working folder"
 
 
+ALWAYS = [  # drawn first every time: the cases and the kinds of value a line must not print whole
+    ["algo.lr=${oc.env:PATH}"],
+    [f"algo.lr=${{oc.env:{SECRET_VARIABLE}}}"],
+    [f"mode=${{oc.env:{SECRET_VARIABLE}}}"],
+    ["+algo.newkey=1"],
+    ["algo.lr=0.1\n2"],
+    ['env.id="Cart\u2028Pole"'],
+    ["seed=" + "9" * 100],
+    ["network.hidden=[" + "1," * 50 + "0]"],
+    ["hydra.run.dir=" + "d" * 100 + "/a=b"],
+    ["env=[32,32]"],
+    ["experiment=${oc.select:algo.lr,1}"],
+    ["~algo=[]"],
+]
+
+
 def test_random_overrides_validate_or_are_one_line(sandbox):
     @PROPERTY
     @given(OVERRIDE_LISTS)
@@ -191,6 +207,8 @@ def test_random_overrides_validate_or_are_one_line(sandbox):
         if line is not None:
             assert_one_line(line, overrides)
 
+    for overrides in ALWAYS:
+        check = example(overrides)(check)
     check()
 
 
@@ -210,6 +228,7 @@ def test_the_good_command_lines_validate():  # the mutations start from valid co
         assert refusal_line(overrides) is None, overrides
 
 
+CLI_EXAMPLES = 4  # a new interpreter each: seconds apiece
 CLI_TINY = ["env.num_envs=2", "algo.steps_per_batch=16", "train.frames=32", "eval.every=0", "progress=none"]
 
 
@@ -217,8 +236,9 @@ def test_through_the_real_cli_exit_0_or_one_line_exit_2_and_no_folder(tmp_path, 
     monkeypatch.setenv(SECRET_VARIABLE, SECRET)
     seen = []
 
-    @settings(PROPERTY, max_examples=5)
-    @given(st.one_of(OVERRIDE_LISTS, mutated()))
+    @settings(PROPERTY, max_examples=CLI_EXAMPLES - 1)
+    @given(st.one_of(OVERRIDE_LISTS.filter(bool), mutated()))  # [] is the example below
+    @example([])  # one that runs: exit 0, its folder written
     def check(overrides):
         cwd = tmp_path / f"example{len(seen)}"
         cwd.mkdir()
@@ -233,4 +253,5 @@ def test_through_the_real_cli_exit_0_or_one_line_exit_2_and_no_folder(tmp_path, 
             assert not list(cwd.iterdir()), (overrides, "a refused command left a folder")
 
     check()
-    assert len(seen) == 5
+    assert len(seen) == CLI_EXAMPLES and seen[0] == ([], 0), seen
+    assert (tmp_path / "example0" / "runs" / "x" / "summary.json").is_file()
