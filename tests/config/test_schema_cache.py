@@ -306,3 +306,15 @@ def test_a_cache_that_matches_the_registries_is_checked_in_silence(forged, tmp_p
     cfg = compose_config(["algo=ppo"])
     assert schemas.check_cached_description(cfg, ["algo=ppo"]) is cfg
     assert not capsys.readouterr().err and path.read_bytes() == before and not schemas._unchecked
+
+
+def test_every_seed_of_a_sweeps_trial_gets_the_registrys_default(forged, tmp_path, registry):
+    """A trial's config is composed once and copied per seed: the second seed's copy is composed again too."""
+    path = forged(lambda ppo: next(f for f in ppo["fields"] if f["name"] == "lr").update(default={"value": 0.5}))
+    result = run_main("-m", *RUN, "trial.seeds=2", "hydra.sweep.dir=sweep", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert [line for line in result.stderr.splitlines() if "schema cache" in line] == [_notice(path)]
+    runs = sorted((tmp_path / "sweep").rglob("config.yaml"))
+    written = [yaml.safe_load(p.read_text()) for p in runs]
+    real_lr = registry["algo"]["ppo"]().lr
+    assert [(c["seed"], c["algo"]["lr"]) for c in written] == [(0, real_lr), (1, real_lr)]

@@ -12,8 +12,11 @@ import importlib
 import sys
 
 from hydra.core.config_store import ConfigStore
+from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
+from unified.common.errors import UserError
 from unified.config import schema_cache
 from unified.config.run_folder import checkpoint_run_folder
 from unified.config.settings import CONF_DIR, Config, MetricsConfig
@@ -29,6 +32,7 @@ COMPONENTS = {
 _schemas: dict[str, dict[str, type]] = {}  # component_schemas' answer for this process
 # the cached description _schemas was rebuilt from, until a run has checked it against the registries (empty: none)
 _unchecked: dict[str, dict] = {}
+_stale: set[type] = set()  # classes rebuilt from a cached description that did not match the registries
 
 
 def registry_schemas() -> dict[str, dict[str, type]]:
@@ -63,29 +67,50 @@ def component_schemas() -> dict[str, dict[str, type]]:
 def check_cached_description(cfg: DictConfig, overrides) -> DictConfig:
     """`cfg`, or when the cached description it was composed from differs from the registries' (a cache file edited
     with its checksum, or written by an install whose registries hold other options): the cache rewritten, one
-    line on stderr, and `overrides` composed again on the registries' classes, so that the run gets their
-    defaults and ranges. Imports the registries; checks once per process."""
-    if not _unchecked:
+    line on stderr (once per process), and `cfg`'s env / algo / network composed again from `overrides` on the
+    registries' classes, so that the run gets their defaults and ranges (the rest of `cfg`, which the cache does
+    not describe, is kept: a sweep's seed, resume=true). Imports the registries."""
+    if _unchecked:
+        _check_description()
+    if not any(OmegaConf.get_type(cfg, group) in _stale for group in COMPONENTS if group in cfg):
         return cfg
+    try:
+        fresh = _recompose(list(overrides))
+    except (HydraException, OmegaConfBaseException) as err:
+        line = (str(err).strip().splitlines() or [type(err).__name__])[0][:120]
+        raise UserError(
+            f"the command line no longer composes on the registries' schemas ({line}); "
+            "run it again, or remove the schema cache file named above"
+        ) from None
+    cfg = cfg.copy()
+    for group in COMPONENTS:
+        cfg[group] = fresh[group]
+    return cfg
+
+
+def _check_description() -> None:
+    """Compares the cached description this process composed from with the registries: when they differ, the
+    file is rewritten from the registries, said in one line, and the classes rebuilt from the differing options
+    are noted stale (a config typed by one is composed again)."""
     registry = registry_schemas()
-    fresh = schema_cache.described(registry)
-    stale = dict(_unchecked)
+    fresh, stale = schema_cache.described(registry) or {}, dict(_unchecked)
     _unchecked.clear()
     if fresh == stale:
-        return cfg
+        return
+    changed = sorted(
+        (group, name)
+        for group in set(stale) | set(fresh)
+        for name in set(stale.get(group, {})) | set(fresh.get(group, {}))
+        if stale.get(group, {}).get(name) != fresh.get(group, {}).get(name)
+    )
+    _stale.update(_schemas[group][name] for group, name in changed if name in _schemas.get(group, {}))
     key = schema_cache.source_key()
     schema_cache.save(key, registry)
-    changed = sorted(
-        f"{group}={name}"
-        for group in set(stale) | set(fresh or {})
-        for name in set(stale.get(group, {})) | set((fresh or {}).get(group, {}))
-        if stale.get(group, {}).get(name) != (fresh or {}).get(group, {}).get(name)
-    )
-    shown = ", ".join(changed[:3]) + (", ..." if len(changed) > 3 else "")
+    shown = ", ".join(f"{group}={name}" for group, name in changed[:3]) + (", ..." if len(changed) > 3 else "")
     schema_cache.report_rebuilt(key, f"does not match the registries ({shown or 'its layout'})")
     _schemas.clear()
     _schemas.update(registry)
-    return _recompose(list(overrides))
+    store_schemas(registry)
 
 
 def _recompose(overrides: list[str]) -> DictConfig:
@@ -97,7 +122,6 @@ def _recompose(overrides: list[str]) -> DictConfig:
 
     if not GlobalHydra.instance().is_initialized():
         return compose_config(overrides)
-    store_schemas(registry_schemas())
     name = HydraConfig.get().job.config_name if HydraConfig.initialized() else "config"
     return compose(config_name=name, overrides=overrides)
 
