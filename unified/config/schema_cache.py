@@ -9,8 +9,8 @@ description is never used; a schema this format cannot describe is simply not ca
 imported then). Reading a description builds plain dataclasses from a fixed set of types: nothing in the file
 is executed. The file carries a sha256 of its own content: a damaged or hand-edited file is ignored and
 rebuilt, with one line on stderr (`--cfg job` and `--help`, which never import the registries, rely on it); a
-run also compares the description it composed with against the registries (unified.config.schemas
-`registry_typed`) before it builds anything.
+run also compares the description it composed with against the registries before it builds anything
+(unified.config.schemas `check_cached_description`, called by unified.config.validation `registry_typed`).
 """
 
 from __future__ import annotations
