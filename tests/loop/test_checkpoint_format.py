@@ -19,7 +19,8 @@ from unified.loop.experiment import Experiment
 from unified.loop.launch import run_experiment
 from unified.loop.state import rng_states, set_rng_states
 
-FIXTURE = Path(__file__).resolve().parent.parent / "fixtures" / "checkpoint_v1"
+FIXTURES = Path(__file__).resolve().parent.parent / "fixtures"
+FIXTURE = FIXTURES / "checkpoint_v1"
 FIXTURE_CKPT = "ckpt_000000000256"
 
 
@@ -92,3 +93,18 @@ def test_a_newer_buffer_format_is_refused_in_one_line(old_run):
     with pytest.raises(UserError) as err:
         resume(old_run, "train.frames=384")
     assert "\n" not in str(err.value) and "version 3" in str(err.value) and "upgrade unified" in str(err.value)
+
+
+@pytest.mark.parametrize("fixture", sorted(p.name for p in FIXTURES.glob("checkpoint_v*")))
+def test_every_committed_format_resumes_into_the_current_one(tmp_path, fixture):
+    """Each format a release wrote (scripts/make_checkpoint_fixture.py commits one per format) resumes today."""
+    run_dir = tmp_path / "run"
+    shutil.copytree(FIXTURES / fixture, run_dir)
+    rng = rng_states()
+    try:
+        assert resume(run_dir, "train.frames=320")["frames"] == 320
+    finally:
+        set_rng_states(rng)
+    meta = json.loads((ckpt.find_checkpoint(run_dir) / "meta.json").read_text())
+    assert meta["format_version"] == ckpt.CHECKPOINT_FORMAT["format_version"]
+    assert sum(p.stat().st_size for p in (FIXTURES / fixture).rglob("*") if p.is_file()) < 200_000
