@@ -197,3 +197,27 @@ def outputs(run_dir: Path) -> dict:
         "max_reward": summary["max_reward"],
         "steps_to_max": summary["steps_to_max"],
     }
+
+
+def nan_on_third_ppo_update(monkeypatch) -> list:
+    """PPO's third update (frames 128 to 192 of 4 envs x 16 steps) logs a nan loss and learns a nan weight; returns
+    the list that counts the updates made."""
+    import math
+
+    import torch
+
+    from unified.algorithms.ppo import PPO
+
+    updates, real_update = [], PPO.update
+
+    def update(self, batch, replay_buffer=None):
+        scalars = real_update(self, batch, replay_buffer)
+        updates.append(1)
+        if len(updates) == 3:
+            scalars["loss_critic"] = math.nan
+            with torch.no_grad():
+                next(self.critic.parameters()).view(-1)[0] = math.nan
+        return scalars
+
+    monkeypatch.setattr(PPO, "update", update)
+    return updates

@@ -23,7 +23,7 @@ from unified.config.validation import _numeric, _type_hints, check_run_dir, nume
 from unified.loop import checkpoint as ckpt
 from unified.loop.nonfinite import check_finite
 
-from conftest import CONF, compose_config, run_cli, run_config, run_main
+from conftest import CONF, compose_config, nan_on_third_ppo_update, run_cli, run_config, run_main
 
 # a run of a few 64-frame batches: 4 envs x 16 steps, a checkpoint after each
 SMALL = [
@@ -408,20 +408,7 @@ def test_check_finite():
 
 
 def test_training_that_turns_nan_stops_within_one_update_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
-    from unified.algorithms.ppo import PPO
-
-    updates, real_update = [], PPO.update
-
-    def update(self, batch, replay_buffer=None):
-        scalars = real_update(self, batch, replay_buffer)
-        updates.append(1)
-        if len(updates) == 3:  # the third batch, frames 128 to 192: a nan loss, learned from
-            scalars["loss_critic"] = math.nan
-            with torch.no_grad():
-                next(self.critic.parameters()).view(-1)[0] = math.nan
-        return scalars
-
-    monkeypatch.setattr(PPO, "update", update)
+    updates = nan_on_third_ppo_update(monkeypatch)
     run = tmp_path / "run"
     with pytest.raises(NonFiniteError) as info:
         run_config(SMALL, run)

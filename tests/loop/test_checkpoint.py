@@ -12,7 +12,7 @@ from unified.common.errors import UserError
 from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
 
-from conftest import TINY, compose_config, run_config
+from conftest import TINY, compose_config, nan_on_third_ppo_update, run_config
 
 
 def actions(experiment: Experiment, observations: torch.Tensor) -> torch.Tensor:
@@ -223,23 +223,9 @@ def test_a_resumed_run_writes_only_lf_line_endings(tmp_path):
     ],
 )
 def test_a_run_stopped_by_nan_says_which_checkpoint_it_kept(tmp_path, monkeypatch, every, kept):
-    import math
-
-    from unified.algorithms.ppo import PPO
     from unified.common.errors import NonFiniteError
 
-    updates, real_update = [], PPO.update
-
-    def update(self, batch, replay_buffer=None):
-        scalars = real_update(self, batch, replay_buffer)
-        updates.append(1)
-        if len(updates) == 3:  # the third batch, frames 128 to 192
-            scalars["loss_critic"] = math.nan
-            with torch.no_grad():
-                next(self.critic.parameters()).view(-1)[0] = math.nan
-        return scalars
-
-    monkeypatch.setattr(PPO, "update", update)
+    nan_on_third_ppo_update(monkeypatch)
     run = tmp_path / "run"
     overrides = ["env=cartpole", "env.num_envs=4", "algo.steps_per_batch=16", "train.frames=256", "eval.every=0"]
     with pytest.raises(NonFiniteError) as info:
