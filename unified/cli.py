@@ -26,11 +26,10 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
 
-from unified.common.errors import Interrupted, UserError
+from unified.common.errors import SHOWN_CHARS, Interrupted, UserError, one_line_text, short
 from unified.common.locks import acquire
 from unified.config.schemas import store_schemas
 from unified.config.settings import CONF_DIR
-from unified.config.validation import SHOWN_CHARS, one_line_text, short
 
 store_schemas()
 

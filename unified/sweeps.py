@@ -37,9 +37,8 @@ import yaml
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
-from unified.common.errors import Interrupted, UserError
+from unified.common.errors import Interrupted, UserError, one_line
 from unified.common.locks import LOCK_FILE
-from unified.common.safe_io import one_line
 from unified.config.schemas import override_key
 from unified.config.settings import MAX_SEED
 

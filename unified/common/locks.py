@@ -19,8 +19,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator, Optional
 
-from unified.common.errors import UserError
-from unified.common.safe_io import one_line
+from unified.common.errors import UserError, one_line
 
 LOCK_FILE = ".unified.lock"
 _BUSY = (errno.EACCES, errno.EAGAIN)

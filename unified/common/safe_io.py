@@ -17,15 +17,9 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from unified.common.errors import UserError
+from unified.common.errors import UserError, one_line
 
 CONFIG_FIX = "pass a run folder with an intact config.yaml, as unified-run wrote it"
-
-
-def one_line(text: str, limit: int = 200) -> str:
-    """`text` squeezed onto one line (error messages quote file contents and parser reports)."""
-    line = " ".join(str(text).split())
-    return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
 def _yaml_loader() -> type:

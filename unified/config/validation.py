@@ -31,25 +31,12 @@ from typing import Any, Optional, Union
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import InterpolationValidationError, MissingMandatoryValue, OmegaConfBaseException
 
-from unified.common.errors import DiskFullError, UserError
+from unified.common.errors import SHOWN_CHARS, DiskFullError, UserError, short
 from unified.common.locks import LOCK_FILE
 from unified.config.schemas import COMPONENTS, check_cached_description, component_schemas, with_registry_types
 from unified.config.settings import MAX_INT, RANGE, Config, Range, missing_logger_engine
 
 ANY_NUMBER = Range()
-SHOWN_CHARS = 60  # a value quoted in a message is cut to this many characters (a path, a list, an env variable)
-
-
-def one_line_text(text: str) -> str:
-    """`text` with every character that is not printable (a line break, a tab, U+2028, ...) written as its escape."""
-    return text if text.isprintable() else "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
-
-
-def short(value, limit: int = SHOWN_CHARS) -> str:
-    """`value` as a message quotes it: line breaks and other unprintable characters escaped (a message is one
-    line), cut to `limit` characters."""
-    text = one_line_text(str(value))
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 # ---------------------------------------------------------------------------------------------- ranges

@@ -13,8 +13,7 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from unified.common.errors import UserError
-from unified.common.safe_io import one_line
+from unified.common.errors import UserError, one_line
 from unified.common.specs import check_transitions
 from unified.datasets.format import (
     DATA,

@@ -7,8 +7,7 @@ import csv
 import os
 from pathlib import Path
 
-from unified.common.errors import UserError
-from unified.common.safe_io import one_line
+from unified.common.errors import UserError, one_line
 from unified.config.validation import disk_full_error, is_disk_full
 from unified.loggers.base import LOGGERS, Logger
 from unified.metrics import Window
