@@ -185,7 +185,9 @@ def _head(leaf: ProbabilisticTensorDictModule, what: str) -> KeyedStep:
         low, high = torch.as_tensor(kwargs.get("low", -1.0)), torch.as_tensor(kwargs.get("high", 1.0))
         loc_key = leaf.dist_keys[0] if hasattr(leaf, "dist_keys") else list(leaf.in_keys)[0]
         return TanhNormalModeHead(loc_key, low.float(), high.float(), bool(kwargs.get("safe_tanh", True)))
-    raise UserError(f"{what}: its policy samples a {dist.__name__}; export supports Categorical and TanhNormal policies")
+    raise UserError(
+        f"{what}: its policy samples a {dist.__name__}; export supports Categorical and TanhNormal policies"
+    )
 
 
 def exported_module(policy: TensorDictModuleBase, in_keys: Optional[list] = None, what: str = "the policy"):
@@ -242,7 +244,9 @@ def onnx_bytes(module: ExportedPolicy, example, metadata: dict) -> bytes:
     axes = {name: {0: "batch"} for name in [*names, "action"]}
     buf = io.BytesIO()
     with torch.no_grad(), warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the legacy exporter's deprecation: it needs no onnxscript, so it works offline
+        warnings.simplefilter(
+            "ignore"
+        )  # the legacy exporter's deprecation: it needs no onnxscript, so it works offline
         module.forward = module.named_forward()
         try:
             torch.onnx.export(
@@ -274,7 +278,9 @@ def write_new(path: Path, data: bytes) -> None:
             raise UserError(f"--out {path} already exists and exports never overwrite; pass another --out") from None
         except OSError:  # a file system without hard links
             if path.exists():
-                raise UserError(f"--out {path} already exists and exports never overwrite; pass another --out") from None
+                raise UserError(
+                    f"--out {path} already exists and exports never overwrite; pass another --out"
+                ) from None
             os.rename(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -420,7 +426,9 @@ def main(argv: Optional[list[str]] = None) -> None:
     except KeyboardInterrupt:
         print("unified-export: interrupted", file=sys.stderr)
         sys.exit(130)
-    inputs = ", ".join(f"{i['name']} {i['dtype']}[batch, {', '.join(map(str, i['shape']))}]" for i in metadata["inputs"])
+    inputs = ", ".join(
+        f"{i['name']} {i['dtype']}[batch, {', '.join(map(str, i['shape']))}]" for i in metadata["inputs"]
+    )
     print(f"exported {metadata['algo']} on {metadata['env']} ({metadata['format']}): {path}")
     print(f"inputs: {inputs}; output: action ({metadata['action']['kind']}); run it as docs/export.md shows")
 
