@@ -71,6 +71,9 @@ test -s RUN/summary.json || { echo "check_wheel: RUN/summary.json missing" >&2; 
 step "unified-replay"
 "$BIN/unified-replay" RUN out=RUN/r.rrd max_steps=20
 test -s RUN/r.rrd || { echo "check_wheel: RUN/r.rrd missing" >&2; exit 1; }
+step "unified-export"
+"$BIN/unified-export" RUN --out RUN/policy.pt
+test -s RUN/policy.pt || { echo "check_wheel: RUN/policy.pt missing" >&2; exit 1; }
 step "unified-report"
 "$BIN/unified-report" RUN --out REPORT
 test -n "$(ls -A REPORT)" || { echo "check_wheel: REPORT is empty" >&2; exit 1; }
