@@ -537,9 +537,32 @@ def test_reading_a_dataset_changes_none_of_its_files(runs, tmp_path, kind):
         assert fingerprint(copy) == before, f"{op.__name__} changed the dataset it read ({kind})"
 
 
-@pytest.mark.skip(reason="unified-export arrives with issue 25")
-def test_exporting_changes_none_of_the_inputs():
-    """unified-export: its inputs hashed before and after, as above."""
+@pytest.mark.parametrize("kind", RUN_DAMAGE)
+def test_exporting_changes_none_of_the_inputs(runs, tmp_path, kind):
+    """unified-export (TorchScript, and ONNX where onnx is installed) of an intact or damaged copy of a run folder:
+    written or one line, and the folder stays byte for byte as it was."""
+    import importlib.util
+
+    from unified.export import export_run
+
+    copy = tmp_path / "run"
+    shutil.copytree(runs.dqn, copy)
+    damage_run(copy, kind)
+    before = fingerprint(copy)
+    formats = ["torchscript"] + (["onnx"] if importlib.util.find_spec("onnx") else [])
+    outcomes = {}
+    for fmt in formats:
+        try:
+            export_run(copy, fmt, out=str(tmp_path / f"policy.{fmt}"))
+            outcomes[fmt] = "written"
+        except UserError as err:
+            assert "\n" not in str(err), (fmt, str(err))
+            outcomes[fmt] = "refused"
+        assert fingerprint(copy) == before, f"exporting to {fmt} changed the run folder it read ({kind})"
+    if kind == "intact":
+        assert set(outcomes.values()) == {"written"}, outcomes
+    elif kind != "padded":  # trailing bytes after state.pt's zip: torch may read it (nothing is changed either way)
+        assert set(outcomes.values()) == {"refused"}, outcomes
 
 
 RUN_OUTPUTS = {"metrics.csv", "eval.csv", "updates.csv", "summary.json", "config.yaml"}
