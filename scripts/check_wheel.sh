@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Install anywhere: builds the wheel (from a copy of the sources, so the repo gets no build/ or
 # egg-info), installs it into a fresh venv, and from a temporary folder outside the repo runs a tiny
-# experiment, its replay and its report through the three console scripts. CI runs it after `make test`.
+# experiment, its replay and its report through its console scripts (unified-export too). CI runs it after `make test`.
 # Usage: scripts/check_wheel.sh   (PYTHON=python3.X to pick the interpreter; KEEP=1 keeps the temp folder)
 set -euo pipefail
 REPO="$(cd "$(dirname "$0")/.." && pwd)"
