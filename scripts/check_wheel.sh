@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Install anywhere: builds the wheel (from a copy of the sources, so the repo gets no build/ or
 # egg-info), installs it into a fresh venv, and from a temporary folder outside the repo runs a tiny
-# experiment, its replay and its report through the three console scripts. CI runs it after `make test`.
+# experiment, its replay and its report through its console scripts (unified-export too). CI runs it after `make test`.
 # Usage: scripts/check_wheel.sh   (PYTHON=python3.X to pick the interpreter; KEEP=1 keeps the temp folder)
 set -euo pipefail
 REPO="$(cd "$(dirname "$0")/.." && pwd)"
@@ -71,6 +71,9 @@ test -s RUN/summary.json || { echo "check_wheel: RUN/summary.json missing" >&2; 
 step "unified-replay"
 "$BIN/unified-replay" RUN out=RUN/r.rrd max_steps=20
 test -s RUN/r.rrd || { echo "check_wheel: RUN/r.rrd missing" >&2; exit 1; }
+step "unified-export"
+"$BIN/unified-export" RUN --out RUN/policy.pt
+test -s RUN/policy.pt || { echo "check_wheel: RUN/policy.pt missing" >&2; exit 1; }
 step "unified-report"
 "$BIN/unified-report" RUN --out REPORT
 test -n "$(ls -A REPORT)" || { echo "check_wheel: REPORT is empty" >&2; exit 1; }
