@@ -1,6 +1,6 @@
 """Install anywhere: the wheel ships conf/ inside the package (setup.py's build_py copies the repo's
 top-level conf/ to unified/conf), and CONF_DIR finds it there. scripts/check_wheel.sh (CI) goes further:
-a fresh venv, the wheel installed into it, and the three console scripts run from a temporary folder."""
+a fresh venv, the wheel installed into it, and the four console scripts run from a temporary folder."""
 
 from __future__ import annotations
 
