@@ -9,7 +9,7 @@ defaults:
   - logger: csv            # csv always; add rerun, tensorboard, wandb, mlflow: logger=[csv,rerun,tensorboard] (docs/loggers.md)
   - experiment: null       # optional preset over all groups, e.g. experiment=cartpole_dqn (conf/experiment/)
   - sweep: null            # optional sweep preset (with -m), e.g. sweep=cartpole_ppo (conf/sweep/, docs/sweeps.md)
-  - override hydra/job_logging: stdout   # no log file in the run folder; our output goes to the terminal
+  - override hydra/job_logging: unified  # no log file in the run folder; our output goes to the terminal (conf/hydra/job_logging/)
   - _self_
 
 hydra:

@@ -81,8 +81,10 @@ def _task(cfg: DictConfig):
     # mode=record returns the dataset's statistics table (thesis Tables 4, 7, 9); the others, the results table
     summaries = trial.summaries
     print(summaries[0]["table"] if "table" in summaries[0] else format_table(summaries))
+    # mode=eval with eval.episodes: stdout is its one result line; the run folder's line goes to stderr
+    trailer = sys.stderr if cfg.mode == "eval" and "evaluation" in summaries[0] else sys.stdout
     for line in trial.lines(cfg):
-        print(line)
+        print(line, file=trailer)
     return trial.returned()  # with an objective, a float (what Optuna's sweeper needs), else the summary
 
 

@@ -17,6 +17,8 @@ COLUMNS = {
     "eval": ["window", "frames", "seconds", "reward", "episode_return"],
 }
 FILES = {"train": "metrics.csv", "eval": "eval.csv"}
+# eval.episodes adds these to eval.csv (docs/metrics.md); the eval.steps window keeps the columns above
+EVAL_EPISODE_COLUMNS = ["episodes", "return_mean", "return_std", "length_mean", "length_std", "success_rate"]
 LINE_END = "\n"  # csv's default is "\r\n"; every CSV unified writes ends its rows with "\n" alone
 
 
@@ -169,6 +171,16 @@ class _CSVFile:
                 raise self._error(err) from None
 
 
+def _header(path: Path) -> list[str]:
+    """The first record of the CSV file at `path` ([] when it is missing, unreadable or not a table: the resume's
+    own check then names what is wrong)."""
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            return next(csv.reader(fh), [])
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return []
+
+
 def _is_number(cell: str) -> bool:
     """A cell a row of ours holds: a number (nan and inf included) or a flag."""
     if cell in ("True", "False"):
@@ -189,20 +201,34 @@ class CSVLogger(Logger):
     def __init__(self, run_dir: Path):
         run_dir = Path(run_dir)
         self.files = {stream: _CSVFile(run_dir / name, COLUMNS[stream]) for stream, name in FILES.items()}
+        if _header(run_dir / FILES["eval"]) == [*COLUMNS["eval"], *EVAL_EPISODE_COLUMNS]:  # a run with eval.episodes
+            self.files["eval"].columns = [*COLUMNS["eval"], *EVAL_EPISODE_COLUMNS]
         for f in self.files.values():
             f.ensure_header()  # a run too short for one window still has its (empty) table
         self.files["updates"] = _CSVFile(run_dir / "updates.csv")
 
     def log_window(self, stream: str, window: Window) -> None:
-        self.files[stream].write(
-            {
-                "window": window.index,
-                "frames": window.frames,
-                "seconds": f"{window.seconds:.4f}",
-                "reward": window.reward,
-                "episode_return": window.episode_return,
-            }
-        )
+        row = {
+            "window": window.index,
+            "frames": window.frames,
+            "seconds": f"{window.seconds:.4f}",
+            "reward": window.reward,
+            "episode_return": window.episode_return,
+        }
+        file = self.files[stream]
+        if window.episodes is not None:  # eval.episodes: its columns, added to the header at its first evaluation
+            file.ensure_header()
+            if EVAL_EPISODE_COLUMNS[0] not in file.columns:
+                file._widen(EVAL_EPISODE_COLUMNS)
+            row.update(
+                episodes=window.episodes,
+                return_mean=window.episode_return,
+                return_std=window.return_std,
+                length_mean=window.length_mean,
+                length_std=window.length_std,
+                success_rate=window.success_rate,  # None (an empty cell) where the env reports no is_success
+            )
+        file.write(row)
 
     def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
         self.files["updates"].write({"frames": frames, "seconds": f"{seconds:.4f}", **scalars})

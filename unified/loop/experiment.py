@@ -40,6 +40,7 @@ from unified.loop.schedule import Every
 from unified.loop.signals import StopSignals
 from unified.loop.state import rng_states, seed_everything, set_rng_states
 from unified.metrics import TrainingMetrics, Window
+from unified.metrics.evaluation import EvalEpisodes, episode_targets
 from unified.networks import NETWORKS
 from unified.networks.base import resolve_network
 
@@ -63,6 +64,53 @@ def _worker_init() -> None:
 def _single_process_keys(batch):
     """The workers' batch with the keys one process's collector yields (no ("collector", "traj_ids"))."""
     return batch.exclude("collector")
+
+
+def run_episodes(env, policy, episodes: int, max_steps: int) -> EvalEpisodes:
+    """`episodes` whole episodes of `policy` on `env` (its batch: the copies), each copy running its fixed
+    quota (`episode_targets`), the env resetting each copy when it ends (TorchRL's step_and_maybe_reset, as in
+    `rollout(break_when_any_done=False)`); episodes past a copy's quota are not counted. An episode ends when the
+    env says done (terminated or truncated by its time limit); after `max_steps` step calls without every quota
+    met it is a UserError (an env that never ends). A copy's is_success at its episode's last step, where the env
+    reports one, is the episode's success (no env here reports it yet: the hook for goal-reaching envs)."""
+    copies = env.batch_size.numel()
+    targets = np.asarray(episode_targets(episodes, copies))
+    finished = [[] for _ in range(copies)]  # per copy: (return, length, success)
+    open_return, open_length = np.zeros(copies), np.zeros(copies, dtype=np.int64)
+    td = env.reset()
+    steps = 0
+    while any(len(done) < target for done, target in zip(finished, targets)):
+        if steps >= max_steps:
+            ended = sum(min(len(done), target) for done, target in zip(finished, targets))
+            raise UserError(
+                f"eval.episodes={episodes}: {ended} episodes ended within eval.max_steps={max_steps} step calls; "
+                "the env's episodes do not end: set env.max_steps (a time limit) or raise eval.max_steps"
+            )
+        td = policy(td)
+        td, next_td = env.step_and_maybe_reset(td)
+        out = td["next"]
+        open_return += out["reward"].reshape(copies).double().cpu().numpy()
+        open_length += 1
+        done = out["done"].reshape(copies).cpu().numpy()
+        success = out.get("is_success", None)
+        success = None if success is None else success.reshape(copies).cpu().numpy()
+        for i in np.flatnonzero(done):
+            if len(finished[i]) < targets[i]:
+                finished[i].append(
+                    (float(open_return[i]), int(open_length[i]), None if success is None else bool(success[i]))
+                )
+            open_return[i], open_length[i] = 0.0, 0
+        td = next_td
+        steps += 1
+    flat = [(i, *episode) for i, done in enumerate(finished) for episode in done]
+    successes = [s for *_, s in flat]
+    return EvalEpisodes(
+        returns=[r for _, r, _, _ in flat],
+        lengths=[n for _, _, n, _ in flat],
+        envs=[i for i, *_ in flat],
+        successes=None if any(s is None for s in successes) else successes,
+        steps=steps,
+    )
 
 
 def resolve_device(name: str) -> torch.device:
@@ -240,7 +288,10 @@ class Experiment:
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self) -> Window:
-        """A fixed rollout (same seed every time) of the current policy, without exploration."""
+        """One evaluation of the current policy on the eval env (same seed every time): eval.episodes whole
+        episodes, else the thesis's eval.steps window without exploration."""
+        if self.cfg.eval.episodes is not None:
+            return self.metrics.add_eval_episodes(self.evaluate_episodes(), self.frames, self.seconds)
         policy = self.algo.collect_policy
         was_training = policy.training
         policy.eval()  # dropout off
@@ -252,6 +303,28 @@ class Experiment:
         rewards = rollout["next", "reward"].reshape(envs, -1).double().cpu()
         dones = rollout["next", "done"].reshape(envs, -1).cpu()
         return self.metrics.add_eval(rewards, dones, self.frames, self.seconds)
+
+    def evaluate_episodes(self) -> EvalEpisodes:
+        """eval.episodes whole episodes of the current policy, split over the env.eval_num_envs copies as
+        `episode_targets` fixes. The global RNGs are seeded from the eval seed for the rollout and put back after,
+        so every evaluation of a policy gives the same numbers and training draws what it would without it."""
+        policy, eval_cfg = self.algo.collect_policy, self.cfg.eval
+        seed = self.cfg.seed + EVAL_SEED_OFFSET
+        was_training = policy.training
+        policy.eval()  # dropout off
+        exploration = ExplorationType.DETERMINISTIC if eval_cfg.deterministic else ExplorationType.RANDOM
+        cuda = [self.device] if self.device.type == "cuda" else []
+        rng = rng_states()
+        try:
+            with torch.random.fork_rng(devices=cuda), torch.no_grad(), set_exploration_type(exploration):
+                seed_everything(seed)
+                self.eval_env.set_seed(seed)
+                episodes = run_episodes(self.eval_env, policy, eval_cfg.episodes, eval_cfg.max_steps)
+        finally:
+            set_rng_states(rng)
+            policy.train(was_training)
+        episodes.deterministic = bool(eval_cfg.deterministic)
+        return episodes
 
     # ------------------------------------------------------------------ the loop
     def budget_left(self) -> bool:
@@ -521,7 +594,10 @@ class Experiment:
         return summary
 
     def run_eval_only(self) -> dict:
-        """mode=eval: one evaluation rollout of the loaded policy (the thesis's --run)."""
+        """mode=eval: one evaluation of the loaded policy (the thesis's --run). With eval.episodes the summary
+        returned carries its one line as "table", what the CLI prints in place of the results table."""
         self.loggers = open_loggers(self.cfg.logger, self.run_dir)
         self._log_eval()
-        return self.finish()
+        summary = self.finish()
+        episodes = self.metrics.last_eval_episodes
+        return summary if episodes is None else {**summary, "table": episodes.line()}

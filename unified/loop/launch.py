@@ -14,6 +14,7 @@ from unified.common.errors import NonFiniteError, UserError
 from unified.common.locks import folder_lock
 from unified.config.run_folder import checkpoint_run_folder
 from unified.config.schemas import RUN_GROUPS, named_groups, override_key
+from unified.config.settings import EVAL_MODE_EPISODES
 from unified.config.validation import check_run_dir, registry_typed, stop_on_full_disk, validate
 from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
@@ -65,6 +66,15 @@ def checkpoint_run_config(cfg: DictConfig, overrides: Sequence[str]) -> tuple[Di
         cfg[group] = node
     validate(cfg)
     return cfg, named, trained
+
+
+def eval_mode_protocol(cfg: DictConfig, overrides: Sequence[str]) -> None:
+    """mode=eval evaluates EVAL_MODE_EPISODES whole episodes unless the command line gives eval.episodes or eval.steps
+    (then the thesis's eval.steps window): a default that depends on which keys were given, so set here, where the
+    overrides are known; config.yaml records the value used."""
+    keys = {override_key(o) for o in overrides}
+    if cfg.mode == "eval" and cfg.eval.episodes is None and "eval.steps" not in keys:
+        cfg.eval.episodes = EVAL_MODE_EPISODES
 
 
 def resume_config(cfg: DictConfig, run_dir: Path, overrides: Sequence[str]) -> DictConfig:
@@ -161,6 +171,7 @@ def _run_locked(cfg: DictConfig, run_dir: Path, overrides: Optional[Sequence[str
                 f"{run_dir} already holds a run; pass resume=true to continue it, or choose another hydra.run.dir"
             )
     cfg, named, trained = checkpoint_run_config(cfg, overrides or [])
+    eval_mode_protocol(cfg, overrides or [])
     try:
         experiment = Experiment(cfg, run_dir)  # user mistakes in env/algo/network surface here, before any file
     except UserError as err:

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 
 from unified.metrics.episodes import episode_returns
+from unified.metrics.evaluation import EvalEpisodes
 from unified.metrics.windows import TIE_TOLERANCE, BestWindow, ReturnTarget, RewardWindows, Window, mean_step_ms
 
 
@@ -21,6 +22,7 @@ class TrainingMetrics:
         self.open_returns = torch.zeros(num_envs, dtype=torch.float64)  # the open episodes' returns so far
         self.episodes, self.evaluations = 0, 0
         self.last_eval: Optional[Window] = None
+        self.last_eval_episodes: Optional[EvalEpisodes] = None  # eval.episodes: the last evaluation's episodes
         self.max_eval_return: Optional[float] = None
 
     def add_batch(
@@ -47,6 +49,28 @@ class TrainingMetrics:
             float(rewards.sum(-1).mean()),
             episode_return=float(np.mean(returns)) if returns else None,
         )
+        return self._add_eval_window(window, frames, seconds)
+
+    def add_eval_episodes(self, episodes: EvalEpisodes, frames: int, seconds: float) -> Window:
+        """One eval.episodes evaluation as an evaluation window: its reward is the mean episode return (there is no
+        fixed-length window to sum over), so eval max_reward and the eval target compare whole episodes."""
+        self.evaluations += 1
+        window = Window(
+            self.evaluations,
+            frames,
+            seconds,
+            episodes.return_mean,
+            episode_return=episodes.return_mean,
+            episodes=episodes.count,
+            return_std=episodes.return_std,
+            length_mean=episodes.length_mean,
+            length_std=episodes.length_std,
+            success_rate=episodes.success_rate,
+        )
+        self.last_eval_episodes = episodes
+        return self._add_eval_window(window, frames, seconds)
+
+    def _add_eval_window(self, window: Window, frames: int, seconds: float) -> Window:
         self.last_eval = window
         self.best_eval.update(window)
         if window.episode_return is not None:
@@ -88,6 +112,7 @@ class TrainingMetrics:
                 "evaluations": self.evaluations,
             },
             "target_return": self.target.summary(),
+            **({} if self.last_eval_episodes is None else {"evaluation": self.last_eval_episodes.summary()}),
             **self._versus_demonstrations(demonstrations),
         }
 
@@ -123,6 +148,7 @@ class TrainingMetrics:
             "episodes": self.episodes,
             "evaluations": self.evaluations,
             "last_eval": None if self.last_eval is None else asdict(self.last_eval),
+            **({} if self.last_eval_episodes is None else {"last_eval_episodes": self.last_eval_episodes.state_dict()}),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -134,3 +160,5 @@ class TrainingMetrics:
         self.target.load_state_dict(state["target"])
         self.episodes, self.evaluations = state["episodes"], state["evaluations"]
         self.last_eval = None if state["last_eval"] is None else Window(**state["last_eval"])
+        episodes = state.get("last_eval_episodes")  # absent: the eval.steps window, or a checkpoint from before it
+        self.last_eval_episodes = None if episodes is None else EvalEpisodes.from_state_dict(episodes)

@@ -30,6 +30,12 @@ class Window:
     seconds: float  # training seconds when it closed
     reward: float  # mean over env streams of the reward summed over the window
     episode_return: Optional[float] = None  # evaluation only: mean return of the episodes that ended in it
+    # eval.episodes only (None in the eval.steps window): the episodes run and their statistics (population std)
+    episodes: Optional[int] = None
+    return_std: Optional[float] = None
+    length_mean: Optional[float] = None
+    length_std: Optional[float] = None
+    success_rate: Optional[float] = None  # None also where the env reports no is_success
 
 
 class RewardWindows:
