@@ -173,10 +173,10 @@ class EvalConfig:
     steps: int = positive(1_000)  # env interactions per evaluation rollout (the thesis's window)
     # whole episodes per evaluation (docs/metrics.md, "Evaluation protocol"); None: the eval.steps window.
     # mode=eval resolves None to EVAL_MODE_EPISODES unless eval.steps is given on the command line
-    episodes: Optional[int] = positive(None, high=MAX_INT, example=10)
+    episodes: Optional[int] = positive(None, example=10)
     deterministic: bool = True  # the policy's mode / greedy action; false: sample it (exploration on)
     # eval.episodes: step calls of one evaluation after which an env that has not finished its episodes is an error
-    max_steps: int = positive(100_000, high=MAX_INT)
+    max_steps: int = positive(100_000)
 
 
 EVAL_MODE_EPISODES = 10  # mode=eval's eval.episodes when neither eval.episodes nor eval.steps is given
