@@ -142,6 +142,16 @@ def test_an_evaluation_repeats_its_numbers_and_leaves_the_training_rngs_alone(tm
     assert sampled.returns != first.returns  # an untrained policy's samples are not its mode
 
 
+def test_the_steps_window_samples_with_eval_deterministic_false(tmp_path):
+    experiment = Experiment(compose_config(["env=cartpole", "algo=ppo", "eval.steps=200"]), tmp_path / "run")
+    greedy = experiment.evaluate()
+    experiment.cfg.eval.deterministic = False
+    before = rng_states()
+    sampled, again = experiment.evaluate(), experiment.evaluate()
+    assert torch.equal(before["torch"], rng_states()["torch"])
+    assert sampled.episode_return == again.episode_return != greedy.episode_return
+
+
 def test_eval_csv_and_summary_hold_the_episodes_and_the_steps_window_is_unchanged(tmp_path):
     tiny = ["train.frames=256", "env.num_envs=2", "algo.steps_per_batch=64", "eval.every=128", "metrics.window=16"]
     summary = run_config([*EPISODES, *tiny], tmp_path / "episodes")

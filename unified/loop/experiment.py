@@ -9,6 +9,7 @@ evaluation rollouts and checkpoint writes are outside it.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import signal
@@ -289,15 +290,19 @@ class Experiment:
     # ------------------------------------------------------------------ evaluation
     def evaluate(self) -> Window:
         """One evaluation of the current policy on the eval env (same seed every time): eval.episodes whole
-        episodes, else the thesis's eval.steps window without exploration."""
+        episodes, else the thesis's eval.steps window (greedy unless eval.deterministic=false)."""
         if self.cfg.eval.episodes is not None:
             return self.metrics.add_eval_episodes(self.evaluate_episodes(), self.frames, self.seconds)
         policy = self.algo.collect_policy
         was_training = policy.training
         policy.eval()  # dropout off
         self.eval_env.set_seed(self.cfg.seed + EVAL_SEED_OFFSET)
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            rollout = self.eval_env.rollout(self.cfg.eval.steps, policy, break_when_any_done=False)
+        if self.cfg.eval.deterministic:  # the thesis's window exactly as it always ran
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                rollout = self.eval_env.rollout(self.cfg.eval.steps, policy, break_when_any_done=False)
+        else:
+            with self._eval_randomness(), torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+                rollout = self.eval_env.rollout(self.cfg.eval.steps, policy, break_when_any_done=False)
         policy.train(was_training)
         envs = self.eval_env.batch_size.numel()
         rewards = rollout["next", "reward"].reshape(envs, -1).double().cpu()
@@ -306,25 +311,32 @@ class Experiment:
 
     def evaluate_episodes(self) -> EvalEpisodes:
         """eval.episodes whole episodes of the current policy, split over the env.eval_num_envs copies as
-        `episode_targets` fixes. The global RNGs are seeded from the eval seed for the rollout and put back after,
-        so every evaluation of a policy gives the same numbers and training draws what it would without it."""
+        `episode_targets` fixes (`run_episodes`), with the eval seed's randomness (`_eval_randomness`)."""
         policy, eval_cfg = self.algo.collect_policy, self.cfg.eval
-        seed = self.cfg.seed + EVAL_SEED_OFFSET
         was_training = policy.training
         policy.eval()  # dropout off
         exploration = ExplorationType.DETERMINISTIC if eval_cfg.deterministic else ExplorationType.RANDOM
-        cuda = [self.device] if self.device.type == "cuda" else []
-        rng = rng_states()
         try:
-            with torch.random.fork_rng(devices=cuda), torch.no_grad(), set_exploration_type(exploration):
-                seed_everything(seed)
-                self.eval_env.set_seed(seed)
+            with self._eval_randomness(), torch.no_grad(), set_exploration_type(exploration):
+                self.eval_env.set_seed(self.cfg.seed + EVAL_SEED_OFFSET)
                 episodes = run_episodes(self.eval_env, policy, eval_cfg.episodes, eval_cfg.max_steps)
         finally:
-            set_rng_states(rng)
             policy.train(was_training)
         episodes.deterministic = bool(eval_cfg.deterministic)
         return episodes
+
+    @contextlib.contextmanager
+    def _eval_randomness(self):
+        """The global torch (CPU and this run's CUDA device), numpy and Python generators seeded from the eval seed
+        inside, put back after: every evaluation of a policy draws the same numbers (a sampling policy's too), and
+        training draws what it would without evaluations."""
+        rng = rng_states()
+        try:
+            with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
+                seed_everything(self.cfg.seed + EVAL_SEED_OFFSET)
+                yield
+        finally:
+            set_rng_states(rng)
 
     # ------------------------------------------------------------------ the loop
     def budget_left(self) -> bool:
