@@ -67,6 +67,7 @@ def _single_process_keys(batch):
     return batch.exclude("collector")
 
 
+# hand-written: TorchRL's rollout stops after a step count or at a done, not when each copy met an episode quota
 def run_episodes(env, policy, episodes: int, max_steps: int) -> EvalEpisodes:
     """`episodes` whole episodes of `policy` on `env` (its batch: the copies), each copy running its fixed
     quota (`episode_targets`), the env resetting each copy when it ends (TorchRL's step_and_maybe_reset, as in
