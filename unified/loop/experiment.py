@@ -9,6 +9,7 @@ evaluation rollouts and checkpoint writes are outside it.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import signal
@@ -40,6 +41,7 @@ from unified.loop.schedule import Every
 from unified.loop.signals import StopSignals
 from unified.loop.state import rng_states, seed_everything, set_rng_states
 from unified.metrics import TrainingMetrics, Window
+from unified.metrics.evaluation import EvalEpisodes, episode_targets
 from unified.networks import NETWORKS
 from unified.networks.base import resolve_network
 
@@ -63,6 +65,54 @@ def _worker_init() -> None:
 def _single_process_keys(batch):
     """The workers' batch with the keys one process's collector yields (no ("collector", "traj_ids"))."""
     return batch.exclude("collector")
+
+
+# hand-written: TorchRL's rollout stops after a step count or at a done, not when each copy met an episode quota
+def run_episodes(env, policy, episodes: int, max_steps: int) -> EvalEpisodes:
+    """`episodes` whole episodes of `policy` on `env` (its batch: the copies), each copy running its fixed
+    quota (`episode_targets`), the env resetting each copy when it ends (TorchRL's step_and_maybe_reset, as in
+    `rollout(break_when_any_done=False)`); episodes past a copy's quota are not counted. An episode ends when the
+    env says done (terminated or truncated by its time limit); after `max_steps` step calls without every quota
+    met it is a UserError (an env that never ends). A copy's is_success at its episode's last step, where the env
+    reports one, is the episode's success (no env here reports it yet: the hook for goal-reaching envs)."""
+    copies = env.batch_size.numel()
+    targets = np.asarray(episode_targets(episodes, copies))
+    finished = [[] for _ in range(copies)]  # per copy: (return, length, success)
+    open_return, open_length = np.zeros(copies), np.zeros(copies, dtype=np.int64)
+    td = env.reset()
+    steps = 0
+    while any(len(done) < target for done, target in zip(finished, targets)):
+        if steps >= max_steps:
+            ended = sum(min(len(done), target) for done, target in zip(finished, targets))
+            raise UserError(
+                f"eval.episodes={episodes}: {ended} episodes ended within eval.max_steps={max_steps} step calls; "
+                "the env's episodes do not end: set env.max_steps (a time limit) or raise eval.max_steps"
+            )
+        td = policy(td)
+        td, next_td = env.step_and_maybe_reset(td)
+        out = td["next"]
+        open_return += out["reward"].reshape(copies).double().cpu().numpy()
+        open_length += 1
+        done = out["done"].reshape(copies).cpu().numpy()
+        success = out.get("is_success", None)
+        success = None if success is None else success.reshape(copies).cpu().numpy()
+        for i in np.flatnonzero(done):
+            if len(finished[i]) < targets[i]:
+                finished[i].append(
+                    (float(open_return[i]), int(open_length[i]), None if success is None else bool(success[i]))
+                )
+            open_return[i], open_length[i] = 0.0, 0
+        td = next_td
+        steps += 1
+    flat = [(i, *episode) for i, done in enumerate(finished) for episode in done]
+    successes = [s for *_, s in flat]
+    return EvalEpisodes(
+        returns=[r for _, r, _, _ in flat],
+        lengths=[n for _, _, n, _ in flat],
+        envs=[i for i, *_ in flat],
+        successes=None if any(s is None for s in successes) else successes,
+        steps=steps,
+    )
 
 
 def resolve_device(name: str) -> torch.device:
@@ -240,18 +290,54 @@ class Experiment:
 
     # ------------------------------------------------------------------ evaluation
     def evaluate(self) -> Window:
-        """A fixed rollout (same seed every time) of the current policy, without exploration."""
+        """One evaluation of the current policy on the eval env (same seed every time): eval.episodes whole
+        episodes, else the thesis's eval.steps window (greedy unless eval.deterministic=false)."""
+        if self.cfg.eval.episodes is not None:
+            return self.metrics.add_eval_episodes(self.evaluate_episodes(), self.frames, self.seconds)
         policy = self.algo.collect_policy
         was_training = policy.training
         policy.eval()  # dropout off
         self.eval_env.set_seed(self.cfg.seed + EVAL_SEED_OFFSET)
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            rollout = self.eval_env.rollout(self.cfg.eval.steps, policy, break_when_any_done=False)
+        if self.cfg.eval.deterministic:  # the thesis's window exactly as it always ran
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                rollout = self.eval_env.rollout(self.cfg.eval.steps, policy, break_when_any_done=False)
+        else:
+            with self._eval_randomness(), torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+                rollout = self.eval_env.rollout(self.cfg.eval.steps, policy, break_when_any_done=False)
         policy.train(was_training)
         envs = self.eval_env.batch_size.numel()
         rewards = rollout["next", "reward"].reshape(envs, -1).double().cpu()
         dones = rollout["next", "done"].reshape(envs, -1).cpu()
         return self.metrics.add_eval(rewards, dones, self.frames, self.seconds)
+
+    def evaluate_episodes(self) -> EvalEpisodes:
+        """eval.episodes whole episodes of the current policy, split over the env.eval_num_envs copies as
+        `episode_targets` fixes (`run_episodes`), with the eval seed's randomness (`_eval_randomness`)."""
+        policy, eval_cfg = self.algo.collect_policy, self.cfg.eval
+        was_training = policy.training
+        policy.eval()  # dropout off
+        exploration = ExplorationType.DETERMINISTIC if eval_cfg.deterministic else ExplorationType.RANDOM
+        try:
+            with self._eval_randomness(), torch.no_grad(), set_exploration_type(exploration):
+                self.eval_env.set_seed(self.cfg.seed + EVAL_SEED_OFFSET)
+                episodes = run_episodes(self.eval_env, policy, eval_cfg.episodes, eval_cfg.max_steps)
+        finally:
+            policy.train(was_training)
+        episodes.deterministic = bool(eval_cfg.deterministic)
+        return episodes
+
+    @contextlib.contextmanager
+    def _eval_randomness(self):
+        """The global torch (CPU and this run's CUDA device), numpy and Python generators seeded from the eval seed
+        inside, put back after: every evaluation of a policy draws the same numbers (a sampling policy's too), and
+        training draws what it would without evaluations."""
+        rng = rng_states()
+        try:
+            with torch.random.fork_rng(devices=[self.device] if self.device.type == "cuda" else []):
+                seed_everything(self.cfg.seed + EVAL_SEED_OFFSET)
+                yield
+        finally:
+            set_rng_states(rng)
 
     # ------------------------------------------------------------------ the loop
     def budget_left(self) -> bool:
@@ -521,7 +607,10 @@ class Experiment:
         return summary
 
     def run_eval_only(self) -> dict:
-        """mode=eval: one evaluation rollout of the loaded policy (the thesis's --run)."""
+        """mode=eval: one evaluation of the loaded policy (the thesis's --run). With eval.episodes the summary
+        returned carries its one line as "table", what the CLI prints in place of the results table."""
         self.loggers = open_loggers(self.cfg.logger, self.run_dir)
         self._log_eval()
-        return self.finish()
+        summary = self.finish()
+        episodes = self.metrics.last_eval_episodes
+        return summary if episodes is None else {**summary, "table": episodes.line()}
