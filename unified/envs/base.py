@@ -20,6 +20,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 from torch.nn.parameter import UninitializedBuffer
 from torchrl.envs import CatFrames, EnvBase, TransformedEnv
 
+from unified.common.errors import UserError
 from unified.common.registry import Registry
 from unified.config.settings import positive
 from unified.loop.state import tensordict_from_items, tensordict_items
@@ -36,10 +37,17 @@ class EnvConfig:
     eval_num_envs: int = positive(1, high=65536)  # envs in the evaluation rollout (thesis: one)
     frame_stack: int = positive(1, high=1024)  # observations stacked along the feature (vector) or channel (image) axis
     max_steps: Optional[int] = positive(None, example=1000)  # episode step limit; None keeps the env's own
+    normalize_obs: bool = False  # running mean/std of observations, SB3 VecNormalize's (unified.envs.normalization)
+    normalize_reward: bool = False  # rewards over the running std of discounted returns (gamma: the algorithm's)
 
 
-def make_env(cfg: EnvConfig, num_envs: int, device: torch.device, seed: int) -> EnvBase:
-    """Builds the env of `cfg` with `num_envs` copies, frame stacking applied, seeded."""
+def make_env(
+    cfg: EnvConfig, num_envs: int, device: torch.device, seed: int, gamma: float = 0.99, statistics=None
+) -> EnvBase:
+    """Builds the env of `cfg` with `num_envs` copies, frame stacking and normalisation applied, seeded.
+
+    gamma: the discount of env.normalize_reward's returns. statistics: a training env's Normalization whose
+    statistics this env reads, frozen (evaluation, replays); its rewards are then left as they are."""
     if isinstance(cfg, DictConfig) and OmegaConf.get_type(cfg) not in (dict, None):
         # the schema's dataclass itself: envs read their config on every step,
         # and a DictConfig's attribute access is slow
@@ -48,8 +56,29 @@ def make_env(cfg: EnvConfig, num_envs: int, device: torch.device, seed: int) -> 
     if cfg.frame_stack > 1:
         is_image = len(env.observation_spec["observation"].shape) - len(env.batch_size) == 3
         env = TransformedEnv(env, CatFrames(N=cfg.frame_stack, dim=-3 if is_image else -1, in_keys=["observation"]))
+    if cfg.normalize_obs or cfg.normalize_reward:
+        from unified.envs.normalization import Normalization
+
+        if cfg.normalize_obs and is_pixel_env(env):
+            raise UserError(
+                f"env.normalize_obs=true: env={cfg.name} has image observations; "
+                "pass env.normalize_obs=false (networks scale images themselves)"
+            )
+        env = TransformedEnv(
+            env,
+            Normalization(
+                observation_shape(env), num_envs, cfg.normalize_obs, cfg.normalize_reward, gamma, source=statistics
+            ),
+        )
     env.set_seed(seed)
     return env
+
+
+def normalization(env: EnvBase):
+    """The Normalization transform of `env` (env.normalize_obs / normalize_reward), or None."""
+    from unified.envs.normalization import Normalization
+
+    return next((t for t in _levels(env)[0] if isinstance(t, Normalization)), None)
 
 
 def is_pixel_env(env: EnvBase) -> bool:

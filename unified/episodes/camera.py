@@ -64,8 +64,8 @@ class MujocoCamera:
             self.renderer = None
 
 
-def video_replayer(cfg, algo, device, seed: int):
-    """A Replayer on its own env copy whose per-step scene is the env's picture."""
+def video_replayer(cfg, algo, device, seed: int, statistics=None):
+    """A Replayer on its own env copy whose per-step scene is the env's picture (statistics: Replayer.build's)."""
 
     class Camera(Scene):
         """A scene whose snapshot is an RGB frame (HxWx3 uint8)."""
@@ -81,7 +81,7 @@ def video_replayer(cfg, algo, device, seed: int):
 
             rec.log(f"{path}/image", rr.Image(snapshot))
 
-    replayer = Replayer.build(cfg, algo, device, seed)
+    replayer = Replayer.build(cfg, algo, device, seed, statistics)
     spec = scene_spec(replayer.env)
     if isinstance(spec, ImageSceneSpec):
         replayer.scene = Camera(spec.render, survives_done=True)

@@ -157,12 +157,13 @@ class Replayer:
         self.reseed()
 
     @classmethod
-    def build(cls, cfg: DictConfig, algo, device: torch.device, seed: int) -> "Replayer":
-        """A replayer on its own single env copy of `cfg.env` (with the policy's transforms)."""
+    def build(cls, cfg: DictConfig, algo, device: torch.device, seed: int, statistics=None) -> "Replayer":
+        """A replayer on its own single env copy of `cfg.env` (with the policy's transforms); statistics: the
+        training env's Normalization (env.normalize_obs), read frozen."""
         from unified.envs import make_env
         from unified.envs.base import with_policy_transforms
 
-        env = with_policy_transforms(make_env(cfg.env, 1, device, seed), algo.collect_policy)
+        env = with_policy_transforms(make_env(cfg.env, 1, device, seed, statistics=statistics), algo.collect_policy)
         return cls(env, algo, cfg.env, cfg.network, seed)
 
     def reseed(self, seed: Optional[int] = None) -> None:

@@ -32,7 +32,8 @@ from unified.common.errors import Interrupted, UserError
 from unified.common.specs import action_spec_label, check_transitions
 from unified.config.settings import MAX_SEED
 from unified.envs import make_env
-from unified.envs.base import observation_shape, with_policy_transforms
+from unified.envs.base import normalization, observation_shape, with_policy_transforms
+from unified.envs.normalization import RAW_REWARD
 from unified.loggers import Loggers, open_loggers, video_schedule
 from unified.loop import checkpoint as ckpt
 from unified.loop.nonfinite import check_finite
@@ -134,7 +135,9 @@ class Experiment:
         # --- env and algorithm: networks are sized from the env's specs ---
         NETWORKS[cfg.network.name]  # unknown network name -> UserError before any work
         algo_cls = ALGORITHMS[cfg.algo.name].target
-        env = make_env(cfg.env, cfg.env.num_envs, self.device, cfg.seed)
+        gamma = float(cfg.algo.get("gamma", 0.99))  # env.normalize_reward's returns are discounted as the algorithm's
+        env = make_env(cfg.env, cfg.env.num_envs, self.device, cfg.seed, gamma)
+        self.normalization = normalization(env)  # env.normalize_*: the training env's statistics (None: off)
         self.obs_shape = observation_shape(env)
         action_spec = env.action_spec_unbatched
         requested = cfg.network.name
@@ -147,7 +150,9 @@ class Experiment:
         if self.algo.demonstrations is not None:  # IL: the dataset must fit this env (observation dtype included)
             self.algo.demonstrations.check(self.obs_shape, action_spec, env.observation_spec["observation"].dtype)
         self.env = with_policy_transforms(env, self.algo.collect_policy)
-        eval_env = make_env(cfg.env, cfg.env.eval_num_envs, self.device, cfg.seed + EVAL_SEED_OFFSET)
+        eval_env = make_env(
+            cfg.env, cfg.env.eval_num_envs, self.device, cfg.seed + EVAL_SEED_OFFSET, statistics=self.normalization
+        )
         self.eval_env = with_policy_transforms(eval_env, self.algo.collect_policy)
         self.num_envs = cfg.env.num_envs
 
@@ -200,6 +205,20 @@ class Experiment:
                 f"checkpoint {source} does not fit this algorithm/network ({type(err).__name__}); "
                 "load a checkpoint made with the same config"
             ) from None
+        if self.normalization is not None:
+            if not isinstance(state.get("normalization"), dict):
+                raise UserError(
+                    f"checkpoint {source} holds no env.normalize_* statistics; load a checkpoint made with the same config"
+                )
+            try:
+                self.normalization.load_statistics_state(state["normalization"])
+            except (KeyError, RuntimeError, TypeError, AttributeError) as err:
+                raise UserError(
+                    f"checkpoint {source}: its normalisation statistics do not fit this env ({type(err).__name__}); "
+                    "load a checkpoint made with the same config"
+                ) from None
+            if not full:  # mode=eval / record / export / replay: the saved statistics, frozen
+                self.normalization.freeze()
         if full:
             try:
                 self._restore(state)
@@ -249,6 +268,7 @@ class Experiment:
             if self._collector is None or self.workers > 1
             else ckpt.rollout_state(self._collector, self.env),
             "rng": rng_states(),
+            "normalization": None if self.normalization is None else self.normalization.statistics_state(),
         }
 
     def _restore(self, state: dict) -> None:
@@ -355,7 +375,9 @@ class Experiment:
         k, cfg = self.workers, self.cfg
         if k == 1:
             return
-        if self.num_envs % k:
+        if self.normalization is not None:
+            why = "env.normalize_obs / normalize_reward keep their statistics in this process's env"
+        elif self.num_envs % k:
             why = (
                 f"it must divide env.num_envs={self.num_envs} (each worker steps env.num_envs / collector.workers envs)"
             )
@@ -509,7 +531,9 @@ class Experiment:
         loggers."""
         steps = batch.shape[-1]
         step_seconds = self.seconds + (collected - start) * np.arange(1, steps + 1) / steps
-        rewards = batch["next", "reward"].reshape(self.num_envs, steps).double().cpu()
+        # env.normalize_reward: the losses read the normalised reward, the metrics the env's own
+        rewards = batch["next", RAW_REWARD if self.cfg.env.normalize_reward else "reward"]
+        rewards = rewards.reshape(self.num_envs, steps).double().cpu()
         dones = batch["next", "done"].reshape(self.num_envs, steps).cpu()
         self.frames += batch.numel()
         self.seconds += learned - start
@@ -573,7 +597,9 @@ class Experiment:
         from unified.episodes.replayer import Replayer
 
         if self._replayer is None:
-            self._replayer = Replayer.build(self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET)
+            self._replayer = Replayer.build(
+                self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET, self.normalization
+            )
         self.loggers.log_replay(self.frames, self.seconds, self._greedy_episode(self._replayer))
 
     def _log_video(self) -> None:
@@ -583,7 +609,9 @@ class Experiment:
         from unified.loggers.video import episode_video
 
         if self._video_replayer is None:
-            self._video_replayer = video_replayer(self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET)
+            self._video_replayer = video_replayer(
+                self.cfg, self.algo, self.device, self.cfg.seed + EVAL_SEED_OFFSET, self.normalization
+            )
         episode = self._greedy_episode(self._video_replayer)
         self.loggers.log_video(self.frames, self.seconds, episode_video(episode, self.run_dir, self.frames))
 

@@ -65,7 +65,7 @@ def replay(
     experiment = Experiment(cfg, run_dir)  # env, algorithm and the checks unified-run makes
     experiment.load_weights(str(checkpoint), full=False)
     seed = cfg.seed + EVAL_SEED_OFFSET if seed is None else int(seed)  # the evaluation's start states by default
-    replayer = Replayer.build(cfg, experiment.algo, experiment.device, seed)
+    replayer = Replayer.build(cfg, experiment.algo, experiment.device, seed, experiment.normalization)
 
     played = [replayer.episode(0, max_steps)]
     rec = rr.RecordingStream("unified-replay", recording_id=f"{run_dir.name}/{checkpoint.name}")
