@@ -57,13 +57,13 @@ CHECK_STEPS = 64  # env steps whose actions the export must reproduce before it 
 
 # ---------------------------------------------------------------------------- the exported module's parts
 class ObservationPreprocessing(nn.Module):
-    """What is done to an observation before the policy's networks: today nothing (the networks cast and scale
-    images themselves). Observation normalisation (env.normalize_obs) folds its statistics in here, as buffers
-    `loc` and `scale` applied as (x - loc) / scale, so that the exported file carries them."""
+    """What is done to an observation before the policy's networks: nothing (the networks cast and scale images
+    themselves), or env.normalize_obs's statistics folded in as buffers `loc` and `scale`: clip((x - loc) / scale,
+    -clip, clip), the same float32 operations as unified.envs.normalization, so that the exported file carries them."""
 
-    def __init__(self, loc: Optional[torch.Tensor] = None, scale: Optional[torch.Tensor] = None):
+    def __init__(self, loc: Optional[torch.Tensor] = None, scale: Optional[torch.Tensor] = None, clip: float = 0.0):
         super().__init__()
-        self.normalized = loc is not None
+        self.normalized, self.clip = loc is not None, float(clip)
         if self.normalized:
             self.register_buffer("loc", loc.clone())
             self.register_buffer("scale", scale.clone())
@@ -71,7 +71,7 @@ class ObservationPreprocessing(nn.Module):
     def forward(self, observation: torch.Tensor) -> torch.Tensor:
         if not self.normalized:
             return observation
-        return (observation.float() - self.loc) / self.scale
+        return ((observation.float() - self.loc) / self.scale).clamp(-self.clip, self.clip)
 
 
 class KeyedStep(nn.Module):
@@ -359,13 +359,22 @@ def export_run(source: str | Path, fmt: str = "torchscript", out: Optional[str] 
     policy = experiment.algo.collect_policy
     policy.eval()
     module = exported_module(policy, ["observation"], what=f"{run_dir}'s policy")
+    normalization = None if experiment.normalization is None or not cfg.env.normalize_obs else experiment.normalization
+    if normalization is not None:  # the exported file normalises as mode=eval's env does, with the saved statistics
+        from unified.envs.normalization import CLIP_OBSERVATION
+
+        loc, scale = normalization.loc_scale()
+        module.preprocessing[0] = ObservationPreprocessing(loc, scale, CLIP_OBSERVATION)
     env = experiment.eval_env
     env.set_seed(cfg.seed + EVAL_SEED_OFFSET)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         rollout = env.rollout(CHECK_STEPS, policy, break_when_any_done=False).reshape(-1)
     env.close()
     experiment.env.close()
-    observation, spec = rollout["observation"], env.observation_spec["observation"]
+    from unified.envs.normalization import RAW_OBSERVATION
+
+    observed = RAW_OBSERVATION if normalization is not None else "observation"  # the env's own observations
+    observation, spec = rollout[observed], env.observation_spec[observed]
     discrete = is_discrete(experiment.algo.action_spec)
     check_matches(module, [observation], rollout["action"], discrete)
     metadata = {
@@ -384,7 +393,9 @@ def export_run(source: str | Path, fmt: str = "torchscript", out: Optional[str] 
         ],
         "frame_stack": int(cfg.env.frame_stack),
         "frame_stack_axis": (-3 if is_pixel_env(env) else -1) if cfg.env.frame_stack > 1 else None,
-        "normalization": None,  # env.normalize_obs's statistics go here (and into ObservationPreprocessing)
+        "normalization": None  # env.normalize_obs: clip((observation - loc) / scale, -clip, clip), done inside
+        if normalization is None
+        else {"loc": loc.tolist(), "scale": scale.tolist(), "clip": CLIP_OBSERVATION},
         "output": "action",
         "action": action_metadata(experiment.algo.action_spec),
     }

@@ -8,8 +8,9 @@ TensorDict attribute rather than module buffers; this transform's statistics are
 Observations: clip((x - mean) / sqrt(var + eps), -clip, clip), the statistics updated with every step's
 next observations. Rewards: r / sqrt(var(returns) + eps) clipped, where returns = returns * gamma + r,
 reset when an episode ends; the env's own reward stays under RAW_REWARD (metrics read it).
-A frozen transform never updates; one built with `source` reads that transform's statistics (the eval
-env reads the training env's), and leaves rewards as the env gave them.
+A frozen transform never updates and leaves rewards as the env gave them (RAW_REWARD still written); one
+built with `source` is frozen and reads that transform's statistics (the eval env and replays read the
+training env's), and keeps the env's observation under RAW_OBSERVATION (what an exported policy is fed).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from torchrl.data import Unbounded
 from torchrl.envs import Transform
 
 RAW_REWARD = "raw_reward"  # the env's own reward, next to the normalised one the losses read
+RAW_OBSERVATION = "raw_observation"  # the env's own observation, kept by the frozen copies (export checks with it)
 CLIP_OBSERVATION = 10.0
 CLIP_REWARD = 10.0
 EPSILON = 1e-8
@@ -78,7 +80,10 @@ class Normalization(Transform):
 
     def load_statistics_state(self, state: dict) -> None:
         for name in STATISTICS:
-            getattr(self.statistics, name).copy_(state[name])
+            current = getattr(self.statistics, name)
+            if name == "returns" and current.shape != state[name].shape:
+                continue  # per training env; export and replays build one env copy, whose returns are never read
+            current.copy_(state[name])
 
     def loc_scale(self) -> tuple[torch.Tensor, torch.Tensor]:
         """The float32 (loc, scale) observations are normalised with: (x - loc) / scale, then clipped."""
@@ -92,6 +97,8 @@ class Normalization(Transform):
         )
 
     def _reset(self, tensordict, tensordict_reset):
+        if self.normalize_obs and self._source[0] is not None:
+            tensordict_reset.set(RAW_OBSERVATION, tensordict_reset.get("observation").clone())
         if self.normalize_obs:
             tensordict_reset.set("observation", self._normalized(tensordict_reset.get("observation")))
         if self.normalize_reward:  # an observation entry by its spec: a reset carries one too
@@ -103,6 +110,8 @@ class Normalization(Transform):
         stats = self.statistics
         if self.normalize_obs:
             observation = next_tensordict.get("observation")
+            if self._source[0] is not None:
+                next_tensordict.set(RAW_OBSERVATION, observation.clone())
             if not self.frozen:
                 batch = observation.reshape(-1, *self.observation_shape).to(stats.obs_mean)
                 _update(stats.obs_mean, stats.obs_var, stats.obs_count, batch)
@@ -123,6 +132,8 @@ class Normalization(Transform):
         if self.normalize_obs:
             spec = observation_spec["observation"]
             observation_spec["observation"] = Unbounded(shape=spec.shape, dtype=torch.float32, device=spec.device)
+            if self._source[0] is not None:
+                observation_spec[RAW_OBSERVATION] = spec.clone()
         if self.normalize_reward:
             batch = observation_spec.shape
             observation_spec[RAW_REWARD] = Unbounded(
