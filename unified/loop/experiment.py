@@ -208,7 +208,8 @@ class Experiment:
         if self.normalization is not None:
             if not isinstance(state.get("normalization"), dict):
                 raise UserError(
-                    f"checkpoint {source} holds no env.normalize_* statistics; load a checkpoint made with the same config"
+                    f"checkpoint {source} holds no env.normalize_* statistics; "
+                    "load a checkpoint made with the same config"
                 )
             try:
                 self.normalization.load_statistics_state(state["normalization"])
