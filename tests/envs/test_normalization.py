@@ -151,6 +151,22 @@ def test_an_export_normalises_as_mode_eval(trained, tmp_path):
     assert not torch.allclose(loc, torch.zeros_like(loc)) and not torch.allclose(scale, torch.ones_like(scale))
 
 
+def test_a_recording_holds_the_envs_own_observations_and_no_replay_buffer_keeps_them(trained, tmp_path):
+    from unified.datasets import load_dataset
+
+    record = tmp_path / "record"
+    run_config([*PPO, *NORMALIZED, "mode=record", f"checkpoint.load={trained}", "record.frames=64"], record)
+    data = load_dataset(record).data
+    for key in ("observation", ("next", "observation")):
+        cos, sin = data[key][:, 0], data[key][:, 1]  # Pendulum's own observations lie on the unit circle
+        assert torch.allclose(cos**2 + sin**2, torch.ones_like(cos), atol=1e-5), key
+    exp = experiment(["env=pendulum", "algo=sac", "env.num_envs=2", "env.normalize_obs=true"], tmp_path / "sac")
+    batch = exp.env.rollout(4, break_when_any_done=False)
+    assert RAW_OBSERVATION in batch.keys()
+    exp.algo.store_batch(batch, exp.replay_buffer)
+    assert RAW_OBSERVATION not in exp.replay_buffer.sample(4).keys()
+
+
 @pytest.mark.parametrize(
     "overrides, message",
     [

@@ -35,6 +35,7 @@ from unified.common.errors import UserError
 from unified.common.registry import Registry
 from unified.common.specs import is_discrete
 from unified.config.settings import at_least, positive, unit_interval
+from unified.envs.normalization import RAW_OBSERVATION
 from unified.networks import NETWORKS
 from unified.networks.base import is_recurrent
 
@@ -123,7 +124,8 @@ class Algorithm(ABC):
     def store_batch(self, batch: TensorDictBase, replay_buffer: ReplayBuffer, keys: Optional[tuple] = None) -> bool:
         """The replay learners' first step in `update`: the batch's transitions (only `keys`, if given)
         into the replay buffer, counted in `frames_seen`; True once `learning_starts` frames were seen."""
-        rows = batch if keys is None else batch.select(*keys)
+        # env.normalize_obs keeps the env's own observation beside the normalised one: learners never read it
+        rows = batch.exclude(RAW_OBSERVATION, ("next", RAW_OBSERVATION)) if keys is None else batch.select(*keys)
         steps = self.frames_per_batch(rows.shape[0]) // rows.shape[0]
         if rows.ndim == 2 and rows.shape[1] > steps and rows.shape[1] % steps == 0:
             # several batches' worth in one (a random phase collected in large batches): stored in the order those

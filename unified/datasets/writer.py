@@ -31,6 +31,7 @@ from unified.datasets.format import (
     statistics,
     statistics_table,
 )
+from unified.envs.normalization import RAW_OBSERVATION
 
 
 class DatasetWriter:
@@ -179,8 +180,12 @@ def _transitions(batch: TensorDictBase) -> TensorDict:
     truncated = nxt.get("truncated", None)
     terminated = done.clone() if terminated is None else terminated
     truncated = (done & ~terminated) if truncated is None else truncated
+    # env.normalize_obs: the env's own observations are recorded (a dataset describes the env, not one policy's view)
+    raw = RAW_OBSERVATION in batch.keys() and (("next", RAW_OBSERVATION) in batch.keys(True))
     for key in TRANSITION_KEYS:
         value = {("next", "terminated"): terminated, ("next", "truncated"): truncated}.get(key)
+        if raw and key in ("observation", ("next", "observation")):
+            value = batch.get(RAW_OBSERVATION if key == "observation" else ("next", RAW_OBSERVATION))
         out.set(key, (batch.get(key) if value is None else value).cpu())
     return out
 

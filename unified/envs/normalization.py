@@ -7,10 +7,11 @@ TensorDict attribute rather than module buffers; this transform's statistics are
 
 Observations: clip((x - mean) / sqrt(var + eps), -clip, clip), the statistics updated with every step's
 next observations. Rewards: r / sqrt(var(returns) + eps) clipped, where returns = returns * gamma + r,
-reset when an episode ends; the env's own reward stays under RAW_REWARD (metrics read it).
+reset when an episode ends; the env's own reward stays under RAW_REWARD (metrics read it) and its own
+observation under RAW_OBSERVATION (datasets record it; replay buffers leave it out).
 A frozen transform never updates and leaves rewards as the env gave them (RAW_REWARD still written); one
 built with `source` is frozen and reads that transform's statistics (the eval env and replays read the
-training env's), and keeps the env's observation under RAW_OBSERVATION (what an exported policy is fed).
+training env's).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from torchrl.data import Unbounded
 from torchrl.envs import Transform
 
 RAW_REWARD = "raw_reward"  # the env's own reward, next to the normalised one the losses read
-RAW_OBSERVATION = "raw_observation"  # the env's own observation, kept by the frozen copies (export checks with it)
+RAW_OBSERVATION = "raw_observation"  # the env's own observation: what datasets record and exported policies are fed
 CLIP_OBSERVATION = 10.0
 CLIP_REWARD = 10.0
 EPSILON = 1e-8
@@ -97,7 +98,7 @@ class Normalization(Transform):
         )
 
     def _reset(self, tensordict, tensordict_reset):
-        if self.normalize_obs and self._source[0] is not None:
+        if self.normalize_obs:
             tensordict_reset.set(RAW_OBSERVATION, tensordict_reset.get("observation").clone())
         if self.normalize_obs:
             tensordict_reset.set("observation", self._normalized(tensordict_reset.get("observation")))
@@ -110,8 +111,7 @@ class Normalization(Transform):
         stats = self.statistics
         if self.normalize_obs:
             observation = next_tensordict.get("observation")
-            if self._source[0] is not None:
-                next_tensordict.set(RAW_OBSERVATION, observation.clone())
+            next_tensordict.set(RAW_OBSERVATION, observation.clone())
             if not self.frozen:
                 batch = observation.reshape(-1, *self.observation_shape).to(stats.obs_mean)
                 _update(stats.obs_mean, stats.obs_var, stats.obs_count, batch)
@@ -132,8 +132,7 @@ class Normalization(Transform):
         if self.normalize_obs:
             spec = observation_spec["observation"]
             observation_spec["observation"] = Unbounded(shape=spec.shape, dtype=torch.float32, device=spec.device)
-            if self._source[0] is not None:
-                observation_spec[RAW_OBSERVATION] = spec.clone()
+            observation_spec[RAW_OBSERVATION] = spec.clone()
         if self.normalize_reward:
             batch = observation_spec.shape
             observation_spec[RAW_REWARD] = Unbounded(

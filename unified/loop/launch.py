@@ -214,6 +214,14 @@ def write_config(path: Path, cfg: DictConfig) -> None:
     tmp.replace(path)
 
 
+def _recorded_observation_spec(env):
+    """The spec of the observations a dataset holds: the env's own (env.normalize_obs keeps them beside its own)."""
+    from unified.envs.normalization import RAW_OBSERVATION
+
+    spec = env.observation_spec
+    return spec[RAW_OBSERVATION] if RAW_OBSERVATION in spec.keys() else spec["observation"]
+
+
 def record(experiment: Experiment) -> dict:
     """mode=record: the loaded policy, greedy as in evaluation, rolled out on the training env
     (env.num_envs copies) into RUN_DIR/dataset, with its statistics (unified.datasets)."""
@@ -227,7 +235,7 @@ def record(experiment: Experiment) -> dict:
         "network": cfg.network.name,
         "checkpoint": str(cfg.checkpoint.load),
         "seed": cfg.seed,
-        "observation": describe_observation(experiment.obs_shape, experiment.env.observation_spec["observation"].dtype),
+        "observation": describe_observation(experiment.obs_shape, _recorded_observation_spec(experiment.env).dtype),
         "action": describe_action(experiment.algo.action_spec.cpu()),
         "env_config": OmegaConf.to_container(cfg.env, resolve=True),
     }
