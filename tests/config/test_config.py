@@ -32,8 +32,8 @@ def test_every_option_composes(group, option):
 )  # thesis_*: test_thesis_configs.py
 def test_every_experiment_preset_composes_and_sets_its_groups(preset):
     cfg = compose_config([f"experiment={preset}"])
-    env, algo = preset.rsplit("_", 1)
-    assert (cfg.env.name, cfg.algo.name) == (env, algo)
+    named = f"{cfg.env.name}_{cfg.algo.name}"  # ENV_ALGO, or ENV_ALGO_SOURCE (halfcheetah_ppo_zoo: RL Zoo's settings)
+    assert preset == named or preset.startswith(f"{named}_"), (preset, named)
 
 
 def test_every_registered_component_has_a_yaml():
