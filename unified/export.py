@@ -15,7 +15,6 @@ import inspect
 import io
 import json
 import os
-import sys
 import warnings
 from pathlib import Path
 from typing import Optional, Sequence
@@ -33,6 +32,7 @@ from torchrl.modules import (
     TanhNormal,
 )
 
+from unified.common.console import console_main
 from unified.common.errors import UserError, short
 from unified.common.specs import is_discrete, num_actions
 from unified.networks.critics import squash_action
@@ -424,19 +424,14 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 
 
 def main(argv: Optional[list[str]] = None) -> None:
-    argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in argv):
-        print(HELP)
+    def body(args: list[str]):
+        parsed = parse_args(args)
+        return export_run(parsed.run, parsed.format, parsed.out)
+
+    exported = console_main("unified-export", HELP, argv, body)
+    if exported is None:
         return
-    try:
-        args = parse_args(argv)
-        path, metadata = export_run(args.run, args.format, args.out)
-    except UserError as err:
-        print(f"unified-export: {err}", file=sys.stderr)
-        sys.exit(2)
-    except KeyboardInterrupt:
-        print("unified-export: interrupted", file=sys.stderr)
-        sys.exit(130)
+    path, metadata = exported
     inputs = ", ".join(
         f"{i['name']} {i['dtype']}[batch, {', '.join(map(str, i['shape']))}]" for i in metadata["inputs"]
     )

@@ -3,12 +3,12 @@ a run's policy played greedily into a new .rrd; user mistakes are one line on st
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any, Optional
 
 import rerun as rr
 
+from unified.common.console import console_main
 from unified.common.errors import UserError
 from unified.config.run_folder import load_run_config, locate
 from unified.episodes.drawing import ROOT, draw_episode, log_static, replay_blueprint
@@ -116,19 +116,14 @@ def parse_args(argv: list[str]) -> tuple[str, dict[str, Any]]:
 
 
 def main(argv: Optional[list[str]] = None) -> None:
-    argv = sys.argv[1:] if argv is None else argv
-    if any(a in ("-h", "--help") for a in argv):
-        print(HELP)
+    def body(args: list[str]):
+        source, options = parse_args(args)
+        return replay(source, **options)
+
+    replayed = console_main("unified-replay", HELP, argv, body)
+    if replayed is None:
         return
-    try:
-        source, options = parse_args(argv)
-        path, played = replay(source, **options)
-    except UserError as err:
-        print(f"unified-replay: error: {err}", file=sys.stderr)
-        sys.exit(2)
-    except KeyboardInterrupt:
-        print("unified-replay: interrupted", file=sys.stderr)
-        sys.exit(130)
+    path, played = replayed
     for ep in played:
         print(f"episode {ep.index}: {len(ep.steps)} steps, return {ep.episode_return:.3f} ({ep.end})")
     print(f"replay: {path}\nopen it with: rerun {path}")
