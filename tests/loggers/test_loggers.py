@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import re
 import struct
 import subprocess
 import sys
@@ -217,9 +218,8 @@ def test_a_resumed_run_shows_each_point_once(tmp_path, monkeypatch):
     )  # purge_step hid the killed run's 320, 384
     assert_holds(mlflow_series(run), expected, "mlflow")  # the file store's lines cut back to the checkpoint
     parts = wandb_parts(run)
-    assert (
-        len({p.parent.name.rsplit("-", 1)[1] for p in parts}) == 1
-    )  # offline-run-DATE-ID: the same W&B run, continued
+    # offline-run-DATE_TIME-ID (W&B adds -1 when both parts start in the same second): the same W&B run, continued
+    assert len({re.match(r"offline-run-\d{8}_\d{6}-([0-9a-z]+)", p.parent.name).group(1) for p in parts}) == 1
     (_, first), (_, second) = [wandb_series(p) for p in parts]
     steps = lambda series: [s for s, _ in series["train/fps"]]  # noqa: E731
     assert steps(second) == [64 * i for i in range(5, 17)]  # the resumed part starts after the checkpoint
