@@ -117,6 +117,7 @@ def test_bench_thesis_budgets_by_the_wall_clock_unless_given_frames():
 
     bench = load_script("bench_thesis")
     # the wall clock binds, never the frames: --seconds, or the preset's thesis budget when neither is given
+    # (only the override lists bench_thesis builds are compared here: nothing trains, no clock is read)
     assert bench.budget_overrides(Namespace(frames=None, seconds=1.0)) == [
         f"train.frames={bench.FRAMES}",
         "train.seconds=1.0",

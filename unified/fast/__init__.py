@@ -143,14 +143,15 @@ def accelerate(algo) -> list[str]:
     return applied
 
 
-def make_collector(env, policy, *, random_phase_limit: Optional[Callable[[], int]] = None, **kwargs):
-    """The lean collector where it knows `env` and `policy` (its random phase in large batches, each ending at or
-    before `random_phase_limit()` frames from now), else TorchRL's `Collector`; the same other arguments either way."""
+def make_collector(env, policy, *, lean: bool = True, random_phase_limit: Optional[Callable[[], int]] = None, **kwargs):
+    """The lean collector where `lean` (fast=true) and it knows `env` and `policy` (its random phase in large batches,
+    each ending at or before `random_phase_limit()` frames from now), else TorchRL's `Collector`; the same other
+    arguments either way."""
     from torchrl.collectors import Collector
 
     from unified.fast.collector import RANDOM_PHASE_FRAMES, LeanCollector
 
-    if LeanCollector.takes(env, policy):
+    if lean and LeanCollector.takes(env, policy):
         return LeanCollector(
             env, policy, random_phase_frames=RANDOM_PHASE_FRAMES, random_phase_limit=random_phase_limit, **kwargs
         )

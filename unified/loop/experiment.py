@@ -406,18 +406,15 @@ class Experiment:
             auto_register_policy_transforms=False,  # with_policy_transforms added them already
             trust_policy=True,  # our policies write the action spec's shapes: skip the per-step check
         )
-        if self.workers == 1:
-            if self.fast:  # the lean collector where it knows the env: the same batches, a lighter step
-                return fast.make_collector(
-                    self.env,
-                    self.algo.collect_policy,
-                    random_phase_limit=self._random_phase_limit,
-                    track_traj_ids=False,
-                    **common,
-                )
-            return Collector(
-                self.env, self.algo.collect_policy, **common, track_traj_ids=False
-            )  # nothing here reads trajectory ids; saves work on every step
+        if self.workers == 1:  # nothing here reads trajectory ids (track_traj_ids=False saves work on every step)
+            return fast.make_collector(
+                self.env,
+                self.algo.collect_policy,
+                lean=self.fast,
+                random_phase_limit=self._random_phase_limit,
+                track_traj_ids=False,
+                **common,
+            )
         k, policy, seed = self.workers, self.algo.collect_policy, (self.cfg.seed + WORKER_SEED_OFFSET) % MAX_SEED
         collector = Collector(
             [
