@@ -168,13 +168,13 @@ def test_an_earlier_run_folder_is_never_overwritten(tmp_path):
 def test_sigkilled_run_resumes_exactly(tmp_path):
     """A real SIGKILL at whatever point the run has reached past its second checkpoint; `resume=true`
     alone then writes what the uninterrupted run writes (tests/loop/test_resume.py kills at chosen points)."""
-    budget = 20_480  # whole batches of 8 envs x 32 steps
+    budget = 10_240  # whole batches of 8 envs x 32 steps
     args = [
         "env=cartpole",
         "algo=dqn",
         f"train.frames={budget}",
-        "checkpoint.every=2048",
-        "eval.every=4096",
+        "checkpoint.every=1024",
+        "eval.every=2048",
         "eval.steps=100",
         "metrics.window=100",
         "progress=none",
@@ -192,7 +192,7 @@ def test_sigkilled_run_resumes_exactly(tmp_path):
     while (
         time.time() < deadline
         and proc.poll() is None
-        and not (latest.exists() and latest.read_text().strip() >= "ckpt_000000004096")
+        and not (latest.exists() and latest.read_text().strip() >= "ckpt_000000002048")
     ):
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
