@@ -1,8 +1,8 @@
 # @package _global_
 # RL Zoo's PPO on HalfCheetah (hyperparams/ppo.yml, HalfCheetah-v3), on HalfCheetah-v5, normalised as its
 # `normalize: true` (SB3 VecNormalize: observations and rewards, clip 10, gamma the algorithm's).
-# Not mapped: log_std_init=-2 (our policy's scale is learned by a head, not a state-independent log std),
-# ortho_init=False (our layers keep TorchRL's default init), and SB3's Gaussian policy (ours is a TanhNormal);
+# ortho_init=False: our layers keep PyTorch's default init, as SB3's then do. Not mapped: SB3's Gaussian policy
+# clipped to the bounds (ours is a TanhNormal, squashed into them);
 # pi/vf net_arch [256, 256] each: our actor and critic are separate networks of network.hidden.
 defaults:
   - override /env: halfcheetah
@@ -26,5 +26,6 @@ algo:
 network:
   hidden: [256, 256]                 # net_arch pi / vf
   activation: relu                   # activation_fn: nn.ReLU
+  log_std_init: -2                   # log_std_init: -2 (one learned log std per action dimension)
 train:
   frames: 1000000                    # RL Zoo's n_timesteps: 1e6

@@ -149,7 +149,7 @@ def test_auto_resolves_to_the_concrete_network_with_its_own_defaults(overrides, 
     cfg = compose_config(overrides)  # network=auto is the default
     assert cfg.network.name == "auto"
     resolved = resolve_network(cfg.network, shape)
-    assert OmegaConf.to_container(resolved) == expected
+    assert OmegaConf.to_container(resolved) == {**expected, "log_std_init": None}  # the actor's scale: a head's
     assert OmegaConf.get_type(resolved) is NETWORKS[expected["name"]].config
     explicit = compose_config([f"network={expected['name']}"]).network
     assert resolve_network(explicit, shape) is explicit  # a concrete choice is left as it is
@@ -199,3 +199,33 @@ def test_a_network_kind_without_build_is_refused_when_defined():
 
     with pytest.raises(TypeError, match="defines no build"):
         type("Unbuildable", (Network,), {})
+
+
+def test_log_std_init_gives_one_learned_scale_in_every_state():
+    """network.log_std_init=-2 (SB3's option): the continuous actor's scale is exp(-2) in every state, a parameter
+    the loss trains, and the fast path (unified.fast.acting) draws what the stock actor draws."""
+    from torchrl.data import Bounded
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from unified.fast.acting import TanhNormalSampler
+    from unified.networks.heads import make_actor
+
+    cfg = compose_config(["network=mlp", "network.log_std_init=-2"]).network
+    spec = Bounded(-2.0, 2.0, shape=(3,))
+    actor = make_actor(cfg, (5,), spec)
+    obs = torch.randn(7, 5)
+    with set_exploration_type(ExplorationType.RANDOM):
+        torch.manual_seed(0)
+        out = actor(TensorDict({"observation": obs}, [7]))
+        assert torch.allclose(out["scale"], torch.full((7, 3), torch.tensor(-2.0).exp().item()))
+        out["action_log_prob"].sum().backward()
+        scale_params = [p for name, p in actor.named_parameters() if "state_independent_scale" in name]
+        assert len(scale_params) == 1 and scale_params[0].grad is not None and scale_params[0].grad.abs().sum() > 0
+        assert TanhNormalSampler.takes(actor)
+        sampler = TanhNormalSampler(actor, spec.space.low, spec.space.high)
+        torch.manual_seed(0)
+        quick = sampler(TensorDict({"observation": obs}, [7]))
+        assert torch.allclose(quick["action"], out["action"], atol=1e-6)
+        assert torch.allclose(quick["action_log_prob"], out["action_log_prob"], atol=1e-5)
+    default = make_actor(compose_config(["network=mlp"]).network, (5,), spec)
+    assert not any("state_independent_scale" in name for name, _ in default.named_parameters())

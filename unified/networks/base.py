@@ -22,7 +22,7 @@ from torch import nn
 
 from unified.common.errors import UserError
 from unified.common.registry import Registry
-from unified.config.settings import positive
+from unified.config.settings import between, positive
 
 NETWORKS: Registry[type] = Registry("network")
 
@@ -34,6 +34,9 @@ class NetworkConfig:
     name: str = MISSING  # the option's name (a key of NETWORKS)
     hidden: list[int] = positive(factory=lambda: [64, 64], high=65536)  # widths of the fully connected layers
     activation: str = "tanh"  # tanh | relu | elu
+    # continuous policies: None, the scale is an output of the network; a number, one learned log std per action
+    # dimension, the same in every state, starting there (SB3's log_std_init)
+    log_std_init: Optional[float] = between(-20, 2, None, example=-2.0)
 
 
 class Network:

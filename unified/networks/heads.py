@@ -11,7 +11,12 @@ from __future__ import annotations
 
 from typing import Optional
 
-from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from tensordict.nn import (
+    AddStateIndependentNormalScale,
+    TensorDictModule,
+    TensorDictModuleBase,
+    TensorDictSequential,
+)
 from torch import nn
 from torch.distributions import Categorical as CategoricalDist
 from torchrl.modules import NormalParamExtractor, ProbabilisticActor, TanhNormal
@@ -80,8 +85,14 @@ def make_actor(network_cfg, observation_shape, action_spec, trunk: Optional[Tens
         return Actor(
             net, in_keys=["logits"], spec=action_spec, distribution_class=CategoricalDist, return_log_prob=True
         )
-    net = network(2 * n, "actor_params")
-    split = TensorDictModule(NormalParamExtractor(), in_keys=["actor_params"], out_keys=["loc", "scale"])
+    log_std_init = network_cfg.get("log_std_init", None)
+    if log_std_init is None:
+        net = network(2 * n, "actor_params")
+        split = TensorDictModule(NormalParamExtractor(), in_keys=["actor_params"], out_keys=["loc", "scale"])
+    else:  # network.log_std_init: the network gives the mean; one learned log std per action dimension
+        net = network(n, "actor_params")
+        scale = AddStateIndependentNormalScale(n, scale_mapping="exp", init_value=float(log_std_init))
+        split = TensorDictModule(scale, in_keys=["actor_params"], out_keys=["loc", "scale"])
     return Actor(
         TensorDictSequential(net, split),
         in_keys=["loc", "scale"],
