@@ -165,6 +165,68 @@ def test_several_loggers_at_once_from_the_command_line(tmp_path, monkeypatch):
     [part] = wandb_parts(run)
     assert_holds(wandb_series(part)[1], expected, "wandb")
     assert_holds(mlflow_series(run), expected, "mlflow")
+    # each tracker files the run under its hyperparameters and ends with the summary's numbers
+    summary = json.loads((run / "summary.json").read_text())
+    names = {"algo.name": config_value(run, "algo", "name"), "env.name": config_value(run, "env", "name")}
+    lr = float(config_value(run, "algo", "lr"))
+    ending = {"summary/max_reward": summary["max_reward"], "summary/eval.max_reward": summary["eval"]["max_reward"]}
+    assert all(isinstance(value, float) for value in ending.values()), ending
+    for engine, (params, metrics) in {
+        "tensorboard": tensorboard_hparams(run / "tensorboard"),
+        "wandb": wandb_config_and_summary(part),
+        "mlflow": mlflow_params_and_metrics(run),
+    }.items():
+        assert {key: params.get(key) for key in names} == names, engine
+        assert float(params["algo.lr"]) == pytest.approx(lr), engine
+        assert "resume" not in params and "train.frames" not in params, engine  # what a resume may change
+        assert {key: metrics.get(key) for key in ending} == pytest.approx(ending), engine
+
+
+def config_value(run_dir: Path, group: str, key: str):
+    from omegaconf import OmegaConf
+
+    return OmegaConf.load(run_dir / "config.yaml")[group][key]
+
+
+def tensorboard_hparams(folder: Path) -> tuple[dict, dict]:
+    """The hparams plugin's session (TensorBoard's own protobufs) and the scalars it names."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    events = EventAccumulator(str(folder), size_guidance={"scalars": 0, "tensors": 0})
+    events.Reload()
+    content = events.PluginTagToContent("hparams")
+    start = plugin_data_pb2.HParamsPluginData.FromString(content["_hparams_/session_start_info"]).session_start_info
+    params = {}
+    for key, value in start.hparams.items():
+        params[key] = getattr(value, value.WhichOneof("kind"))
+    metrics = {tag: events.Scalars(tag)[-1].value for tag in events.Tags()["scalars"] if tag.startswith("summary/")}
+    return params, metrics
+
+
+def wandb_config_and_summary(path: Path) -> tuple[dict, dict]:
+    """The config and summary records of an offline W&B run file."""
+    config, summary = {}, {}
+    for record in wandb_records(path):
+        kind = record.WhichOneof("record_type")
+        if kind == "config":
+            for item in record.config.update:
+                config[item.key] = json.loads(item.value_json)
+        elif kind == "summary":
+            for item in record.summary.update:
+                summary[item.key or "/".join(item.nested_key)] = json.loads(item.value_json)
+    return {k: v["value"] if isinstance(v, dict) and "value" in v else v for k, v in config.items()}, summary
+
+
+def mlflow_params_and_metrics(run_dir: Path) -> tuple[dict, dict]:
+    """The run's params and latest metrics, through MLflow's own client."""
+    from mlflow.tracking import MlflowClient
+
+    os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
+    client = MlflowClient(tracking_uri=(run_dir / "mlruns").resolve().as_uri())
+    [experiment] = [e for e in client.search_experiments() if e.name == "unified"]
+    [found] = client.search_runs([experiment.experiment_id])
+    return dict(found.data.params), dict(found.data.metrics)  # params as MLflow keeps them: text
 
 
 # 16 batches of 64 frames, a checkpoint every 4 batches (test_resume.py's BASE)

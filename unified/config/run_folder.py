@@ -12,6 +12,9 @@ from omegaconf.errors import OmegaConfBaseException
 
 from unified.common.errors import UserError
 
+IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
+FREE_ON_RESUME = ("resume", "progress", "objective", "objective_direction", "trial")  # change nothing the run computes
+
 
 def checkpoint_run_folder(load) -> Optional[Path]:
     """The run folder (one with config.yaml) of checkpoint.load: the folder itself, or the run of a checkpoint

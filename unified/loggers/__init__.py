@@ -10,7 +10,7 @@ import pkgutil
 from pathlib import Path
 from typing import Optional
 
-from unified.loggers.base import LOGGERS, Logger, Loggers, Video, check_engines
+from unified.loggers.base import LOGGERS, Logger, Loggers, Video, check_engines, flat_params, summary_metrics
 from unified.loggers.csv import CSVLogger
 from unified.loggers.video import video_schedule
 
@@ -24,6 +24,8 @@ __all__ = [
     "Video",
     "CSVLogger",
     "check_engines",
+    "flat_params",
+    "summary_metrics",
     "open_loggers",
     "video_schedule",
     "wanted",

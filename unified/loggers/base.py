@@ -11,8 +11,11 @@ imports its engine (tensorboard, wandb, mlflow, rerun) only when the logger open
 from __future__ import annotations
 
 import abc
+import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,6 +34,35 @@ EPISODE_RETURN = {"train": "train/window_episode_return", "eval": "eval/episode_
 def scalar_name(key: str) -> str:
     """A per-batch scalar's name: `train/fps`, `train/loss_objective`, `train/episode_return`, ..."""
     return f"train/{key}"
+
+
+SUMMARY_PREFIX = "summary/"  # the summary's numbers at the run's end: summary/max_reward, summary/eval.max_reward, ...
+
+
+def flat_params(config: dict, prefix: str = "") -> dict[str, Any]:
+    """The resolved config as flat dotted keys (algo.lr, env.name, ...), what trackers filter runs by: numbers,
+    strings and booleans as they are; lists and None as JSON text (no tracker compares lists)."""
+    flat = {}
+    for key, value in config.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict) and value:
+            flat.update(flat_params(value, f"{name}."))
+        elif isinstance(value, (bool, int, float, str)):
+            flat[name] = value
+        else:
+            flat[name] = json.dumps(value)
+    return flat
+
+
+def summary_metrics(summary: dict, prefix: str = SUMMARY_PREFIX) -> dict[str, float]:
+    """summary.json's finite numbers (max reward, time to max, eval returns, success rates...) as flat names."""
+    metrics = {}
+    for key, value in summary.items():
+        if isinstance(value, dict):
+            metrics.update(summary_metrics(value, f"{prefix}{key}."))
+        elif isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+            metrics[f"{prefix}{key}"] = float(value)
+    return metrics
 
 
 @dataclass
@@ -64,6 +96,12 @@ class Logger:
 
     def log_video(self, frames: int, seconds: float, video: Video) -> None:
         """logger.video_every: one greedy episode as a video; loggers that show none skip it."""
+
+    def log_hparams(self, params: dict[str, Any]) -> None:
+        """The run's resolved config as `flat_params` (at the start of every part of a run: a resume repeats it)."""
+
+    def log_summary(self, frames: int, summary: dict) -> None:
+        """summary.json's contents once the run ends (`summary_metrics` gives its numbers)."""
 
     def position(self) -> dict:
         return {}
@@ -103,6 +141,9 @@ class MetricsAtStep(Logger, abc.ABC):
     def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:
         self._log({scalar_name(key): float(value) for key, value in scalars.items()}, frames)
 
+    def log_summary(self, frames: int, summary: dict) -> None:
+        self._log(summary_metrics(summary), frames)  # at the last step: each engine's summary shows the last values
+
 
 class Loggers(Logger):
     """The run's loggers as one: each call goes to all of them, in order (CSV first, then the video files)."""
@@ -126,6 +167,14 @@ class Loggers(Logger):
     def log_video(self, frames: int, seconds: float, video: Video) -> None:
         for logger in self.loggers:
             logger.log_video(frames, seconds, video)
+
+    def log_hparams(self, params: dict[str, Any]) -> None:
+        for logger in self.loggers:
+            logger.log_hparams(params)
+
+    def log_summary(self, frames: int, summary: dict) -> None:
+        for logger in self.loggers:
+            logger.log_summary(frames, summary)
 
     def positions(self) -> dict[str, dict]:
         return {name: logger.position() for name, logger in self.named.items()}

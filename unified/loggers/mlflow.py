@@ -76,6 +76,9 @@ class MLflowLogger(MetricsAtStep):
         self._run().log_metrics(metrics, step=step)
         self.step = max(self.step, step)
 
+    def log_hparams(self, params: dict) -> None:
+        self._run().log_hparams(params)  # MLflow's params: the same value again (a resume) is accepted
+
     def log_video(self, frames: int, seconds: float, video: Video) -> None:
         import mlflow
 

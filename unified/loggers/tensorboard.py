@@ -15,7 +15,7 @@ from pathlib import Path
 from torchrl.record.loggers.tensorboard import TensorboardLogger
 
 from unified.config.settings import LoggerConfig, TensorboardConfig
-from unified.loggers.base import EPISODE_RETURN, LOGGERS, REWARD, Logger, Video, scalar_name
+from unified.loggers.base import EPISODE_RETURN, LOGGERS, REWARD, Logger, Video, scalar_name, summary_metrics
 from unified.metrics import Window
 
 FOLDER = "tensorboard"
@@ -43,6 +43,7 @@ class TensorBoardLogger(Logger):
         self.dir = Path(run_dir) / FOLDER
         self.logger = None  # opened at rewind (a resume or restart: with purge_step) or at the first point
         self.step = -1  # the last step written
+        self.params: dict = {}  # log_hparams's, written with the summary's numbers at the end (the hparams plugin)
 
     def _writer(self) -> TensorboardLogger:
         if self.logger is None:
@@ -82,6 +83,24 @@ class TensorBoardLogger(Logger):
         image = Summary.Image(height=height, width=width, colorspace=3, encoded_image_string=buffer.getvalue())
         writer = self._writer().experiment
         writer._get_file_writer().add_summary(Summary(value=[Summary.Value(tag="eval/video", image=image)]), frames)
+        writer.flush()
+        self.step = max(self.step, frames)
+
+    def log_hparams(self, params: dict) -> None:
+        self.params = dict(params)
+
+    def log_summary(self, frames: int, summary: dict) -> None:
+        # hand-written: SummaryWriter.add_hparams writes into a new sub-folder per call; the plugin's three
+        # summaries go into this run's own event file instead, so that one run is one row of its table
+        from torch.utils.tensorboard.summary import hparams
+
+        metrics = summary_metrics(summary)
+        writer = self._writer().experiment
+        experiment, session_start, session_end = hparams(self.params, metrics)
+        for event in (experiment, session_start, session_end):
+            writer._get_file_writer().add_summary(event, frames)
+        for name, value in metrics.items():
+            writer.add_scalar(name, value, frames)
         writer.flush()
         self.step = max(self.step, frames)
 

@@ -63,6 +63,9 @@ class WandbLogger(MetricsAtStep):
         self._run().log_metrics(metrics, step=step, override_global_step=True)
         self.step = max(self.step, step)
 
+    def log_hparams(self, params: dict) -> None:
+        self._run().log_hparams(params)  # the run's config, as W&B filters and groups runs by it
+
     def log_video(self, frames: int, seconds: float, video: Video) -> None:
         import wandb
 

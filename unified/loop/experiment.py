@@ -30,11 +30,12 @@ from unified.algorithms import ALGORITHMS, Algorithm
 from unified.algorithms.base import check_supported
 from unified.common.errors import Interrupted, UserError
 from unified.common.specs import action_spec_label, check_transitions
+from unified.config.run_folder import FREE_ON_RESUME, IGNORED_ON_RESUME
 from unified.config.settings import MAX_SEED
 from unified.envs import make_env
 from unified.envs.base import normalization, observation_shape, with_policy_transforms
 from unified.envs.normalization import RAW_REWARD
-from unified.loggers import Loggers, open_loggers, video_schedule
+from unified.loggers import Loggers, flat_params, open_loggers, video_schedule
 from unified.loop import checkpoint as ckpt
 from unified.loop.nonfinite import check_finite
 from unified.loop.progress import Progress
@@ -469,6 +470,7 @@ class Experiment:
         self.loggers = open_loggers(
             cfg.logger, self.run_dir, self._logger_positions if resume else ([] if restart else None)
         )
+        self.loggers.log_hparams(self.tracked_params())
         if on_resumed is not None:
             on_resumed()
         self.replays = Every(cfg.logger.replay_every if cfg.logger.rerun else 0, self.frames)
@@ -623,12 +625,18 @@ class Experiment:
             **self.metrics.summary(self.frames, self.seconds, self.algo.demonstrations),
         }
 
+    def tracked_params(self) -> dict:
+        """The config trackers file the run under (flat dotted keys), without what a resume may change."""
+        kept = [key for key in self.cfg if key not in (*IGNORED_ON_RESUME, *FREE_ON_RESUME)]
+        return flat_params(OmegaConf.to_container(OmegaConf.masked_copy(self.cfg, kept), resolve=True))
+
     def finish(self) -> dict:
-        """Writes summary.json, closes the loggers; returns the summary."""
+        """Writes summary.json, hands it to the loggers and closes them; returns the summary."""
         summary = self.summary()
         tmp = self.run_dir / ".summary.json.tmp"
         tmp.write_text(json.dumps(summary, indent=2))
         tmp.replace(self.run_dir / "summary.json")
+        self.loggers.log_summary(self.frames, summary)
         self.loggers.close()
         return summary
 

@@ -12,7 +12,7 @@ from omegaconf.errors import OmegaConfBaseException
 
 from unified.common.errors import NonFiniteError, UserError
 from unified.common.locks import folder_lock
-from unified.config.run_folder import checkpoint_run_folder
+from unified.config.run_folder import FREE_ON_RESUME, IGNORED_ON_RESUME, checkpoint_run_folder
 from unified.config.schemas import RUN_GROUPS, named_groups, override_key
 from unified.config.settings import EVAL_MODE_EPISODES
 from unified.config.validation import check_run_dir, registry_typed, stop_on_full_disk, validate
@@ -20,9 +20,7 @@ from unified.loop import checkpoint as ckpt
 from unified.loop.experiment import Experiment
 from unified.loop.progress import Progress
 
-IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
 BUDGET_KEYS = ("train.frames", "train.seconds", "train.episodes")  # given beside resume=true, they extend the run
-FREE_ON_RESUME = ("resume", "progress", "objective", "objective_direction", "trial")  # change nothing the run computes
 
 
 def checkpoint_run_config(cfg: DictConfig, overrides: Sequence[str]) -> tuple[DictConfig, list[str], str]:
