@@ -153,6 +153,7 @@ def test_several_loggers_at_once_from_the_command_line(tmp_path, monkeypatch):
     monkeypatch.delenv("WANDB_MODE", raising=False)  # offline by the config's default, not by the environment
     result = run_main("logger=[csv,rerun,tensorboard,wandb,mlflow]", *TINY, "hydra.run.dir=run", cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-2000:]
+    assert "wandb: WARNING" not in result.stderr  # e.g. a `resume` W&B ignores offline, on a fresh run
     run = tmp_path / "run"
     expected = csv_steps(run)
     assert (

@@ -44,6 +44,7 @@ class WandbLogger(MetricsAtStep):
                 wandb.run is not None
             ):  # left open by a run of this process that died (Hydra runs a sweep in one process)
                 wandb.run.finish(exit_code=1)
+            resuming = self.id is not None  # the checkpoint's run id: reopen that W&B run
             self.id = self.id or secrets.token_hex(4)
             self.logger = TorchRLWandbLogger(
                 exp_name=self.run_dir.name,
@@ -55,6 +56,8 @@ class WandbLogger(MetricsAtStep):
                 mode=self.mode,
                 log_env_packages=False,
                 settings=wandb.Settings(console="off"),
+                # TorchRL asks for resume="allow" always: W&B warns of it offline, and a fresh run has none to reopen
+                resume="allow" if resuming and self.mode != "offline" else None,
             )
         return self.logger
 
