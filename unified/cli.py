@@ -409,6 +409,22 @@ def _print_help(overrides: list[str]) -> None:
     )
 
 
+SLURM_LAUNCHERS = ("slurm", "submitit_slurm")
+
+
+def _check_slurm(argv: list[str]) -> None:
+    """hydra/launcher=slurm away from a SLURM cluster: one line before Hydra makes a sweep folder (submitit
+    would raise at the first batch of trials, past the folder)."""
+    import shutil
+
+    chosen = [arg.split("=", 1)[1] for arg in argv if arg.startswith("hydra/launcher=")]
+    if chosen and chosen[-1] in SLURM_LAUNCHERS and shutil.which("srun") is None:
+        raise UserError(
+            f"hydra/launcher={chosen[-1]} needs SLURM (no srun on PATH): run the sweep on the cluster's login node, "
+            "or use hydra/launcher=submitit_local (here, in processes) or hydra/launcher=joblib"
+        )
+
+
 def main() -> None:
     # Let Hydra's errors reach us (instead of its multi-line report), to answer in one line.
     os.environ["HYDRA_FULL_ERROR"] = "1"
@@ -418,6 +434,7 @@ def main() -> None:
         if help_overrides is not None:
             _print_help(help_overrides)
             return
+        _check_slurm(sys.argv[1:])
         from unified.fast import skip_hydra_mode_composition
 
         skip_hydra_mode_composition(sys.argv[1:], CONF_DIR)

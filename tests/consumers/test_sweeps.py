@@ -366,6 +366,15 @@ def test_the_slurm_preset_takes_its_cpus_from_threads():
     assert launcher.max_num_timeout > 0 and launcher.submitit_folder.endswith("/.submitit/%j")
 
 
+def test_slurm_without_slurm_is_one_line_and_leaves_no_folder(tmp_path, monkeypatch):
+    monkeypatch.setenv("PATH", str(tmp_path / "no-bin"))  # no srun, whatever this machine has
+    result = run_main("-m", "hydra/launcher=slurm", "seed=0,1", *TINY, cwd=tmp_path)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    [line] = result.stderr.strip().splitlines()
+    assert "hydra/launcher=slurm needs SLURM (no srun on PATH)" in line and "submitit_local" in line
+    assert list(tmp_path.iterdir()) == []
+
+
 def _hydra(overrides: list[str]):
     from unified.config.schemas import compose_config as compose
 
