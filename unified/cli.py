@@ -74,6 +74,8 @@ def _task(cfg: DictConfig):
             raise TrialFailed(err.exit_code) from None
         _fail(str(err), err.exit_code)
     except Interrupted as err:  # SIGINT / SIGTERM during training: a checkpoint was written first
+        if multirun:  # the whole sweep continues (finished trials skipped, this one resumed), not this trial alone
+            err = Interrupted(err.signum, err.run_dir, err.frames, how=f"continue the sweep with `{_sweep_command()}`")
         print(f"unified-run: interrupted by {err}", file=sys.stderr)
         sys.exit(128 + err.signum)
     from unified.metrics.thesis import format_table
@@ -86,6 +88,20 @@ def _task(cfg: DictConfig):
     for line in trial.lines(cfg):
         print(line, file=trailer)
     return trial.returned()  # with an objective, a float (what Optuna's sweeper needs), else the summary
+
+
+def _sweep_command() -> str:
+    """The command line that runs this sweep again into its folder (which skips its finished trials)."""
+    import shlex
+
+    sweep_dir = Path(str(HydraConfig.get().sweep.dir)).absolute()
+    args = [
+        arg
+        for arg in sys.argv[1:]
+        if not arg.startswith(("hydra.sweep.dir=", "hydra/job_logging=", "hydra/hydra_logging="))
+    ]
+    args = [arg for arg in args if arg not in ("-m", "--multirun")]
+    return shlex.join(["unified-run", "-m", *args, f"hydra.sweep.dir={sweep_dir}"])
 
 
 class TrialFailed(Exception):
@@ -189,6 +205,7 @@ class RunFolders(Callback):
             _SWEEP_LOCK.append(acquire(sweep_dir, "hydra.sweep.dir"))  # one sweep at a time; held to its end
         except UserError as err:
             _fail(str(err), err.exit_code)
+        print(f"sweep folder: {sweep_dir}", flush=True)
 
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
         _release_sweep_lock()

@@ -227,6 +227,37 @@ def test_a_killed_sweep_continues_skipping_finished_runs_and_resuming_the_killed
     assert all(r["status"] == "done" for r in rows(sweep))
 
 
+def test_ctrl_c_in_a_sweep_names_the_command_that_continues_the_whole_sweep(tmp_path, monkeypatch):
+    import shlex
+    import signal
+
+    from unified.common.errors import Interrupted
+    from unified.loop.experiment import Experiment
+
+    finish, calls = Experiment.finish, [0]
+
+    def interrupted(self):
+        calls[0] += 1
+        if calls[0] == 2:  # the second trial: Ctrl-C after its last checkpoint
+            raise Interrupted(signal.SIGINT, self.run_dir, self.frames)
+        return finish(self)
+
+    with monkeypatch.context() as m:
+        m.setattr(Experiment, "finish", interrupted)
+        stopped = run_main("-m", "seed=0,1", *TINY, "hydra.sweep.dir=sweep", cwd=tmp_path)
+    assert stopped.returncode == 128 + signal.SIGINT
+    assert f"sweep folder: {tmp_path / 'sweep'}" in stopped.stdout
+    line = stopped.stderr.strip().splitlines()[-1]
+    assert "continue the sweep with `unified-run -m " in line and "resume=true hydra.run.dir" not in line
+    command = shlex.split(line.split("`")[1])
+    assert command[-1] == f"hydra.sweep.dir={tmp_path / 'sweep'}" and "seed=0,1" in command
+    continued = run_main(*command[1:], cwd=tmp_path)  # what the line says: the sweep goes on
+    assert continued.returncode == 0, continued.stderr
+    assert "finished earlier (summary.json); skipped" in continued.stderr
+    assert "killed earlier; resuming it from its last checkpoint" in continued.stderr
+    assert len(summaries(tmp_path / "sweep")) == 2
+
+
 @pytest.mark.parametrize("state", ["finished", "killed"])
 def test_a_trial_whose_config_yaml_was_edited_is_refused_naming_the_key(tmp_path, monkeypatch, state):
     command = ["-m", "seed=0", OBJECTIVE, *TINY, "hydra.sweep.dir=sweep"]
