@@ -145,3 +145,17 @@ def test_short_runs_report_the_recent_episodes_return(tmp_path):
     )
     progress.update(1000, 10.0, None, 21.5, 40)
     assert "recent episode return 21.5" in stream.getvalue() and "ETA 50s" in stream.getvalue()
+
+
+def test_the_bar_shows_one_eta_and_it_counts_the_seconds_before_a_resume():
+    """A resumed run's bar: tqdm's own elapsed/remaining (which restart at the resume) are not shown, ours is."""
+    import io
+
+    from unified.loop.progress import Progress
+
+    stream = io.StringIO()
+    progress = Progress("bar", 10_000, "ppo cartpole", stream=stream)
+    progress.update(5_000, 100.0, 1.0, 2.0, 3)  # resumed at half the budget, 100 s trained before
+    progress.close()
+    line = stream.getvalue().replace("\r", "\n").strip().splitlines()[-1]
+    assert "eta=100s" in line and line.count("eta") == 1 and "<" not in line, line

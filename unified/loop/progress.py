@@ -43,7 +43,14 @@ class Progress:
             from tqdm import tqdm
 
             self.bar = tqdm(
-                total=total_frames, unit="frame", unit_scale=True, dynamic_ncols=True, file=self.stream, desc=label
+                total=total_frames,
+                unit="frame",
+                unit_scale=True,
+                dynamic_ncols=True,
+                file=self.stream,
+                desc=label,
+                # without tqdm's own elapsed, rate and remaining time: they restart at a resume, ours (postfix) do not
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} [{postfix}]",
             )
 
     def update(
