@@ -90,24 +90,35 @@ def test_every_network_declares_its_capabilities():
     modules = {m.name for m in pkgutil.iter_modules(unified.networks.__path__)}
     assert {"base", "heads", "critics"} < modules
     assert all(f"unified.networks.{name}" in sys.modules for name in modules)
-    assert set(NETWORKS) == {"auto", "mlp", "cnn", "lstm"}
+    assert set(NETWORKS) == {"auto", "mlp", "cnn", "lstm", "dict"}
     capabilities = {
         name: (
             NETWORKS[name].target.recurrent,
             NETWORKS[name].target.image_input,
             NETWORKS[name].target.takes_images,
             NETWORKS[name].target.chooses,
+            NETWORKS[name].target.takes_dicts,
         )
         for name in NETWORKS
     }
     assert capabilities == {
-        "mlp": (False, False, False, False),
-        "cnn": (False, True, False, False),
-        "lstm": (True, False, True, False),
-        "auto": (False, False, False, True),
+        "mlp": (False, False, False, False, False),
+        "cnn": (False, True, False, False, False),
+        "lstm": (True, False, True, False, False),
+        "auto": (False, False, False, True, False),
+        "dict": (False, False, False, False, True),
     }
-    takes = {name: (NETWORKS[name].target.takes((3, 36, 36)), NETWORKS[name].target.takes((4,))) for name in NETWORKS}
-    assert takes == {"mlp": (False, True), "cnn": (True, False), "lstm": (True, True), "auto": (True, True)}
+    goal = {"observation": (4,), "desired_goal": (2,)}
+    takes = {
+        name: tuple(NETWORKS[name].target.takes(shape) for shape in [(3, 36, 36), (4,), goal]) for name in NETWORKS
+    }
+    assert takes == {
+        "mlp": (False, True, False),
+        "cnn": (True, False, False),
+        "lstm": (True, True, False),
+        "auto": (True, True, True),
+        "dict": (False, False, True),
+    }
 
 
 def test_auto_schema_holds_every_field_of_the_networks_it_picks():
@@ -116,7 +127,7 @@ def test_auto_schema_holds_every_field_of_the_networks_it_picks():
 
     auto = NETWORKS["auto"].target
     fields = {f.name for f in dataclasses.fields(NETWORKS["auto"].config)}
-    for shape in [(3, 36, 36), (4,)]:
+    for shape in [(3, 36, 36), (4,), {"observation": (4,), "desired_goal": (2,)}]:
         chosen = NETWORKS[auto.choose(shape)]
         assert chosen.target.takes(shape) and not chosen.target.chooses
         assert {f.name for f in dataclasses.fields(chosen.config)} <= fields

@@ -13,6 +13,7 @@ from torchrl.envs.utils import check_env_specs
 
 from unified.common.errors import UserError
 from unified.envs import ENVS, make_env
+from unified.envs.base import goal_reward, observation_keys, observation_shape
 from unified.envs.dmc import DMCConfig
 from unified.envs.gym import GymConfig, ResizeImage
 from unified.envs.robotics import RoboticsConfig
@@ -171,33 +172,61 @@ def test_dmc_unknown_task_is_a_user_error():
 
 
 # ---------------------------------------------------------------------------------------- robotics
-ROBOTICS = [
-    ("PointMaze_UMaze-v3", False, (6,)),  # observation 4 ++ desired_goal 2
-    ("AntMaze_UMaze-v5", False, (107,)),  # observation 105 ++ desired_goal 2
-    ("FetchReach-v4", False, (13,)),  # observation 10 ++ desired_goal 3
-    ("FetchReach-v4", True, (16,)),  # ... ++ achieved_goal 3
+ROBOTICS = [  # (id, env.achieved_goal, {key: shape}: the dict's entries, the policy's keys first)
+    ("PointMaze_UMaze-v3", False, {"observation": (4,), "desired_goal": (2,), "achieved_goal": (2,)}),
+    ("AntMaze_UMaze-v5", False, {"observation": (105,), "desired_goal": (2,), "achieved_goal": (2,)}),
+    ("FetchReach-v4", False, {"observation": (10,), "desired_goal": (3,), "achieved_goal": (3,)}),
+    ("FetchReach-v4", True, {"observation": (10,), "desired_goal": (3,), "achieved_goal": (3,)}),
 ]
 
 
 @pytest.mark.parametrize("num_envs", [1, 3])
 @pytest.mark.parametrize(
-    "env_id,achieved,shape", ROBOTICS, ids=[f"{i}{'+achieved' if a else ''}" for i, a, _ in ROBOTICS]
+    "env_id,achieved,shapes", ROBOTICS, ids=[f"{i}{'+achieved' if a else ''}" for i, a, _ in ROBOTICS]
 )
-def test_robotics(env_id, achieved, shape, num_envs):
+def test_robotics_keeps_the_dict(env_id, achieved, shapes, num_envs):
+    """Each entry of the goal dict is a top-level key with its own float32 spec; "is_success" a bool flag; the
+    policy's keys (observation_shape) are observation and desired_goal, achieved_goal too with env.achieved_goal."""
     cfg = compose_config(["env=robotics", f"env.id={env_id}", f"env.achieved_goal={str(achieved).lower()}"]).env
     assert cfg.name == env_id
-    check(make_env(cfg, num_envs, CPU, seed=0), num_envs, shape)
+    env = make_env(cfg, num_envs, CPU, seed=0)
+    policy_keys = ["observation", "desired_goal", *(["achieved_goal"] if achieved else [])]
+    assert observation_keys(env) == tuple(policy_keys)
+    assert observation_shape(env) == {key: shapes[key] for key in policy_keys}
+    out = check(env, num_envs, shapes["observation"], steps=3)
+    for key, shape in shapes.items():
+        assert (
+            env.observation_spec[key].shape == (num_envs, *shape) and env.observation_spec[key].dtype == torch.float32
+        )
+        assert out["next", key].shape == (num_envs, 3, *shape) and out[key].dtype == torch.float32
+    assert out["next", "is_success"].shape == (num_envs, 3, 1) and out["next", "is_success"].dtype == torch.bool
 
 
-def test_robotics_goal_is_part_of_the_observation():
+def test_robotics_achieved_goal_is_its_own_key():
     env = build("robotics", RoboticsConfig(id="FetchReach-v4", achieved_goal=True), 1)
     env.set_seed(0)
     try:
-        obs = env.reset()["observation"][0]
-        gripper, achieved = obs[:3], obs[13:16]
+        td = env.reset()
+        gripper, achieved = td["observation"][0, :3], td["achieved_goal"][0]
         assert torch.allclose(gripper, achieved)  # FetchReach: the achieved goal is the gripper position
     finally:
         env.close()
+
+
+def test_robotics_compute_reward_is_the_tasks_own_batched():
+    """goal_reward(env): the task's compute_reward on batches of goals, reachable under the env's transforms."""
+    cfg = compose_config(["env=robotics", "env.id=FetchReach-v4", "env.frame_stack=1"]).env
+    env = make_env(cfg, 2, CPU, seed=0)
+    try:
+        out = env.rollout(3, break_when_any_done=False)
+        compute_reward = goal_reward(env)
+        reward = compute_reward(out["next", "achieved_goal"], out["next", "desired_goal"], {})
+        assert reward.shape == (2, 3) and reward.dtype == torch.float32
+        assert torch.equal(reward, out["next", "reward"].squeeze(-1))  # the env's own rewards of these goals
+        assert torch.equal(compute_reward(out["desired_goal"], out["desired_goal"], {}), torch.zeros(2, 3))
+    finally:
+        env.close()
+    assert goal_reward(make_env(compose_config(["env=cartpole"]).env, 1, CPU, seed=0)) is None
 
 
 def test_robotics_seeding():

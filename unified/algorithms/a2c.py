@@ -37,16 +37,10 @@ from unified.algorithms.base import (
 from unified.common.errors import UserError
 from unified.config.settings import at_least, positive, unit_interval
 from unified.networks import build_network
+from unified.networks.base import input_keys
 from unified.networks.heads import make_actor
 
-REPLAY_KEYS = (
-    "observation",
-    "action",
-    ("next", "observation"),
-    ("next", "reward"),
-    ("next", "done"),
-    ("next", "terminated"),
-)
+REPLAY_KEYS = (("next", "reward"), ("next", "done"), ("next", "terminated"))  # after each observation key's
 
 
 @dataclass
@@ -125,7 +119,9 @@ class A2C(Algorithm):
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
         if not self.cfg.replay:
             return self._step(batch)
-        if not self.store_batch(batch, replay_buffer, REPLAY_KEYS) or len(replay_buffer) < self.cfg.batch_size:
+        keys = input_keys(self.observation_shape)
+        replay_keys = (*keys, "action", *(("next", key) for key in keys), *REPLAY_KEYS)
+        if not self.store_batch(batch, replay_buffer, replay_keys) or len(replay_buffer) < self.cfg.batch_size:
             # the same columns as a learning step (updates.csv takes its header from the first row)
             return dict.fromkeys([*self.loss_keys, "grad_norm"], float("nan"))
         return mean_logs([self._step(replay_buffer.sample()) for _ in range(self.cfg.updates_per_batch)])

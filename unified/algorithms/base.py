@@ -37,7 +37,7 @@ from unified.common.specs import is_discrete
 from unified.config.settings import at_least, positive, unit_interval
 from unified.envs.normalization import RAW_OBSERVATION
 from unified.networks import NETWORKS
-from unified.networks.base import is_recurrent
+from unified.networks.base import is_dict_shape, is_image_shape, is_recurrent
 
 ALGORITHMS: Registry[type] = Registry("algo")
 
@@ -84,7 +84,8 @@ class Algorithm(ABC):
     def __init__(self, cfg, network_cfg, observation_shape, action_spec: TensorSpec, device: torch.device):
         self.cfg, self.network_cfg, self.device = cfg, network_cfg, device
         self.recurrent = is_recurrent(network_cfg)  # the network keeps a state: learning runs on sequences
-        self.observation_shape = tuple(observation_shape)
+        # a tuple, or {key: shape} for dict observations (unified.envs.base.observation_shape)
+        self.observation_shape = observation_shape if is_dict_shape(observation_shape) else tuple(observation_shape)
         self.action_spec = action_spec
         self.collect_policy: TensorDictModuleBase
         self.frames_seen = 0  # frames the replay learners' `store_batch` counted (REINFORCE counts its own)
@@ -116,7 +117,7 @@ class Algorithm(ABC):
         """The replay buffer the experiment keeps (when `replay_buffer_size()` > 0) and passes to
         `update`: TorchRL's, on `device`, sampling `algo.batch_size` transitions by default. Image observations
         stacked `frame_stack` > 1 deep (CatFrames) get one that stores each frame once."""
-        image = len(self.observation_shape) == 3
+        image = is_image_shape(self.observation_shape)
         return replay_buffer_for(
             self.replay_buffer_size(), getattr(self.cfg, "batch_size", 1), device, frame_stack if image else 1
         )

@@ -64,7 +64,7 @@ class DQN(Algorithm):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         dropout = cfg.dropout if cfg.exploration == Exploration.dropout else 0.0
         net = build_network(network_cfg, observation_shape, int(action_spec.space.n), "action_value", dropout=dropout)
-        self.qnet = QValueActor(net, in_keys=["observation"], spec=action_spec).to(device)
+        self.qnet = QValueActor(net, in_keys=list(net.in_keys), spec=action_spec).to(device)
         if cfg.exploration == Exploration.egreedy:
             self.egreedy = EGreedyModule(
                 action_spec, eps_init=cfg.eps_start, eps_end=cfg.eps_end, annealing_num_steps=cfg.eps_frames

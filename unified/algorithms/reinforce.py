@@ -44,6 +44,7 @@ from unified.common.errors import UserError
 from unified.config.settings import at_least, positive
 from unified.loop.state import tensordict_from_items, tensordict_items
 from unified.networks import build_network
+from unified.networks.base import input_keys, is_dict_shape
 from unified.networks.heads import make_actor, make_shared_actor_critic
 
 NAN = float("nan")
@@ -137,9 +138,9 @@ class Reinforce(Algorithm):
             if cfg.baseline:
                 self.critic = build_network(network_cfg, observation_shape, 1, "state_value").to(device)
             else:
-                self.critic = TensorDictModule(
-                    ZeroValue(len(observation_shape)), in_keys=["observation"], out_keys=["state_value"]
-                )
+                key = input_keys(observation_shape)[0]  # any one key: only its batch dims are read
+                shape = observation_shape[key] if is_dict_shape(observation_shape) else observation_shape
+                self.critic = TensorDictModule(ZeroValue(len(shape)), in_keys=[key], out_keys=["state_value"])
             loss_critic = self.critic
             self.learned = list(self.actor.parameters())  # the policy's; a baseline has its own optimizer
         self.collect_policy = self.actor

@@ -2,7 +2,8 @@
 
 An adapter is a function `build(cfg, num_envs, device) -> EnvBase` registered in `ENVS` with its
 config dataclass (a subclass of `EnvConfig`). The batch size of the returned env is `[num_envs]`
-(observations live under the key "observation": a float vector, or a uint8 image [C, H, W]).
+(observations live under the key "observation": a float vector, or a uint8 image [C, H, W]; a goal env keeps
+its dict, one key per entry, and names the policy's in `policy_keys`).
 """
 
 from __future__ import annotations
@@ -67,7 +68,12 @@ def make_env(
         env = TransformedEnv(
             env,
             Normalization(
-                observation_shape(env), num_envs, cfg.normalize_obs, cfg.normalize_reward, gamma, source=statistics
+                tuple(env.observation_spec["observation"].shape[len(env.batch_size) :]),  # a dict env's "observation"
+                num_envs,
+                cfg.normalize_obs,
+                cfg.normalize_reward,
+                gamma,
+                source=statistics,
             ),
         )
     env.set_seed(seed)
@@ -85,9 +91,34 @@ def is_pixel_env(env: EnvBase) -> bool:
     return len(env.observation_spec["observation"].shape) - len(env.batch_size) == 3
 
 
-def observation_shape(env: EnvBase) -> tuple[int, ...]:
-    """One env's observation shape (the batch dims left out)."""
-    return tuple(env.observation_spec["observation"].shape[len(env.batch_size) :])
+def observation_keys(env: EnvBase) -> tuple[str, ...]:
+    """The keys the policy reads, in the order its network concatenates them: ("observation",) for most envs; a
+    dict-observation env (unified.envs.robotics) names its own in a `policy_keys` attribute. The one list
+    networks, replay buffers, datasets, exports and hindsight relabelling read."""
+    keys = getattr(innermost_env(env), "policy_keys", None)
+    return tuple(keys) if keys else ("observation",)
+
+
+def observation_shape(env: EnvBase):
+    """One env's observation shape (the batch dims left out): a tuple, or for a dict-observation env a dict
+    {key: shape} of its `observation_keys` (unified.networks.base.is_dict_shape tells them apart)."""
+    keys, batch = observation_keys(env), len(env.batch_size)
+    if keys == ("observation",):
+        return tuple(env.observation_spec["observation"].shape[batch:])
+    return {key: tuple(env.observation_spec[key].shape[batch:]) for key in keys}
+
+
+def observation_shapes(env: EnvBase) -> dict[str, tuple[int, ...]]:
+    """{key: one env's shape} of every key the env observes that a policy reads (`observation_keys`)."""
+    batch = len(env.batch_size)
+    return {key: tuple(env.observation_spec[key].shape[batch:]) for key in observation_keys(env)}
+
+
+def goal_reward(env: EnvBase):
+    """A goal env's batched `compute_reward(achieved_goal, desired_goal, info) -> reward` (the task's own, on
+    tensors: unified.envs.robotics), found under any transforms; None for an env without goals."""
+    reward = getattr(innermost_env(env), "compute_reward", None)
+    return reward if callable(reward) else None
 
 
 def with_policy_transforms(env: EnvBase, policy) -> EnvBase:

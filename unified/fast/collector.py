@@ -52,8 +52,9 @@ def _known_envs() -> tuple[type, ...]:
     from unified.envs.dmc import DMControlBatch
     from unified.envs.driving import DrivingEnv
     from unified.envs.gym import VectorGymEnv
+    from unified.envs.robotics import GoalVectorEnv
 
-    return CartPoleEnv, CatchEnv, BallBalanceEnv, DrivingEnv, DMControlBatch, VectorGymEnv
+    return CartPoleEnv, CatchEnv, BallBalanceEnv, DrivingEnv, DMControlBatch, VectorGymEnv, GoalVectorEnv
 
 
 def _known_transforms() -> tuple[type, ...]:

@@ -241,7 +241,7 @@ INTERNALS: tuple[Internal, ...] = (
         "torchrl",
         "_gym_to_torchrl_spec_transform",
         "torchrl.envs.libs.gym",
-        ("unified/envs/gym.py",),
+        ("unified/envs/gym.py", "unified/envs/robotics.py"),
         "gymnasium spaces as TorchRL specs, as GymWrapper builds them",
     ),
     Internal(

@@ -32,7 +32,7 @@ from unified.common.errors import Interrupted, UserError
 from unified.common.specs import action_spec_label, check_transitions
 from unified.config.settings import MAX_SEED
 from unified.envs import make_env
-from unified.envs.base import normalization, observation_shape, with_policy_transforms
+from unified.envs.base import normalization, observation_shape, observation_shapes, with_policy_transforms
 from unified.envs.normalization import RAW_REWARD
 from unified.loggers import Loggers, open_loggers, video_schedule
 from unified.loop import checkpoint as ckpt
@@ -44,7 +44,7 @@ from unified.loop.state import rng_states, seed_everything, set_rng_states
 from unified.metrics import TrainingMetrics, Window
 from unified.metrics.evaluation import EvalEpisodes, episode_targets
 from unified.networks import NETWORKS
-from unified.networks.base import resolve_network
+from unified.networks.base import is_dict_shape, resolve_network, shape_label
 
 EVAL_SEED_OFFSET = 1_000_003  # the evaluation env's seed, away from the training envs'
 WORKER_SEED_OFFSET = (
@@ -146,7 +146,10 @@ class Experiment:
         )  # network=auto: the network it picks (config.yaml names it)
         check_supported(algo_cls, cfg.algo.name, cfg.network.name, cfg.env.name, action_spec, self.obs_shape, requested)
         self.algo: Algorithm = algo_cls(cfg.algo, cfg.network, self.obs_shape, action_spec.to(self.device), self.device)
-        self.fast_paths = fast.accelerate(self.algo) if self.fast else []  # before the env transforms read its policy
+        # the stand-ins read one "observation" tensor: dict observations take the stock modules
+        self.fast_paths = (
+            fast.accelerate(self.algo) if self.fast and not is_dict_shape(self.obs_shape) else []
+        )  # before the env transforms read its policy
         if self.algo.demonstrations is not None:  # IL: the dataset must fit this env (observation dtype included)
             self.algo.demonstrations.check(self.obs_shape, action_spec, env.observation_spec["observation"].dtype)
         self.env = with_policy_transforms(env, self.algo.collect_policy)
@@ -189,7 +192,7 @@ class Experiment:
             "env": self.cfg.env.name,
             "algo": self.cfg.algo.name,
             "network": self.cfg.network.name,
-            "observation_shape": list(self.obs_shape),
+            "observation_shape": shape_label(self.obs_shape),
             "action_spec": action_spec_label(self.algo.action_spec),
         }
 
@@ -235,12 +238,11 @@ class Experiment:
                     f"checkpoint {source}: state.pt lacks or garbles the run's counters ({type(err).__name__}); "
                     "resume from an intact checkpoint"
                 ) from None
-            obs = (
-                self.obs_shape,
-                self.env.observation_spec["observation"].dtype,
-            )  # the buffers' rows must be this env's
+            expect = {}  # the buffers' rows must be this env's: each observation key, now and next
+            for key, shape in observation_shapes(self.env).items():
+                expect[key] = expect[f"next/{key}"] = (shape, self.env.observation_spec[key].dtype)
             buffers = ckpt.run_buffers(self.replay_buffer, self.algo.replay_buffers())
-            ckpt.load_replay_buffer(path, buffers, expect={"observation": obs, "next/observation": obs})
+            ckpt.load_replay_buffer(path, buffers, expect=expect)
             for name, buffer in buffers.items():  # sizes passed: now the values (bytes altered in place)
                 if len(buffer):
                     check_transitions(

@@ -1,4 +1,5 @@
-"""network=auto (the default): the CNN for image observations [C, H, W], the MLP for vectors.
+"""network=auto (the default): the CNN for image observations [C, H, W], the MLP for vectors, network=dict (one
+encoder per key) for dict observations.
 
 It is resolved before anything is built (unified.networks.base.resolve_network, called by the
 experiment right after the env exists): the run then holds, and its config.yaml names, the concrete
@@ -14,8 +15,8 @@ from dataclasses import dataclass
 from typing import ClassVar, Optional
 
 from unified.config.settings import positive
-from unified.networks import cnn, mlp  # noqa: F401  (registered before auto can pick them)
-from unified.networks.base import NETWORKS, Network, NetworkConfig, is_image_shape
+from unified.networks import cnn, dict_obs, mlp  # noqa: F401  (registered before auto can pick them)
+from unified.networks.base import NETWORKS, Network, NetworkConfig, is_dict_shape, is_image_shape
 
 
 @dataclass
@@ -38,8 +39,12 @@ class AutoNetwork(Network):
     for_images: ClassVar[str] = "cnn"
     for_vectors: ClassVar[str] = "mlp"
 
+    for_dicts: ClassVar[str] = "dict"
+
     @classmethod
     def choose(cls, obs_shape) -> Optional[str]:
+        if is_dict_shape(obs_shape):
+            return cls.for_dicts
         return cls.for_images if is_image_shape(obs_shape) else cls.for_vectors
 
     @staticmethod
@@ -47,6 +52,7 @@ class AutoNetwork(Network):
         from unified.networks.base import resolve_network
 
         resolved = resolve_network(cfg, obs_shape)
+        shape = obs_shape if is_dict_shape(obs_shape) else tuple(obs_shape)
         return NETWORKS[resolved.name].target.build(
-            resolved, tuple(obs_shape), out_features, out_key, in_key=in_key, dropout=dropout
+            resolved, shape, out_features, out_key, in_key=in_key, dropout=dropout
         )

@@ -13,9 +13,12 @@ build time, never from yaml.
 from __future__ import annotations
 
 import copy
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import ClassVar, Optional
 
+import torch
 from omegaconf import MISSING, DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
@@ -48,11 +51,17 @@ class Network:
         False  # stands for a concrete network picked from the observations (`choose`): network=auto
     )
 
+    takes_dicts: ClassVar[bool] = False  # reads dict observations {key: shape}, one encoder per key (network=dict)
+
     @classmethod
     def takes(cls, obs_shape) -> bool:
         """Whether this kind can read observations of `obs_shape` (one env's, no batch dims)."""
         if cls.chooses:
             return True
+        if is_dict_shape(obs_shape):
+            return cls.takes_dicts
+        if cls.takes_dicts:
+            return False
         return (cls.image_input or cls.takes_images) if is_image_shape(obs_shape) else not cls.image_input
 
     @classmethod
@@ -68,13 +77,60 @@ class Network:
             raise TypeError(f"network kind {cls.__name__} defines no build(cfg, obs_shape, out_features, out_key, ...)")
 
 
+def is_dict_shape(obs_shape) -> bool:
+    """Dict observations: {key: one env's shape of that key} (unified.envs.base.observation_shape)."""
+    return isinstance(obs_shape, Mapping)
+
+
 def is_image_shape(obs_shape) -> bool:
     """Image observations [C, H, W] (unified.envs.base.is_pixel_env's test, on one env's shape)."""
-    return len(tuple(obs_shape)) == 3
+    return not is_dict_shape(obs_shape) and len(tuple(obs_shape)) == 3
+
+
+def input_keys(obs_shape) -> list[str]:
+    """The tensordict keys a network on `obs_shape` reads: a dict observation's keys in order, else "observation"."""
+    return list(obs_shape) if is_dict_shape(obs_shape) else ["observation"]
+
+
+def shape_label(obs_shape):
+    """`obs_shape` as plain data for meta.json and messages: a list, or {key: list} for dict observations."""
+    if is_dict_shape(obs_shape):
+        return {key: list(shape) for key, shape in obs_shape.items()}
+    return list(obs_shape)
+
+
+def flat_features(obs_shape) -> int:
+    """Numbers in one observation (every key's, for dict observations)."""
+    shapes = obs_shape.values() if is_dict_shape(obs_shape) else [obs_shape]
+    return sum(math.prod(shape) for shape in shapes)
 
 
 def describe_observations(obs_shape) -> str:
+    if is_dict_shape(obs_shape):
+        return f"dict observations {shape_label(obs_shape)}"
     return f"{'image' if is_image_shape(obs_shape) else 'vector'} observations {list(obs_shape)}"
+
+
+class ConcatInputs(nn.Module):
+    """`inner` on its inputs (one per observation key, each [..., features]) joined along the last axis."""
+
+    def __init__(self, inner: nn.Module):
+        super().__init__()
+        self.inner = inner
+
+    def forward(self, *inputs):
+        return self.inner(torch.cat(inputs, dim=-1) if len(inputs) > 1 else inputs[0])
+
+
+class Then(nn.Module):
+    """`after(first(*inputs))`: nn.Sequential for a first module that takes several inputs (one per key)."""
+
+    def __init__(self, first: nn.Module, after: nn.Module):
+        super().__init__()
+        self.first, self.after = first, after
+
+    def forward(self, *inputs):
+        return self.after(self.first(*inputs))
 
 
 def resolve_network(cfg, obs_shape):
@@ -82,7 +138,7 @@ def resolve_network(cfg, obs_shape):
     network it picks for `obs_shape`: that network's schema defaults, with each value `cfg` sets (the
     chooser's fields are None unless given: network.hidden=[256], ...) that the chosen schema has."""
     entry = NETWORKS[cfg.name]
-    chosen = entry.target.choose(tuple(obs_shape))
+    chosen = entry.target.choose(obs_shape if is_dict_shape(obs_shape) else tuple(obs_shape))
     if chosen is None:
         return cfg
     resolved = OmegaConf.structured(NETWORKS[chosen].config)
@@ -102,7 +158,8 @@ def activation_class(name: str) -> type[nn.Module]:
 def build_network(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, dropout: float = 0.0):
     """A TensorDict module reading "observation" and writing `out_key` ([..., out_features]), of stock modules."""
     cfg = resolve_network(cfg, obs_shape)  # network=auto: the network it picks for these observations
-    return NETWORKS[cfg.name].target.build(cfg, tuple(obs_shape), out_features, out_key, dropout=dropout)
+    shape = obs_shape if is_dict_shape(obs_shape) else tuple(obs_shape)
+    return NETWORKS[cfg.name].target.build(cfg, shape, out_features, out_key, dropout=dropout)
 
 
 def is_recurrent(cfg: NetworkConfig) -> bool:
@@ -122,6 +179,8 @@ def build_trunk(cfg: NetworkConfig, obs_shape) -> TensorDictModule:
         act = activation_class(cfg.activation)()
         if isinstance(net, TensorDictSequential):  # an LSTM's stack of modules
             trunk = TensorDictSequential(net, TensorDictModule(act, in_keys=["trunk"], out_keys=["trunk"]))
+        elif len(net.in_keys) > 1:  # dict observations: one input per key
+            trunk = TensorDictModule(Then(net.module, act), in_keys=list(net.in_keys), out_keys=["trunk"])
         else:
             trunk = TensorDictModule(nn.Sequential(net.module, act), in_keys=list(net.in_keys), out_keys=["trunk"])
         trunk.out_features = hidden[-1]

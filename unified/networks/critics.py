@@ -19,7 +19,15 @@ from torchrl.data import TensorSpec
 from torchrl.modules import MLP, TanhModule, ValueOperator
 
 from unified.common.errors import UserError
-from unified.networks.base import NetworkConfig, activation_class, resolve_network
+from unified.networks.base import (
+    ConcatInputs,
+    NetworkConfig,
+    activation_class,
+    input_keys,
+    is_dict_shape,
+    resolve_network,
+    shape_label,
+)
 
 FINAL_INIT = 3e-3  # output-layer weights and biases start in U(-FINAL_INIT, FINAL_INIT)
 
@@ -31,9 +39,14 @@ def init_final_layer(layer: nn.Linear, bound: float = FINAL_INIT) -> nn.Linear:
 
 
 def _flat_size(obs_shape) -> int:
-    if len(obs_shape) != 1:
-        raise UserError(f"the actor-critic networks take vector observations, got shape {tuple(obs_shape)}")
-    return int(obs_shape[0])
+    """Features of a vector observation, or of a dict of vectors joined (their keys concatenated in order)."""
+    shapes = obs_shape.values() if is_dict_shape(obs_shape) else [obs_shape]
+    if any(len(shape) != 1 for shape in shapes):
+        raise UserError(
+            f"the actor-critic networks take vector observations, got shape {shape_label(obs_shape)}; "
+            "image keys need a CNN: pick algo=ppo or another env"
+        )
+    return sum(int(shape[0]) for shape in shapes)
 
 
 class QCritic(nn.Module):
@@ -63,8 +76,10 @@ class QCritic(nn.Module):
         self.hidden = nn.ModuleList(layers)
         self.out = init_final_layer(nn.Linear(width, 1))
 
-    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        x = observation
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        """Q(observation, action); dict observations come as one input per key before the action, joined here."""
+        *observations, action = inputs
+        x = observations[0] if len(observations) == 1 else torch.cat(observations, dim=-1)
         for i, layer in enumerate(self.hidden):
             if i == self.action_layer:
                 x = torch.cat([x, action], dim=-1)
@@ -84,7 +99,7 @@ def make_qvalue(network_cfg: NetworkConfig, obs_shape, action_spec: TensorSpec, 
         activation_class(network_cfg.activation),
         action_layer,
     )
-    return ValueOperator(critic, in_keys=["observation", "action"], out_keys=["state_action_value"])
+    return ValueOperator(critic, in_keys=[*input_keys(obs_shape), "action"], out_keys=["state_action_value"])
 
 
 def make_deterministic_actor(network_cfg: NetworkConfig, obs_shape, action_spec: TensorSpec) -> TensorDictSequential:
@@ -97,8 +112,10 @@ def make_deterministic_actor(network_cfg: NetworkConfig, obs_shape, action_spec:
         activation_class=activation_class(network_cfg.activation),
     )
     init_final_layer(mlp[-1])
+    keys = input_keys(obs_shape)
+    net = ConcatInputs(mlp) if len(keys) > 1 else mlp  # dict observations: the keys joined in order
     return TensorDictSequential(
-        TensorDictModule(mlp, in_keys=["observation"], out_keys=["action_preactivation"]),
+        TensorDictModule(net, in_keys=keys, out_keys=["action_preactivation"]),
         TanhModule(in_keys=["action_preactivation"], out_keys=["action"], spec=action_spec),
     )
 
