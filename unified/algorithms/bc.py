@@ -33,6 +33,7 @@ from unified.algorithms.imitation import (
     require_demonstrations,
 )
 from unified.config.settings import positive
+from unified.networks.base import input_keys
 from unified.networks.heads import make_actor
 
 
@@ -57,7 +58,8 @@ class BC(SupervisedImitation):
         self.loss = make_bc_loss(self.actor, action_spec, cfg.loss)
         self.params = list(self.actor.parameters())
         self.optimizer = make_adam(self.params, cfg.lr)
-        self.sampler = DemonstrationSampler(*self.demonstrations.pairs(device), action_spec, device)
+        pairs = self.demonstrations.pairs(device, input_keys(observation_shape))  # dict observations: each key
+        self.sampler = DemonstrationSampler(*pairs, action_spec, device)
 
     def modules(self):
         return {"actor": self.actor}

@@ -89,9 +89,16 @@ class DemonstrationSampler:
                 obs.append(o[mine.to(o.device)].to(self.device))
                 act.append(a[mine.to(a.device)].to(self.device))
             start += len(o)
-        return TensorDict(
-            {"observation": torch.cat(obs), "action": torch.cat(act)}, batch_size=[batch_size], device=self.device
+        return with_observations(
+            TensorDict({"action": torch.cat(act)}, batch_size=[batch_size], device=self.device), torch.cat(obs)
         )
+
+
+def with_observations(td: TensorDictBase, observations) -> TensorDictBase:
+    """`td` with `observations` under "observation", or, a TensorDict of dict observations, under each of its keys."""
+    if isinstance(observations, TensorDictBase):
+        return td.update(observations)
+    return td.set("observation", observations)
 
 
 def _bc_loss(actor, **kwargs) -> BCLoss:

@@ -31,13 +31,19 @@ FLAG_KEYS = ("done", "terminated", "truncated")  # a key ending in one of these 
 
 
 def check_transitions(
-    data, action_spec: Optional[TensorSpec], where: str, fix: str, index_limit: Optional[int] = None
+    data,
+    action_spec: Optional[TensorSpec],
+    where: str,
+    fix: str,
+    index_limit: Optional[int] = None,
+    observation_keys: tuple = (),
 ) -> None:
     """Refuses loaded transitions (a dataset's rows, a restored replay buffer's) that no env with
     `action_spec` could have produced: a discrete action out of range (an index, or a one-hot row that is
     not exactly one 1), a continuous one nan, inf or outside the spec's bounds, a non-finite reward, a
-    done flag that is not a boolean, an "index" outside [0, index_limit). action_spec None: the actions are
-    not looked at (a dataset before it meets its env). Damage is a UserError:
+    done flag that is not a boolean, an "index" outside [0, index_limit), a float observation of
+    `observation_keys` (each key now and next: a dict observation's) missing or nan / inf. action_spec None:
+    the actions are not looked at (a dataset before it meets its env). Damage is a UserError:
     "{where}: {problem}; {fix}". Sizes and dtypes of the files were checked before this; these are values."""
 
     def bad(problem: str) -> UserError:
@@ -60,6 +66,14 @@ def check_transitions(
                 raise bad(f"{name} holds values other than true/false: it is damaged")
         elif leaf == "reward" and value.is_floating_point() and not bool(torch.isfinite(value).all()):
             raise bad(f"{name} holds nan or inf rewards: it is damaged")
+    for key in observation_keys:
+        for entry in (key, ("next", key)):
+            name = entry if isinstance(entry, str) else "/".join(entry)
+            if entry not in keys:
+                raise bad(f"it holds no {name} observations")
+            value = data.get(entry)
+            if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+                raise bad(f"{name} holds nan or inf observations: it is damaged")
     if index_limit is not None and "index" in keys:
         index = data.get("index")
         if index.is_floating_point() or index.dtype == torch.bool:

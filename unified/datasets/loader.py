@@ -26,6 +26,7 @@ from unified.datasets.format import (
     describe_action_spec,
     describe_observation,
 )
+from unified.networks.base import is_dict_shape
 
 IN_MEMORY_BYTES = (
     1 << 30
@@ -47,16 +48,27 @@ class Demonstrations:
     def average_episode_reward(self) -> Optional[float]:
         return None if not self.stats else self.stats["episodes"]["average_reward"]
 
+    def observation_keys(self) -> tuple[str, ...]:
+        """The observation keys the dataset holds (now and next): "observation", and a dict env's others."""
+        return tuple(self.info.get("observations") or ("observation",))
+
     def check(self, observation_shape, action_spec, observation_dtype=None) -> None:
-        """Refuses a dataset recorded on an env with other observations or actions."""
-        obs, act = self.info["observation"], self.info["action"]
-        want_obs = describe_observation(observation_shape, observation_dtype or obs["dtype"])
-        if obs != want_obs:
-            raise UserError(
-                f"algo.dataset={self.path}: its observations are {obs['dtype']}{obs['shape']}, this env's are "
-                f"{want_obs['dtype']}{want_obs['shape']}; "
-                "record a dataset on this env (same env options, frame_stack) or pick its env"
-            )
+        """Refuses a dataset recorded on an env with other observations or actions. Dict observations
+        (`observation_shape` {key: shape}, `observation_dtype` None or {key: dtype}): every key the policy reads."""
+        act = self.info["action"]
+        if is_dict_shape(observation_shape):
+            described = self.info.get("observations") or {"observation": self.info["observation"]}
+            for key, shape in observation_shape.items():
+                if key not in described:
+                    raise UserError(
+                        f"algo.dataset={self.path}: it holds no observation key {key!r} (it has "
+                        f"{', '.join(described)}); record a dataset on this env (same env options) or pick its env"
+                    )
+                dtype = (observation_dtype or {}).get(key) or described[key]["dtype"]
+                self._check_observation(described[key], describe_observation(shape, dtype), key)
+        else:
+            obs = self.info["observation"]
+            self._check_observation(obs, describe_observation(observation_shape, observation_dtype or obs["dtype"]))
         want = describe_action_spec(action_spec)
         keys = ("kind", "shape", "dtype", "n") if want["kind"] == "discrete" else ("kind", "shape", "dtype")
         differs = [k for k in keys if act.get(k) != want.get(k)]
@@ -72,14 +84,33 @@ class Demonstrations:
                 f"record a dataset on this env or pick its env"
             )
         if want != self._checked_actions:  # the values, once per spec: a dataset's actions are read through here
-            check_transitions(self.data, action_spec, f"algo.dataset={self.path}", "record the dataset again")
+            check_transitions(
+                self.data,
+                action_spec,
+                f"algo.dataset={self.path}",
+                "record the dataset again",
+                observation_keys=self.observation_keys(),
+            )
             self._checked_actions = want
 
-    def pairs(self, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
-        """(observations, actions) to train on: on `device` when small, memory-mapped otherwise."""
-        obs, act = self.data["observation"], self.data["action"]
-        if obs.numel() * obs.element_size() + act.numel() * act.element_size() <= IN_MEMORY_BYTES:
-            return torch.as_tensor(obs).to(device, copy=True), torch.as_tensor(act).to(device, copy=True)
+    def _check_observation(self, have: dict, want: dict, key: str = "observation") -> None:
+        if have != want:
+            what = "observations" if key == "observation" else f"{key} observations"
+            raise UserError(
+                f"algo.dataset={self.path}: its {what} are {have['dtype']}{have['shape']}, this env's are "
+                f"{want['dtype']}{want['shape']}; "
+                "record a dataset on this env (same env options, frame_stack) or pick its env"
+            )
+
+    def pairs(self, device: torch.device, keys=("observation",)) -> tuple:
+        """(observations, actions) to train on: on `device` when small, memory-mapped otherwise. The observations
+        are the tensor of "observation", or with several `keys` (dict observations) a TensorDict of them."""
+        act = self.data["action"]
+        obs = self.data["observation"] if tuple(keys) == ("observation",) else self.data.select(*keys)
+        size = obs.bytes() if isinstance(obs, TensorDict) else obs.numel() * obs.element_size()
+        if size + act.numel() * act.element_size() <= IN_MEMORY_BYTES:
+            obs = obs.to(device).clone() if isinstance(obs, TensorDict) else torch.as_tensor(obs).to(device, copy=True)
+            return obs, torch.as_tensor(act).to(device, copy=True)
         return obs, act
 
 
@@ -133,6 +164,17 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
             raise ValueError(f"frames is {frames!r}")
         for key in ("observation", "action"):
             info[key]["shape"], info[key]["dtype"]  # noqa: B018  (present and well-formed)
+        described = {"observation": info["observation"]}  # dict observations: each key's description besides
+        if info.get("observations") is not None:
+            described = dict(info["observations"])
+            if described.get("observation", info["observation"]) != info["observation"]:
+                raise ValueError("observations/observation differs from observation")
+            described.setdefault("observation", info["observation"])
+            for key, d in described.items():
+                if not (isinstance(key, str) and FIELD_NAME.fullmatch(key)) or key in ("action", "next", EPISODE_KEY):
+                    raise ValueError(f"observation key {str(key)[:40]!r}")
+                d["shape"], d["dtype"]  # noqa: B018
+                fields[key], fields[f"next/{key}"]  # noqa: B018  (each key recorded now and next)
         for name in ("observation", "action", "next/reward", "next/done", EPISODE_KEY):
             fields[name]  # noqa: B018
         expected = {}
@@ -145,15 +187,13 @@ def load_dataset(path: str | Path, option: str = "algo.dataset") -> Demonstratio
             if shape[0] != frames:
                 raise ValueError("row counts differ")
             expected[name] = (shape, _dtype(f["dtype"]))
-        for name, described in (
-            ("observation", "observation"),
-            ("next/observation", "observation"),
-            ("action", "action"),
+        for name, description in (
+            *((n, (key, d)) for key, d in described.items() for n in (key, f"next/{key}")),
+            ("action", ("action", info["action"])),
         ):
-            if name in expected and (
-                expected[name][0][1:] != info[described]["shape"] or fields[name]["dtype"] != info[described]["dtype"]
-            ):
-                raise ValueError(f"{name} is not the {described} it describes")
+            what, d = description
+            if name in expected and (expected[name][0][1:] != d["shape"] or fields[name]["dtype"] != d["dtype"]):
+                raise ValueError(f"{name} is not the {what} it describes")
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as err:
         raise UserError(f"{bad}: {INFO} is damaged ({type(err).__name__}: {one_line(err, 120)}); {again}") from None
     sizes = {}

@@ -28,6 +28,7 @@ from unified.datasets.format import (
     STATS_MD,
     TRANSITION_KEYS,
     VERSION,
+    describe_observation,
     statistics,
     statistics_table,
 )
@@ -39,7 +40,15 @@ class DatasetWriter:
     temporary folder; `finish()` adds episode ids, statistics and dataset.json, then renames the
     folder into place. Nothing is ever written over an existing dataset."""
 
-    def __init__(self, parent: Path, num_envs: int, steps: int, first_chunk: TensorDictBase, info: dict):
+    def __init__(
+        self,
+        parent: Path,
+        num_envs: int,
+        steps: int,
+        first_chunk: TensorDictBase,
+        info: dict,
+        observation_keys: tuple[str, ...] = ("observation",),
+    ):
         self.final = Path(parent) / DATASET_DIR
         self.lock = acquire(parent)  # one recording into a folder at a time (the run's own lock, when it holds it)
         try:
@@ -49,13 +58,14 @@ class DatasetWriter:
                 )
             _remove_leftovers(Path(parent))  # what a killed recording left; no other writer runs here (the lock)
             self.num_envs, self.steps, self.info = num_envs, steps, dict(info)
+            self.observation_keys = tuple(observation_keys)  # each recorded now and next (dict observations)
             self.tmp = Path(parent) / f".{DATASET_DIR}.tmp{os.getpid()}"
             self.tmp.mkdir(parents=True)
         except BaseException:
             self.lock.release()
             raise
         try:
-            row = _transitions(first_chunk)[0, 0]
+            row = _transitions(first_chunk, self.observation_keys)[0, 0]
             row.set(EPISODE_KEY, torch.zeros((), dtype=torch.int64))
             # contentless files of the final size, filled in place (datasets larger than RAM are fine)
             self.data = row.expand(num_envs * steps).memmap_like(self.tmp / DATA)
@@ -72,7 +82,7 @@ class DatasetWriter:
         t = min(chunk.shape[-1], self.steps - self.written)
         if t <= 0:
             return
-        self._grid[:, self.written : self.written + t].update_(_transitions(chunk)[:, :t])
+        self._grid[:, self.written : self.written + t].update_(_transitions(chunk, self.observation_keys)[:, :t])
         self.written += t
 
     def finish(self, window: int) -> tuple[Path, dict]:
@@ -171,8 +181,9 @@ def _reserve(file: Path, dataset: Path) -> None:
         os.close(fd)
 
 
-def _transitions(batch: TensorDictBase) -> TensorDict:
-    """The dataset's fields of a collector batch; terminated/truncated filled in when an env lacks them."""
+def _transitions(batch: TensorDictBase, observation_keys: tuple[str, ...] = ("observation",)) -> TensorDict:
+    """The dataset's fields of a collector batch; terminated/truncated filled in when an env lacks them. Dict
+    observations: every key of `observation_keys` besides "observation", now and next, after the standard fields."""
     out = TensorDict({}, batch_size=batch.shape, device=torch.device("cpu"))
     nxt = batch.get("next")
     done = nxt.get("done")
@@ -187,6 +198,10 @@ def _transitions(batch: TensorDictBase) -> TensorDict:
         if raw and key in ("observation", ("next", "observation")):
             value = batch.get(RAW_OBSERVATION if key == "observation" else ("next", RAW_OBSERVATION))
         out.set(key, (batch.get(key) if value is None else value).cpu())
+    for key in observation_keys:
+        if key != "observation":
+            out.set(key, batch.get(key).cpu())
+            out.set(("next", key), batch.get(("next", key)).cpu())
     return out
 
 
@@ -212,10 +227,21 @@ def record_demonstrations(
     from torchrl.collectors import Collector
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+    from unified.envs.base import stored_observation_keys
+
     n = env.batch_size.numel()
     steps = -(-frames // n)
-    obs_spec = env.observation_spec["observation"]
-    row_bytes = 2 * math.prod(obs_spec.shape[len(env.batch_size) :]) * obs_spec.dtype.itemsize + 64
+    keys = stored_observation_keys(env)
+    specs = [env.observation_spec[key] for key in keys]
+    row_bytes = sum(2 * math.prod(s.shape[len(env.batch_size) :]) * s.dtype.itemsize for s in specs) + 64
+    if keys != ("observation",):  # dict observations: each recorded key described (the loader checks them)
+        info = {
+            **info,
+            "observations": {
+                key: describe_observation(spec.shape[len(env.batch_size) :], spec.dtype)
+                for key, spec in zip(keys, specs)
+            },
+        }
     chunk = max(1, min(steps, CHUNK_BYTES // (n * row_bytes)))
     was_training = policy.training
     policy.eval()
@@ -236,7 +262,7 @@ def record_demonstrations(
             for batch in collector:
                 batch = batch.reshape(n, -1)
                 if writer is None:
-                    writer = DatasetWriter(run_dir, n, steps, batch, info)
+                    writer = DatasetWriter(run_dir, n, steps, batch, info, keys)
                 writer.write(batch)
                 if progress is not None:
                     progress.update(writer.written * n, 0.0, None)

@@ -99,6 +99,13 @@ def observation_keys(env: EnvBase) -> tuple[str, ...]:
     return tuple(keys) if keys else ("observation",)
 
 
+def stored_observation_keys(env: EnvBase) -> tuple[str, ...]:
+    """Every observation entry an env gives as data, policy input or not, the policy's first: what datasets record
+    (a goal env's achieved_goal too, which hindsight relabelling reads); `stored_keys` of a dict-observation env."""
+    keys = getattr(innermost_env(env), "stored_keys", None)
+    return tuple(keys) if keys else observation_keys(env)
+
+
 def observation_shape(env: EnvBase):
     """One env's observation shape (the batch dims left out): a tuple, or for a dict-observation env a dict
     {key: shape} of its `observation_keys` (unified.networks.base.is_dict_shape tells them apart)."""

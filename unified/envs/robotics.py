@@ -72,6 +72,7 @@ class GoalVectorEnv(VectorGymEnv):
         spaces = vec.single_observation_space
         self.goal_keys = GOAL_KEYS
         self.policy_keys = tuple(policy_keys)  # the policy's inputs (unified.envs.base.observation_keys reads them)
+        self.stored_keys = POLICY_KEYS  # every entry, as datasets record it (unified.envs.base.stored_observation_keys)
         entries = {
             key: Unbounded(shape=(n, *spaces[key].shape), dtype=torch.float32, device=device) for key in GOAL_KEYS
         }

@@ -151,7 +151,9 @@ class Experiment:
             fast.accelerate(self.algo) if self.fast and not is_dict_shape(self.obs_shape) else []
         )  # before the env transforms read its policy
         if self.algo.demonstrations is not None:  # IL: the dataset must fit this env (observation dtype included)
-            self.algo.demonstrations.check(self.obs_shape, action_spec, env.observation_spec["observation"].dtype)
+            spec = env.observation_spec
+            dtypes = {key: spec[key].dtype for key in self.obs_shape} if is_dict_shape(self.obs_shape) else None
+            self.algo.demonstrations.check(self.obs_shape, action_spec, dtypes or spec["observation"].dtype)
         self.env = with_policy_transforms(env, self.algo.collect_policy)
         eval_env = make_env(
             cfg.env, cfg.env.eval_num_envs, self.device, cfg.seed + EVAL_SEED_OFFSET, statistics=self.normalization

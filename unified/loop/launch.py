@@ -229,13 +229,15 @@ def record(experiment: Experiment) -> dict:
     from unified.datasets import describe_observation, record_demonstrations
 
     cfg = experiment.cfg
+    spec = _recorded_observation_spec(experiment.env)
     info = {
         "env": cfg.env.name,
         "demonstrator": cfg.algo.name,
         "network": cfg.network.name,
         "checkpoint": str(cfg.checkpoint.load),
         "seed": cfg.seed,
-        "observation": describe_observation(experiment.obs_shape, _recorded_observation_spec(experiment.env).dtype),
+        # the "observation" entry (a dict env's other keys: the writer's "observations")
+        "observation": describe_observation(spec.shape[len(experiment.env.batch_size) :], spec.dtype),
         "action": describe_action(experiment.algo.action_spec.cpu()),
         "env_config": OmegaConf.to_container(cfg.env, resolve=True),
     }
