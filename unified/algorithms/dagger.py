@@ -31,7 +31,7 @@ from typing import Optional
 
 import torch
 from omegaconf import OmegaConf
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, exploration_type, set_exploration_type
 
@@ -45,11 +45,12 @@ from unified.algorithms.imitation import (
     make_bc_loss,
     require_demonstrations,
 )
-from unified.common.errors import UserError
+from unified.common.errors import UserError, short
 from unified.common.safe_io import read_run_config
 from unified.common.specs import action_spec_label
 from unified.config.settings import Choice, positive, unit_interval
 from unified.loop import checkpoint as ckpt
+from unified.networks.base import input_keys, is_dict_shape, shape_label
 from unified.networks.heads import make_actor
 
 
@@ -135,11 +136,11 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
     except UserError as err:
         raise UserError(str(err).replace("checkpoint.load=", "algo.expert=", 1)) from None
     want_spec = action_spec_label(action_spec)
-    if meta.get("observation_shape") != list(observation_shape) or meta.get("action_spec") != want_spec:
+    if meta.get("observation_shape") != shape_label(observation_shape) or meta.get("action_spec") != want_spec:
         raise UserError(
-            f"algo.expert={path} acts on observations {meta.get('observation_shape')} "
+            f"algo.expert={path} acts on observations {short(meta.get('observation_shape'))} "
             f"with actions {meta.get('action_spec')}, "
-            f"this env has {list(observation_shape)} and {want_spec}; pass an expert trained on this env"
+            f"this env has {short(shape_label(observation_shape))} and {want_spec}; pass an expert trained on this env"
         )
     config = found.parent.parent / "config.yaml"
     run_cfg = read_run_config(
@@ -174,6 +175,21 @@ def load_expert(path: str, observation_shape, action_spec, device: torch.device)
     return policy.eval()
 
 
+def _observation_state(observations) -> dict:
+    """Observations as a checkpoint keeps them: {"observation": tensor}, or dict observations' {"observations": {key:
+    tensor}} (plain tensors: torch.load(weights_only=True) reads them)."""
+    if isinstance(observations, TensorDictBase):
+        return {"observations": {key: observations.get(key).cpu() for key in observations.keys()}}
+    return {"observation": observations.cpu()}
+
+
+def _observations_of(state: dict, device):
+    if "observations" in state:
+        items = {key: value.to(device) for key, value in state["observations"].items()}
+        return TensorDict(items, batch_size=[len(state["action"])], device=device)
+    return state["observation"].to(device)
+
+
 @ALGORITHMS.register("dagger", config=DAggerConfig)
 class DAgger(SupervisedImitation):
     collects_in_workers = (
@@ -197,7 +213,10 @@ class DAgger(SupervisedImitation):
         self.params = list(self.learner.parameters())
         self.optimizer = make_adam(self.params, cfg.lr)
         if self.demonstrations is not None:
-            obs, act = self.demonstrations.pairs(device)
+            obs, act = self.demonstrations.pairs(device, input_keys(observation_shape))
+        elif is_dict_shape(observation_shape):  # dict observations: a TensorDict of the keys
+            obs = TensorDict({k: torch.zeros((0, *s)) for k, s in observation_shape.items()}, [0], device=device)
+            act = torch.zeros((0, *action_spec.shape), dtype=action_spec.dtype, device=device)
         else:
             obs = torch.zeros((0, *observation_shape), device=device)
             act = torch.zeros((0, *action_spec.shape), dtype=action_spec.dtype, device=device)
@@ -226,10 +245,10 @@ class DAgger(SupervisedImitation):
             "beta": self.beta,
             "updates": self.updates,
             "started": self.started,
-            "aggregated": {"observation": agg_obs.cpu(), "action": agg_act.cpu()},
+            "aggregated": {**_observation_state(agg_obs), "action": agg_act.cpu()},
             # the sampler gathers a minibatch part by part: the same parts keep its order exactly
             "aggregated_parts": [len(o) for o, _ in self.sampler.parts[1:]],
-            "buffer": {"observation": buf[0].cpu(), "action": buf[1].cpu()},
+            "buffer": {**_observation_state(buf[0]), "action": buf[1].cpu()},
         }
 
     def load_extra_state(self, state: dict) -> None:
@@ -239,16 +258,16 @@ class DAgger(SupervisedImitation):
         self.collect_policy.beta = self.beta
         self.sampler.parts = self.sampler.parts[:1]
         observations, actions = (
-            state["aggregated"]["observation"].to(self.device),
+            _observations_of(state["aggregated"], self.device),
             state["aggregated"]["action"].to(self.device),
         )
         sizes = state.get("aggregated_parts", [len(observations)])
         for part in zip(observations.split(sizes), actions.split(sizes)):
             self.sampler.add(*part)
         self.buffer = []
-        if len(state["buffer"]["observation"]):
+        if len(state["buffer"]["action"]):
             self.buffer.append(
-                (state["buffer"]["observation"].to(self.device), state["buffer"]["action"].to(self.device))
+                (_observations_of(state["buffer"], self.device), state["buffer"]["action"].to(self.device))
             )
 
     def _buffer_tensors(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -287,7 +306,10 @@ class DAgger(SupervisedImitation):
         cfg = self.cfg
         logs = self.start()
         label_key = "expert_action" if Labels(cfg.labels) == Labels.expert else "action"
-        obs = batch["observation"].reshape(-1, *self.observation_shape)
+        if is_dict_shape(self.observation_shape):  # dict observations: a TensorDict of the policy's keys
+            obs = batch.select(*self.observation_shape).reshape(-1)
+        else:
+            obs = batch["observation"].reshape(-1, *self.observation_shape)
         labels = batch[label_key].reshape(-1, *self.action_spec.shape).to(self.action_spec.dtype)
         self.buffer.append((obs.detach().clone(), labels.detach().clone()))  # tau_b <- tau_b + (s_t, label)
         if self.buffered >= cfg.aggregate_every:

@@ -18,7 +18,6 @@ Discrete actions enter the discriminator one-hot; observations flattened (networ
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -42,7 +41,7 @@ from unified.algorithms.imitation import (
 from unified.algorithms.ppo import PPO, PPOConfig
 from unified.common.specs import is_discrete, num_actions
 from unified.config.settings import at_least, positive
-from unified.networks.base import activation_class, resolve_network
+from unified.networks.base import activation_class, flat_features, input_keys, is_dict_shape, resolve_network
 
 
 @dataclass
@@ -93,13 +92,14 @@ class GAIL(PPO):
     def __init__(self, cfg: GAILConfig, network_cfg, observation_shape, action_spec, device):
         super().__init__(cfg, network_cfg, observation_shape, action_spec, device)
         self.demonstrations = require_demonstrations(cfg, observation_shape, action_spec, "gail")
-        self.sampler = DemonstrationSampler(*self.demonstrations.pairs(device), action_spec, device)
+        pairs = self.demonstrations.pairs(device, input_keys(observation_shape))  # dict observations: each key
+        self.sampler = DemonstrationSampler(*pairs, action_spec, device)
         self.discrete = is_discrete(action_spec)
         self.n_actions = num_actions(action_spec)
         network_cfg = resolve_network(network_cfg, observation_shape)  # network=auto: the network it picks
         hidden = list(cfg.disc_hidden) if cfg.disc_hidden else list(network_cfg.hidden)
         self.discriminator = Discriminator(
-            math.prod(observation_shape), self.n_actions, hidden, activation_class(network_cfg.activation)
+            flat_features(observation_shape), self.n_actions, hidden, activation_class(network_cfg.activation)
         ).to(device)
         d_module = TensorDictModule(self.discriminator, in_keys=["observation", "action"], out_keys=["d_logits"])
         self.disc_loss = GAILLoss(d_module, use_grad_penalty=cfg.grad_penalty)
@@ -121,9 +121,20 @@ class GAIL(PPO):
         self.warm_started = bool(state.get("warm_started", self.warm_started))
 
     # ------------------------------------------------------------------ pieces (also used by the tests)
-    def features(self, observation: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(flat float observation, float action: one-hot when discrete) as the discriminator reads them."""
-        obs = observation.reshape(*observation.shape[: observation.ndim - len(self.observation_shape)], -1).float()
+    def observations(self, td: TensorDictBase):
+        """What `features` reads of a batch: its "observation", or dict observations' keys as a TensorDict."""
+        if is_dict_shape(self.observation_shape):
+            return td.select(*self.observation_shape)
+        return td["observation"]
+
+    def features(self, observation, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(flat float observation, float action: one-hot when discrete) as the discriminator reads them; dict
+        observations (a TensorDict) flattened key by key and joined in the env's order."""
+        if isinstance(observation, TensorDictBase):
+            batch = tuple(observation.batch_size)
+            obs = torch.cat([observation.get(key).reshape(*batch, -1) for key in self.observation_shape], -1).float()
+        else:
+            obs = observation.reshape(*observation.shape[: observation.ndim - len(self.observation_shape)], -1).float()
         if self.discrete:
             act = (
                 action
@@ -144,7 +155,7 @@ class GAIL(PPO):
     def discriminator_step(self, observation: torch.Tensor, action: torch.Tensor) -> float:
         """One GAILLoss step: the given policy pairs (label 0) against as many demonstrations (label 1)."""
         expert = self.sampler.sample(observation.shape[0])
-        e_obs, e_act = self.features(expert["observation"], expert["action"])
+        e_obs, e_act = self.features(self.observations(expert), expert["action"])
         p_obs, p_act = self.features(observation, action)
         td = TensorDict(
             {"observation": e_obs, "action": e_act, "collector_observation": p_obs, "collector_action": p_act},
@@ -182,14 +193,14 @@ class GAIL(PPO):
     def update(self, batch: TensorDictBase, replay_buffer=None) -> dict[str, float]:
         logs = self.start()
         flat = batch.reshape(-1)
-        obs, act = flat["observation"], flat["action"]
+        obs, act = self.observations(flat), flat["action"]
         logs["loss_discriminator"] = (
             sum(self.discriminator_step(obs, act) for _ in range(self.cfg.disc_updates)) / self.cfg.disc_updates
         )
         with torch.no_grad():
-            reward = self.reward(batch["observation"], batch["action"])  # [num_envs, T, 1]
+            reward = self.reward(self.observations(batch), batch["action"])  # [num_envs, T, 1]
             expert = self.sampler.sample(min(len(self.sampler), flat.shape[0]))
-            logs["d_demonstrations"] = float(self.probability(expert["observation"], expert["action"]).mean())
+            logs["d_demonstrations"] = float(self.probability(self.observations(expert), expert["action"]).mean())
             logs["d_policy"] = float((-torch.expm1(-reward)).mean())  # D = 1 - exp(-r)
         learn = batch.clone(False)  # a shallow copy: the loop's batch keeps the env's reward for the metrics
         learn.set(("next", "reward"), reward.reshape(batch["next", "reward"].shape).to(batch["next", "reward"].dtype))
