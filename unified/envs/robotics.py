@@ -27,7 +27,7 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 from torchrl.envs.libs.gym import _gym_to_torchrl_spec_transform
 
-from unified.common.errors import UserError
+from unified.common.errors import UserError, one_line, short
 from unified.envs.base import ENVS, EnvConfig
 from unified.envs.gym import VectorGymEnv, make_vector_env
 
@@ -146,7 +146,13 @@ class GoalVectorEnv(VectorGymEnv):
 @ENVS.register("robotics", config=RoboticsConfig)
 def build_robotics(cfg: RoboticsConfig, num_envs: int, device: torch.device) -> EnvBase:
     _register()
-    vec = make_vector_env(cfg.id, num_envs, cfg.kwargs, cfg.max_steps)
+    try:
+        vec = make_vector_env(cfg.id, num_envs, cfg.kwargs, cfg.max_steps)
+    except TypeError as err:  # an env.kwargs key the task's constructor does not take
+        raise UserError(
+            f"env.kwargs={short(dict(cfg.kwargs))} does not fit env.id={cfg.id} ({one_line(err, 120)}); "
+            "pass only keyword arguments the task takes"
+        ) from None
     spaces = vec.single_observation_space
     if not isinstance(spaces, gymnasium.spaces.Dict) or any(k not in spaces.spaces for k in GOAL_KEYS):
         vec.close()

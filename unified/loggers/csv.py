@@ -19,6 +19,7 @@ COLUMNS = {
 FILES = {"train": "metrics.csv", "eval": "eval.csv"}
 # eval.episodes adds these to eval.csv (docs/metrics.md); the eval.steps window keeps the columns above
 EVAL_EPISODE_COLUMNS = ["episodes", "return_mean", "return_std", "length_mean", "length_std", "success_rate"]
+SUCCESS_COLUMN = "success_rate"  # a goal env's eval.steps windows add it (the share of ended episodes that succeeded)
 LINE_END = "\n"  # csv's default is "\r\n"; every CSV unified writes ends its rows with "\n" alone
 
 
@@ -201,8 +202,9 @@ class CSVLogger(Logger):
     def __init__(self, run_dir: Path):
         run_dir = Path(run_dir)
         self.files = {stream: _CSVFile(run_dir / name, COLUMNS[stream]) for stream, name in FILES.items()}
-        if _header(run_dir / FILES["eval"]) == [*COLUMNS["eval"], *EVAL_EPISODE_COLUMNS]:  # a run with eval.episodes
-            self.files["eval"].columns = [*COLUMNS["eval"], *EVAL_EPISODE_COLUMNS]
+        header = _header(run_dir / FILES["eval"])
+        if header in ([*COLUMNS["eval"], *EVAL_EPISODE_COLUMNS], [*COLUMNS["eval"], SUCCESS_COLUMN]):
+            self.files["eval"].columns = header  # a run with eval.episodes, or a goal env's eval.steps windows
         for f in self.files.values():
             f.ensure_header()  # a run too short for one window still has its (empty) table
         self.files["updates"] = _CSVFile(run_dir / "updates.csv")
@@ -228,6 +230,11 @@ class CSVLogger(Logger):
                 length_std=window.length_std,
                 success_rate=window.success_rate,  # None (an empty cell) where the env reports no is_success
             )
+        elif window.success_rate is not None and stream == "eval":  # eval.steps on a goal env: its success rate
+            file.ensure_header()
+            if SUCCESS_COLUMN not in file.columns:
+                file._widen([SUCCESS_COLUMN])
+            row[SUCCESS_COLUMN] = window.success_rate
         file.write(row)
 
     def log_scalars(self, frames: int, seconds: float, scalars: dict[str, float]) -> None:

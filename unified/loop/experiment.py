@@ -43,9 +43,11 @@ from unified.loop.signals import StopSignals
 from unified.loop.state import rng_states, seed_everything, set_rng_states
 from unified.metrics import TrainingMetrics, Window
 from unified.metrics.evaluation import EvalEpisodes, episode_targets
+from unified.metrics.training import ended_successes
 from unified.networks import NETWORKS
 from unified.networks.base import is_dict_shape, resolve_network, shape_label
 
+SUCCESS = "is_success"  # a goal env's success flag of each step (unified.envs.robotics), where it reports one
 EVAL_SEED_OFFSET = 1_000_003  # the evaluation env's seed, away from the training envs'
 WORKER_SEED_OFFSET = (
     2_000_003  # collector.workers > 1: the first worker's seed (TorchRL chains the others' from it), away from both
@@ -75,7 +77,7 @@ def run_episodes(env, policy, episodes: int, max_steps: int) -> EvalEpisodes:
     `rollout(break_when_any_done=False)`); episodes past a copy's quota are not counted. An episode ends when the
     env says done (terminated or truncated by its time limit); after `max_steps` step calls without every quota
     met it is a UserError (an env that never ends). A copy's is_success at its episode's last step, where the env
-    reports one, is the episode's success (no env here reports it yet: the hook for goal-reaching envs)."""
+    reports one, is the episode's success (env=robotics: gymnasium-robotics' info["is_success"])."""
     copies = env.batch_size.numel()
     targets = np.asarray(episode_targets(episodes, copies))
     finished = [[] for _ in range(copies)]  # per copy: (return, length, success)
@@ -95,7 +97,7 @@ def run_episodes(env, policy, episodes: int, max_steps: int) -> EvalEpisodes:
         open_return += out["reward"].reshape(copies).double().cpu().numpy()
         open_length += 1
         done = out["done"].reshape(copies).cpu().numpy()
-        success = out.get("is_success", None)
+        success = out.get(SUCCESS, None)
         success = None if success is None else success.reshape(copies).cpu().numpy()
         for i in np.flatnonzero(done):
             if len(finished[i]) < targets[i]:
@@ -333,7 +335,9 @@ class Experiment:
         envs = self.eval_env.batch_size.numel()
         rewards = rollout["next", "reward"].reshape(envs, -1).double().cpu()
         dones = rollout["next", "done"].reshape(envs, -1).cpu()
-        return self.metrics.add_eval(rewards, dones, self.frames, self.seconds)
+        successes = rollout.get(("next", SUCCESS), None)
+        successes = None if successes is None else successes.reshape(envs, -1).cpu()
+        return self.metrics.add_eval(rewards, dones, self.frames, self.seconds, successes)
 
     def evaluate_episodes(self) -> EvalEpisodes:
         """eval.episodes whole episodes of the current policy, split over the env.eval_num_envs copies as
@@ -516,6 +520,7 @@ class Experiment:
                         self.metrics.best_train.last_reward,
                         self.metrics.recent_return,
                         self.metrics.episodes,
+                        self.metrics.recent_success_rate,
                     )
                 last = self.metrics.last_eval
                 if cfg.eval.every > 0 and (last is None or last.frames != self.frames):
@@ -537,9 +542,11 @@ class Experiment:
         rewards = batch["next", RAW_REWARD if self.cfg.env.normalize_reward else "reward"]
         rewards = rewards.reshape(self.num_envs, steps).double().cpu()
         dones = batch["next", "done"].reshape(self.num_envs, steps).cpu()
+        successes = batch.get(("next", SUCCESS), None)  # a goal env's is_success (None: the env reports none)
+        successes = None if successes is None else successes.reshape(self.num_envs, steps).cpu()
         self.frames += batch.numel()
         self.seconds += learned - start
-        returns, windows = self.metrics.add_batch(rewards, dones, step_seconds, self.frames, self.seconds)
+        returns, windows = self.metrics.add_batch(rewards, dones, step_seconds, self.frames, self.seconds, successes)
         for window in windows:
             self.loggers.log_window("train", window)
         scalars = {"fps": batch.numel() / (learned - start), **scalars}
@@ -547,6 +554,8 @@ class Experiment:
             scalars["episode_return"] = float(np.mean(returns))
             if self.algo.reference_return:  # IL: as a share of the demonstrations' mean episode return
                 scalars["return_vs_demonstrations"] = scalars["episode_return"] / self.algo.reference_return
+            if successes is not None:  # the share of this batch's ended episodes that reached their goal
+                scalars["success_rate"] = float(np.mean(ended_successes(successes, dones)))
         self.loggers.log_scalars(self.frames, self.seconds, scalars)
 
     def _between_batches(self) -> None:

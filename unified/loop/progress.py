@@ -53,7 +53,9 @@ class Progress:
         last_reward: Optional[float],
         recent_return: Optional[float] = None,
         episodes: int = 0,
+        recent_success: Optional[float] = None,
     ) -> None:
+        """recent_success: the recent training episodes' success rate (goal envs), shown where there is one."""
         fps = frames / seconds if seconds > 0 else 0.0
         reward = "-" if last_reward is None else f"{last_reward:.1f}"
         returns = "-" if recent_return is None else f"{recent_return:.1f}"
@@ -61,7 +63,10 @@ class Progress:
         eta_text = "-" if math.isnan(eta) else f"{eta:.0f}s"
         if self.bar is not None:
             self.bar.n = min(frames, self.total)
-            self.bar.set_postfix_str(f"fps={fps:,.0f} window={reward} return={returns} eta={eta_text}", refresh=False)
+            success = "" if recent_success is None else f" success={recent_success:.2f}"
+            self.bar.set_postfix_str(
+                f"fps={fps:,.0f} window={reward} return={returns}{success} eta={eta_text}", refresh=False
+            )
             self.bar.refresh()
         elif self.mode == "log":
             now = time.monotonic()
@@ -71,7 +76,8 @@ class Progress:
                     self._next_tenth += 0.1
                 print(
                     f"[{self.label}] frames {frames:,}/{self.total:,}  {fps:,.0f} frames/s  "
-                    f"last window reward {reward}  recent episode return {returns}  ETA {eta_text}",
+                    f"last window reward {reward}  recent episode return {returns}  "
+                    f"{'' if recent_success is None else f'recent success rate {recent_success:.2f}  '}ETA {eta_text}",
                     file=self.stream,
                     flush=True,
                 )
