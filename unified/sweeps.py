@@ -56,7 +56,7 @@ def check_objective(key: Optional[str]) -> None:
     if key is not None and not KEY.fullmatch(str(key)):
         raise UserError(
             f"objective={key} is not a dotted key of summary.json; pass e.g. objective=eval.max_episode_return "
-            "(or max_reward, time_to_max)"
+            "(or max_reward, time_to_max; goal envs: eval.max_success_rate, eval.last_success_rate)"
         )
 
 

@@ -16,6 +16,8 @@ from unified.envs import robotics
 from unified.envs.robotics import RoboticsConfig, build_robotics
 from unified.loop.progress import Progress
 from unified.metrics.training import TrainingMetrics
+from unified.report.render import build_report
+from unified.sweeps import numeric_keys, objective_value
 
 from conftest import run_config
 
@@ -77,6 +79,14 @@ def test_success_rate_in_eval_csv_summary_and_updates_with_eval_episodes(tmp_pat
     assert summary["recent_success_rate"] == 0.5  # training: the two copies' episodes alternate
     updates = [row for row in _rows(tmp_path / "run" / "updates.csv") if row["success_rate"]]
     assert updates and all(float(row["success_rate"]) == 0.5 for row in updates)
+    # a sweep's objective reads it as any summary.json key
+    assert objective_value(summary, "eval.max_success_rate") == 0.5 and "eval.max_success_rate" in numeric_keys(summary)
+    # unified-report's table: a success-rate column of its own
+    report = build_report([tmp_path / "run"], tmp_path / "report", reps=10)
+    table = report.files["table.md"].read_text()
+    assert "eval success rate" in table.splitlines()[0] and "| 0.50 |" in table
+    with open(report.files["table.csv"]) as fh:
+        assert float(next(csv.DictReader(fh))["success_rate"]) == 0.5
 
 
 def test_success_rate_of_the_eval_steps_window(tmp_path, copy_zero_succeeds):
@@ -96,6 +106,8 @@ def test_envs_without_success_keep_their_files(tmp_path):
     with open(tmp_path / "run" / "eval.csv") as fh:
         assert fh.readline().strip() == "window,frames,seconds,reward,episode_return"
     assert "success_rate" not in json.dumps(summary)
+    report = build_report([tmp_path / "run"], tmp_path / "report", reps=10)
+    assert "success" not in report.files["table.md"].read_text()
 
 
 def test_progress_line_shows_the_recent_success_rate():

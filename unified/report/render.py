@@ -18,6 +18,7 @@ from unified.report.plots import algo_colors, plot_aggregates, plot_curves, plot
 from unified.report.runs import Run, group_runs, load_runs, pooled_differences
 from unified.report.statistics import (
     AGGREGATES,
+    SUCCESS_COLUMN,
     TABLE_COLUMNS,
     Aggregates,
     aggregates,
@@ -49,7 +50,9 @@ def _cell(value: Optional[tuple], spec: str, seeds: int) -> str:
 
 
 def table_cells(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
+    success = any("success_rate" in row for row in rows)  # goal envs: the eval success rate's column
     header = ["env", "algorithm", "seeds", *(title for _, title, _, _ in TABLE_COLUMNS)]
+    header += [SUCCESS_COLUMN[1]] if success else []
     body = []
     for row in rows:
         seeds = f"{row['seeds']}" + (f" (+{row['partial']} incomplete)" if row["partial"] else "")
@@ -59,6 +62,7 @@ def table_cells(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
                 row["algo"],
                 seeds,
                 *(_cell(row.get(key), spec, row["seeds"]) for key, _, _, spec in TABLE_COLUMNS),
+                *([_cell(row.get("success_rate"), SUCCESS_COLUMN[3], row["seeds"])] if success else []),
             ]
         )
         if row["thesis"]:
@@ -69,6 +73,7 @@ def table_cells(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
                     f"{row['algo']} (thesis, Table {t['table']})",
                     "1",
                     *(str(t[THESIS_KEYS[key]]) for key, *_ in TABLE_COLUMNS),
+                    *(["-"] if success else []),
                 ]
             )
     return header, body
@@ -80,6 +85,8 @@ def write_table_csv(rows: list[dict], path: Path) -> None:
         name = CSV_NAMES[key]
         fields += [name, f"{name}_low", f"{name}_high"]
     fields += ["thesis_table", *(f"thesis_{CSV_NAMES[key]}" for key, *_ in TABLE_COLUMNS)]
+    if any("success_rate" in row for row in rows):  # goal envs: the final evaluation's success rate
+        fields += ["success_rate", "success_rate_low", "success_rate_high"]
     with open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields, lineterminator="\n")
         writer.writeheader()
@@ -95,6 +102,8 @@ def write_table_csv(rows: list[dict], path: Path) -> None:
                 name = CSV_NAMES[key]
                 if key in row:
                     out[name], out[f"{name}_low"], out[f"{name}_high"] = (repr(v) for v in row[key])
+            if "success_rate" in row:
+                out["success_rate"], out["success_rate_low"], out["success_rate_high"] = map(repr, row["success_rate"])
             if row["thesis"]:
                 out["thesis_table"] = row["thesis"]["table"]
                 for key, *_ in TABLE_COLUMNS:

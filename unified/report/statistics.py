@@ -21,6 +21,9 @@ TABLE_COLUMNS = (
     ("time_to_max", "time to max (s)", 1.0, ".2f"),
     ("mean_step_ms", "mean step (ms)", 1.0, ".3f"),
 )
+# goal envs (is_success): the final evaluation's success rate (summary.json eval.last_success_rate), a column of its
+# own shown where any run has it
+SUCCESS_COLUMN = ("success_rate", "eval success rate", 1.0, ".2f")
 AGGREGATES = ("median", "iqm", "mean")  # rliable's aggregate_median / aggregate_iqm / aggregate_mean, in this order
 AXES = {"seconds": (1, "training seconds"), "frames": (0, "environment steps (frames)")}
 
@@ -96,8 +99,18 @@ def table_rows(groups: dict[tuple[str, str], list[Run]], reps: int, seed: int) -
             mean, low, high = mean_and_ci(values, reps, seed)
             for i, (key, *_rest) in enumerate(TABLE_COLUMNS):
                 row[key] = (float(mean[i]), float(low[i]), float(high[i]))
+        succeeded = [rate for rate in map(success_rate, complete) if rate is not None]
+        if succeeded:
+            mean, low, high = mean_and_ci(np.array(succeeded)[:, None], reps, seed)
+            row["success_rate"] = (float(mean[0]), float(low[0]), float(high[0]))
         rows.append(row)
     return rows
+
+
+def success_rate(run: Run) -> Optional[float]:
+    """The run's final evaluation success rate (a goal env's), or None where its env reports none."""
+    value = ((run.summary or {}).get("eval") or {}).get("last_success_rate")
+    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
 
 
 @dataclass
