@@ -334,7 +334,7 @@ def export_run(source: str | Path, fmt: str = "torchscript", out: Optional[str] 
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from unified.config.run_folder import load_run_config, locate
-    from unified.envs.base import is_pixel_env, observation_shape
+    from unified.envs.base import is_pixel_env, observation_keys, observation_shapes
     from unified.loop.experiment import EVAL_SEED_OFFSET, Experiment
     from unified.networks.base import is_recurrent
 
@@ -358,13 +358,14 @@ def export_run(source: str | Path, fmt: str = "torchscript", out: Optional[str] 
     experiment.load_weights(str(checkpoint), full=False)
     policy = experiment.algo.collect_policy
     policy.eval()
-    module = exported_module(policy, ["observation"], what=f"{run_dir}'s policy")
+    keys = list(observation_keys(experiment.env))  # dict observations: one input per key, in the policy's order
+    module = exported_module(policy, keys, what=f"{run_dir}'s policy")
     normalization = None if experiment.normalization is None or not cfg.env.normalize_obs else experiment.normalization
     if normalization is not None:  # the exported file normalises as mode=eval's env does, with the saved statistics
         from unified.envs.normalization import CLIP_OBSERVATION
 
         loc, scale = normalization.loc_scale()
-        module.preprocessing[0] = ObservationPreprocessing(loc, scale, CLIP_OBSERVATION)
+        module.preprocessing[keys.index("observation")] = ObservationPreprocessing(loc, scale, CLIP_OBSERVATION)
     env = experiment.eval_env
     env.set_seed(cfg.seed + EVAL_SEED_OFFSET)
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -373,10 +374,12 @@ def export_run(source: str | Path, fmt: str = "torchscript", out: Optional[str] 
     experiment.env.close()
     from unified.envs.normalization import RAW_OBSERVATION
 
-    observed = RAW_OBSERVATION if normalization is not None else "observation"  # the env's own observations
-    observation, spec = rollout[observed], env.observation_spec[observed]
+    # the env's own observations (env.normalize_obs keeps them beside the normalised "observation")
+    observed = [RAW_OBSERVATION if normalization is not None and key == "observation" else key for key in keys]
+    observations = [rollout[key] for key in observed]
     discrete = is_discrete(experiment.algo.action_spec)
-    check_matches(module, [observation], rollout["action"], discrete)
+    check_matches(module, observations, rollout["action"], discrete)
+    shapes = observation_shapes(env)
     metadata = {
         "unified_export": EXPORT_VERSION,
         "format": fmt,
@@ -386,10 +389,11 @@ def export_run(source: str | Path, fmt: str = "torchscript", out: Optional[str] 
         "checkpoint": str(checkpoint.relative_to(run_dir)),
         "inputs": [
             {
-                "name": "observation",
-                "shape": list(observation_shape(env)),
-                "dtype": str(spec.dtype).removeprefix("torch."),
+                "name": _input_name(key),
+                "shape": list(shapes[key]),
+                "dtype": str(env.observation_spec[name].dtype).removeprefix("torch."),
             }
+            for key, name in zip(keys, observed)
         ],
         "frame_stack": int(cfg.env.frame_stack),
         "frame_stack_axis": (-3 if is_pixel_env(env) else -1) if cfg.env.frame_stack > 1 else None,
@@ -399,10 +403,10 @@ def export_run(source: str | Path, fmt: str = "torchscript", out: Optional[str] 
         "output": "action",
         "action": action_metadata(experiment.algo.action_spec),
     }
-    example = [observation[:2]]
+    example = [observation[:2] for observation in observations]
     if fmt == "torchscript":
         data, traced = torchscript_bytes(module, example, metadata)
-        check_matches(traced, [observation], rollout["action"], discrete)  # another batch size than the trace's
+        check_matches(traced, observations, rollout["action"], discrete)  # another batch size than the trace's
     else:
         data = onnx_bytes(module, example, metadata)
     write_new(path, data)

@@ -3,8 +3,8 @@
 Each export is loaded in a fresh interpreter where importing unified, torchrl and tensordict fails (and, for ONNX,
 torch too), and its actions on 200 observations recorded from the env must be mode=eval's (the real TorchRL policy
 under ExplorationType.DETERMINISTIC, computed here): discrete equal, continuous within 1e-5. Runs: DQN on CartPole
-(MLP), SAC on Pendulum (continuous), DQN on Catch with network=cnn; the dict-observation path uses a hand-built
-two-key TensorDictModule policy, since no env has dict observations yet.
+(MLP), SAC on Pendulum (continuous), DQN on Catch with network=cnn, and SAC and PPO on FetchReach (env=robotics:
+dict observations, network=dict, one named input per key); a hand-built two-key TensorDictModule policy too.
 """
 
 from __future__ import annotations
@@ -90,9 +90,9 @@ def run_exports(fmt: str, jobs: list[dict]) -> dict[str, dict]:
     return {doc["file"]: doc["meta"] for doc in map(json.loads, lines[:-1])}
 
 
-def recorded(run: Path, scratch: Path) -> tuple[torch.Tensor, torch.Tensor]:
+def recorded(run: Path, scratch: Path, keys=("observation",)):
     """200 observations of the run's eval env and the actions mode=eval takes on them (the real policy, fast paths
-    as the run had them, DETERMINISTIC)."""
+    as the run had them, DETERMINISTIC); with several `keys` (dict observations) {key: observations} of each."""
     from unified.config.run_folder import load_run_config
     from unified.loop.experiment import Experiment
 
@@ -104,6 +104,8 @@ def recorded(run: Path, scratch: Path) -> tuple[torch.Tensor, torch.Tensor]:
     policy.eval()
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         rollout = experiment.eval_env.rollout(OBSERVATIONS, policy, break_when_any_done=False).reshape(-1)
+    if tuple(keys) != ("observation",):
+        return {key: rollout[key] for key in keys}, rollout["action"]
     return rollout["observation"], rollout["action"]
 
 
@@ -162,6 +164,45 @@ def test_exports_act_as_mode_eval_without_unified_or_torchrl(runs, tmp_path, fmt
         ]
     assert exported["cnn"][1]["inputs"][0]["dtype"] == "uint8"  # Catch's frames as the env gives them
     assert exported["continuous"][1]["action"]["low"] == [-2.0] and exported["continuous"][1]["action"]["high"] == [2.0]
+
+
+DICT_RUNS = {  # env=robotics keeps FetchReach's dict: the policy reads observation and desired_goal
+    "sac": ["env=robotics", "env.id=FetchReach-v4", "algo=sac", "algo.learning_starts=64", "algo.batch_size=16"],
+    "ppo": ["env=robotics", "env.id=FetchReach-v4", "algo=ppo", "algo.steps_per_batch=32"],
+}
+DICT_KEYS = {"observation": [10], "desired_goal": [3]}
+
+
+@pytest.fixture(scope="module")
+def dict_runs(tmp_path_factory):
+    pytest.importorskip("gymnasium_robotics", reason="gymnasium-robotics is not installed")
+    root = tmp_path_factory.mktemp("export_dict")
+    out = {}
+    for name, overrides in DICT_RUNS.items():
+        run_config([*overrides, *SHORT, "env.num_envs=2"], root / name)
+        observations, actions = recorded(root / name, root / f"{name}_scratch", list(DICT_KEYS))
+        files = {}
+        for key, value in observations.items():
+            files[key] = str(root / f"{name}_{key}.npy")
+            np.save(files[key], value.numpy())
+        out[name] = SimpleNamespace(dir=root / name, files=files, actions=actions)
+    return out
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", pytest.param("onnx", marks=needs_onnxruntime)])
+def test_a_dict_observation_run_exports_and_acts_as_mode_eval(dict_runs, tmp_path, fmt):
+    """SAC and PPO on FetchReach's dict observations: one named input per key the policy reads, and in a process
+    without unified or torchrl the actions mode=eval takes on 200 recorded observations (max abs diff < 1e-5)."""
+    jobs, exported = [], {}
+    for name, run in dict_runs.items():
+        path, metadata = export.export_run(run.dir, fmt, out=str(tmp_path / f"{name}{export.FORMATS[fmt]}"))
+        exported[name] = (path, metadata)
+        jobs.append({"file": str(path), "inputs": run.files, "action": str(tmp_path / f"{name}_action.npy")})
+    metas = run_exports(fmt, jobs)
+    for name, (path, metadata) in exported.items():
+        assert metas[str(path)] == metadata and metadata["network"] == "dict"
+        assert metadata["inputs"] == [{"name": k, "shape": s, "dtype": "float32"} for k, s in DICT_KEYS.items()]
+        assert_same_actions(np.load(tmp_path / f"{name}_action.npy"), dict_runs[name].actions, discrete=False)
 
 
 class TwoKeyNet(nn.Module):
