@@ -128,6 +128,25 @@ def test_ballbalance_replay_moves_its_bodies_in_3d(tmp_path_factory):
     assert rows["/replay/value"] == len(episode.steps)
 
 
+@pytest.mark.parametrize("env_id,size", [("FetchReach-v4", 3), ("PointMaze_UMaze-v3", 2)])
+def test_a_goal_env_replay_shows_its_goals(tmp_path_factory, env_id, size):
+    """The desired and achieved goals as series and as points in the 3-D scene (a maze's on its floor), and the
+    success flag of each step."""
+    pytest.importorskip("gymnasium_robotics", reason="gymnasium-robotics is not installed")
+    run = trained(tmp_path_factory, "goal", ["env=robotics", f"env.id={env_id}", "algo=ppo", "env.max_steps=15"])
+    path, (episode,) = replay(run, max_steps=15)
+    rows, _, static = read(path)
+    shown = len(episode.steps) + 1  # each step's state and the final one
+    assert episode.layout.goal_keys == ["desired_goal", "achieved_goal"] and episode.layout.goal_sizes == [size] * 2
+    for key in ("desired_goal", "achieved_goal"):
+        assert rows[f"/replay/goal/{key}"] == rows[f"/replay/scene/{key}"] == shown
+        assert any(n.startswith("SeriesLines:") for n in static[f"/replay/goal/{key}"])
+    assert rows["/replay/success"] == len(episode.steps)
+    points = column(path, "/replay/scene/desired_goal", "Points3D:positions")
+    goal = episode.steps[0].goals["desired_goal"]
+    assert points[0][0][:size] == pytest.approx(list(goal)) and len(points[0][0]) == 3
+
+
 def column_names(path: Path, entity: str) -> set[str]:
     names = set()
     for chunk in RrdReader(path).stream().collect().stream():

@@ -12,6 +12,8 @@ import rerun.blueprint as rrb
 from unified.episodes.replayer import Episode, Layout
 
 ROOT = "replay"  # every replay entity lives under /replay (also inside a training recording)
+GOAL_COLORS = {"desired_goal": (230, 40, 40), "achieved_goal": (40, 200, 60)}  # in the scene: target red, reached green
+GOAL_RADIUS = 0.03  # metres: about a Fetch target's size
 
 
 def observation_image(observation: np.ndarray, frame_stack: int) -> np.ndarray:
@@ -40,6 +42,10 @@ def log_static(rec: rr.RecordingStream, layout: Layout) -> None:
         rec.log(f"{ROOT}/value", rr.SeriesLines(names=[layout.value_label]), static=True)
     if not layout.image_observation:
         rec.log(f"{ROOT}/observation/values", rr.SeriesLines(names=layout.observation_names), static=True)
+    for key, size in zip(layout.goal_keys, layout.goal_sizes):
+        rec.log(f"{ROOT}/goal/{key}", rr.SeriesLines(names=[f"{key}[{i}]" for i in range(size)]), static=True)
+    if layout.goal_keys:
+        rec.log(f"{ROOT}/success", rr.SeriesLines(names=["is_success"]), static=True)
     if layout.scene is not None:
         layout.scene.log_static(rec, f"{ROOT}/scene")
 
@@ -62,7 +68,15 @@ def draw_episode(
             else:
                 rec.set_time(name, sequence=int(value))
 
-    def state(observation: np.ndarray, snapshot: Any) -> None:
+    def state(observation: np.ndarray, snapshot: Any, goals: dict) -> None:
+        for key, goal in goals.items():  # a goal env's goals: series, and points in the 3-D scene
+            rec.log(f"{ROOT}/goal/{key}", rr.Scalars(goal.astype(np.float64)))
+            if layout.scene is not None and goal.size in (2, 3):
+                position = np.pad(goal.astype(np.float32), (0, 3 - goal.size))  # a maze's x, y on its floor
+                rec.log(
+                    f"{ROOT}/scene/{key}",
+                    rr.Points3D([position], radii=GOAL_RADIUS, colors=[GOAL_COLORS.get(key, (255, 255, 255))]),
+                )
         if layout.image_observation:
             rec.log(f"{ROOT}/observation/image", rr.Image(observation_image(observation, layout.frame_stack)))
         else:
@@ -81,7 +95,9 @@ def draw_episode(
     running = 0.0
     for t, step in enumerate(episode.steps):
         at(first_step + t)
-        state(step.observation, step.scene)
+        state(step.observation, step.scene, step.goals)
+        if step.success is not None:
+            rec.log(f"{ROOT}/success", rr.Scalars(float(step.success)))
         action = np.asarray(step.action, dtype=np.float64).reshape(-1)
         rec.log(f"{ROOT}/action", rr.Scalars(action))
         running += step.reward
@@ -95,7 +111,7 @@ def draw_episode(
             rec.log(f"{ROOT}/policy", rr.BarChart(step.action_probs))
     end = first_step + len(episode.steps)
     at(end)
-    state(episode.final_observation, episode.final_scene)
+    state(episode.final_observation, episode.final_scene, episode.final_goals)
     level = rr.TextLogLevel.WARN if episode.end.startswith("cut") else rr.TextLogLevel.INFO
     rec.log(
         f"{ROOT}/events",
@@ -130,6 +146,9 @@ def replay_views(layout: Layout) -> rrb.Container:
     ]
     if layout.value_label:
         right.append(rrb.TimeSeriesView(origin=f"/{ROOT}/value", name=f"Value estimate: {layout.value_label}"))
+    if layout.goal_keys:
+        right.append(rrb.TimeSeriesView(origin=f"/{ROOT}/goal", name="Goals (desired, achieved)"))
+        right.append(rrb.TimeSeriesView(origin=f"/{ROOT}/success", name="Success (is_success)"))
     action = (
         "Action (" + ", ".join(f"{i} {n}" for i, n in enumerate(layout.action_names)) + ")"
         if layout.discrete

@@ -53,6 +53,8 @@ class Layout:
     q_values: bool  # /replay/q_values: a bar chart of Q(s, .) (DQN)
     action_probs: bool  # /replay/policy: a bar chart of the policy's action probabilities
     fps: float
+    goal_keys: list[str] = field(default_factory=list)  # a goal env's: desired_goal, achieved_goal (/replay/goal/KEY)
+    goal_sizes: list[int] = field(default_factory=list)  # each goal's length (2: a maze's x, y; 3: a Fetch position)
 
 
 @dataclass
@@ -64,6 +66,8 @@ class Step:
     value: Optional[float] = None
     q_values: Optional[np.ndarray] = None
     action_probs: Optional[np.ndarray] = None
+    goals: dict = field(default_factory=dict)  # a goal env's goals of copy 0 before the action: {key: vector}
+    success: Optional[bool] = None  # the env's is_success after the action (goal envs)
 
 
 @dataclass
@@ -73,6 +77,7 @@ class Episode:
     layout: Layout
     steps: list[Step] = field(default_factory=list)
     final_observation: Optional[np.ndarray] = None
+    final_goals: dict = field(default_factory=dict)
     final_scene: Any = None  # None where the env resets itself on done (gymnasium autoreset)
     end: str = ""  # "terminated", "truncated" or "cut at max_steps=N"
 
@@ -139,6 +144,13 @@ def _numpy(x: torch.Tensor) -> np.ndarray:
     return x.detach().cpu().numpy().copy()
 
 
+GOAL_KEYS = ("desired_goal", "achieved_goal")  # what a replay shows of a goal env (unified.envs.robotics)
+
+
+def _goals(td: TensorDictBase) -> dict:
+    return {key: _numpy(td.get(key)[0]).reshape(-1) for key in GOAL_KEYS if key in td.keys()}
+
+
 class Replayer:
     """Greedy episodes of an algorithm's policy on one env copy, with all a replay draws."""
 
@@ -202,6 +214,8 @@ class Replayer:
             q_values="action_value" in td.keys(),
             action_probs="logits" in td.keys(),
             fps=steps_per_second(self.env),
+            goal_keys=[key for key in GOAL_KEYS if key in td.keys()],
+            goal_sizes=[int(td.get(key)[0].numel()) for key in GOAL_KEYS if key in td.keys()],
         )
 
     def episode(self, index: int = 0, max_steps: int = DEFAULT_MAX_STEPS) -> Episode:
@@ -215,6 +229,7 @@ class Replayer:
                 td = self.env.reset()
                 for _ in range(max_steps):
                     observation = _numpy(td.get("observation")[0])
+                    goals = _goals(td)
                     snapshot = self.scene.snapshot() if self.scene is not None else None
                     td = policy(td)
                     if episode is None:
@@ -227,8 +242,19 @@ class Replayer:
                         action = np.asarray(action.argmax(-1))
                     td = self.env.step(td)
                     nxt = td.get("next")
+                    success = nxt.get("is_success", None)
                     episode.steps.append(
-                        Step(observation, snapshot, action, float(nxt.get("reward")[0].sum()), value, q_values, probs)
+                        Step(
+                            observation,
+                            snapshot,
+                            action,
+                            float(nxt.get("reward")[0].sum()),
+                            value,
+                            q_values,
+                            probs,
+                            goals,
+                            None if success is None else bool(success[0].any()),
+                        )
                     )
                     if bool(nxt.get("done")[0].any()):
                         episode.end = (
@@ -240,6 +266,7 @@ class Replayer:
                     episode.end = f"cut at max_steps={max_steps}"
                     nxt = td  # after step_mdp: the state the next action would see
                 episode.final_observation = _numpy(nxt.get("observation")[0])
+                episode.final_goals = _goals(nxt)
                 if self.scene is not None and (self.scene.survives_done or episode.end.startswith("cut")):
                     episode.final_scene = self.scene.snapshot()
         finally:
