@@ -85,6 +85,8 @@ def test_success_rate_in_eval_csv_summary_and_updates_with_eval_episodes(tmp_pat
     report = build_report([tmp_path / "run"], tmp_path / "report", reps=10)
     table = report.files["table.md"].read_text()
     assert "eval success rate" in table.splitlines()[0] and "| 0.50 |" in table
+    assert report.files["success_frames.png"].stat().st_size > 0  # the success-rate figure
+    assert "success_frames.png" in report.files["report.md"].read_text()
     with open(report.files["table.csv"]) as fh:
         assert float(next(csv.DictReader(fh))["success_rate"]) == 0.5
 
@@ -107,7 +109,7 @@ def test_envs_without_success_keep_their_files(tmp_path):
         assert fh.readline().strip() == "window,frames,seconds,reward,episode_return"
     assert "success_rate" not in json.dumps(summary)
     report = build_report([tmp_path / "run"], tmp_path / "report", reps=10)
-    assert "success" not in report.files["table.md"].read_text()
+    assert "success" not in report.files["table.md"].read_text() and "success_frames.png" not in report.files
 
 
 def test_progress_line_shows_the_recent_success_rate():

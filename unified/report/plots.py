@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
+
 from unified.report.runs import Run
 from unified.report.statistics import AGGREGATES, AXES, Aggregates, mean_curve
 
@@ -89,6 +91,38 @@ def plot_curves(
         "dashed: partial runs",
         fontsize=10,
     )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_success(groups: dict[tuple[str, str], list[Run]], path: Path, colors: dict) -> None:
+    """Goal envs: the evaluations' success rate against frames, one line per algorithm (the mean over seeds where
+    they were evaluated at the same frames), each seed faint; one subplot per env that reports success."""
+    plt = pyplot()
+    envs = sorted({env for (env, _), runs in groups.items() if any(len(r.success) for r in runs)})
+    ncols = min(3, len(envs))
+    nrows = math.ceil(len(envs) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(6.0 * ncols, 4.2 * nrows), squeeze=False)
+    for ax, env in zip(axes.flat, envs):
+        for (g_env, algo), runs in sorted(groups.items()):
+            curves = [r.success for r in runs if g_env == env and len(r.success)]
+            for curve in curves:
+                ax.plot(curve[:, 0], curve[:, 1], color=colors[algo], alpha=0.3, linewidth=0.8, marker=".")
+            if curves and all(np.array_equal(c[:, 0], curves[0][:, 0]) for c in curves):
+                mean = np.mean([c[:, 1] for c in curves], axis=0)
+                label = f"{algo} (mean of {len(curves)} seed{'s' if len(curves) != 1 else ''})"
+                ax.plot(curves[0][:, 0], mean, color=colors[algo], linewidth=2.0, label=label)
+        ax.set_title(env)
+        ax.set_xlabel(AXES["frames"][1])
+        ax.set_ylabel("eval success rate")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=8)
+    for ax in list(axes.flat)[len(envs) :]:
+        ax.set_visible(False)
+    fig.suptitle("Success rate of each evaluation against frames (eval.csv); faint: each seed", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

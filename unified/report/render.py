@@ -14,7 +14,7 @@ from typing import Optional
 import numpy as np
 
 from unified.common.errors import UserError
-from unified.report.plots import algo_colors, plot_aggregates, plot_curves, plot_profile
+from unified.report.plots import algo_colors, plot_aggregates, plot_curves, plot_profile, plot_success
 from unified.report.runs import Run, group_runs, load_runs, pooled_differences
 from unified.report.statistics import (
     AGGREGATES,
@@ -288,6 +288,9 @@ def build_report(
     }
     plot_curves(groups, "seconds", files["curves_time.png"], colors, reps, seed)
     plot_curves(groups, "frames", files["curves_frames.png"], colors, reps, seed)
+    if any(len(r.success) for r in runs):  # goal envs: their evaluations' success rate
+        files["success_frames.png"] = out / "success_frames.png"
+        plot_success(groups, files["success_frames.png"], colors)
     rows = table_rows(groups, reps, seed)
     table = table_cells(rows)
     files["table.md"].write_text(md_table(*table) + "\n")
@@ -364,6 +367,7 @@ def _markdown(s: dict, files: dict) -> str:
         "",
         "![reward against frames](curves_frames.png)",
         "",
+        *(["![success rate against frames](success_frames.png)", ""] if "success_frames.png" in files else []),
         "## Results table (thesis Tables 5-11)",
         "",
         "Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; "
@@ -433,6 +437,7 @@ def _html(s: dict, files: dict) -> str:
         "faint: each seed; dashed: partial runs.</p>",
         _img(files["curves_time.png"], "reward against training seconds"),
         _img(files["curves_frames.png"], "reward against frames"),
+        *([_img(files["success_frames.png"], "success rate against frames")] if "success_frames.png" in files else []),
         "<h2>Results table (thesis Tables 5-11)</h2>",
         "<p>Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; "
         "the thesis's row below ours.</p>",

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
@@ -33,6 +33,7 @@ class Run:
     curve: np.ndarray  # (windows, 3): frames, seconds, reward, from metrics.csv
     problem: Optional[str] = None  # why the run is missing or partial; None for a complete run
     entity: str = ""  # its seed's name in the Rerun recording (seed_3, or seed_3_run2 for a repeat)
+    success: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # goal envs: eval.csv's frames, success_rate
 
     @property
     def complete(self) -> bool:
@@ -84,6 +85,21 @@ def read_curve(path: Path) -> np.ndarray:
             "delete that run folder or pass the others"
         ) from None
     return np.array(rows, dtype=float).reshape(-1, 3)
+
+
+def read_success_curve(path: Path) -> np.ndarray:
+    """(evaluations, 2): frames and success rate of each eval.csv row that has one (goal envs); none otherwise."""
+    if not path.is_file():
+        return np.zeros((0, 2))
+    try:
+        with open(path, newline="") as fh:
+            rows = [(float(r["frames"]), float(r["success_rate"])) for r in csv.DictReader(fh) if r.get("success_rate")]
+    except (KeyError, TypeError, ValueError, OSError, csv.Error) as err:
+        raise UserError(
+            f"unreadable {path} ({type(err).__name__}: {err}); its success_rate column needs numbers: "
+            "delete that run folder or pass the others"
+        ) from None
+    return np.array(rows, dtype=float).reshape(-1, 2)
 
 
 def _is_number(value) -> bool:
@@ -158,6 +174,7 @@ def load_run(folder: Path) -> Optional[Run]:
         config=config,
         summary=summary,
         curve=curve,
+        success=read_success_curve(folder / "eval.csv"),
     )
     if summary is None and len(curve):
         run.problem = (
