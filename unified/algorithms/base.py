@@ -280,7 +280,9 @@ def check_supported(
         auto = [
             e.name
             for e in NETWORKS.entries()
-            if e.target.chooses and e.target.choose(tuple(observation_shape)) in fitting
+            if e.target.chooses
+            and e.target.choose(observation_shape if is_dict_shape(observation_shape) else tuple(observation_shape))
+            in fitting
         ]
         raise UserError(
             f"network={network_name} cannot take env={env_name}'s {obs}; use "
