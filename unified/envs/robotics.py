@@ -70,7 +70,6 @@ class GoalVectorEnv(VectorGymEnv):
         self._env = vec
         n = vec.num_envs
         spaces = vec.single_observation_space
-        self.goal_keys = GOAL_KEYS
         self.policy_keys = tuple(policy_keys)  # the policy's inputs (unified.envs.base.observation_keys reads them)
         self.stored_keys = POLICY_KEYS  # every entry, as datasets record it (unified.envs.base.stored_observation_keys)
         entries = {
