@@ -83,19 +83,20 @@ def test_one_tensor_networks_refuse_dict_observations(tmp_path, network):
 
 
 ALGOS = {
-    "sac": ["algo.learning_starts=32", "algo.batch_size=16"],
-    "td3": ["algo.learning_starts=32", "algo.batch_size=16"],
-    "ddpg": ["algo.learning_starts=32", "algo.batch_size=16"],
-    "ppo": ["algo.steps_per_batch=16"],
-    "a2c": [],
-    "reinforce": [],
+    "sac": ["algo=sac", "algo.learning_starts=32", "algo.batch_size=16"],
+    "td3": ["algo=td3", "algo.learning_starts=32", "algo.batch_size=16"],
+    "ddpg": ["algo=ddpg", "algo.learning_starts=32", "algo.batch_size=16"],
+    "ppo": ["algo=ppo", "algo.steps_per_batch=16"],
+    "a2c": ["algo=a2c"],
+    "a2c_replay": ["algo=a2c", "algo.replay=true", "algo.learning_starts=32", "algo.batch_size=16"],  # each key stored
+    "reinforce": ["algo=reinforce"],
 }
 
 
 @pytest.mark.parametrize("env_id", ["FetchReach-v4", "PointMaze_UMaze-v3"])
 @pytest.mark.parametrize("algo", list(ALGOS))
 def test_every_algorithm_trains_on_dict_observations(tmp_path, algo, env_id):
-    overrides = ["env=robotics", f"env.id={env_id}", "env.max_steps=20", f"algo={algo}", "env.num_envs=2"]
+    overrides = ["env=robotics", f"env.id={env_id}", "env.max_steps=20", "env.num_envs=2"]
     run_dir = tmp_path / "run"
     summary = run_config([*overrides, *TINY, "train.frames=96", "eval.steps=20", *ALGOS[algo]], run_dir)
     assert summary["frames"] >= 96 and summary["network"] == "dict"
