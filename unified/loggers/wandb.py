@@ -44,6 +44,7 @@ class WandbLogger(MetricsAtStep):
                 wandb.run is not None
             ):  # left open by a run of this process that died (Hydra runs a sweep in one process)
                 wandb.run.finish(exit_code=1)
+            resuming = self.id is not None  # the checkpoint's run id: reopen that W&B run
             self.id = self.id or secrets.token_hex(4)
             self.logger = TorchRLWandbLogger(
                 exp_name=self.run_dir.name,
@@ -55,6 +56,8 @@ class WandbLogger(MetricsAtStep):
                 mode=self.mode,
                 log_env_packages=False,
                 settings=wandb.Settings(console="off"),
+                # TorchRL asks for resume="allow" always: W&B warns of it offline, and a fresh run has none to reopen
+                resume="allow" if resuming and self.mode != "offline" else None,
             )
         return self.logger
 
@@ -62,6 +65,9 @@ class WandbLogger(MetricsAtStep):
         # W&B's own step is the frame count: the x-axis, and what lets an online resume drop repeated steps
         self._run().log_metrics(metrics, step=step, override_global_step=True)
         self.step = max(self.step, step)
+
+    def log_hparams(self, params: dict) -> None:
+        self._run().log_hparams(params)  # the run's config, as W&B filters and groups runs by it
 
     def log_video(self, frames: int, seconds: float, video: Video) -> None:
         import wandb
