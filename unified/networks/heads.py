@@ -85,7 +85,7 @@ def make_actor(network_cfg, observation_shape, action_spec, trunk: Optional[Tens
         return Actor(
             net, in_keys=["logits"], spec=action_spec, distribution_class=CategoricalDist, return_log_prob=True
         )
-    log_std_init = network_cfg.get("log_std_init", None)
+    log_std_init = getattr(network_cfg, "log_std_init", None)
     if log_std_init is None:
         net = network(2 * n, "actor_params")
         split = TensorDictModule(NormalParamExtractor(), in_keys=["actor_params"], out_keys=["loc", "scale"])
