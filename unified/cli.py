@@ -322,6 +322,9 @@ def _one_line(err: BaseException) -> Optional[str]:
     missing = _missing_option_error(err)
     if missing is not None:
         return missing
+    her = re.match(r"Could not override 'algo\.(her\w*)'", str(err))
+    if her is not None:  # a key of some algorithms only: name those, not the option's fields
+        return f"algo.{her.group(1)} is an option of algo=sac|td3|ddpg|dqn, not of this algo; pick one or drop it"
     config_file = _yaml_error(err)
     if config_file is not None:
         return config_file

@@ -112,10 +112,24 @@ class Algorithm(ABC):
         """Transitions kept by the experiment's replay buffer (off-policy: `buffer_size`; 0: none)."""
         return 0 if self.on_policy() else self.cfg.buffer_size
 
-    def make_replay_buffer(self, device: torch.device, frame_stack: int = 1) -> TensorDictReplayBuffer:
+    def make_replay_buffer(
+        self, device: torch.device, frame_stack: int = 1, goal_reward=None
+    ) -> TensorDictReplayBuffer:
         """The replay buffer the experiment keeps (when `replay_buffer_size()` > 0) and passes to
         `update`: TorchRL's, on `device`, sampling `algo.batch_size` transitions by default. Image observations
-        stacked `frame_stack` > 1 deep (CatFrames) get one that stores each frame once."""
+        stacked `frame_stack` > 1 deep (CatFrames) get one that stores each frame once; `algo.her=true` one that
+        relabels goals with the goal env's `goal_reward` (unified/algorithms/her.py)."""
+        if getattr(self.cfg, "her", False):
+            from unified.algorithms.her import her_replay_buffer
+
+            return her_replay_buffer(
+                self.replay_buffer_size(),
+                self.cfg.batch_size,
+                device,
+                goal_reward,
+                self.cfg.her_k,
+                self.cfg.her_strategy,
+            )
         image = len(self.observation_shape) == 3
         return replay_buffer_for(
             self.replay_buffer_size(), getattr(self.cfg, "batch_size", 1), device, frame_stack if image else 1

@@ -18,6 +18,7 @@ from torchrl.modules import EGreedyModule, QValueActor
 from torchrl.objectives import DQNLoss, HardUpdate, SoftUpdate, ValueEstimators
 
 from unified.algorithms.base import ALGORITHMS, AlgoConfig, Algorithm, clip_and_step, make_adam
+from unified.algorithms.her import HerStrategy
 from unified.config.settings import Choice, at_least, positive, unit_interval
 from unified.networks import build_network
 
@@ -46,6 +47,9 @@ class DQNConfig(AlgoConfig):
     eps_frames: int = at_least(0, 10_000)  # epsilon-greedy: frames over which epsilon decays linearly
     dropout: float = unit_interval(0.1, high_open=True)  # dropout exploration: drop probability in the hidden layers
     loss_function: str = "l2"  # l2 | smooth_l1
+    her: bool = False  # hindsight experience replay (goal envs with discrete actions, e.g. env=bitflip)
+    her_k: int = positive(4)  # HER: relabelled goals per real one (k / (k + 1) of each batch relabelled)
+    her_strategy: HerStrategy = HerStrategy.future  # HER's goals: future | final | episode | random
 
 
 @ALGORITHMS.register("dqn", config=DQNConfig)

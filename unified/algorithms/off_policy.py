@@ -16,6 +16,7 @@ from tensordict import TensorDictBase
 from torchrl.objectives import LossModule, SoftUpdate, ValueEstimators
 
 from unified.algorithms.base import AlgoConfig, Algorithm
+from unified.algorithms.her import HerStrategy
 from unified.config.settings import at_least, positive, unit_interval
 from unified.networks.critics import make_deterministic_actor, make_qvalue
 
@@ -41,6 +42,9 @@ class ActorCriticConfig(AlgoConfig):
         0, 1
     )  # hidden layer whose input the action joins (0: with the observation; 1: thesis)
     loss_function: str = "l2"  # critic regression loss: l2 | smooth_l1
+    her: bool = False  # hindsight experience replay (goal envs: unified/algorithms/her.py)
+    her_k: int = positive(4)  # HER: relabelled goals per real one (k / (k + 1) of each batch relabelled)
+    her_strategy: HerStrategy = HerStrategy.future  # HER's goals: future | final | episode | random
 
 
 class OffPolicyActorCritic(Algorithm):
