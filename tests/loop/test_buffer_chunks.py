@@ -256,3 +256,32 @@ def test_reading_a_checkpoint_changes_nothing_in_it(tmp_path, small_chunks):
     restored(folder, vector_buffer).extend(rows(300, 10))
     assert {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in folder.rglob("*")} == stats
     shutil.rmtree(folder)
+
+
+def test_a_her_buffer_round_trips_and_samples_the_same_relabelled_goals(tmp_path, small_chunks):
+    """algo.her=true's buffer (unified/algorithms/her.py) is saved as any other: restored mid-wrap, the next extend
+    and samples (goals drawn per env copy) are the uninterrupted buffer's."""
+    from algorithms.test_her import goal_reward, rollout
+
+    from unified.algorithms.her import StreamHERReplayBuffer, her_replay_buffer
+
+    def her_buffer():
+        return her_replay_buffer(50, 32, "cpu", goal_reward, her_k=4, strategy="future")
+
+    buffer = her_buffer()
+    batches = rollout(9)
+    for batch in batches[:7]:
+        buffer.extend(batch)
+    resumed = restored(save(tmp_path / "a", 84, buffer), her_buffer)
+    assert isinstance(resumed, StreamHERReplayBuffer)
+    assert_same_buffer(buffer, resumed)
+    for batch in batches[7:]:
+        buffer.extend(batch)
+        resumed.extend(batch)
+    for _ in range(3):
+        torch.manual_seed(1)
+        want = buffer.sample()
+        torch.manual_seed(1)
+        got = resumed.sample()
+        assert (want["desired_goal"][:, 0] >= 0).any()
+        assert all(torch.equal(want[k], got[k]) for k in want.keys(True, True))
