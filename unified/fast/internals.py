@@ -233,8 +233,24 @@ INTERNALS: tuple[Internal, ...] = (
         "torchrl",
         "_write_count",
         "torchrl.data.replay_buffers.RoundRobinWriter",
-        ("unified/loop/buffer_store.py",),
-        "how many rows the writer wrote (its state_dict keys)",
+        ("unified/algorithms/her.py", "unified/loop/buffer_store.py"),
+        "how many rows the writer wrote (its state_dict keys); HER: which env copy and step each row holds",
+    ),
+    # ---- hindsight relabelling per env copy (unified/algorithms/her.py)
+    Internal(
+        "torchrl",
+        "_sample_goal_indices",
+        "torchrl.data.replay_buffers.HERReplayBuffer",
+        ("unified/algorithms/her.py",),
+        "the strategies' goal draw, run on each copy's time line; StreamHERReplayBuffer also overrides the hooks "
+        "_build_episode_cache, _get_episode_range and _storage_cache_key that HERReplayBuffer._sample calls",
+    ),
+    Internal(
+        "torchrl",
+        "_terminated_key",
+        "torchrl.data.replay_buffers.HERReplayBuffer",
+        ("unified/algorithms/her.py",),
+        "the terminated flag beside end_key that HERReplayBuffer also ends episodes at",
     ),
     # ---- the gym adapter (unified/envs/gym.py) and env state
     Internal(
