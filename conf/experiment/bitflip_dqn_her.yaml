@@ -4,7 +4,6 @@
 defaults:
   - override /env: bitflip
   - override /algo: dqn
-  - override /network: mlp
 env:
   bits: 15
   num_envs: 1

@@ -28,11 +28,12 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from unified import fast
 from unified.algorithms import ALGORITHMS, Algorithm
 from unified.algorithms.base import check_supported
+from unified.algorithms.her import check_her
 from unified.common.errors import Interrupted, UserError
 from unified.common.specs import action_spec_label, check_transitions
 from unified.config.settings import MAX_SEED
 from unified.envs import make_env
-from unified.envs.base import normalization, observation_shape, observation_shapes, with_policy_transforms
+from unified.envs.base import goal_reward, normalization, observation_shape, observation_shapes, with_policy_transforms
 from unified.envs.normalization import RAW_REWARD
 from unified.loggers import Loggers, open_loggers, video_schedule
 from unified.loop import checkpoint as ckpt
@@ -145,6 +146,9 @@ class Experiment:
             cfg.network, self.obs_shape
         )  # network=auto: the network it picks (config.yaml names it)
         check_supported(algo_cls, cfg.algo.name, cfg.network.name, cfg.env.name, action_spec, self.obs_shape, requested)
+        her_reward = goal_reward(env) if cfg.algo.get("her", False) else None  # algo.her=true relabels with it
+        if cfg.algo.get("her", False):
+            check_her(cfg.algo.name, cfg.env.name, env.observation_spec.keys(), her_reward)
         self.algo: Algorithm = algo_cls(cfg.algo, cfg.network, self.obs_shape, action_spec.to(self.device), self.device)
         # the stand-ins read one "observation" tensor: dict observations take the stock modules
         self.fast_paths = (
@@ -161,7 +165,7 @@ class Experiment:
 
         # --- replay buffer (when the algorithm asks for one: replay_buffer_size() > 0), on the run's device ---
         self.replay_buffer: Optional[TensorDictReplayBuffer] = (
-            self.algo.make_replay_buffer(self.device, cfg.env.frame_stack)
+            self.algo.make_replay_buffer(self.device, cfg.env.frame_stack, goal_reward=her_reward)
             if self.algo.replay_buffer_size() > 0
             else None
         )
