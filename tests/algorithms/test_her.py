@@ -12,6 +12,8 @@ from torchrl.data.replay_buffers import HERReplayBuffer
 
 from unified.algorithms.her import her_replay_buffer
 
+from conftest import run_config, run_main
+
 COPIES, STEPS = 3, 4
 
 
@@ -147,3 +149,47 @@ def test_it_is_a_plain_round_robin_buffer_to_checkpoints():
         plain.extend(batch.reshape(-1))
     assert torch.equal(buffer.storage[:]["next", "achieved_goal"], plain.storage[:]["next", "achieved_goal"])
     assert buffer.writer.state_dict() == plain.writer.state_dict()
+
+
+@pytest.mark.parametrize(
+    "overrides,says",
+    [
+        (["env=pendulum", "algo=sac"], "algo.her=true needs a goal env"),
+        (["env=cartpole", "algo=dqn"], "algo.her=true needs a goal env"),
+        (["env=cartpole", "algo=ppo"], "algo.her is an option of algo=sac|td3|ddpg|dqn"),
+    ],
+)
+def test_her_where_it_cannot_run_is_one_line(tmp_path, overrides, says):
+    result = run_main(*overrides, "algo.her=true", "train.frames=64", f"hydra.run.dir={tmp_path / 'run'}", cwd=tmp_path)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and says in lines[0] and "Traceback" not in result.stderr, result.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def success_rates(run_dir) -> list[float]:
+    import csv
+
+    with open(run_dir / "eval.csv") as fh:
+        return [float(row["success_rate"]) for row in csv.DictReader(fh)]
+
+
+LEARN_BITFLIP = [
+    "experiment=bitflip_dqn_her",
+    "env.bits=10",
+    "train.frames=2000",
+    "eval.every=500",
+    "checkpoint.every=1000000",
+    "progress=none",
+    "seed=0",
+]
+
+
+@pytest.mark.learning
+def test_dqn_with_her_solves_bitflip_where_plain_dqn_does_not(tmp_path):
+    """10 bits, 2000 frames (seed 0 reached 0.9 at 1500): with HER every greedy episode ends at the goal; without,
+    the goal is never met at random, so nothing is learned."""
+    run_config(LEARN_BITFLIP, tmp_path / "her")
+    run_config([*LEARN_BITFLIP, "algo.her=false"], tmp_path / "plain")
+    assert max(success_rates(tmp_path / "her")) >= 0.9
+    assert max(success_rates(tmp_path / "plain")) == 0.0
