@@ -126,8 +126,8 @@ class StreamHERReplayBuffer(HERReplayBuffer):
         copy_start = torch.arange(copies) * steps
         offset = (first_within - copy_start).clamp(min=0)
         self.first_times = torch.where(offset >= steps, (first_block + 1) * steps, first_block * steps + offset)
-        done = storage[:].get(self.end_key)
-        terminated = storage[:].get(self._terminated_key(), None)
+        held = storage[:]
+        done, terminated = held.get(self.end_key), held.get(self._terminated_key(), None)
         boundary = done.bool() if terminated is None else done.bool() | terminated.bool()
         rows = boundary.reshape(length, -1).any(-1).to("cpu").nonzero().reshape(-1)
         ends = torch.cat([self.rows_to_keys(rows), torch.arange(copies) * self.stream_times + self.stream_times - 1])
