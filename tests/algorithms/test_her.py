@@ -193,3 +193,24 @@ def test_dqn_with_her_solves_bitflip_where_plain_dqn_does_not(tmp_path):
     run_config([*LEARN_BITFLIP, "algo.her=false"], tmp_path / "plain")
     assert max(success_rates(tmp_path / "her")) >= 0.9
     assert max(success_rates(tmp_path / "plain")) == 0.0
+
+
+@pytest.mark.learning
+def test_sac_with_her_reaches_fetchreach(tmp_path):
+    """experiment=fetchreach_sac_her (RL Zoo's SAC + HER values) on FetchReach-v4, seed 0: 10 greedy episodes
+    succeed 9 times or more within RL Zoo's budget of 20k frames (minutes, not seconds: a learning test)."""
+    pytest.importorskip("gymnasium_robotics")
+    run = tmp_path / "run"
+    run_config(
+        [
+            "experiment=fetchreach_sac_her",
+            "train.frames=20000",
+            "eval.every=2000",
+            "checkpoint.every=1000000",
+            "threads=1",
+            "progress=none",
+            "seed=0",
+        ],
+        run,
+    )
+    assert max(success_rates(run)) >= 0.9
