@@ -198,14 +198,15 @@ def test_dqn_with_her_solves_bitflip_where_plain_dqn_does_not(tmp_path):
 @pytest.mark.learning
 def test_sac_with_her_reaches_fetchreach(tmp_path):
     """experiment=fetchreach_sac_her (RL Zoo's SAC + HER values) on FetchReach-v4, seed 0: 10 greedy episodes
-    succeed 9 times or more within RL Zoo's budget of 20k frames (minutes, not seconds: a learning test)."""
+    succeed 9 times or more within RL Zoo's budget of 20k frames (seed 0 first did at 17k; about 12 minutes on 2
+    shared cores: the slowest learning test, run with -m learning)."""
     pytest.importorskip("gymnasium_robotics")
     run = tmp_path / "run"
     run_config(
         [
             "experiment=fetchreach_sac_her",
             "train.frames=20000",
-            "eval.every=2000",
+            "eval.every=1000",
             "checkpoint.every=1000000",
             "threads=1",
             "progress=none",
