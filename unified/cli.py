@@ -74,6 +74,8 @@ def _task(cfg: DictConfig):
             raise TrialFailed(err.exit_code) from None
         _fail(str(err), err.exit_code)
     except Interrupted as err:  # SIGINT / SIGTERM during training: a checkpoint was written first
+        if multirun:  # the whole sweep continues (finished trials skipped, this one resumed), not this trial alone
+            err = Interrupted(err.signum, err.run_dir, err.frames, how=f"continue the sweep with `{_sweep_command()}`")
         print(f"unified-run: interrupted by {err}", file=sys.stderr)
         sys.exit(128 + err.signum)
     from unified.metrics.thesis import format_table
@@ -86,6 +88,20 @@ def _task(cfg: DictConfig):
     for line in trial.lines(cfg):
         print(line, file=trailer)
     return trial.returned()  # with an objective, a float (what Optuna's sweeper needs), else the summary
+
+
+def _sweep_command() -> str:
+    """The command line that runs this sweep again into its folder (which skips its finished trials)."""
+    import shlex
+
+    sweep_dir = Path(str(HydraConfig.get().sweep.dir)).absolute()
+    args = [
+        arg
+        for arg in sys.argv[1:]
+        if not arg.startswith(("hydra.sweep.dir=", "hydra/job_logging=", "hydra/hydra_logging="))
+    ]
+    args = [arg for arg in args if arg not in ("-m", "--multirun")]
+    return shlex.join(["unified-run", "-m", *args, f"hydra.sweep.dir={sweep_dir}"])
 
 
 class TrialFailed(Exception):
@@ -189,6 +205,7 @@ class RunFolders(Callback):
             _SWEEP_LOCK.append(acquire(sweep_dir, "hydra.sweep.dir"))  # one sweep at a time; held to its end
         except UserError as err:
             _fail(str(err), err.exit_code)
+        print(f"sweep folder: {sweep_dir}", flush=True)
 
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
         _release_sweep_lock()
@@ -412,6 +429,22 @@ def _print_help(overrides: list[str]) -> None:
     )
 
 
+SLURM_LAUNCHERS = ("slurm", "submitit_slurm")
+
+
+def _check_slurm(argv: list[str]) -> None:
+    """hydra/launcher=slurm away from a SLURM cluster: one line before Hydra makes a sweep folder (submitit
+    would raise at the first batch of trials, past the folder)."""
+    import shutil
+
+    chosen = [arg.split("=", 1)[1] for arg in argv if arg.startswith("hydra/launcher=")]
+    if chosen and chosen[-1] in SLURM_LAUNCHERS and shutil.which("srun") is None:
+        raise UserError(
+            f"hydra/launcher={chosen[-1]} needs SLURM (no srun on PATH): run the sweep on the cluster's login node, "
+            "or use hydra/launcher=submitit_local (here, in processes) or hydra/launcher=joblib"
+        )
+
+
 def main() -> None:
     # Let Hydra's errors reach us (instead of its multi-line report), to answer in one line.
     os.environ["HYDRA_FULL_ERROR"] = "1"
@@ -421,6 +454,7 @@ def main() -> None:
         if help_overrides is not None:
             _print_help(help_overrides)
             return
+        _check_slurm(sys.argv[1:])
         from unified.fast import skip_hydra_mode_composition
 
         skip_hydra_mode_composition(sys.argv[1:], CONF_DIR)

@@ -27,7 +27,7 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 from torchrl.envs.libs.gym import _gym_to_torchrl_spec_transform
 
-from unified.common.errors import UserError
+from unified.common.errors import UserError, one_line, short
 from unified.envs.base import ENVS, EnvConfig
 from unified.envs.gym import VectorGymEnv, make_vector_env
 
@@ -70,8 +70,8 @@ class GoalVectorEnv(VectorGymEnv):
         self._env = vec
         n = vec.num_envs
         spaces = vec.single_observation_space
-        self.goal_keys = GOAL_KEYS
         self.policy_keys = tuple(policy_keys)  # the policy's inputs (unified.envs.base.observation_keys reads them)
+        self.stored_keys = POLICY_KEYS  # every entry, as datasets record it (unified.envs.base.stored_observation_keys)
         entries = {
             key: Unbounded(shape=(n, *spaces[key].shape), dtype=torch.float32, device=device) for key in GOAL_KEYS
         }
@@ -145,7 +145,13 @@ class GoalVectorEnv(VectorGymEnv):
 @ENVS.register("robotics", config=RoboticsConfig)
 def build_robotics(cfg: RoboticsConfig, num_envs: int, device: torch.device) -> EnvBase:
     _register()
-    vec = make_vector_env(cfg.id, num_envs, cfg.kwargs, cfg.max_steps)
+    try:
+        vec = make_vector_env(cfg.id, num_envs, cfg.kwargs, cfg.max_steps)
+    except TypeError as err:  # an env.kwargs key the task's constructor does not take
+        raise UserError(
+            f"env.kwargs={short(dict(cfg.kwargs))} does not fit env.id={cfg.id} ({one_line(err, 120)}); "
+            "pass only keyword arguments the task takes"
+        ) from None
     spaces = vec.single_observation_space
     if not isinstance(spaces, gymnasium.spaces.Dict) or any(k not in spaces.spaces for k in GOAL_KEYS):
         vec.close()

@@ -31,11 +31,12 @@ from unified.algorithms.base import check_supported
 from unified.algorithms.her import check_her
 from unified.common.errors import Interrupted, UserError
 from unified.common.specs import action_spec_label, check_transitions
+from unified.config.run_folder import FREE_ON_RESUME, IGNORED_ON_RESUME
 from unified.config.settings import MAX_SEED
 from unified.envs import make_env
 from unified.envs.base import goal_reward, normalization, observation_shape, observation_shapes, with_policy_transforms
 from unified.envs.normalization import RAW_REWARD
-from unified.loggers import Loggers, open_loggers, video_schedule
+from unified.loggers import Loggers, flat_params, open_loggers, video_schedule
 from unified.loop import checkpoint as ckpt
 from unified.loop.nonfinite import check_finite
 from unified.loop.progress import Progress
@@ -44,9 +45,11 @@ from unified.loop.signals import StopSignals
 from unified.loop.state import rng_states, seed_everything, set_rng_states
 from unified.metrics import TrainingMetrics, Window
 from unified.metrics.evaluation import EvalEpisodes, episode_targets
+from unified.metrics.training import ended_successes
 from unified.networks import NETWORKS
 from unified.networks.base import is_dict_shape, resolve_network, shape_label
 
+SUCCESS = "is_success"  # a goal env's success flag of each step (unified.envs.robotics), where it reports one
 EVAL_SEED_OFFSET = 1_000_003  # the evaluation env's seed, away from the training envs'
 WORKER_SEED_OFFSET = (
     2_000_003  # collector.workers > 1: the first worker's seed (TorchRL chains the others' from it), away from both
@@ -76,7 +79,7 @@ def run_episodes(env, policy, episodes: int, max_steps: int) -> EvalEpisodes:
     `rollout(break_when_any_done=False)`); episodes past a copy's quota are not counted. An episode ends when the
     env says done (terminated or truncated by its time limit); after `max_steps` step calls without every quota
     met it is a UserError (an env that never ends). A copy's is_success at its episode's last step, where the env
-    reports one, is the episode's success (no env here reports it yet: the hook for goal-reaching envs)."""
+    reports one, is the episode's success (env=robotics: gymnasium-robotics' info["is_success"])."""
     copies = env.batch_size.numel()
     targets = np.asarray(episode_targets(episodes, copies))
     finished = [[] for _ in range(copies)]  # per copy: (return, length, success)
@@ -96,7 +99,7 @@ def run_episodes(env, policy, episodes: int, max_steps: int) -> EvalEpisodes:
         open_return += out["reward"].reshape(copies).double().cpu().numpy()
         open_length += 1
         done = out["done"].reshape(copies).cpu().numpy()
-        success = out.get("is_success", None)
+        success = out.get(SUCCESS, None)
         success = None if success is None else success.reshape(copies).cpu().numpy()
         for i in np.flatnonzero(done):
             if len(finished[i]) < targets[i]:
@@ -155,7 +158,9 @@ class Experiment:
             fast.accelerate(self.algo) if self.fast and not is_dict_shape(self.obs_shape) else []
         )  # before the env transforms read its policy
         if self.algo.demonstrations is not None:  # IL: the dataset must fit this env (observation dtype included)
-            self.algo.demonstrations.check(self.obs_shape, action_spec, env.observation_spec["observation"].dtype)
+            spec = env.observation_spec
+            dtypes = {key: spec[key].dtype for key in self.obs_shape} if is_dict_shape(self.obs_shape) else None
+            self.algo.demonstrations.check(self.obs_shape, action_spec, dtypes or spec["observation"].dtype)
         self.env = with_policy_transforms(env, self.algo.collect_policy)
         eval_env = make_env(
             cfg.env, cfg.env.eval_num_envs, self.device, cfg.seed + EVAL_SEED_OFFSET, statistics=self.normalization
@@ -335,7 +340,9 @@ class Experiment:
         envs = self.eval_env.batch_size.numel()
         rewards = rollout["next", "reward"].reshape(envs, -1).double().cpu()
         dones = rollout["next", "done"].reshape(envs, -1).cpu()
-        return self.metrics.add_eval(rewards, dones, self.frames, self.seconds)
+        successes = rollout.get(("next", SUCCESS), None)
+        successes = None if successes is None else successes.reshape(envs, -1).cpu()
+        return self.metrics.add_eval(rewards, dones, self.frames, self.seconds, successes)
 
     def evaluate_episodes(self) -> EvalEpisodes:
         """eval.episodes whole episodes of the current policy, split over the env.eval_num_envs copies as
@@ -475,6 +482,7 @@ class Experiment:
         self.loggers = open_loggers(
             cfg.logger, self.run_dir, self._logger_positions if resume else ([] if restart else None)
         )
+        self.loggers.log_hparams(self.tracked_params())
         if on_resumed is not None:
             on_resumed()
         self.replays = Every(cfg.logger.replay_every if cfg.logger.rerun else 0, self.frames)
@@ -518,6 +526,7 @@ class Experiment:
                         self.metrics.best_train.last_reward,
                         self.metrics.recent_return,
                         self.metrics.episodes,
+                        self.metrics.recent_success_rate,
                     )
                 last = self.metrics.last_eval
                 if cfg.eval.every > 0 and (last is None or last.frames != self.frames):
@@ -539,9 +548,11 @@ class Experiment:
         rewards = batch["next", RAW_REWARD if self.cfg.env.normalize_reward else "reward"]
         rewards = rewards.reshape(self.num_envs, steps).double().cpu()
         dones = batch["next", "done"].reshape(self.num_envs, steps).cpu()
+        successes = batch.get(("next", SUCCESS), None)  # a goal env's is_success (None: the env reports none)
+        successes = None if successes is None else successes.reshape(self.num_envs, steps).cpu()
         self.frames += batch.numel()
         self.seconds += learned - start
-        returns, windows = self.metrics.add_batch(rewards, dones, step_seconds, self.frames, self.seconds)
+        returns, windows = self.metrics.add_batch(rewards, dones, step_seconds, self.frames, self.seconds, successes)
         for window in windows:
             self.loggers.log_window("train", window)
         scalars = {"fps": batch.numel() / (learned - start), **scalars}
@@ -549,6 +560,8 @@ class Experiment:
             scalars["episode_return"] = float(np.mean(returns))
             if self.algo.reference_return:  # IL: as a share of the demonstrations' mean episode return
                 scalars["return_vs_demonstrations"] = scalars["episode_return"] / self.algo.reference_return
+            if successes is not None:  # the share of this batch's ended episodes that reached their goal
+                scalars["success_rate"] = float(np.mean(ended_successes(successes, dones)))
         self.loggers.log_scalars(self.frames, self.seconds, scalars)
 
     def _between_batches(self) -> None:
@@ -629,12 +642,18 @@ class Experiment:
             **self.metrics.summary(self.frames, self.seconds, self.algo.demonstrations),
         }
 
+    def tracked_params(self) -> dict:
+        """The config trackers file the run under (flat dotted keys), without what a resume may change."""
+        kept = [key for key in self.cfg if key not in (*IGNORED_ON_RESUME, *FREE_ON_RESUME)]
+        return flat_params(OmegaConf.to_container(OmegaConf.masked_copy(self.cfg, kept), resolve=True))
+
     def finish(self) -> dict:
-        """Writes summary.json, closes the loggers; returns the summary."""
+        """Writes summary.json, hands it to the loggers and closes them; returns the summary."""
         summary = self.summary()
         tmp = self.run_dir / ".summary.json.tmp"
         tmp.write_text(json.dumps(summary, indent=2))
         tmp.replace(self.run_dir / "summary.json")
+        self.loggers.log_summary(self.frames, summary)
         self.loggers.close()
         return summary
 
