@@ -215,3 +215,32 @@ def test_sac_with_her_reaches_fetchreach(tmp_path):
         run,
     )
     assert max(success_rates(run)) >= 0.9
+
+
+HER_PRESETS = [
+    "bitflip_dqn_her",
+    "fetchreach_sac_her",
+    "fetchreach_td3_her",
+    "fetchreach_ddpg_her",
+    "fetchpush_sac_her",
+    "pointmaze_sac_her",
+    "antmaze_sac_her",
+]
+
+
+@pytest.mark.parametrize("preset", HER_PRESETS)
+def test_every_her_preset_trains_a_few_relabelled_batches(tmp_path, preset):
+    if preset != "bitflip_dqn_her":
+        pytest.importorskip("gymnasium_robotics")
+    tiny = [
+        "train.frames=96",
+        "algo.learning_starts=64",
+        "algo.batch_size=16",
+        "algo.buffer_size=1000",
+        "network.hidden=[16,16]",
+        "eval.every=0",
+        "checkpoint.every=1000000",
+        "progress=none",
+    ]
+    summary = run_config([f"experiment={preset}", *tiny], tmp_path / "run")
+    assert summary["frames"] >= 96
