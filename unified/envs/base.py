@@ -25,6 +25,10 @@ from unified.common.registry import Registry
 from unified.config.settings import positive
 from unified.loop.state import tensordict_from_items, tensordict_items
 
+# a bool entry of envs whose "done" ends less than a whole episode (Atari's life loss, for training): the end of
+# the whole game, which the training metrics count episodes and returns by
+GAME_OVER = "game_over"
+
 EnvBuilder = Callable[["EnvConfig", int, torch.device], EnvBase]
 ENVS: Registry[EnvBuilder] = Registry("env")
 
@@ -42,17 +46,26 @@ class EnvConfig:
 
 
 def make_env(
-    cfg: EnvConfig, num_envs: int, device: torch.device, seed: int, gamma: float = 0.99, statistics=None
+    cfg: EnvConfig,
+    num_envs: int,
+    device: torch.device,
+    seed: int,
+    gamma: float = 0.99,
+    statistics=None,
+    training: bool = True,
 ) -> EnvBase:
     """Builds the env of `cfg` with `num_envs` copies, frame stacking and normalisation applied, seeded.
 
     gamma: the discount of env.normalize_reward's returns. statistics: a training env's Normalization whose
-    statistics this env reads, frozen (evaluation, replays); its rewards are then left as they are."""
+    statistics this env reads, frozen (evaluation, replays); its rewards are then left as they are.
+    training=False: the env family's evaluation protocol (`evaluation_protocol`)."""
     if isinstance(cfg, DictConfig) and OmegaConf.get_type(cfg) not in (dict, None):
         # the schema's dataclass itself: envs read their config on every step,
         # and a DictConfig's attribute access is slow
         cfg = OmegaConf.to_object(cfg)
     env = ENVS[cfg.adapter].target(cfg, num_envs, device)
+    if not training:
+        evaluation_protocol(env)
     if cfg.frame_stack > 1:
         is_image = len(env.observation_spec["observation"].shape) - len(env.batch_size) == 3
         env = TransformedEnv(env, CatFrames(N=cfg.frame_stack, dim=-3 if is_image else -1, in_keys=["observation"]))
@@ -72,6 +85,14 @@ def make_env(
         )
     env.set_seed(seed)
     return env
+
+
+def evaluation_protocol(env: EnvBase) -> None:
+    """Turns off what a family does for training only (Atari's episodic life and reward clipping), through a
+    `use_evaluation_protocol()` method of its env: evaluations, records and replays see the env's own episodes."""
+    hook = getattr(innermost_env(env), "use_evaluation_protocol", None)
+    if callable(hook):
+        hook()
 
 
 def normalization(env: EnvBase):

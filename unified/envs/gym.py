@@ -123,6 +123,17 @@ def image_transforms(size: int, grayscale: bool) -> Compose:
     return Compose(*steps)
 
 
+def register_ale_envs(asked_by: str) -> None:
+    """Registers ale-py's `ALE/...` ids with gymnasium (they resolve only after this), or a UserError."""
+    try:
+        import ale_py
+    except ImportError:
+        raise UserError(
+            f'{asked_by} needs ale-py, which is not installed; pip install -e ".[atari]" (its wheel carries the ROMs)'
+        ) from None
+    gymnasium.register_envs(ale_py)
+
+
 def make_vector_env(
     env_id: str,
     num_envs: int,
@@ -132,6 +143,8 @@ def make_vector_env(
 ) -> gymnasium.vector.VectorEnv:
     """`num_envs` copies of `env_id` in one sync vector env with TorchRL's SAME_STEP autoreset."""
     kwargs = dict(kwargs)
+    if env_id.startswith(("ALE/", "ale_py:")):
+        register_ale_envs(f"env.id={env_id}")
     if max_steps is not None:
         kwargs["max_episode_steps"] = max_steps
     try:
@@ -272,8 +285,19 @@ def wrap_vector_env(vec: gymnasium.vector.VectorEnv, device: torch.device) -> En
     return env
 
 
+def _refuse_raw_atari(cfg: GymConfig) -> None:
+    """ALE ids observe raw 210x160 RGB screens with none of the standard wrappers: env=atari has them."""
+    if cfg.id.startswith(("ALE/", "ale_py:")) and not cfg.pixels and cfg.kwargs.get("obs_type", "rgb") != "ram":
+        game = cfg.id.split("/")[-1].split("-")[0]
+        raise UserError(
+            f"env.id={cfg.id}: raw 210x160 RGB screens without the standard Atari wrappers; use env=atari "
+            f"env.game={game} (noop reset, frame skip 4, 84x84 grayscale, frame stack 4), or env.kwargs.obs_type=ram"
+        )
+
+
 @ENVS.register("gym", config=GymConfig)
 def build_gym(cfg: GymConfig, num_envs: int, device: torch.device) -> EnvBase:
+    _refuse_raw_atari(cfg)
     if not cfg.pixels:
         return wrap_vector_env(make_vector_env(cfg.id, num_envs, cfg.kwargs, cfg.max_steps), device)
 

@@ -163,7 +163,9 @@ class Replayer:
         from unified.envs import make_env
         from unified.envs.base import with_policy_transforms
 
-        env = with_policy_transforms(make_env(cfg.env, 1, device, seed, statistics=statistics), algo.collect_policy)
+        env = with_policy_transforms(
+            make_env(cfg.env, 1, device, seed, statistics=statistics, training=False), algo.collect_policy
+        )
         return cls(env, algo, cfg.env, cfg.network, seed)
 
     def reseed(self, seed: Optional[int] = None) -> None:

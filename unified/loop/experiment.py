@@ -32,7 +32,7 @@ from unified.common.errors import Interrupted, UserError
 from unified.common.specs import action_spec_label, check_transitions
 from unified.config.settings import MAX_SEED
 from unified.envs import make_env
-from unified.envs.base import normalization, observation_shape, with_policy_transforms
+from unified.envs.base import GAME_OVER, evaluation_protocol, normalization, observation_shape, with_policy_transforms
 from unified.envs.normalization import RAW_REWARD
 from unified.loggers import Loggers, open_loggers, video_schedule
 from unified.loop import checkpoint as ckpt
@@ -151,7 +151,12 @@ class Experiment:
             self.algo.demonstrations.check(self.obs_shape, action_spec, env.observation_spec["observation"].dtype)
         self.env = with_policy_transforms(env, self.algo.collect_policy)
         eval_env = make_env(
-            cfg.env, cfg.env.eval_num_envs, self.device, cfg.seed + EVAL_SEED_OFFSET, statistics=self.normalization
+            cfg.env,
+            cfg.env.eval_num_envs,
+            self.device,
+            cfg.seed + EVAL_SEED_OFFSET,
+            statistics=self.normalization,
+            training=False,
         )
         self.eval_env = with_policy_transforms(eval_env, self.algo.collect_policy)
         self.num_envs = cfg.env.num_envs
@@ -220,6 +225,8 @@ class Experiment:
                 ) from None
             if not full:  # mode=eval / record / export / replay: the saved statistics, frozen
                 self.normalization.freeze()
+        if not full:  # mode=record steps the training env: the family's evaluation protocol there too
+            evaluation_protocol(self.env)
         if full:
             try:
                 self._restore(state)
@@ -529,10 +536,12 @@ class Experiment:
         loggers."""
         steps = batch.shape[-1]
         step_seconds = self.seconds + (collected - start) * np.arange(1, steps + 1) / steps
-        # env.normalize_reward: the losses read the normalised reward, the metrics the env's own
-        rewards = batch["next", RAW_REWARD if self.cfg.env.normalize_reward else "reward"]
+        # env.normalize_reward, Atari's clipping: the losses read the reward they change, the metrics the env's own;
+        # Atari's episodic life: the metrics' episodes are whole games
+        after = batch["next"]
+        rewards = after[RAW_REWARD if RAW_REWARD in after.keys() else "reward"]
         rewards = rewards.reshape(self.num_envs, steps).double().cpu()
-        dones = batch["next", "done"].reshape(self.num_envs, steps).cpu()
+        dones = after[GAME_OVER if GAME_OVER in after.keys() else "done"].reshape(self.num_envs, steps).cpu()
         self.frames += batch.numel()
         self.seconds += learned - start
         returns, windows = self.metrics.add_batch(rewards, dones, step_seconds, self.frames, self.seconds)
