@@ -279,6 +279,7 @@ def _envpool_wrapper_class():
 
         def __init__(self, task: str, num_envs: int, options: dict, device: torch.device, seed: int = 0):
             self._task, self._options, self._num_envs = task, dict(options), num_envs
+            self._seed, self._stepped = seed, False  # a pool not stepped yet under the seed asked: kept
             super().__init__(env=self._make_pool(seed), device=device)
 
         def _make_pool(self, seed: int):
@@ -288,6 +289,16 @@ def _envpool_wrapper_class():
                 self._task, env_type="gymnasium", num_envs=self._num_envs, batch_size=self._num_envs, seed=seed,
                 **self._options,
             )  # fmt: skip
+
+        def _make_specs(self, env) -> None:
+            from torchrl.envs.libs.gym import set_gym_backend
+
+            with set_gym_backend("gymnasium"):  # TorchRL's own picks the old gym package, not installed here
+                self.action_spec = self._get_action_spec()
+                output_spec = self._get_output_spec()
+                self.observation_spec = output_spec["full_observation_spec"]
+                self.reward_spec = output_spec["full_reward_spec"]
+                self.done_spec = output_spec["full_done_spec"]
 
         def _get_observation_spec(self):
             spec = super()._get_observation_spec()
@@ -305,12 +316,11 @@ def _envpool_wrapper_class():
                 done=flag, truncated=flag.clone(), terminated=flag.clone(), shape=self.batch_size, device=self.device
             )
 
-        def _transform_reset_output(self, envpool_output, reset_workers):
-            observation = torch.as_tensor(envpool_output[0])
-            if reset_workers is None or not isinstance(self.obs, torch.Tensor):
-                self.obs = observation.clone() if reset_workers is None else self.observation_spec["observation"].zero()
-            if reset_workers is not None:
-                self.obs[reset_workers.reshape(-1).cpu()] = observation
+        def _reset(self, tensordict: Optional[TensorDictBase] = None) -> TensorDictBase:
+            # envpool resets an ended copy itself on its next step (that action ignored, reward 0): a reset of
+            # ended copies (TorchRL's "_reset" mask) keeps their last frame; a reset of all starts new games
+            if tensordict is None or "_reset" not in tensordict.keys() or not isinstance(self.obs, torch.Tensor):
+                self.obs = torch.as_tensor(self._env.reset()[0])
             n = self.num_workers
             return TensorDict(
                 {
@@ -324,6 +334,7 @@ def _envpool_wrapper_class():
             )
 
         def _transform_step_output(self, envpool_output):
+            self._stepped = True
             obs, reward, terminated, truncated, info = envpool_output
             n = self.num_workers
             flags = {
@@ -346,14 +357,17 @@ def _envpool_wrapper_class():
             )
 
         def _set_seed(self, seed: Optional[int]) -> None:
-            if seed is not None:
+            seed = None if seed is None else int(seed) % 2**31
+            if seed is not None and (seed != self._seed or self._stepped):
                 self._env.close()
-                self._env = self._make_pool(int(seed) % 2**31)
+                self._env, self._seed, self._stepped = self._make_pool(seed), seed, False
+                self.obs = None  # the next reset starts the new pool's games
 
         def use_evaluation_protocol(self) -> None:
             self._options.update(episodic_life=False, reward_clip=False)
             self._env.close()
-            self._env = self._make_pool(0)
+            self._env, self._stepped = self._make_pool(self._seed), False
+            self.obs = None
 
     return EnvpoolAtariEnv
 

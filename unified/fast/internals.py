@@ -126,8 +126,9 @@ INTERNALS: tuple[Internal, ...] = (
         "torchrl",
         "_reset",
         "torchrl.envs.EnvBase / TransformedEnv",
-        ("unified/fast/collector.py",),
-        "the envs that ended are reset by the env's own partial reset ('_reset'), transforms included",
+        ("unified/envs/atari.py", "unified/fast/collector.py"),
+        "the envs that ended are reset by the env's own partial reset ('_reset'), transforms included; "
+        "atari.py: the '_reset' mask of a partial reset, which envpool's own autoreset then answers",
     ),
     Internal(
         "torchrl",
@@ -235,6 +236,21 @@ INTERNALS: tuple[Internal, ...] = (
         "torchrl.data.replay_buffers.RoundRobinWriter",
         ("unified/loop/buffer_store.py",),
         "how many rows the writer wrote (its state_dict keys)",
+    ),
+    # ---- the Atari adapter's envpool backend (unified/envs/atari.py)
+    Internal(
+        "torchrl",
+        "_get_action_spec",
+        "torchrl.envs.MultiThreadedEnvWrapper",
+        ("unified/envs/atari.py",),
+        "the envpool wrapper's spec builders, called under the gymnasium backend (its _make_specs picks old gym)",
+    ),
+    Internal(
+        "torchrl",
+        "_get_output_spec",
+        "torchrl.envs.MultiThreadedEnvWrapper",
+        ("unified/envs/atari.py",),
+        "the envpool wrapper's spec builders, called under the gymnasium backend (its _make_specs picks old gym)",
     ),
     # ---- the gym adapter (unified/envs/gym.py) and env state
     Internal(
