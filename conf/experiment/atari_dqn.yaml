@@ -9,6 +9,7 @@ defaults:
 env:
   num_envs: 1                        # n_envs: 1
   frame_stack: 4                     # frame_stack: 4
+  backend: gymnasium                 # envpool does not win at 1 env (docs/benchmarks.md, "Atari")
 algo:
   buffer_size: 100000                # buffer_size: 100000
   lr: 1.0e-4                         # learning_rate: 1e-4

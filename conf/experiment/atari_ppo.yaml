@@ -10,6 +10,7 @@ defaults:
 env:
   num_envs: 8                        # n_envs: 8
   frame_stack: 4                     # frame_stack: 4
+  backend: envpool                   # faster than gymnasium's vector env at 8 envs (docs/benchmarks.md, "Atari")
 algo:
   steps_per_batch: 128               # n_steps: 128
   epochs: 4                          # n_epochs: 4
