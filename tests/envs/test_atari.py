@@ -213,3 +213,19 @@ def _find(env, cls):
         if not isinstance(env, gymnasium.Wrapper):
             return None
         env = env.env
+
+
+@pytest.mark.parametrize("game", ["Breakout", "SpaceInvaders"])
+def test_resume_without_sticky_actions_is_exact_emulator_and_wrappers_included(game):
+    from test_env_state import check_resume
+
+    # games end (and restart) on both sides of the save
+    cfg = AtariConfig(game=game, frame_stack=4, max_steps=40, sticky_actions=0.0)
+    check_resume(lambda seed: make_env(cfg, 2, CPU, seed), 50, 60)
+
+
+def test_resume_with_sticky_actions_says_it_is_not_exact():
+    from unified.envs.base import env_state, env_state_exact
+
+    exact, reason = env_state_exact(env_state(make_env(AtariConfig(game="Pong"), 1, CPU, 0)))
+    assert not exact and "sticky actions" in reason

@@ -348,6 +348,14 @@ def _gym_object_state(obj, where: str, skip=()) -> dict:
             state["nested"][name] = _gym_object_state(value, f"{where}.{name}")
         elif type(value).__name__ == "MujocoRenderer" and type(value).__module__.startswith("gymnasium.envs.mujoco"):
             state.setdefault("renderers", {})[name] = _renderer_state(value)
+        elif type(value).__name__ == "ALEInterface" and type(value).__module__.startswith("ale_py"):
+            if value.getFloat("repeat_action_probability") > 0:
+                raise InexactState(
+                    f"{where}.{name}: ALE's saved state leaves out the last action, which sticky actions repeat"
+                )
+            # the emulator, its random generator included, as ALE's own serialised bytes
+            serialized = value.cloneState(include_rng=True).serialize()
+            state.setdefault("ale", {})[name] = torch.frombuffer(bytearray(serialized), dtype=torch.uint8)
         elif not (is_stateless(value) or type(value).__module__.startswith(STATELESS_MODULES)):
             raise InexactState(
                 f"{where}.{name} is a {type(value).__module__}.{type(value).__qualname__}, whose state cannot be saved"
@@ -363,6 +371,10 @@ def _load_gym_object_state(obj, state: dict) -> None:
         _load_gym_object_state(getattr(obj, name), nested)
     for name, renderer in state.get("renderers", {}).items():
         _load_renderer_state(getattr(obj, name), renderer)
+    for name, serialized in state.get("ale", {}).items():
+        import ale_py
+
+        getattr(obj, name).restoreState(ale_py.ALEState(bytes(serialized.numpy())))
     if "mujoco" in state:  # last: arrays viewing the MjData then read the restored values
         load_mujoco_state(obj.model, obj.data, state["mujoco"])
 
