@@ -139,7 +139,9 @@ def main(argv=None) -> None:
         f"unified env.backend={args.backend}; "
         f"scores of whole games, unclipped; greedy: {args.episodes} games per seed"
     )
-    print("| library | frames | training seconds (median) | training game score (mean over seeds) |")
+    print(
+        "| library | frames | seconds at the last game ended by then (median) | training game score (mean over seeds) |"
+    )
     print("|---|---|---|---|")
     for library, runs in results.items():
         for part in range(PARTS):
