@@ -597,7 +597,7 @@ UNKNOWN_KEYS = [
     ("+newtop=1", "newtop is not one of the config's top-level keys"),
     ("~algo", "algo is not set (did ~algo remove it?)"),
     ("algo.name=dqn", "algo.name=dqn does not fit the PPOConfig fields"),
-    ("env.adapter=nope", "env.adapter=nope names no registered env (ballbalance, cartpole"),
+    ("env.adapter=nope", "env.adapter=nope names no registered env (atari, ballbalance, cartpole"),
 ]
 
 
