@@ -188,6 +188,47 @@ def test_envpool_backend_has_our_data_and_protocol():
     assert torch.equal(again["observation"], rollout["observation"][:, :50])
 
 
+def _same_steps(a, b, steps: int, seed: int = 0) -> int:
+    """Steps both envs with the same random actions until either's episode ends; the steps they agreed on."""
+    generator = torch.Generator().manual_seed(seed)
+    ta, tb = a.reset(), b.reset()
+    for step in range(steps):
+        action = torch.randint(a.action_spec.space.n, (1,), generator=generator)
+        ta["action"], tb["action"] = action, action.clone()
+        ta, tb = a.step(ta)["next"], b.step(tb)["next"]
+        for key in ("observation", "reward", RAW_REWARD, "done", GAME_OVER):
+            assert torch.equal(ta[key], tb[key]), (step, key)
+        if ta["done"].any():
+            return step + 1
+    return steps
+
+
+@pytest.mark.skipif(not HAS_ENVPOOL, reason="env.backend=envpool needs envpool (pip install -e '.[atari]')")
+@pytest.mark.parametrize("game,training", [("Breakout", True), ("Pong", False)])
+def test_envpool_plays_the_same_frames_as_gymnasium_until_its_reset_step(game, training):
+    """Without sticky actions (random), with one no-op and no fire reset (envpool's own differs), both backends
+    give equal frames, rewards and ends up to the first episode end, after which envpool takes its reset step."""
+    same = dict(game=game, frame_stack=4, sticky_actions=0.0, noop_max=1, fire_reset=False)
+    gym_env = make_env(AtariConfig(**same), 1, CPU, 3, training=training)
+    pool = make_env(AtariConfig(backend="envpool", **same), 1, CPU, 3, training=training)
+    assert _same_steps(gym_env, pool, 120) >= 20
+
+
+def test_a_reset_that_follows_no_life_loss_restarts_the_game():
+    same = dict(game="Pong", frame_stack=1, sticky_actions=0.0, noop_max=1, fire_reset=False)
+    training = make_env(AtariConfig(**same), 1, CPU, 0)
+    evaluation = make_env(AtariConfig(**same), 1, CPU, 0, training=False)
+    assert _same_steps(training, evaluation, 30) == 30
+
+
+@pytest.mark.skipif(not HAS_ENVPOOL, reason="env.backend=envpool needs envpool (pip install -e '.[atari]')")
+def test_envpool_without_noops_is_refused_before_it_crashes():
+    from unified.common.errors import UserError
+
+    with pytest.raises(UserError, match="env.noop_max=1 or more"):
+        make_env(AtariConfig(backend="envpool", noop_max=0), 1, CPU, 0)
+
+
 def test_atari_ppo_preset_smoke(tmp_path):
     small = ["env.num_envs=2", "algo.steps_per_batch=32", "algo.minibatches=2", "eval.episodes=null"]
     summary = run_config(["experiment=atari_ppo", *small, *TINY, "train.frames=128", "eval.every=0"], tmp_path)

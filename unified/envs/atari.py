@@ -65,33 +65,32 @@ class AtariConfig(EnvConfig):
 
 # ------------------------------------------------------------------ gymnasium wrappers (one game copy)
 class EpisodicLife(gymnasium.Wrapper):
-    """A life loss ends the episode (terminated) while lives remain; the next reset then steps one no-op
-    instead of restarting the game (as baselines' / SB3's EpisodicLifeEnv). `info["game_over"]`: the game
-    itself ended. `enabled = False` (evaluation) passes episodes through as the game's."""
+    """A life loss ends the episode (terminated) while lives remain; the reset that follows steps one no-op
+    instead of restarting the game (as baselines' / SB3's EpisodicLifeEnv; any other reset restarts it).
+    `info["game_over"]`: the game itself ended. `enabled = False` (evaluation) passes the game's episodes through."""
 
     def __init__(self, env: gymnasium.Env, enabled: bool = True):
         super().__init__(env)
         self.enabled = enabled
         self.lives = 0
-        self.game_over = True
+        self.life_lost = False  # the last step ended the episode at a life loss, the game going on
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self.game_over = bool(terminated or truncated)
+        game_over = bool(terminated or truncated)
         lives = self.env.unwrapped.ale.lives()
-        if self.enabled and 0 < lives < self.lives:
-            terminated = True
+        self.life_lost = self.enabled and not game_over and 0 < lives < self.lives
         self.lives = lives
-        return obs, reward, terminated, truncated, {**info, GAME_OVER: self.game_over}
+        return obs, reward, terminated or self.life_lost, truncated, {**info, GAME_OVER: game_over}
 
     def reset(self, *, seed=None, options=None):
-        if self.game_over or not self.enabled or seed is not None:
-            obs, info = self.env.reset(seed=seed, options=options)
-        else:
+        if self.life_lost and seed is None:
             obs, _, terminated, truncated, info = self.env.step(0)
             if terminated or truncated:
                 obs, info = self.env.reset(options=options)
-        self.game_over = False
+        else:
+            obs, info = self.env.reset(seed=seed, options=options)
+        self.life_lost = False
         self.lives = self.env.unwrapped.ale.lives()
         return obs, info
 
@@ -378,6 +377,11 @@ def build_envpool(cfg: AtariConfig, num_envs: int, device: torch.device) -> EnvB
     except ImportError:
         raise UserError("env.backend=envpool: envpool is not installed; pip install envpool==1.2.5") from None
     game_id(cfg.game)  # the same names and message as the gymnasium backend
+    if cfg.noop_max == 0:
+        raise UserError(
+            "env.noop_max=0 with env.backend=envpool: envpool 1.2.5 crashes (a segfault) without no-ops; "
+            "pass env.noop_max=1 or more, or env.backend=gymnasium"
+        )
     task = f"{cfg.game}-v5"
     if task not in envpool.list_all_envs():
         raise UserError(f"env.game={short(cfg.game)!r}: envpool has no {task}; use env.backend=gymnasium")
