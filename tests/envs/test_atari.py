@@ -241,10 +241,16 @@ def test_atari_dqn_preset_smoke_stores_each_frame_once(tmp_path):
 
     small = ["algo.buffer_size=256", "algo.learning_starts=32", "algo.batch_size=8", "eval.episodes=null"]
     overrides = ["experiment=atari_dqn", *small, *TINY, "train.frames=96", "eval.every=0"]
-    assert isinstance(
-        Experiment(compose_config(overrides), tmp_path / "probe").replay_buffer.storage, FrameStackStorage
-    )
+    probe = Experiment(compose_config(overrides), tmp_path / "probe")
+    assert isinstance(probe.replay_buffer.storage, FrameStackStorage)
     assert run_config(overrides, tmp_path / "run")["frames"] == 96
+    # a run started from the checkpoint trains with the training protocol; mode=record, which steps the training
+    # env, with the evaluation protocol
+    for mode, protocol in (("train", True), ("record", False)):
+        loaded = Experiment(compose_config([*overrides, f"mode={mode}"]), tmp_path / mode)
+        loaded.load_weights(str(tmp_path / "run"), full=False)
+        train = innermost_env(loaded.env)
+        assert train.clip_rewards == protocol == _find(train._env.envs[0], EpisodicLife).enabled, mode
 
 
 def _find(env, cls):

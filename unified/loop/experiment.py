@@ -225,7 +225,7 @@ class Experiment:
                 ) from None
             if not full:  # mode=eval / record / export / replay: the saved statistics, frozen
                 self.normalization.freeze()
-        if not full:  # mode=record steps the training env: the family's evaluation protocol there too
+        if not full and self.cfg.mode == "record":  # it steps the training env: the family's evaluation protocol
             evaluation_protocol(self.env)
         if full:
             try:
