@@ -153,7 +153,8 @@ def test_gym_ale_id_is_registered_and_raw_screens_name_env_atari(tmp_path):
     assert "env=atari env.game=Pong" in result.stderr
     cfg = compose_config(["env=gym", "env.id=ALE/Pong-v5", "+env.kwargs.obs_type=ram"]).env
     env = make_env(cfg, 2, CPU, 0)  # "Namespace ALE not found" unless ale-py's envs were registered
-    assert env.observation_spec["observation"].shape == (2, 128)
+    ram = env.observation_spec["observation"]
+    assert ram.shape == (2, 128) and ram.dtype == torch.float32  # bytes as floats: an MLP takes them
     cfg = compose_config(["env=gym", "env.id=ALE/Pong-v5", "env.pixels=true", "env.image_size=42"]).env
     assert make_env(cfg, 1, CPU, 0).observation_spec["observation"].shape == (1, 1, 42, 42)
 

@@ -198,8 +198,8 @@ class VectorGymEnv(EnvBase):
         obs = _gym_to_torchrl_spec_transform(
             vec.single_observation_space, device=device, categorical_action_encoding=True
         )
-        if obs.dtype == torch.float64:
-            obs = obs.to(torch.float32)  # networks are float32
+        if obs.dtype == torch.float64 or (obs.dtype == torch.uint8 and len(obs.shape) == 1):
+            obs = obs.to(torch.float32)  # networks are float32 (byte vectors too: Atari's RAM; images stay uint8)
         action = _gym_to_torchrl_spec_transform(
             vec.single_action_space, device=device, categorical_action_encoding=True
         )
@@ -291,7 +291,7 @@ def _refuse_raw_atari(cfg: GymConfig) -> None:
         game = cfg.id.split("/")[-1].split("-")[0]
         raise UserError(
             f"env.id={cfg.id}: raw 210x160 RGB screens without the standard Atari wrappers; use env=atari "
-            f"env.game={game} (noop reset, frame skip 4, 84x84 grayscale, frame stack 4), or env.kwargs.obs_type=ram"
+            f"env.game={game} (noop reset, frame skip 4, 84x84 grayscale, frame stack 4), or +env.kwargs.obs_type=ram"
         )
 
 
