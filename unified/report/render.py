@@ -14,10 +14,11 @@ from typing import Optional
 import numpy as np
 
 from unified.common.errors import UserError
-from unified.report.plots import algo_colors, plot_aggregates, plot_curves, plot_profile
+from unified.report.plots import algo_colors, plot_aggregates, plot_curves, plot_profile, plot_success
 from unified.report.runs import Run, group_runs, load_runs, pooled_differences
 from unified.report.statistics import (
     AGGREGATES,
+    SUCCESS_COLUMN,
     TABLE_COLUMNS,
     Aggregates,
     aggregates,
@@ -49,7 +50,9 @@ def _cell(value: Optional[tuple], spec: str, seeds: int) -> str:
 
 
 def table_cells(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
+    success = any("success_rate" in row for row in rows)  # goal envs: the eval success rate's column
     header = ["env", "algorithm", "seeds", *(title for _, title, _, _ in TABLE_COLUMNS)]
+    header += [SUCCESS_COLUMN[1]] if success else []
     body = []
     for row in rows:
         seeds = f"{row['seeds']}" + (f" (+{row['partial']} incomplete)" if row["partial"] else "")
@@ -59,6 +62,7 @@ def table_cells(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
                 row["algo"],
                 seeds,
                 *(_cell(row.get(key), spec, row["seeds"]) for key, _, _, spec in TABLE_COLUMNS),
+                *([_cell(row.get("success_rate"), SUCCESS_COLUMN[3], row["seeds"])] if success else []),
             ]
         )
         if row["thesis"]:
@@ -69,6 +73,7 @@ def table_cells(rows: list[dict]) -> tuple[list[str], list[list[str]]]:
                     f"{row['algo']} (thesis, Table {t['table']})",
                     "1",
                     *(str(t[THESIS_KEYS[key]]) for key, *_ in TABLE_COLUMNS),
+                    *(["-"] if success else []),
                 ]
             )
     return header, body
@@ -80,6 +85,8 @@ def write_table_csv(rows: list[dict], path: Path) -> None:
         name = CSV_NAMES[key]
         fields += [name, f"{name}_low", f"{name}_high"]
     fields += ["thesis_table", *(f"thesis_{CSV_NAMES[key]}" for key, *_ in TABLE_COLUMNS)]
+    if any("success_rate" in row for row in rows):  # goal envs: the final evaluation's success rate
+        fields += ["success_rate", "success_rate_low", "success_rate_high"]
     with open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=fields, lineterminator="\n")
         writer.writeheader()
@@ -95,6 +102,8 @@ def write_table_csv(rows: list[dict], path: Path) -> None:
                 name = CSV_NAMES[key]
                 if key in row:
                     out[name], out[f"{name}_low"], out[f"{name}_high"] = (repr(v) for v in row[key])
+            if "success_rate" in row:
+                out["success_rate"], out["success_rate_low"], out["success_rate_high"] = map(repr, row["success_rate"])
             if row["thesis"]:
                 out["thesis_table"] = row["thesis"]["table"]
                 for key, *_ in TABLE_COLUMNS:
@@ -279,6 +288,9 @@ def build_report(
     }
     plot_curves(groups, "seconds", files["curves_time.png"], colors, reps, seed)
     plot_curves(groups, "frames", files["curves_frames.png"], colors, reps, seed)
+    if any(len(r.success) for r in runs):  # goal envs: their evaluations' success rate
+        files["success_frames.png"] = out / "success_frames.png"
+        plot_success(groups, files["success_frames.png"], colors)
     rows = table_rows(groups, reps, seed)
     table = table_cells(rows)
     files["table.md"].write_text(md_table(*table) + "\n")
@@ -355,6 +367,7 @@ def _markdown(s: dict, files: dict) -> str:
         "",
         "![reward against frames](curves_frames.png)",
         "",
+        *(["![success rate against frames](success_frames.png)", ""] if "success_frames.png" in files else []),
         "## Results table (thesis Tables 5-11)",
         "",
         "Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; "
@@ -424,6 +437,7 @@ def _html(s: dict, files: dict) -> str:
         "faint: each seed; dashed: partial runs.</p>",
         _img(files["curves_time.png"], "reward against training seconds"),
         _img(files["curves_frames.png"], "reward against frames"),
+        *([_img(files["success_frames.png"], "success rate against frames")] if "success_frames.png" in files else []),
         "<h2>Results table (thesis Tables 5-11)</h2>",
         "<p>Mean [95% bootstrap CI] over each group's complete runs, from their summary.json; "
         "the thesis's row below ours.</p>",
