@@ -3,7 +3,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup run lint test test-ray test-fast bench wheel-check clean
+.PHONY: setup run lint test test-ray test-long test-fast bench wheel-check clean
 
 setup: $(STAMP)
 
@@ -26,6 +26,9 @@ test: lint  ## ruff, then the whole suite (CI runs this), one worker per core
 test-ray: setup  ## the Ray launcher's scale test, after installing the ray extra (torchrl imports ray at start-up once it is installed)
 	$(BIN)/pip install -q -e ".[ray]"
 	$(BIN)/pytest -m scale -k ray
+
+test-long: setup  ## the learning tests of minutes that make test leaves out (SAC + HER on FetchReach: ~12 min)
+	$(BIN)/pytest -m long
 
 test-fast: setup  ## everything but the learning tests
 	$(BIN)/pytest -n auto -m "not learning"

@@ -196,10 +196,11 @@ def test_dqn_with_her_solves_bitflip_where_plain_dqn_does_not(tmp_path):
 
 
 @pytest.mark.learning
+@pytest.mark.long
 def test_sac_with_her_reaches_fetchreach(tmp_path):
     """experiment=fetchreach_sac_her (RL Zoo's SAC + HER values) on FetchReach-v4, seed 0: 10 greedy episodes
     succeed 9 times or more within RL Zoo's budget of 20k frames (seed 0 first did at 17k; about 12 minutes on 2
-    shared cores: the slowest learning test, run with -m learning)."""
+    shared cores: make test-long runs it, make test and CI leave it out)."""
     pytest.importorskip("gymnasium_robotics")
     run = tmp_path / "run"
     run_config(

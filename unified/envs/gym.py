@@ -123,6 +123,17 @@ def image_transforms(size: int, grayscale: bool) -> Compose:
     return Compose(*steps)
 
 
+def register_ale_envs(asked_by: str) -> None:
+    """Registers ale-py's `ALE/...` ids with gymnasium (they resolve only after this), or a UserError."""
+    try:
+        import ale_py
+    except ImportError:
+        raise UserError(
+            f'{asked_by} needs ale-py, which is not installed; pip install -e ".[atari]" (its wheel carries the ROMs)'
+        ) from None
+    gymnasium.register_envs(ale_py)
+
+
 def make_vector_env(
     env_id: str,
     num_envs: int,
@@ -132,6 +143,8 @@ def make_vector_env(
 ) -> gymnasium.vector.VectorEnv:
     """`num_envs` copies of `env_id` in one sync vector env with TorchRL's SAME_STEP autoreset."""
     kwargs = dict(kwargs)
+    if env_id.startswith(("ALE/", "ale_py:")):
+        register_ale_envs(f"env.id={env_id}")
     if max_steps is not None:
         kwargs["max_episode_steps"] = max_steps
     try:
@@ -185,8 +198,8 @@ class VectorGymEnv(EnvBase):
         obs = _gym_to_torchrl_spec_transform(
             vec.single_observation_space, device=device, categorical_action_encoding=True
         )
-        if obs.dtype == torch.float64:
-            obs = obs.to(torch.float32)  # networks are float32
+        if obs.dtype == torch.float64 or (obs.dtype == torch.uint8 and len(obs.shape) == 1):
+            obs = obs.to(torch.float32)  # networks are float32 (byte vectors too: Atari's RAM; images stay uint8)
         action = _gym_to_torchrl_spec_transform(
             vec.single_action_space, device=device, categorical_action_encoding=True
         )
@@ -272,8 +285,19 @@ def wrap_vector_env(vec: gymnasium.vector.VectorEnv, device: torch.device) -> En
     return env
 
 
+def _refuse_raw_atari(cfg: GymConfig) -> None:
+    """ALE ids observe raw 210x160 RGB screens with none of the standard wrappers: env=atari has them."""
+    if cfg.id.startswith(("ALE/", "ale_py:")) and not cfg.pixels and cfg.kwargs.get("obs_type", "rgb") != "ram":
+        game = cfg.id.split("/")[-1].split("-")[0]
+        raise UserError(
+            f"env.id={cfg.id}: raw 210x160 RGB screens without the standard Atari wrappers; use env=atari "
+            f"env.game={game} (noop reset, frame skip 4, 84x84 grayscale, frame stack 4), or +env.kwargs.obs_type=ram"
+        )
+
+
 @ENVS.register("gym", config=GymConfig)
 def build_gym(cfg: GymConfig, num_envs: int, device: torch.device) -> EnvBase:
+    _refuse_raw_atari(cfg)
     if not cfg.pixels:
         return wrap_vector_env(make_vector_env(cfg.id, num_envs, cfg.kwargs, cfg.max_steps), device)
 
@@ -324,6 +348,14 @@ def _gym_object_state(obj, where: str, skip=()) -> dict:
             state["nested"][name] = _gym_object_state(value, f"{where}.{name}")
         elif type(value).__name__ == "MujocoRenderer" and type(value).__module__.startswith("gymnasium.envs.mujoco"):
             state.setdefault("renderers", {})[name] = _renderer_state(value)
+        elif type(value).__name__ == "ALEInterface" and type(value).__module__.startswith("ale_py"):
+            if value.getFloat("repeat_action_probability") > 0:
+                raise InexactState(
+                    f"{where}.{name}: ALE's saved state leaves out the last action, which sticky actions repeat"
+                )
+            # the emulator, its random generator included, as ALE's own serialised bytes
+            serialized = value.cloneState(include_rng=True).serialize()
+            state.setdefault("ale", {})[name] = torch.frombuffer(bytearray(serialized), dtype=torch.uint8)
         elif not (is_stateless(value) or type(value).__module__.startswith(STATELESS_MODULES)):
             raise InexactState(
                 f"{where}.{name} is a {type(value).__module__}.{type(value).__qualname__}, whose state cannot be saved"
@@ -339,6 +371,10 @@ def _load_gym_object_state(obj, state: dict) -> None:
         _load_gym_object_state(getattr(obj, name), nested)
     for name, renderer in state.get("renderers", {}).items():
         _load_renderer_state(getattr(obj, name), renderer)
+    for name, serialized in state.get("ale", {}).items():
+        import ale_py
+
+        getattr(obj, name).restoreState(ale_py.ALEState(bytes(serialized.numpy())))
     if "mujoco" in state:  # last: arrays viewing the MjData then read the restored values
         load_mujoco_state(obj.model, obj.data, state["mujoco"])
 
