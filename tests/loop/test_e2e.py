@@ -22,6 +22,12 @@ PIXEL_ENVS = {
     "continuous": ["env=gym", "env.id=Pendulum-v1", "env.num_envs=2", "env.pixels=true", "env.image_size=36"],
 }
 
+# dict observations (network=dict): a goal env per action type
+DICT_ENVS = {
+    "discrete": ["env=bitflip", "env.num_envs=4"],
+    "continuous": ["env=robotics", "env.id=PointMaze_UMaze-v3", "env.num_envs=2"],
+}
+
 
 def cases():
     for entry in ALGORITHMS.entries():
@@ -33,10 +39,9 @@ def cases():
             if not supported:
                 continue
             for network in accepted_networks(cls):
-                pixels = NETWORKS[network].target.image_input
-                yield pytest.param(
-                    entry.name, PIXEL_ENVS[action] if pixels else env, network, id=f"{entry.name}-{action}-{network}"
-                )
+                kind = NETWORKS[network].target
+                envs = DICT_ENVS if kind.takes_dicts else PIXEL_ENVS if kind.image_input else ENVS
+                yield pytest.param(entry.name, envs[action], network, id=f"{entry.name}-{action}-{network}")
 
 
 @pytest.mark.parametrize("algo,env,network", list(cases()))

@@ -329,7 +329,16 @@ def support_table(registry: Registry = ALGORITHMS) -> str:
         return "yes" if flag else "-"
 
     def label(entry) -> str:
-        kind = "recurrent" if entry.target.recurrent else "pixels" if entry.target.image_input else "vector obs"
+        target = entry.target
+        kind = (
+            "recurrent"
+            if target.recurrent
+            else "pixels"
+            if target.image_input
+            else "dict obs"
+            if target.takes_dicts
+            else "vector obs"
+        )
         return f"{kind} ({entry.name})"
 
     networks = concrete_networks()  # network=auto is one of these, picked per env
