@@ -220,12 +220,10 @@ class AtariVectorEnv(VectorGymEnv):
         return self._out(
             {
                 "observation": self._frames(obs),
+                **self._step_flags(reward, terminated, truncated),
                 "reward": raw.sign() if self.clip_rewards else raw,
                 RAW_REWARD: raw,
                 GAME_OVER: self._tensor(game_over, torch.bool).view(n, 1),
-                "done": self._tensor(done, torch.bool).view(n, 1),
-                "terminated": self._tensor(terminated, torch.bool).view(n, 1),
-                "truncated": self._tensor(truncated, torch.bool).view(n, 1),
             }
         )
 

@@ -223,6 +223,16 @@ class VectorGymEnv(EnvBase):
             values, batch_size=self.batch_size, device=self.device
         )  # the specs' shapes and dtypes
 
+    def _step_flags(self, reward: np.ndarray, terminated: np.ndarray, truncated: np.ndarray) -> dict:
+        """A step's reward and its done / terminated / truncated flags, [N, 1] each as the specs say."""
+        n = self.batch_size[0]
+        return {
+            "reward": self._tensor(reward, torch.float32).view(n, 1),
+            "done": self._tensor(terminated | truncated, torch.bool).view(n, 1),
+            "terminated": self._tensor(terminated, torch.bool).view(n, 1),
+            "truncated": self._tensor(truncated, torch.bool).view(n, 1),
+        }
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get("action").detach().cpu().numpy()
         obs, reward, terminated, truncated, info = self._env.step(action)
@@ -233,15 +243,8 @@ class VectorGymEnv(EnvBase):
             final = info["final_obs"]
             for i in np.flatnonzero(done):
                 obs[i] = final[i]
-        n = self.batch_size[0]
         return self._out(
-            {
-                "observation": self._tensor(obs, self._obs_dtype),
-                "reward": self._tensor(reward, torch.float32).view(n, 1),
-                "done": self._tensor(done, torch.bool).view(n, 1),
-                "terminated": self._tensor(terminated, torch.bool).view(n, 1),
-                "truncated": self._tensor(truncated, torch.bool).view(n, 1),
-            }
+            {"observation": self._tensor(obs, self._obs_dtype), **self._step_flags(reward, terminated, truncated)}
         )
 
     def _reset(self, tensordict: Optional[TensorDictBase] = None, **kwargs) -> TensorDictBase:

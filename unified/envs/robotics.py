@@ -111,10 +111,7 @@ class GoalVectorEnv(VectorGymEnv):
             {
                 **self._observations(obs),
                 SUCCESS_KEY: self._tensor(success, torch.bool).view(n, 1),
-                "reward": self._tensor(reward, torch.float32).view(n, 1),
-                "done": self._tensor(done, torch.bool).view(n, 1),
-                "terminated": self._tensor(terminated, torch.bool).view(n, 1),
-                "truncated": self._tensor(truncated, torch.bool).view(n, 1),
+                **self._step_flags(reward, terminated, truncated),
             }
         )
 
