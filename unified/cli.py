@@ -23,7 +23,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.errors import HydraException, OverrideParseException
 from hydra.experimental.callback import Callback
 from hydra.types import RunMode
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from unified.common.errors import SHOWN_CHARS, Interrupted, UserError, one_line_text, short
@@ -209,6 +209,12 @@ class RunFolders(Callback):
 
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
         _release_sweep_lock()
+        folder = OmegaConf.select(config, "hydra.launcher.submitit_folder", default=None)
+        if folder is not None and "%j" in str(folder):  # submitit makes the literal %j folder before any job id
+            try:
+                Path(str(folder)).rmdir()  # only when empty: each job's own files are in its id's folder
+            except OSError:
+                pass
 
 
 _SWEEP_LOCK: list = []  # this process's lock on its sweep's folder (unified.common.locks)

@@ -432,7 +432,7 @@ def test_submitit_local_runs_two_trials(tmp_path):
     got = rows(sweep)
     assert [r["status"] for r in got] == ["done", "done"]
     assert [json.loads((sweep / r["folder"] / "summary.json").read_text())["seed"] for r in got] == [0, 1]
-    assert (sweep / ".submitit").is_dir()
+    assert (sweep / ".submitit").is_dir() and not (sweep / ".submitit" / "%j").exists()  # no literal %j folder
 
 
 @pytest.mark.scale
