@@ -21,13 +21,13 @@ lint: setup  ## ruff: pyflakes, pycodestyle (lines up to 120) and import order
 	$(BIN)/ruff check unified tests scripts
 
 test: lint  ## ruff, then the whole suite (CI runs this), one worker per core
-	$(BIN)/pytest -n auto
+	$(BIN)/pytest -n auto --dist worksteal
 
 test-ray: setup  ## the Ray launcher's scale test, after installing the ray extra (torchrl imports ray at start-up once it is installed)
 	$(BIN)/pip install -q -e ".[ray]"
 	$(BIN)/pytest -m scale -k ray
 
-test-long: setup  ## the learning tests of minutes that make test leaves out (SAC + HER on FetchReach: ~12 min)
+test-long: setup  ## the learning tests that make test leaves out (SAC + HER on FetchReach: ~12 min; TD3, DDPG on Pendulum)
 	$(BIN)/pytest -m long
 
 test-fast: setup  ## everything but the learning tests

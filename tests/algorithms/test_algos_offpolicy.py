@@ -53,7 +53,14 @@ def stock_twin(agent, algo: str, *overrides: str):
 # is 5 whole episodes (200 steps each), the target on their mean return: 5 envs side by side, not one env for
 # 1000 steps, which costs 5x the policy calls (seeds 0-2 then stop at DDPG 7k, TD3 13k, SAC 7-8k frames).
 @pytest.mark.learning
-@pytest.mark.parametrize("algo, frames", [("ddpg", 15_000), ("td3", 20_000), ("sac", 15_000)])
+@pytest.mark.parametrize(
+    "algo, frames",
+    [
+        pytest.param("ddpg", 15_000, marks=pytest.mark.long),  # make test-long: CI runs SAC's, the cheapest to learn
+        pytest.param("td3", 20_000, marks=pytest.mark.long),
+        ("sac", 15_000),
+    ],
+)
 def test_reaches_minus_300_on_pendulum_v1(tmp_path, algo, frames):
     summary = run_config(
         [
