@@ -158,6 +158,19 @@ def activation_class(name: str) -> type[nn.Module]:
     return ACTIVATIONS[name]
 
 
+def hidden_layers(cfg, in_features: int, out_features: int, dropout: float = 0.0) -> nn.Module:
+    """TorchRL's MLP of the config's `hidden` widths and `activation`, from `in_features` to `out_features`."""
+    from torchrl.modules import MLP
+
+    return MLP(
+        in_features=in_features,
+        out_features=out_features,
+        num_cells=list(cfg.hidden),
+        activation_class=activation_class(cfg.activation),
+        dropout=dropout or None,
+    )
+
+
 def build_network(cfg: NetworkConfig, obs_shape, out_features: int, out_key: str, dropout: float = 0.0):
     """A TensorDict module reading "observation" and writing `out_key` ([..., out_features]), of stock modules."""
     cfg = resolve_network(cfg, obs_shape)  # network=auto: the network it picks for these observations

@@ -18,11 +18,10 @@ from dataclasses import dataclass
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
-from torchrl.modules import MLP
 
 from unified.common.errors import UserError
 from unified.config.settings import positive
-from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class
+from unified.networks.base import NETWORKS, Network, NetworkConfig, hidden_layers
 
 # (out channels, kernel, stride) of each conv layer, each followed by a ReLU
 ENCODERS = {
@@ -88,14 +87,7 @@ def make_encoder(cfg: NetworkConfig, obs_shape) -> ConvEncoder:
 
 def cnn_body(cfg: NetworkConfig, obs_shape, out_features: int, dropout: float = 0.0) -> nn.Module:
     encoder = make_encoder(cfg, obs_shape)
-    head = MLP(
-        in_features=encoder.out_features,
-        out_features=out_features,
-        num_cells=list(cfg.hidden),
-        activation_class=activation_class(cfg.activation),
-        dropout=dropout or None,
-    )
-    return nn.Sequential(encoder, head)
+    return nn.Sequential(encoder, hidden_layers(cfg, encoder.out_features, out_features, dropout))
 
 
 @NETWORKS.register("cnn", config=CNNConfig)

@@ -14,11 +14,10 @@ from dataclasses import dataclass
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
-from torchrl.modules import MLP
 
 from unified.common.errors import UserError
 from unified.config.settings import positive
-from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class, is_dict_shape, is_image_shape
+from unified.networks.base import NETWORKS, Network, NetworkConfig, hidden_layers, is_dict_shape, is_image_shape
 from unified.networks.cnn import make_encoder
 
 
@@ -75,11 +74,5 @@ class DictNetwork(Network):
                 "use network=auto"
             )
         encoders = KeyEncoders(cfg, obs_shape)
-        head = MLP(
-            in_features=encoders.out_features,
-            out_features=out_features,
-            num_cells=list(cfg.hidden),
-            activation_class=activation_class(cfg.activation),
-            dropout=dropout or None,
-        )
+        head = hidden_layers(cfg, encoders.out_features, out_features, dropout)
         return TensorDictModule(DictBody(encoders, head), in_keys=list(obs_shape), out_keys=[out_key])

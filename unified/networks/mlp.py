@@ -7,9 +7,8 @@ from dataclasses import dataclass
 
 from tensordict.nn import TensorDictModule
 from torch import nn
-from torchrl.modules import MLP
 
-from unified.networks.base import NETWORKS, Network, NetworkConfig, activation_class
+from unified.networks.base import NETWORKS, Network, NetworkConfig, hidden_layers
 
 
 @dataclass
@@ -28,13 +27,5 @@ class MLPNetwork(Network):
         layers = []
         if len(obs_shape) > 1:
             layers.append(nn.Flatten(-len(obs_shape)))
-        layers.append(
-            MLP(
-                in_features=math.prod(obs_shape),
-                out_features=out_features,
-                num_cells=list(cfg.hidden),
-                activation_class=activation_class(cfg.activation),
-                dropout=dropout or None,
-            )
-        )
+        layers.append(hidden_layers(cfg, math.prod(obs_shape), out_features, dropout))
         return TensorDictModule(nn.Sequential(*layers), in_keys=[in_key], out_keys=[out_key])
