@@ -33,12 +33,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator, Optional, Sequence
 
-import yaml
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from unified.common.errors import Interrupted, UserError, one_line
 from unified.common.locks import LOCK_FILE
+from unified.config.run_folder import flat_config
 from unified.config.schemas import override_key
 from unified.config.settings import MAX_SEED
 
@@ -299,20 +299,7 @@ def _read_config(run_dir: Path) -> DictConfig:
 
 def _plain(cfg: DictConfig) -> dict:
     """The config as flat dotted keys of plain YAML values, without the keys NOT_COMPARED."""
-    data = yaml.safe_load(OmegaConf.to_yaml(cfg, resolve=True)) or {}
-    flat: dict = {}
-
-    def walk(node, prefix):
-        for k, v in node.items():
-            if not prefix and k in NOT_COMPARED:
-                continue
-            if isinstance(v, dict):
-                walk(v, f"{prefix}{k}.")
-            else:
-                flat[f"{prefix}{k}"] = v
-
-    walk(data, "")
-    return flat
+    return flat_config(cfg, NOT_COMPARED)
 
 
 def _relative(path: Path, top: Path) -> str:

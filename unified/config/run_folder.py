@@ -5,8 +5,9 @@ mode=eval / record compare against)."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
+import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
@@ -14,6 +15,25 @@ from unified.common.errors import UserError
 
 IGNORED_ON_RESUME = ("resume", "train", "progress", "checkpoint")  # may change when a run is continued
 FREE_ON_RESUME = ("resume", "progress", "objective", "objective_direction", "trial")  # change nothing the run computes
+
+
+def flat_config(cfg: DictConfig, leave_out: Sequence[str] = ()) -> dict:
+    """The resolved config as flat dotted keys (algo.lr, env.name, ...) of plain YAML values, without the top-level
+    keys `leave_out` (an empty mapping gives no key)."""
+    data = yaml.safe_load(OmegaConf.to_yaml(cfg, resolve=True)) or {}
+    flat: dict = {}
+
+    def walk(node, prefix):
+        for key, value in node.items():
+            if not prefix and key in leave_out:
+                continue
+            if isinstance(value, dict):
+                walk(value, f"{prefix}{key}.")
+            else:
+                flat[f"{prefix}{key}"] = value
+
+    walk(data, "")
+    return flat
 
 
 def checkpoint_run_folder(load) -> Optional[Path]:

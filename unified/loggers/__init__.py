@@ -10,7 +10,7 @@ import pkgutil
 from pathlib import Path
 from typing import Optional
 
-from unified.loggers.base import LOGGERS, Logger, Loggers, Video, check_engines, flat_params, summary_metrics
+from unified.loggers.base import LOGGERS, Logger, Loggers, Video, check_engines, summary_metrics, tracker_values
 from unified.loggers.csv import CSVLogger
 from unified.loggers.video import video_schedule
 
@@ -24,8 +24,8 @@ __all__ = [
     "Video",
     "CSVLogger",
     "check_engines",
-    "flat_params",
     "summary_metrics",
+    "tracker_values",
     "open_loggers",
     "video_schedule",
     "wanted",

@@ -39,19 +39,10 @@ def scalar_name(key: str) -> str:
 SUMMARY_PREFIX = "summary/"  # the summary's numbers at the run's end: summary/max_reward, summary/eval.max_reward, ...
 
 
-def flat_params(config: dict, prefix: str = "") -> dict[str, Any]:
-    """The resolved config as flat dotted keys (algo.lr, env.name, ...), what trackers filter runs by: numbers,
-    strings and booleans as they are; lists and None as JSON text (no tracker compares lists)."""
-    flat = {}
-    for key, value in config.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict) and value:
-            flat.update(flat_params(value, f"{name}."))
-        elif isinstance(value, (bool, int, float, str)):
-            flat[name] = value
-        else:
-            flat[name] = json.dumps(value)
-    return flat
+def tracker_values(params: dict[str, Any]) -> dict[str, Any]:
+    """A flat config (unified.config.run_folder.flat_config) as trackers take it: numbers, strings and booleans as
+    they are; lists and None as JSON text (no tracker compares lists)."""
+    return {k: v if isinstance(v, (bool, int, float, str)) else json.dumps(v) for k, v in params.items()}
 
 
 def summary_metrics(summary: dict, prefix: str = SUMMARY_PREFIX) -> dict[str, float]:
@@ -98,7 +89,7 @@ class Logger:
         """logger.video_every: one greedy episode as a video; loggers that show none skip it."""
 
     def log_hparams(self, params: dict[str, Any]) -> None:
-        """The run's resolved config as `flat_params` (at the start of every part of a run: a resume repeats it)."""
+        """The run's resolved config as `tracker_values` (at the start of every part of a run: a resume repeats it)."""
 
     def log_summary(self, frames: int, summary: dict) -> None:
         """summary.json's contents once the run ends (`summary_metrics` gives its numbers)."""

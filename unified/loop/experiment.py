@@ -31,7 +31,7 @@ from unified.algorithms.base import check_supported
 from unified.algorithms.her import check_her
 from unified.common.errors import Interrupted, UserError
 from unified.common.specs import action_spec_label, check_transitions
-from unified.config.run_folder import FREE_ON_RESUME, IGNORED_ON_RESUME
+from unified.config.run_folder import FREE_ON_RESUME, IGNORED_ON_RESUME, flat_config
 from unified.config.settings import MAX_SEED
 from unified.envs import make_env
 from unified.envs.base import (
@@ -44,7 +44,7 @@ from unified.envs.base import (
     with_policy_transforms,
 )
 from unified.envs.normalization import RAW_REWARD
-from unified.loggers import Loggers, flat_params, open_loggers, video_schedule
+from unified.loggers import Loggers, open_loggers, tracker_values, video_schedule
 from unified.loop import checkpoint as ckpt
 from unified.loop.nonfinite import check_finite
 from unified.loop.progress import Progress
@@ -661,8 +661,7 @@ class Experiment:
 
     def tracked_params(self) -> dict:
         """The config trackers file the run under (flat dotted keys), without what a resume may change."""
-        kept = [key for key in self.cfg if key not in (*IGNORED_ON_RESUME, *FREE_ON_RESUME)]
-        return flat_params(OmegaConf.to_container(OmegaConf.masked_copy(self.cfg, kept), resolve=True))
+        return tracker_values(flat_config(self.cfg, (*IGNORED_ON_RESUME, *FREE_ON_RESUME)))
 
     def finish(self) -> dict:
         """Writes summary.json, hands it to the loggers and closes them; returns the summary."""
