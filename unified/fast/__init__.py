@@ -22,6 +22,7 @@ Every library internal they read is listed in internals.py, with the versions it
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Callable, Optional
 
 from unified.fast.internals import fast_paths_supported
@@ -135,7 +136,9 @@ def accelerate_modules(*roots) -> list[str]:
 
 def accelerate(algo) -> list[str]:
     """Swaps the stand-ins into an algorithm built of stock modules, its collection policy included; returns the
-    names of those it swapped in."""
+    names of those it swapped in: none for dict observations, since the stand-ins read one "observation" tensor."""
+    if isinstance(algo.observation_shape, Mapping):
+        return []
     applied = accelerate_modules(*algo.modules().values(), algo.collect_policy, *vars(algo).values())
     algo.collect_policy, name = _collection_policy(algo.collect_policy)
     if name:

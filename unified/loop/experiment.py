@@ -161,10 +161,7 @@ class Experiment:
         if cfg.algo.get("her", False):
             check_her(cfg.algo.name, cfg.env.name, env.observation_spec.keys(), her_reward)
         self.algo: Algorithm = algo_cls(cfg.algo, cfg.network, self.obs_shape, action_spec.to(self.device), self.device)
-        # the stand-ins read one "observation" tensor: dict observations take the stock modules
-        self.fast_paths = (
-            fast.accelerate(self.algo) if self.fast and not is_dict_shape(self.obs_shape) else []
-        )  # before the env transforms read its policy
+        self.fast_paths = fast.accelerate(self.algo) if self.fast else []  # before the env transforms read its policy
         if self.algo.demonstrations is not None:  # IL: the dataset must fit this env (observation dtype included)
             spec = env.observation_spec
             dtypes = {key: spec[key].dtype for key in self.obs_shape} if is_dict_shape(self.obs_shape) else None
