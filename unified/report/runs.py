@@ -72,34 +72,33 @@ def find_run_dirs(dirs: list[Path]) -> list[Path]:
     return list(dict.fromkeys(p.resolve() for p in found))
 
 
-def read_curve(path: Path) -> np.ndarray:
-    """(windows, 3): frames, seconds, reward of each closed window in a run's metrics.csv (none when it is missing)."""
+def _read_columns(path: Path, columns: tuple[str, ...], needs: str, only_with: Optional[str] = None) -> np.ndarray:
+    """(rows, len(columns)) floats of a run's CSV file (none when it is missing), the rows where `only_with` has a
+    value if given; a file that does not read so is one line naming what it `needs`."""
     if not path.is_file():
-        return np.zeros((0, 3))
+        return np.zeros((0, len(columns)))
     try:
         with open(path, newline="") as fh:
-            rows = [(float(r["frames"]), float(r["seconds"]), float(r["reward"])) for r in csv.DictReader(fh)]
+            rows = [
+                tuple(float(r[c]) for c in columns) for r in csv.DictReader(fh) if only_with is None or r.get(only_with)
+            ]
     except (KeyError, TypeError, ValueError, OSError, csv.Error) as err:
         raise UserError(
-            f"unreadable {path} ({type(err).__name__}: {err}); it needs the columns frames, seconds, reward: "
-            "delete that run folder or pass the others"
+            f"unreadable {path} ({type(err).__name__}: {err}); {needs}: delete that run folder or pass the others"
         ) from None
-    return np.array(rows, dtype=float).reshape(-1, 3)
+    return np.array(rows, dtype=float).reshape(-1, len(columns))
+
+
+def read_curve(path: Path) -> np.ndarray:
+    """(windows, 3): frames, seconds, reward of each closed window in a run's metrics.csv (none when it is missing)."""
+    return _read_columns(path, ("frames", "seconds", "reward"), "it needs the columns frames, seconds, reward")
 
 
 def read_success_curve(path: Path) -> np.ndarray:
     """(evaluations, 2): frames and success rate of each eval.csv row that has one (goal envs); none otherwise."""
-    if not path.is_file():
-        return np.zeros((0, 2))
-    try:
-        with open(path, newline="") as fh:
-            rows = [(float(r["frames"]), float(r["success_rate"])) for r in csv.DictReader(fh) if r.get("success_rate")]
-    except (KeyError, TypeError, ValueError, OSError, csv.Error) as err:
-        raise UserError(
-            f"unreadable {path} ({type(err).__name__}: {err}); its success_rate column needs numbers: "
-            "delete that run folder or pass the others"
-        ) from None
-    return np.array(rows, dtype=float).reshape(-1, 2)
+    return _read_columns(
+        path, ("frames", "success_rate"), "its success_rate column needs numbers", only_with="success_rate"
+    )
 
 
 def _is_number(value) -> bool:
